@@ -1,0 +1,630 @@
+//! Reading input images: OpenEXR through `exr`; Radiance `.hdr` and
+//! 16-bit PNG/TIFF through `image`; PFM by a small parser (the `image`
+//! crate has no PFM decoder).
+//!
+//! Every reader returns an [`InputImage`]: interleaved RGB `f32` samples
+//! exactly as stored (no colour conversion yet), plus what the colour stage
+//! needs to know: whether the samples are linear or encoded, and the
+//! colourspace the file itself declares (EXR chromaticities).
+//!
+//! Non-finite and negative samples are handled by one rule, documented in
+//! [`SampleRule`]: they are counted, then set to 0 (MODEL.md: "Negative,
+//! NaN and infinite luminance count as 0"), or rejected in strict mode.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// An input image before colour management.
+#[derive(Debug, Clone)]
+pub struct InputImage {
+    pub width: usize,
+    pub height: usize,
+    /// Interleaved RGB, `3 * width * height` samples, row-major from the top.
+    pub rgb: Vec<f32>,
+    pub info: InputInfo,
+}
+
+/// What was read, for the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputInfo {
+    /// `exr`, `hdr`, `pfm`, `png`, `tiff`.
+    pub format: String,
+    /// Channels used, e.g. `["R","G","B"]` or `["Y"]`.
+    pub channels: Vec<String>,
+    /// Sample type as stored: `f16`, `f32`, `u32`, `u8`, `u16`.
+    pub sample_type: String,
+    /// EXR compression, part name, data window origin; empty otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compression: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub part: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_window_origin: Option<(i32, i32)>,
+    /// `true` for display-encoded integer files (PNG/TIFF) that the colour
+    /// stage must linearise.
+    pub encoded: bool,
+    /// Colourspace the file declares (from EXR chromaticities), if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub declared_colourspace: Option<String>,
+    /// Invalid samples found and how they were handled.
+    pub invalid_samples: InvalidSamples,
+}
+
+/// Counts of samples the rule replaced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InvalidSamples {
+    pub nan: u64,
+    pub infinite: u64,
+    pub negative: u64,
+}
+
+impl InvalidSamples {
+    pub fn total(&self) -> u64 {
+        self.nan + self.infinite + self.negative
+    }
+}
+
+/// What to do with NaN, infinite and negative samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleRule {
+    /// Count them and set them to 0 (the default; the binary warns).
+    #[default]
+    ClampToZero,
+    /// Any such sample is an error.
+    Strict,
+}
+
+/// Options for reading.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReadOptions {
+    /// EXR part (layer) name; default: the first part with colour channels.
+    pub part: Option<String>,
+    pub sample_rule: SampleRule,
+    /// Refuse images whose decoded size would exceed this many bytes.
+    pub max_bytes: Option<u64>,
+    /// Bytes the whole job needs per pixel (for the memory check).
+    pub bytes_per_pixel: u64,
+}
+
+impl InputImage {
+    /// Box-filter downsampling by an integer `factor` (the last partial
+    /// block of a row or column is averaged over what it holds). Used to
+    /// make problems small enough for the reference solvers.
+    pub fn downsample(&self, factor: usize) -> InputImage {
+        if factor <= 1 {
+            return self.clone();
+        }
+        let w = self.width.div_ceil(factor);
+        let h = self.height.div_ceil(factor);
+        let mut rgb = vec![0f32; 3 * w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = [0f64; 3];
+                let mut n = 0usize;
+                for sy in y * factor..((y + 1) * factor).min(self.height) {
+                    for sx in x * factor..((x + 1) * factor).min(self.width) {
+                        let o = 3 * (sy * self.width + sx);
+                        for c in 0..3 {
+                            acc[c] += self.rgb[o + c] as f64;
+                        }
+                        n += 1;
+                    }
+                }
+                for c in 0..3 {
+                    rgb[3 * (y * w + x) + c] = (acc[c] / n as f64) as f32;
+                }
+            }
+        }
+        InputImage {
+            width: w,
+            height: h,
+            rgb,
+            info: self.info.clone(),
+        }
+    }
+}
+
+/// Read any supported image, choosing the reader by content, not by name.
+pub fn read_image(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(Error::bad_input(path, "is a directory, not an image"));
+    }
+    if meta.len() == 0 {
+        return Err(Error::bad_input(path, "file is empty"));
+    }
+    let mut head = [0u8; 16];
+    let n = {
+        use std::io::Read;
+        let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        f.read(&mut head).map_err(|e| Error::io(path, e))?
+    };
+    let head = &head[..n];
+    let mut img = if head.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
+        read_exr(path, opts)?
+    } else if head.starts_with(b"PF\n") || head.starts_with(b"Pf\n") || head.starts_with(b"PF ") {
+        read_pfm(path, opts)?
+    } else if head.starts_with(b"#?") {
+        read_with_image_crate(path, opts, image::ImageFormat::Hdr)?
+    } else if head.starts_with(&[0x89, b'P', b'N', b'G']) {
+        read_with_image_crate(path, opts, image::ImageFormat::Png)?
+    } else if head.starts_with(b"II*\0") || head.starts_with(b"MM\0*") {
+        read_with_image_crate(path, opts, image::ImageFormat::Tiff)?
+    } else {
+        return Err(Error::Unsupported {
+            path: path.to_path_buf(),
+            reason: "not an OpenEXR, Radiance HDR, PFM, PNG or TIFF file".into(),
+        });
+    };
+    let counts = apply_sample_rule(&mut img.rgb);
+    img.info.invalid_samples = counts;
+    if opts.sample_rule == SampleRule::Strict && counts.total() > 0 {
+        return Err(Error::bad_input(
+            path,
+            format!(
+                "{} NaN, {} infinite and {} negative samples (--strict)",
+                counts.nan, counts.infinite, counts.negative
+            ),
+        ));
+    }
+    Ok(img)
+}
+
+/// Count NaN, infinite and negative samples and set them to 0.
+pub fn apply_sample_rule(samples: &mut [f32]) -> InvalidSamples {
+    let mut c = InvalidSamples::default();
+    for s in samples.iter_mut() {
+        if s.is_nan() {
+            c.nan += 1;
+            *s = 0.0;
+        } else if s.is_infinite() {
+            c.infinite += 1;
+            *s = 0.0;
+        } else if *s < 0.0 {
+            c.negative += 1;
+            *s = 0.0;
+        }
+    }
+    c
+}
+
+fn check_size(path: &Path, w: usize, h: usize, opts: &ReadOptions) -> Result<()> {
+    if w == 0 || h == 0 {
+        return Err(Error::bad_input(path, format!("image is empty ({w}x{h})")));
+    }
+    if let Some(limit) = opts.max_bytes {
+        let needed = (w as u64) * (h as u64) * opts.bytes_per_pixel.max(12);
+        if needed > limit {
+            return Err(Error::TooLarge {
+                what: format!("{} ({w}x{h})", path.display()),
+                needed_mib: needed.div_ceil(1 << 20),
+                limit_mib: limit >> 20,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Run a third-party decoder, turning a panic inside it into a bad-input
+/// error: corrupt files must never crash the tool.
+fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(_) => Err(Error::bad_input(path, "the decoder failed on corrupt data")),
+    }
+}
+
+/// Colourspace names (of OCIO's built-in CG config) for the primaries an
+/// EXR `chromaticities` attribute may carry.
+fn colourspace_from_chromaticities(c: &exr::meta::attribute::Chromaticities) -> Option<String> {
+    let known: &[(&str, [f32; 8])] = &[
+        (
+            "Linear Rec.709 (sRGB)",
+            [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
+        ),
+        (
+            "Linear Rec.2020",
+            [0.708, 0.292, 0.170, 0.797, 0.131, 0.046, 0.3127, 0.3290],
+        ),
+        (
+            "Linear P3-D65",
+            [0.680, 0.320, 0.265, 0.690, 0.150, 0.060, 0.3127, 0.3290],
+        ),
+        (
+            "ACES2065-1",
+            [0.7347, 0.2653, 0.0, 1.0, 0.0001, -0.077, 0.32168, 0.33767],
+        ),
+        (
+            "ACEScg",
+            [0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767],
+        ),
+    ];
+    let got = [
+        c.red.0, c.red.1, c.green.0, c.green.1, c.blue.0, c.blue.1, c.white.0, c.white.1,
+    ];
+    known
+        .iter()
+        .find(|(_, k)| k.iter().zip(&got).all(|(a, b)| (a - b).abs() < 2e-3))
+        .map(|(n, _)| n.to_string())
+}
+
+fn exr_err(path: &Path, e: exr::error::Error) -> Error {
+    match e {
+        exr::error::Error::NotSupported(m) => Error::Unsupported {
+            path: path.to_path_buf(),
+            reason: format!("OpenEXR feature not supported: {m}"),
+        },
+        exr::error::Error::Io(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            Error::bad_input(path, "truncated OpenEXR file")
+        }
+        exr::error::Error::Io(io) => Error::io(path, io),
+        other => Error::bad_input(path, format!("corrupt OpenEXR file: {other}")),
+    }
+}
+
+/// Channel sets we recognise, in order of preference.
+fn pick_channels(names: &[String]) -> Option<Vec<String>> {
+    // Part-less files name channels R, G, B; legacy layered files name
+    // them "layer.R". We use the bare names only; `--part` picks parts.
+    let has = |n: &str| names.iter().any(|c| c == n);
+    if has("R") && has("G") && has("B") {
+        Some(vec!["R".into(), "G".into(), "B".into()])
+    } else if has("Y") {
+        Some(vec!["Y".into()])
+    } else {
+        None
+    }
+}
+
+fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
+    use exr::prelude::traits::*;
+    guarded(path, || {
+        let meta =
+            exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_err(path, e))?;
+        // Choose the part from the header alone, so the memory check
+        // happens before any pixel is decoded.
+        let mut chosen = None;
+        let mut part_names = Vec::new();
+        for (i, h) in meta.headers.iter().enumerate() {
+            let name = h.own_attributes.layer_name.as_ref().map(|t| t.to_string());
+            part_names.push(name.clone().unwrap_or_else(|| format!("#{i}")));
+            let chans: Vec<String> = h.channels.list.iter().map(|c| c.name.to_string()).collect();
+            let ok = pick_channels(&chans).is_some();
+            match &opts.part {
+                Some(p) => {
+                    if name.as_deref() == Some(p.as_str()) {
+                        if !ok {
+                            return Err(Error::bad_input(
+                                path,
+                                format!(
+                                    "part '{p}' has no R,G,B or Y channels (has {})",
+                                    chans.join(",")
+                                ),
+                            ));
+                        }
+                        chosen = Some(i);
+                        break;
+                    }
+                }
+                None => {
+                    if ok && chosen.is_none() {
+                        chosen = Some(i);
+                    }
+                }
+            }
+        }
+        let Some(idx) = chosen else {
+            return Err(match &opts.part {
+                Some(p) => Error::bad_input(
+                    path,
+                    format!("no part named '{p}' (parts: {})", part_names.join(", ")),
+                ),
+                None => {
+                    let chans: Vec<String> = meta
+                        .headers
+                        .iter()
+                        .flat_map(|h| h.channels.list.iter().map(|c| c.name.to_string()))
+                        .collect();
+                    Error::bad_input(
+                        path,
+                        format!(
+                            "no colour channels: needs R,G,B or Y, found [{}]",
+                            chans.join(", ")
+                        ),
+                    )
+                }
+            });
+        };
+        let header = &meta.headers[idx];
+        if header.deep {
+            return Err(Error::Unsupported {
+                path: path.to_path_buf(),
+                reason: "deep OpenEXR data".into(),
+            });
+        }
+        let size = header.layer_size;
+        check_size(path, size.0, size.1, opts)?;
+        let compression = format!("{:?}", header.compression);
+        let origin = header.own_attributes.layer_position;
+        let declared = header
+            .shared_attributes
+            .chromaticities
+            .as_ref()
+            .map(|c| {
+                colourspace_from_chromaticities(c).ok_or_else(|| {
+                    Error::Unsupported {
+                        path: path.to_path_buf(),
+                        reason: format!(
+                            "its chromaticities (r {:?} g {:?} b {:?} w {:?}) match no known colourspace; name one with --input-colourspace",
+                            c.red, c.green, c.blue, c.white
+                        ),
+                    }
+                })
+            })
+            .transpose()?;
+
+        let image = exr::prelude::read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .all_layers()
+            .all_attributes()
+            .non_parallel()
+            .from_file(path)
+            .map_err(|e| exr_err(path, e))?;
+        let layer = image
+            .layer_data
+            .get(idx)
+            .ok_or_else(|| Error::bad_input(path, "part vanished between header and pixels"))?;
+        let names: Vec<String> = layer
+            .channel_data
+            .list
+            .iter()
+            .map(|c| c.name.to_string())
+            .collect();
+        let want = pick_channels(&names).expect("checked in the header");
+        let (w, h) = (layer.size.0, layer.size.1);
+        let np = w * h;
+        let mut rgb = vec![0f32; 3 * np];
+        let mut sample_type = String::new();
+        for (ci, cname) in want.iter().enumerate() {
+            let ch = layer
+                .channel_data
+                .list
+                .iter()
+                .find(|c| c.name.to_string() == *cname)
+                .expect("channel listed");
+            if ch.sampling != exr::math::Vec2(1, 1) {
+                return Err(Error::Unsupported {
+                    path: path.to_path_buf(),
+                    reason: format!("channel {cname} is subsampled"),
+                });
+            }
+            let vals: Vec<f32> = match &ch.sample_data {
+                exr::image::FlatSamples::F16(v) => {
+                    sample_type = "f16".into();
+                    v.iter().map(|x| x.to_f32()).collect()
+                }
+                exr::image::FlatSamples::F32(v) => {
+                    sample_type = "f32".into();
+                    v.clone()
+                }
+                exr::image::FlatSamples::U32(v) => {
+                    sample_type = "u32".into();
+                    v.iter().map(|&x| x as f32).collect()
+                }
+            };
+            if vals.len() != np {
+                return Err(Error::bad_input(path, "channel has the wrong sample count"));
+            }
+            if want.len() == 1 {
+                for (p, v) in vals.iter().enumerate() {
+                    rgb[3 * p..3 * p + 3].fill(*v);
+                }
+            } else {
+                for (p, v) in vals.iter().enumerate() {
+                    rgb[3 * p + ci] = *v;
+                }
+            }
+        }
+        Ok(InputImage {
+            width: w,
+            height: h,
+            rgb,
+            info: InputInfo {
+                format: "exr".into(),
+                channels: want,
+                sample_type,
+                compression: Some(compression),
+                part: header
+                    .own_attributes
+                    .layer_name
+                    .as_ref()
+                    .map(|t| t.to_string()),
+                data_window_origin: Some((origin.0, origin.1)),
+                encoded: false,
+                declared_colourspace: declared,
+                invalid_samples: InvalidSamples::default(),
+            },
+        })
+    })
+}
+
+fn read_with_image_crate(
+    path: &Path,
+    opts: &ReadOptions,
+    format: image::ImageFormat,
+) -> Result<InputImage> {
+    guarded(path, || {
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut reader = image::ImageReader::with_format(std::io::BufReader::new(file), format);
+        reader.no_limits();
+        let (w, h) = reader
+            .into_dimensions()
+            .map_err(|e| Error::bad_input(path, format!("cannot read header: {e}")))?;
+        check_size(path, w as usize, h as usize, opts)?;
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut reader = image::ImageReader::with_format(std::io::BufReader::new(file), format);
+        reader.no_limits();
+        let img = reader
+            .decode()
+            .map_err(|e| Error::bad_input(path, format!("cannot decode: {e}")))?;
+        let ty = img.color();
+        let (fmt, encoded) = match format {
+            image::ImageFormat::Hdr => ("hdr", false),
+            image::ImageFormat::Png => ("png", true),
+            _ => ("tiff", true),
+        };
+        let float_samples = matches!(ty, image::ColorType::Rgb32F | image::ColorType::Rgba32F);
+        let sample_type = match ty.bytes_per_pixel() / ty.channel_count() {
+            1 => "u8",
+            2 => "u16",
+            _ => "f32",
+        };
+        let channels: Vec<String> = if ty.has_color() {
+            vec!["R".into(), "G".into(), "B".into()]
+        } else {
+            vec!["Y".into()]
+        };
+        let rgb = img.to_rgb32f().into_raw();
+        Ok(InputImage {
+            width: w as usize,
+            height: h as usize,
+            rgb,
+            info: InputInfo {
+                format: fmt.into(),
+                channels,
+                sample_type: sample_type.into(),
+                compression: None,
+                part: None,
+                data_window_origin: None,
+                // Float TIFFs hold linear data; integer ones are encoded.
+                encoded: encoded && !float_samples,
+                declared_colourspace: None,
+                invalid_samples: InvalidSamples::default(),
+            },
+        })
+    })
+}
+
+/// Portable float map: `PF` (RGB) or `Pf` (grey), width height, scale
+/// (negative = little-endian), then rows bottom to top.
+fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
+    let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bad = |m: &str| Error::bad_input(path, format!("corrupt PFM file: {m}"));
+    let mut pos = 0;
+    let mut token = || -> Option<String> {
+        while pos < data.len() && data[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        let start = pos;
+        while pos < data.len() && !data[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        (pos > start).then(|| String::from_utf8_lossy(&data[start..pos]).into_owned())
+    };
+    let magic = token().ok_or_else(|| bad("no header"))?;
+    let channels = match magic.as_str() {
+        "PF" => 3,
+        "Pf" => 1,
+        _ => return Err(bad("bad magic")),
+    };
+    let w: usize = token()
+        .and_then(|t| t.parse().ok())
+        .ok_or_else(|| bad("bad width"))?;
+    let h: usize = token()
+        .and_then(|t| t.parse().ok())
+        .ok_or_else(|| bad("bad height"))?;
+    let scale: f32 = token()
+        .and_then(|t| t.parse().ok())
+        .ok_or_else(|| bad("bad scale"))?;
+    check_size(path, w, h, opts)?;
+    pos += 1; // the single whitespace byte after the scale
+    let need = w
+        .checked_mul(h)
+        .and_then(|n| n.checked_mul(4 * channels))
+        .ok_or_else(|| bad("size overflows"))?;
+    if data.len() < pos + need {
+        return Err(Error::bad_input(path, "truncated PFM file"));
+    }
+    let little = scale < 0.0;
+    let px = &data[pos..pos + need];
+    let mut rgb = vec![0f32; 3 * w * h];
+    for row in 0..h {
+        let dst_row = h - 1 - row;
+        for x in 0..w {
+            for c in 0..3 {
+                let sc = if channels == 3 { c } else { 0 };
+                let o = 4 * ((row * w + x) * channels + sc);
+                let b = [px[o], px[o + 1], px[o + 2], px[o + 3]];
+                rgb[3 * (dst_row * w + x) + c] = if little {
+                    f32::from_le_bytes(b)
+                } else {
+                    f32::from_be_bytes(b)
+                };
+            }
+        }
+    }
+    Ok(InputImage {
+        width: w,
+        height: h,
+        rgb,
+        info: InputInfo {
+            format: "pfm".into(),
+            channels: if channels == 3 {
+                vec!["R".into(), "G".into(), "B".into()]
+            } else {
+                vec!["Y".into()]
+            },
+            sample_type: "f32".into(),
+            compression: None,
+            part: None,
+            data_window_origin: None,
+            encoded: false,
+            declared_colourspace: None,
+            invalid_samples: InvalidSamples::default(),
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_rule_counts_and_zeroes() {
+        let mut v = [1.0, f32::NAN, -2.0, f32::INFINITY, f32::NEG_INFINITY, 0.5];
+        let c = apply_sample_rule(&mut v);
+        assert_eq!(
+            c,
+            InvalidSamples {
+                nan: 1,
+                infinite: 2,
+                negative: 1
+            }
+        );
+        assert_eq!(v, [1.0, 0.0, 0.0, 0.0, 0.0, 0.5]);
+    }
+
+    #[test]
+    fn known_chromaticities_are_recognised() {
+        use exr::math::Vec2;
+        let c = exr::meta::attribute::Chromaticities {
+            red: Vec2(0.713, 0.293),
+            green: Vec2(0.165, 0.830),
+            blue: Vec2(0.128, 0.044),
+            white: Vec2(0.32168, 0.33767),
+        };
+        assert_eq!(
+            colourspace_from_chromaticities(&c).as_deref(),
+            Some("ACEScg")
+        );
+        let odd = exr::meta::attribute::Chromaticities {
+            red: Vec2(0.5, 0.3),
+            ..c
+        };
+        assert_eq!(colourspace_from_chromaticities(&odd), None);
+    }
+}

@@ -1,0 +1,242 @@
+//! Writing layers, views and reports, atomically.
+//!
+//! Every file is written to a hidden temporary name in the same folder and
+//! renamed when complete, so an interrupted run never leaves a file that
+//! looks finished. Drive images carry the physical pixel pitch as their
+//! resolution (TIFF `XResolution`/`YResolution` in dots per inch, PNG
+//! `pHYs` in pixels per metre) so that they print at the right size.
+
+use crate::error::{Error, Result};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Write `path` through `f` on a temporary file, renamed on success and
+/// removed on failure.
+pub fn atomic_write(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    let tmp = temp_name(path);
+    let result = (|| {
+        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut w = BufWriter::new(file);
+        f(&mut w)?;
+        let file = w
+            .into_inner()
+            .map_err(|e| Error::io(&tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn temp_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+}
+
+/// Make `dir` ready for output: create it if missing; an existing folder
+/// that holds anything needs `force`.
+pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(Error::Output {
+                path: dir.to_path_buf(),
+                reason: "exists and is not a folder".into(),
+            });
+        }
+        let non_empty = std::fs::read_dir(dir)
+            .map_err(|e| Error::io(dir, e))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            return Err(Error::Output {
+                path: dir.to_path_buf(),
+                reason: "folder is not empty (use --force to write into it)".into(),
+            });
+        }
+        Ok(())
+    } else {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
+    }
+}
+
+/// A float EXR with the named channels (each `width * height` samples),
+/// ZIP-compressed scanlines. `chromaticities` tags the primaries.
+pub fn write_exr(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[(&str, Vec<f32>)],
+    chromaticities: Option<exr::meta::attribute::Chromaticities>,
+) -> Result<()> {
+    use exr::prelude::traits::*;
+    use exr::prelude::{
+        AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec,
+    };
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
+        .iter()
+        .map(|(name, data)| {
+            assert_eq!(data.len(), width * height);
+            AnyChannel::new(*name, FlatSamples::F32(data.clone()))
+        })
+        .collect();
+    let layer = Layer::new(
+        (width, height),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let mut image = Image::from_layer(layer);
+    image.attributes.chromaticities = chromaticities;
+    atomic_write(path, |w| {
+        image.write().to_buffered(w).map_err(|e| Error::Output {
+            path: path.to_path_buf(),
+            reason: format!("cannot write OpenEXR: {e}"),
+        })
+    })
+}
+
+/// Rec.709 / sRGB primaries with a D65 white, for tagging outputs.
+pub fn rec709_chromaticities() -> exr::meta::attribute::Chromaticities {
+    use exr::math::Vec2;
+    exr::meta::attribute::Chromaticities {
+        red: Vec2(0.64, 0.33),
+        green: Vec2(0.30, 0.60),
+        blue: Vec2(0.15, 0.06),
+        white: Vec2(0.3127, 0.3290),
+    }
+}
+
+/// A 16-bit TIFF, grey (`channels = 1`) or RGB (`3`, interleaved), with its
+/// resolution in dots per inch from the pixel pitch.
+pub fn write_tiff16(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: usize,
+    data: &[u16],
+    pitch_mm: f64,
+) -> Result<()> {
+    use tiff::encoder::{colortype, Rational, TiffEncoder};
+    use tiff::tags::ResolutionUnit;
+    assert_eq!(data.len(), width * height * channels);
+    let err = |e: tiff::TiffError| Error::Output {
+        path: path.to_path_buf(),
+        reason: format!("cannot write TIFF: {e}"),
+    };
+    // DPI as an exact rational: 25.4 mm per inch / pitch.
+    let dpi = Rational {
+        n: (254_000.0_f64).round() as u32,
+        d: (pitch_mm * 10_000.0).round().max(1.0) as u32,
+    };
+    atomic_write(path, |w| {
+        let mut enc = TiffEncoder::new(w).map_err(err)?;
+        match channels {
+            1 => {
+                let mut img = enc
+                    .new_image::<colortype::Gray16>(width as u32, height as u32)
+                    .map_err(err)?;
+                img.resolution(ResolutionUnit::Inch, dpi.clone());
+                img.write_data(data).map_err(err)
+            }
+            _ => {
+                let mut img = enc
+                    .new_image::<colortype::RGB16>(width as u32, height as u32)
+                    .map_err(err)?;
+                img.resolution(ResolutionUnit::Inch, dpi.clone());
+                img.write_data(data).map_err(err)
+            }
+        }
+    })
+}
+
+/// A 16-bit PNG, grey or RGB, with `pHYs` from the pixel pitch.
+pub fn write_png16(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: usize,
+    data: &[u16],
+    pitch_mm: f64,
+) -> Result<()> {
+    assert_eq!(data.len(), width * height * channels);
+    let err = |e: png::EncodingError| Error::Output {
+        path: path.to_path_buf(),
+        reason: format!("cannot write PNG: {e}"),
+    };
+    let ppm = (1000.0 / pitch_mm).round() as u32;
+    atomic_write(path, |w| {
+        let mut enc = png::Encoder::new(w, width as u32, height as u32);
+        enc.set_color(if channels == 1 {
+            png::ColorType::Grayscale
+        } else {
+            png::ColorType::Rgb
+        });
+        enc.set_depth(png::BitDepth::Sixteen);
+        enc.set_compression(png::Compression::Fast);
+        enc.set_pixel_dims(Some(png::PixelDimensions {
+            xppu: ppm,
+            yppu: ppm,
+            unit: png::Unit::Meter,
+        }));
+        let mut writer = enc.write_header().map_err(err)?;
+        let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
+        writer.write_image_data(&bytes).map_err(err)?;
+        writer.finish().map_err(err)
+    })
+}
+
+/// Pretty JSON.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    atomic_write(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(|e| Error::Output {
+            path: path.to_path_buf(),
+            reason: format!("cannot write JSON: {e}"),
+        })?;
+        w.write_all(b"\n").map_err(|e| Error::io(path, e))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn non_empty_folder_needs_force() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join("x"), b"1").unwrap();
+        assert!(prepare_output_dir(d.path(), false).is_err());
+        assert!(prepare_output_dir(d.path(), true).is_ok());
+        let sub = d.path().join("new/deeper");
+        prepare_output_dir(&sub, false).unwrap();
+        assert!(sub.is_dir());
+    }
+
+    #[test]
+    fn failed_write_leaves_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("out.bin");
+        let r = atomic_write(&p, |w| {
+            w.write_all(b"half").unwrap();
+            Err(Error::param("boom"))
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn png_carries_the_pitch() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.png");
+        write_png16(&p, 2, 1, 1, &[0, 65535], 0.25).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(File::open(&p).unwrap()));
+        let r = dec.read_info().unwrap();
+        let dims = r.info().pixel_dims.unwrap();
+        assert_eq!(dims.xppu, 4000);
+    }
+}

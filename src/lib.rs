@@ -1,0 +1,41 @@
+//! l3d-hdr: tomographic layer decomposition for stacked-attenuator HDR
+//! displays (Wetzstein et al. 2011, "Layered 3D"), with the forward model of
+//! `shared/MODEL.md`.
+//!
+//! The pipeline, one module per stage (see `ARCHITECTURE.md`):
+//!
+//! | stage | module |
+//! |---|---|
+//! | read the input image | [`io::read`] |
+//! | colour management (OpenColorIO) | [`colour`] |
+//! | luminance target, peak scaling, clipping | [`target`] |
+//! | display description and presets | [`display`] |
+//! | geometry of the viewing cone | [`model`] |
+//! | projector and normal operator | [`projector`], [`banded`] |
+//! | the tomographic solver | [`solver`] |
+//! | chrominance onto the front layer | [`chroma`] |
+//! | simulated views and error metrics | [`simulate`] |
+//! | response LUTs (transmittance -> drive) | [`lut`] |
+//! | writing layers, views and the report | [`io::write`], [`report`] |
+//! | the whole `decompose` job | [`pipeline`] |
+#![deny(unsafe_code)]
+
+pub mod banded;
+pub mod chroma;
+pub mod colour;
+pub mod display;
+pub mod error;
+pub mod io;
+pub mod lut;
+pub mod model;
+pub mod pipeline;
+pub mod projector;
+pub mod report;
+pub mod simulate;
+pub mod solver;
+pub mod target;
+
+pub use error::{Error, Result};
+
+/// Version of this tool, as written into reports.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,345 @@
+//! The `l3d-hdr` binary: parses arguments into the library's config
+//! structs, runs one library function per subcommand, shows progress, and
+//! maps errors to exit codes.
+
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use l3d_hdr::colour::ColourSettings;
+use l3d_hdr::display::{DisplayOverrides, PRESETS};
+use l3d_hdr::io::SampleRule;
+use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource, Progress};
+use l3d_hdr::solver::SolverParams;
+use l3d_hdr::target::PeakRule;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "l3d-hdr",
+    version,
+    about = "Layer decomposition for stacked-attenuator HDR displays (Layered 3D, 2D HDR mode)"
+)]
+struct Cli {
+    /// Print only errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// More detail (-v: info, -vv: debug).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Decompose an HDR image into layer transmittances for a display.
+    Decompose(DecomposeArgs),
+    /// List the shipped display presets.
+    Presets,
+}
+
+#[derive(Args)]
+struct DisplayArgs {
+    /// Shipped display preset (see `l3d-hdr presets`). Default: paper-hdr-3.
+    #[arg(long, conflicts_with = "display")]
+    preset: Option<String>,
+    /// Display description file (TOML, see README).
+    #[arg(long)]
+    display: Option<PathBuf>,
+    /// Number of layers (each new layer copies the last one's response).
+    #[arg(long)]
+    layers: Option<usize>,
+    /// Uniform gap between layers, mm.
+    #[arg(long = "gap", value_name = "MM")]
+    gap_mm: Option<f64>,
+    /// Pixel pitch, mm.
+    #[arg(long = "pitch", value_name = "MM")]
+    pitch_mm: Option<f64>,
+    /// Refractive index of the spacer.
+    #[arg(long)]
+    spacer_index: Option<f64>,
+    /// Views per axis (n x n views).
+    #[arg(long = "views", value_name = "N")]
+    views: Option<usize>,
+    /// Field of view, degrees.
+    #[arg(long = "fov", value_name = "DEG")]
+    fov_deg: Option<f64>,
+    /// Contrast t_max/t_min of every layer.
+    #[arg(long)]
+    contrast: Option<f64>,
+    /// Black level (t_min) of every layer.
+    #[arg(long)]
+    black_level: Option<f64>,
+    /// Clearest transmittance (t_max) of every layer.
+    #[arg(long)]
+    t_max: Option<f64>,
+    /// Backlight luminance, cd/m^2.
+    #[arg(long = "backlight-nits", value_name = "CD_M2")]
+    backlight_cd_m2: Option<f64>,
+}
+
+impl DisplayArgs {
+    fn source(&self) -> DisplaySource {
+        match (&self.preset, &self.display) {
+            (_, Some(p)) => DisplaySource::File(p.clone()),
+            (Some(n), None) => DisplaySource::Preset(n.clone()),
+            (None, None) => DisplaySource::default(),
+        }
+    }
+    fn overrides(&self) -> DisplayOverrides {
+        DisplayOverrides {
+            layers: self.layers,
+            gap_mm: self.gap_mm,
+            pitch_mm: self.pitch_mm,
+            spacer_index: self.spacer_index,
+            views_per_axis: self.views,
+            fov_deg: self.fov_deg,
+            contrast: self.contrast,
+            black_level: self.black_level,
+            t_max: self.t_max,
+            backlight_cd_m2: self.backlight_cd_m2,
+        }
+    }
+}
+
+#[derive(Args)]
+struct DecomposeArgs {
+    /// Input image: OpenEXR, Radiance .hdr, PFM, 16-bit PNG or TIFF.
+    input: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "out")]
+    output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    display: DisplayArgs,
+    /// OpenColorIO config file (default: OCIO's built-in default config).
+    #[arg(long)]
+    ocio_config: Option<PathBuf>,
+    /// Input colourspace (default: the EXR's chromaticities, else
+    /// "Linear Rec.709 (sRGB)"; "sRGB - Texture" for PNG/TIFF).
+    #[arg(long)]
+    input_colourspace: Option<String>,
+    /// Linear working and output colourspace.
+    #[arg(long)]
+    working_colourspace: Option<String>,
+    /// EXR part (layer) to read.
+    #[arg(long)]
+    part: Option<String>,
+    /// Reference peak: this percentile of the luminance (default 99.9).
+    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
+    peak_percentile: Option<f64>,
+    /// Reference peak: the maximum luminance.
+    #[arg(long, conflicts_with = "peak_nits")]
+    peak_max: bool,
+    /// Input is in cd/m^2; this luminance maps to the display peak.
+    #[arg(long, value_name = "CD_M2")]
+    peak_nits: Option<f64>,
+    /// Fail on NaN, infinite or negative samples instead of setting them to 0.
+    #[arg(long)]
+    strict: bool,
+    /// Memory budget in MiB (default: half the machine's memory).
+    #[arg(long, value_name = "MIB")]
+    max_memory: Option<u64>,
+    /// Solver tolerance on the projected-gradient norm (nepers).
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Solver iteration limit.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+    /// Fail if the solver does not reach its tolerance.
+    #[arg(long)]
+    require_convergence: bool,
+    /// Box-downsample the input by this integer factor first.
+    #[arg(long, default_value_t = 1)]
+    downsample: usize,
+    /// Write every view of the cone, not only the centre and corners.
+    #[arg(long)]
+    all_views: bool,
+    /// Also write the solved problem as JSON (for reference solvers).
+    #[arg(long, value_name = "FILE")]
+    dump_problem: Option<PathBuf>,
+}
+
+impl DecomposeArgs {
+    fn config(&self) -> DecomposeConfig {
+        let peak = if self.peak_max {
+            PeakRule::Max
+        } else if let Some(n) = self.peak_nits {
+            PeakRule::Nits { peak_cd_m2: n }
+        } else if let Some(p) = self.peak_percentile {
+            PeakRule::Percentile { percentile: p }
+        } else {
+            PeakRule::default()
+        };
+        let mut solver = SolverParams::default();
+        if let Some(t) = self.tolerance {
+            solver.tolerance = t;
+        }
+        if let Some(m) = self.max_iterations {
+            solver.max_iterations = m;
+        }
+        solver.require_convergence = self.require_convergence;
+        DecomposeConfig {
+            input: self.input.clone(),
+            output_dir: self.output.clone(),
+            display: self.display.source(),
+            overrides: self.display.overrides(),
+            colour: ColourSettings {
+                ocio_config: self.ocio_config.clone(),
+                input_colourspace: self.input_colourspace.clone(),
+                working_colourspace: self.working_colourspace.clone(),
+            },
+            peak,
+            solver,
+            part: self.part.clone(),
+            sample_rule: if self.strict {
+                SampleRule::Strict
+            } else {
+                SampleRule::ClampToZero
+            },
+            max_memory_mib: self
+                .max_memory
+                .unwrap_or_else(pipeline::default_max_memory_mib),
+            force: self.force,
+            downsample: self.downsample,
+            all_views: self.all_views,
+            dump_problem: self.dump_problem.clone(),
+        }
+    }
+}
+
+fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = args.config();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new_spinner();
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    };
+    let solve_style =
+        ProgressStyle::with_template("{spinner} solve   [{bar:30}] iter {pos}/{len}  {msg}")
+            .expect("template")
+            .progress_chars("=> ");
+    let write_style =
+        ProgressStyle::with_template("{spinner} write   [{bar:30}] {pos}/{len} files")
+            .expect("template")
+            .progress_chars("=> ");
+    let mut mode = "";
+    let outcome = pipeline::decompose(&cfg, &mut |p| match p {
+        Progress::Stage(s) => {
+            if s != "solve" && s != "write" {
+                bar.set_style(ProgressStyle::default_spinner());
+                bar.set_message(s.to_string());
+            }
+            mode = s;
+        }
+        Progress::Solver(st) => {
+            if mode == "solve" && st.iteration == 1 {
+                bar.set_style(solve_style.clone());
+                bar.set_length(st.max_iterations as u64);
+            }
+            if st.iteration % 16 == 1 {
+                bar.set_position(st.iteration as u64);
+                bar.set_message(format!("optimality {:.2e}", st.optimality));
+            }
+        }
+        Progress::Writing { done, total } => {
+            if done <= 1 {
+                bar.set_style(write_style.clone());
+                bar.set_length(total as u64);
+            }
+            bar.set_position(done as u64);
+        }
+    });
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    if !quiet {
+        let r = &outcome.report;
+        println!("l3d-hdr decompose: {}", r.input.path.display());
+        println!(
+            "  display    {} ({} layers, {}x{} views over {} deg, range {:.0}:1)",
+            r.display.name,
+            r.display.layer.len(),
+            r.display.views.n,
+            r.display.views.n,
+            r.display.views.fov_deg,
+            r.target.dynamic_range
+        );
+        println!(
+            "  image      {}x{} solved at {}x{}, clipped {:.3}% black / {:.3}% peak",
+            r.input.width,
+            r.input.height,
+            r.input.solved_width,
+            r.input.solved_height,
+            100.0 * r.target.clipped_low_fraction,
+            100.0 * r.target.clipped_high_fraction
+        );
+        println!(
+            "  solver     {} iterations, objective {:.6e}, optimality {:.2e} ({})",
+            r.solver.iterations,
+            r.objective,
+            r.optimality,
+            if r.solver.converged {
+                "converged"
+            } else {
+                "NOT converged"
+            }
+        );
+        println!(
+            "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
+            r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
+        );
+        println!(
+            "  wrote      {} files to {}",
+            r.outputs.len(),
+            outcome.output_dir.display()
+        );
+        println!(
+            "  time       {:.2} s (solve {:.2} s)",
+            r.total_time_s,
+            r.timings_s.get("solve").copied().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let level = if cli.quiet {
+        log::LevelFilter::Error
+    } else {
+        match cli.verbose {
+            0 => log::LevelFilter::Warn,
+            1 => log::LevelFilter::Info,
+            _ => log::LevelFilter::Debug,
+        }
+    };
+    env_logger::Builder::new()
+        .filter_level(level)
+        .format_timestamp(None)
+        .init();
+    let result = match &cli.command {
+        Command::Decompose(a) => run_decompose(a, cli.quiet),
+        Command::Presets => {
+            for (name, text) in PRESETS {
+                let desc = text
+                    .lines()
+                    .find_map(|l| l.strip_prefix("name = "))
+                    .unwrap_or(name);
+                println!("{name:12} {desc}");
+            }
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("l3d-hdr: error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

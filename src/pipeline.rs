@@ -1,0 +1,477 @@
+//! The `decompose` job, end to end: read -> colour -> luminance target ->
+//! solve -> chroma onto the front layer -> response LUT -> write layers and
+//! views -> report.
+//!
+//! Everything that can be checked is checked before the output folder is
+//! touched, so a bad input or parameter writes nothing.
+
+use crate::chroma;
+use crate::colour::{self, Colour, ColourSettings, ColourSummary};
+use crate::display::{Display, DisplayFile, DisplayOverrides, DEFAULT_PRESET};
+use crate::error::{Error, Result};
+use crate::io::{self, write, ReadOptions, SampleRule};
+use crate::lut::{self, ResponseLut};
+use crate::model::Geometry;
+use crate::projector::{NormalOperator, Projector};
+use crate::report::{InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION};
+use crate::simulate;
+use crate::solver::{self, Bounds, IterationState, SolverParams};
+use crate::target::{self, PeakRule};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Where the display description comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DisplaySource {
+    Preset(String),
+    File(PathBuf),
+}
+
+impl Default for DisplaySource {
+    fn default() -> Self {
+        DisplaySource::Preset(DEFAULT_PRESET.into())
+    }
+}
+
+impl DisplaySource {
+    /// Load, override and validate.
+    pub fn resolve(&self, overrides: &DisplayOverrides) -> Result<Display> {
+        let file = match self {
+            DisplaySource::Preset(n) => DisplayFile::preset(n)?,
+            DisplaySource::File(p) => DisplayFile::read(p)?,
+        };
+        file.resolve(overrides)
+    }
+}
+
+/// Everything a `decompose` run needs; written into the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecomposeConfig {
+    pub input: PathBuf,
+    pub output_dir: PathBuf,
+    pub display: DisplaySource,
+    pub overrides: DisplayOverrides,
+    pub colour: ColourSettings,
+    pub peak: PeakRule,
+    pub solver: SolverParams,
+    /// EXR part to read.
+    pub part: Option<String>,
+    pub sample_rule: SampleRule,
+    /// Memory budget, MiB.
+    pub max_memory_mib: u64,
+    /// Write into a non-empty output folder.
+    pub force: bool,
+    /// Integer box-downsampling before the solve (1 = none).
+    pub downsample: usize,
+    /// Write every view of the cone, not only the centre and corners.
+    pub all_views: bool,
+    /// Also write the solved problem (geometry, bounds, target) as JSON for
+    /// the independent reference solvers.
+    pub dump_problem: Option<PathBuf>,
+}
+
+impl Default for DecomposeConfig {
+    fn default() -> Self {
+        Self {
+            input: PathBuf::new(),
+            output_dir: PathBuf::from("out"),
+            display: DisplaySource::default(),
+            overrides: DisplayOverrides::default(),
+            colour: ColourSettings::default(),
+            peak: PeakRule::default(),
+            solver: SolverParams::default(),
+            part: None,
+            sample_rule: SampleRule::default(),
+            max_memory_mib: default_max_memory_mib(),
+            force: false,
+            downsample: 1,
+            all_views: false,
+            dump_problem: None,
+        }
+    }
+}
+
+/// Half of the machine's physical memory (8 GiB when it cannot be read).
+pub fn default_max_memory_mib() -> u64 {
+    let total_kib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| {
+                    l.split_whitespace()
+                        .nth(1)
+                        .and_then(|v| v.parse::<u64>().ok())
+                })
+        })
+        .unwrap_or(16 << 20);
+    total_kib / 1024 / 2
+}
+
+/// Bytes the job holds per pixel for `layers` layers (input, targets,
+/// solver state, outputs), for the memory check before decoding.
+pub fn bytes_per_pixel(layers: usize) -> u64 {
+    (8 * (6 * layers + 8) + 64) as u64
+}
+
+impl DecomposeConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.downsample == 0 {
+            return Err(Error::param("downsample factor must be >= 1, got 0"));
+        }
+        if self.max_memory_mib == 0 {
+            return Err(Error::param("memory limit must be > 0 MiB, got 0"));
+        }
+        self.peak.validate()?;
+        self.solver.validate()
+    }
+}
+
+/// Progress reported to the caller (the library never prints).
+#[derive(Debug, Clone)]
+pub enum Progress {
+    /// A stage begins.
+    Stage(&'static str),
+    /// One solver iteration.
+    Solver(IterationState),
+    /// Output files written so far.
+    Writing { done: usize, total: usize },
+}
+
+/// What a run produced, for the binary's summary.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub report: Report,
+    pub output_dir: PathBuf,
+}
+
+fn layer_bounds(display: &Display) -> Vec<Bounds> {
+    display
+        .layers
+        .iter()
+        .map(|l| {
+            let (lo, hi) = l.absorbance_bounds();
+            Bounds { lo, hi }
+        })
+        .collect()
+}
+
+fn to_transmittance(a: &[f64]) -> Vec<f32> {
+    a.iter().map(|v| (-v).exp() as f32).collect()
+}
+
+/// Run `decompose`.
+pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
+    let t_all = Instant::now();
+    let mut timings = BTreeMap::new();
+    let stage = |name: &'static str, t: Instant, timings: &mut BTreeMap<String, f64>| {
+        timings.insert(name.to_string(), t.elapsed().as_secs_f64());
+    };
+    cfg.validate()?;
+    let display = cfg.display.resolve(&cfg.overrides)?;
+
+    // Colour config and LUTs first: a bad name fails before any decoding.
+    progress(Progress::Stage("colour setup"));
+    let colour = Colour::open(&cfg.colour)?;
+    let working = colour.working_space(&cfg.colour)?;
+    let luts: Vec<ResponseLut> = display
+        .layers
+        .iter()
+        .map(|l| ResponseLut::for_layer(l.lut.as_deref()))
+        .collect::<Result<_>>()?;
+
+    progress(Progress::Stage("read"));
+    let t = Instant::now();
+    let read_opts = ReadOptions {
+        part: cfg.part.clone(),
+        sample_rule: cfg.sample_rule,
+        max_bytes: Some(cfg.max_memory_mib << 20),
+        bytes_per_pixel: bytes_per_pixel(display.num_layers()),
+    };
+    let original = io::read_image(&cfg.input, &read_opts)?;
+    if original.info.invalid_samples.total() > 0 {
+        let c = original.info.invalid_samples;
+        log::warn!(
+            "{}: {} NaN, {} infinite and {} negative samples set to 0",
+            cfg.input.display(),
+            c.nan,
+            c.infinite,
+            c.negative
+        );
+    }
+    let (in_w, in_h) = (original.width, original.height);
+    let mut img = original.downsample(cfg.downsample);
+    drop(original);
+    stage("read", t, &mut timings);
+
+    progress(Progress::Stage("colour"));
+    let t = Instant::now();
+    let input_space = colour.input_space(
+        &cfg.colour,
+        img.info.declared_colourspace.as_deref(),
+        img.info.encoded,
+    )?;
+    colour.convert(&mut img.rgb, &input_space, &working)?;
+    // OCIO may produce small negatives for out-of-gamut colours; those
+    // count as 0 like any other negative (MODEL.md, "Target").
+    let gamut_neg = io::read::apply_sample_rule(&mut img.rgb);
+    if gamut_neg.total() > 0 {
+        log::info!(
+            "{} samples outside the working gamut set to 0",
+            gamut_neg.total()
+        );
+    }
+    let (weights, weights_source) = colour.luminance_weights(&working)?;
+    let y = colour::luminance(&img.rgb, weights);
+    stage("colour", t, &mut timings);
+
+    progress(Progress::Stage("target"));
+    let t = Instant::now();
+    let (w, h) = (img.width, img.height);
+    let tgt = target::build(&y, w, h, &display, cfg.peak)?;
+    let mut channel_targets = Vec::with_capacity(3);
+    let mut ch_lo = [0.0; 3];
+    let mut ch_hi = [0.0; 3];
+    for c in 0..3 {
+        let vals: Vec<f64> = img
+            .rgb
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .map(|&v| v as f64)
+            .collect();
+        let (a, lo, hi) = target::absorbance_of(&vals, tgt.scale, &display);
+        ch_lo[c] = lo as f64 / (w * h) as f64;
+        ch_hi[c] = hi as f64 / (w * h) as f64;
+        channel_targets.push(a);
+    }
+    drop(y);
+    stage("target", t, &mut timings);
+
+    // Everything is validated: now the output folder may be touched.
+    write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
+
+    progress(Progress::Stage("solve"));
+    let t = Instant::now();
+    let geometry = Geometry::new(&display, w, h);
+    let op = NormalOperator::new(geometry.clone());
+    let bounds = layer_bounds(&display);
+    let (layers, info) =
+        solver::solve(&op, &tgt.absorbance, &bounds, &cfg.solver, None, &mut |s| {
+            progress(Progress::Solver(*s))
+        })?;
+    stage("solve", t, &mut timings);
+
+    progress(Progress::Stage("chroma"));
+    let t = Instant::now();
+    let front_rgb = chroma::front_layers(&op, &channel_targets, &layers[1..], bounds[0]);
+    drop(op);
+    stage("chroma", t, &mut timings);
+
+    progress(Progress::Stage("simulate"));
+    let t = Instant::now();
+    let projector = Projector::new(geometry);
+    let metrics = simulate::cone_metrics(&projector, &layers, &tgt.absorbance, &display);
+    let mut views = simulate::written_views(&display);
+    if cfg.all_views {
+        let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);
+        for iy in 0..a.len() {
+            for ix in 0..a.len() {
+                let name = format!("view-{ix}-{iy}");
+                if !views.iter().any(|(n, _, _)| *n == name) {
+                    views.push((name, a[ix], a[iy]));
+                }
+            }
+        }
+    }
+    stage("simulate", t, &mut timings);
+
+    let t = Instant::now();
+    progress(Progress::Stage("write"));
+    let dir = &cfg.output_dir;
+    let chroma_tag = (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities);
+    let total = 3 * layers.len() + views.len() + 1 + cfg.dump_problem.is_some() as usize;
+    let mut outputs = Vec::new();
+    let mut done = 0;
+    let mut wrote =
+        |name: String, outputs: &mut Vec<String>, progress: &mut dyn FnMut(Progress)| {
+            outputs.push(name);
+            done += 1;
+            progress(Progress::Writing { done, total });
+        };
+    for (k, a) in layers.iter().enumerate() {
+        let np = w * h;
+        let y_t = to_transmittance(a);
+        // Transmittance as RGB (colour on the front layer, neutral behind).
+        let rgb_t: Vec<Vec<f32>> = if k == 0 {
+            front_rgb.iter().map(|c| to_transmittance(c)).collect()
+        } else {
+            vec![y_t.clone(); 3]
+        };
+        let name = format!("layer-{k}.exr");
+        let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
+            vec![
+                ("R", rgb_t[0].clone()),
+                ("G", rgb_t[1].clone()),
+                ("B", rgb_t[2].clone()),
+                ("Y", y_t.clone()),
+            ]
+        } else {
+            vec![("Y", y_t.clone())]
+        };
+        write::write_exr(&dir.join(&name), w, h, &channels, chroma_tag)?;
+        wrote(name, &mut outputs, progress);
+
+        // Drive values through the layer's response LUT.
+        let mut inter = vec![0f32; 3 * np];
+        for p in 0..np {
+            for c in 0..3 {
+                inter[3 * p + c] = rgb_t[c][p];
+            }
+        }
+        luts[k].to_drive(&mut inter)?;
+        let (nch, codes): (usize, Vec<u16>) = if k == 0 {
+            (3, inter.iter().map(|&v| lut::to_code16(v)).collect())
+        } else {
+            (
+                1,
+                inter
+                    .iter()
+                    .step_by(3)
+                    .map(|&v| lut::to_code16(v))
+                    .collect(),
+            )
+        };
+        for (ext, f) in [
+            (
+                "tif",
+                write::write_tiff16 as fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>,
+            ),
+            ("png", write::write_png16),
+        ] {
+            let name = format!("layer-{k}.{ext}");
+            f(&dir.join(&name), w, h, nch, &codes, display.pitch_mm)?;
+            wrote(name, &mut outputs, progress);
+        }
+    }
+    for (name, tx, ty) in &views {
+        let rgb = simulate::render_view_rgb(
+            &display,
+            w,
+            h,
+            &front_rgb,
+            &layers[1..],
+            (*tx, *ty),
+            tgt.scale,
+        );
+        let mut chans: Vec<(&str, Vec<f32>)> =
+            vec![("R", Vec::new()), ("G", Vec::new()), ("B", Vec::new())];
+        for (c, ch) in chans.iter_mut().enumerate() {
+            ch.1 = rgb.iter().skip(c).step_by(3).copied().collect();
+        }
+        let file = format!("{name}.exr");
+        write::write_exr(&dir.join(&file), w, h, &chans, chroma_tag)?;
+        wrote(file, &mut outputs, progress);
+    }
+    if let Some(p) = &cfg.dump_problem {
+        let problem = ProblemDump {
+            width: w,
+            height: h,
+            depths_mm: display.layers.iter().map(|l| l.depth_mm).collect(),
+            pitch_mm: display.pitch_mm,
+            spacer_index: display.spacer_index,
+            views_per_axis: display.views_per_axis,
+            fov_deg: display.fov_deg,
+            bounds: bounds.iter().map(|b| [b.lo, b.hi]).collect(),
+            target_absorbance: tgt.absorbance.clone(),
+            objective: info.objective,
+        };
+        write::write_json(p, &problem)?;
+        wrote(p.display().to_string(), &mut outputs, progress);
+    }
+    stage("write", t, &mut timings);
+
+    let report = Report {
+        report_version: REPORT_VERSION,
+        tool: ToolInfo {
+            name: "l3d-hdr".into(),
+            version: crate::VERSION.into(),
+            opencolorio_version: colour::ocio_version(),
+        },
+        config: cfg.clone(),
+        display: display.to_file(),
+        input: InputSummary {
+            path: cfg.input.clone(),
+            width: in_w,
+            height: in_h,
+            downsample: cfg.downsample,
+            solved_width: w,
+            solved_height: h,
+            info: img.info.clone(),
+        },
+        colour: ColourSummary {
+            ocio_version: colour::ocio_version(),
+            config: colour.config_label().to_string(),
+            input_colourspace: input_space,
+            working_colourspace: working,
+            luminance_weights: weights,
+            luminance_weights_source: weights_source,
+        },
+        target: TargetSummary {
+            peak_rule: cfg.peak,
+            reference_peak: tgt.reference_peak,
+            scale: tgt.scale,
+            display_peak_cd_m2: display.peak_cd_m2(),
+            display_black_cd_m2: display.black_cd_m2(),
+            dynamic_range: display.dynamic_range(),
+            clipped_low_fraction: tgt.clipped_low_fraction,
+            clipped_high_fraction: tgt.clipped_high_fraction,
+            channel_clipped_low_fraction: ch_lo,
+            channel_clipped_high_fraction: ch_hi,
+        },
+        solver_method: solver::METHOD.into(),
+        objective: info.objective,
+        optimality: info.optimality,
+        solver: info,
+        metrics,
+        timings_s: timings,
+        total_time_s: 0.0,
+        outputs: {
+            let mut o = outputs;
+            o.push("report.json".into());
+            o
+        },
+    };
+    let mut report = report;
+    report.total_time_s = t_all.elapsed().as_secs_f64();
+    // The report goes last: its presence marks a finished run.
+    write::write_json(&dir.join("report.json"), &report)?;
+    progress(Progress::Writing { done: total, total });
+    Ok(Outcome {
+        report,
+        output_dir: dir.clone(),
+    })
+}
+
+/// The solved problem, for the independent reference solvers in
+/// `tests/reference/` (they rebuild the projection from these numbers and
+/// MODEL.md alone).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ProblemDump {
+    pub width: usize,
+    pub height: usize,
+    pub depths_mm: Vec<f64>,
+    pub pitch_mm: f64,
+    pub spacer_index: f64,
+    pub views_per_axis: usize,
+    pub fov_deg: f64,
+    /// `[lo, hi]` absorbance per layer, front first.
+    pub bounds: Vec<[f64; 2]>,
+    /// `A*`, row-major.
+    pub target_absorbance: Vec<f64>,
+    /// The objective this tool reached.
+    pub objective: f64,
+}

@@ -1,0 +1,80 @@
+//! `report.json`: everything needed to rerun a decomposition and judge it.
+
+use crate::colour::ColourSummary;
+use crate::display::DisplayFile;
+use crate::io::InputInfo;
+use crate::simulate::ConeMetrics;
+use crate::solver::SolveInfo;
+use crate::target::PeakRule;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Version of the report layout.
+pub const REPORT_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ToolInfo {
+    pub name: String,
+    pub version: String,
+    pub opencolorio_version: String,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct InputSummary {
+    pub path: PathBuf,
+    /// Size as read.
+    pub width: usize,
+    pub height: usize,
+    /// Box-downsampling factor applied before the solve.
+    pub downsample: usize,
+    /// Size solved.
+    pub solved_width: usize,
+    pub solved_height: usize,
+    #[serde(flatten)]
+    pub info: InputInfo,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TargetSummary {
+    pub peak_rule: PeakRule,
+    /// Reference peak in input units.
+    pub reference_peak: f64,
+    /// Input units -> display cd/m^2.
+    pub scale: f64,
+    pub display_peak_cd_m2: f64,
+    pub display_black_cd_m2: f64,
+    pub dynamic_range: f64,
+    /// Fraction of luminance pixels clipped at black / at peak.
+    pub clipped_low_fraction: f64,
+    pub clipped_high_fraction: f64,
+    /// Per channel (R, G, B) clipped fractions.
+    pub channel_clipped_low_fraction: [f64; 3],
+    pub channel_clipped_high_fraction: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Report {
+    pub report_version: u32,
+    pub tool: ToolInfo,
+    /// The run's full configuration (rerun with `--config report.json`'s
+    /// `config` section or by the same flags).
+    pub config: crate::pipeline::DecomposeConfig,
+    /// The effective display, as a loadable display file.
+    pub display: DisplayFile,
+    pub input: InputSummary,
+    pub colour: ColourSummary,
+    pub target: TargetSummary,
+    pub solver_method: String,
+    pub solver: SolveInfo,
+    /// `J` at the solution (nepers^2), MODEL.md "Objective".
+    pub objective: f64,
+    /// Infinity norm of the projected gradient (nepers).
+    pub optimality: f64,
+    pub metrics: ConeMetrics,
+    /// Wall time per stage, seconds.
+    pub timings_s: BTreeMap<String, f64>,
+    pub total_time_s: f64,
+    /// Files written, relative to the output folder.
+    pub outputs: Vec<String>,
+}

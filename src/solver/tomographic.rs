@@ -1,0 +1,337 @@
+//! The fast tomographic solver.
+//!
+//! The front layer is unshifted in every view, so for fixed rear layers its
+//! optimum is per pixel: `a_0 = clamp(A* - (1/V) sum_{k>=1} F_k a_k)`
+//! (MODEL.md, "Colour" uses the same fact). Eliminating it leaves a convex,
+//! smooth problem in the rear layers (partial minimisation of a convex
+//! quadratic over a box), whose gradient is `2/V (H a - b)` evaluated at
+//! the eliminated front layer. We minimise it with FISTA (Beck and
+//! Teboulle 2009) with gradient-based adaptive restart (O'Donoghue and
+//! Candès 2015), step `1/L` from an exact spectral bound of the rear block
+//! (`NormalOperator::rear_lipschitz_bound`).
+//!
+//! Gradients are per pixel (the objective times the pixel count), so the
+//! optimality measure, the infinity norm of the projected gradient, is in
+//! nepers and independent of image size.
+
+use super::{Bounds, IterationState};
+use crate::error::{Error, Result};
+use crate::projector::NormalOperator;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Solver parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SolverParams {
+    /// Stop when the projected-gradient infinity norm (per-pixel gradient,
+    /// nepers) falls below this. Default 1e-7.
+    pub tolerance: f64,
+    /// Iteration limit. Default 20000.
+    pub max_iterations: usize,
+    /// Fail with [`Error::NotConverged`] instead of returning the last
+    /// iterate when the limit is reached. Default false (the report then
+    /// carries the measured optimality).
+    pub require_convergence: bool,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-7,
+            max_iterations: 20000,
+            require_convergence: false,
+        }
+    }
+}
+
+impl SolverParams {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(Error::param(format!(
+                "solver tolerance must be > 0, got {}",
+                self.tolerance
+            )));
+        }
+        if self.max_iterations == 0 {
+            return Err(Error::param("solver iterations must be >= 1, got 0"));
+        }
+        Ok(())
+    }
+}
+
+/// What the solver reports on success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveInfo {
+    pub iterations: usize,
+    /// `J` at the returned layers (nepers^2), from the normal equations.
+    pub objective: f64,
+    /// Infinity norm of the projected per-pixel gradient (nepers) at the
+    /// returned layers: zero exactly at the optimum.
+    pub optimality: f64,
+    /// Whether `optimality <= tolerance` was reached.
+    pub converged: bool,
+    pub tolerance: f64,
+    pub restarts: usize,
+    pub time_s: f64,
+}
+
+/// Minimise `J` for target absorbance `target` (one value per pixel) under
+/// `bounds` (one per layer). `init_rear` optionally gives starting rear
+/// layers. Returns one absorbance image per layer, front first.
+pub fn solve(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    params.validate()?;
+    let start = Instant::now();
+    let g = &op.geometry;
+    let nl = g.num_layers();
+    let np = g.num_pixels();
+    assert_eq!(target.len(), np, "target size");
+    assert_eq!(bounds.len(), nl, "one bound per layer");
+    let nv = g.num_views() as f64;
+    let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+    let b = op.adjoint_of_constant(target);
+
+    if nl == 1 {
+        let a0: Vec<f64> = target.iter().map(|&t| bounds[0].clamp(t)).collect();
+        let objective = a0
+            .iter()
+            .zip(target)
+            .map(|(a, t)| (a - t) * (a - t))
+            .sum::<f64>()
+            / np as f64;
+        let info = SolveInfo {
+            iterations: 0,
+            objective,
+            optimality: 0.0,
+            converged: true,
+            tolerance: params.tolerance,
+            restarts: 0,
+            time_s: start.elapsed().as_secs_f64(),
+        };
+        return Ok((vec![a0], info));
+    }
+
+    let rear_bounds = &bounds[1..];
+    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound() * 1.01);
+
+    let mut x: Vec<Vec<f64>> = match init_rear {
+        Some(r) => r,
+        None => (1..nl)
+            .map(|_| target.iter().map(|&t| t / nl as f64).collect())
+            .collect(),
+    };
+    for (xk, bk) in x.iter_mut().zip(rear_bounds) {
+        xk.par_iter_mut().for_each(|v| *v = bk.clamp(*v));
+    }
+    let mut y = x.clone();
+    let mut t = 1.0f64;
+    let mut ev = Evaluator::new(op, target, &b, bounds, c);
+    let mut restarts = 0;
+    let mut iterations = 0;
+    let mut last_opt;
+
+    loop {
+        // Gradient at y (front layer eliminated).
+        let obj_y = ev.eval(&y);
+        // x_new = clamp(y - step * grad); measure = |y - x_new|_inf / step.
+        let mut x_new = y.clone();
+        let mut gm = 0.0f64;
+        for (k, xk) in x_new.iter_mut().enumerate() {
+            let grad = &ev.grad[k + 1];
+            let bk = rear_bounds[k];
+            let m = xk
+                .par_iter_mut()
+                .zip(grad.par_iter())
+                .map(|(v, &gr)| {
+                    let nv = bk.clamp(*v - step * gr);
+                    let d = (*v - nv).abs();
+                    *v = nv;
+                    d
+                })
+                .reduce(|| 0.0, f64::max);
+            gm = gm.max(m / step);
+        }
+        iterations += 1;
+        last_opt = gm;
+        callback(&IterationState {
+            iteration: iterations,
+            max_iterations: params.max_iterations,
+            objective: obj_y,
+            optimality: gm,
+        });
+        if gm <= params.tolerance || iterations >= params.max_iterations {
+            x = x_new;
+            break;
+        }
+        // Adaptive restart: momentum points uphill.
+        let uphill: f64 = (0..nl - 1)
+            .map(|k| {
+                y[k].par_iter()
+                    .zip(x_new[k].par_iter())
+                    .zip(x[k].par_iter())
+                    .map(|((yv, xn), xo)| (yv - xn) * (xn - xo))
+                    .sum::<f64>()
+            })
+            .sum();
+        if uphill > 0.0 {
+            t = 1.0;
+            restarts += 1;
+        }
+        let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
+        let beta = (t - 1.0) / t_new;
+        for k in 0..nl - 1 {
+            y[k].par_iter_mut()
+                .zip(x_new[k].par_iter())
+                .zip(x[k].par_iter())
+                .for_each(|((yv, &xn), &xo)| *yv = xn + beta * (xn - xo));
+            let bk = rear_bounds[k];
+            y[k].par_iter_mut().for_each(|v| *v = bk.clamp(*v));
+        }
+        x = x_new;
+        t = t_new;
+    }
+
+    // Final point: exact objective and projected gradient over all layers.
+    let objective = ev.eval(&x);
+    let front = ev.front.clone();
+    let mut optimality = 0.0f64;
+    let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter()).collect();
+    for (k, a) in all.iter().enumerate() {
+        let bk = bounds[k];
+        let m = a
+            .par_iter()
+            .zip(ev.grad[k].par_iter())
+            .map(|(&v, &gr)| (v - bk.clamp(v - gr)).abs())
+            .reduce(|| 0.0, f64::max);
+        optimality = optimality.max(m);
+    }
+    let converged = optimality <= params.tolerance || last_opt <= params.tolerance;
+    if params.require_convergence && !converged {
+        return Err(Error::NotConverged {
+            iterations,
+            optimality,
+            tolerance: params.tolerance,
+        });
+    }
+    let mut layers = Vec::with_capacity(nl);
+    layers.push(front);
+    layers.extend(x);
+    let info = SolveInfo {
+        iterations,
+        objective,
+        optimality,
+        converged,
+        tolerance: params.tolerance,
+        restarts,
+        time_s: start.elapsed().as_secs_f64(),
+    };
+    Ok((layers, info))
+}
+
+/// Evaluates the reduced objective and the full per-pixel gradient.
+struct Evaluator<'a> {
+    op: &'a NormalOperator,
+    target: &'a [f64],
+    b: &'a [Vec<f64>],
+    bounds: &'a [Bounds],
+    c: f64,
+    /// Eliminated front layer at the last evaluated point.
+    front: Vec<f64>,
+    /// `H a` per layer at the last point.
+    ha: Vec<Vec<f64>>,
+    /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
+    grad: Vec<Vec<f64>>,
+    scratch: Vec<f64>,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(
+        op: &'a NormalOperator,
+        target: &'a [f64],
+        b: &'a [Vec<f64>],
+        bounds: &'a [Bounds],
+        c: f64,
+    ) -> Self {
+        let np = target.len();
+        let nl = op.geometry.num_layers();
+        Self {
+            op,
+            target,
+            b,
+            bounds,
+            c,
+            front: vec![0.0; np],
+            ha: vec![vec![0.0; np]; nl],
+            grad: vec![vec![0.0; np]; nl],
+            scratch: vec![0.0; np],
+        }
+    }
+
+    /// Objective at (optimal front | rear); fills `front`, `ha`, `grad`.
+    fn eval(&mut self, rear: &[Vec<f64>]) -> f64 {
+        let op = self.op;
+        let nl = op.geometry.num_layers();
+        let nv = op.geometry.num_views() as f64;
+        // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
+        let mut r = std::mem::take(&mut self.ha[0]);
+        r.par_iter_mut().for_each(|v| *v = 0.0);
+        for (l, a) in rear.iter().enumerate() {
+            op.h[0][l + 1].mul_add(a, &mut r, &mut self.scratch);
+        }
+        let b0 = self.bounds[0];
+        self.front
+            .par_iter_mut()
+            .zip(r.par_iter())
+            .zip(self.target.par_iter())
+            .for_each(|((f, &rv), &t)| *f = b0.clamp(t - rv / nv));
+        // (H a)_0 = V a_0 + r.
+        r.par_iter_mut()
+            .zip(self.front.par_iter())
+            .for_each(|(rv, &f)| *rv += nv * f);
+        self.ha[0] = r;
+        for k in 1..nl {
+            let mut out = std::mem::take(&mut self.ha[k]);
+            out.par_iter_mut().for_each(|v| *v = 0.0);
+            op.h[k][0].mul_add(&self.front, &mut out, &mut self.scratch);
+            for (l, a) in rear.iter().enumerate() {
+                op.h[k][l + 1].mul_add(a, &mut out, &mut self.scratch);
+            }
+            self.ha[k] = out;
+        }
+        // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b).
+        let np = self.target.len() as f64;
+        let mut quad = 0.0;
+        for k in 0..nl {
+            let a: &[f64] = if k == 0 { &self.front } else { &rear[k - 1] };
+            quad += a
+                .par_chunks(4096)
+                .zip(self.ha[k].par_chunks(4096))
+                .zip(self.b[k].par_chunks(4096))
+                .map(|((a, h), b)| {
+                    a.iter()
+                        .zip(h)
+                        .zip(b)
+                        .map(|((a, h), b)| a * (h - 2.0 * b))
+                        .sum::<f64>()
+                })
+                .collect::<Vec<f64>>()
+                .iter()
+                .sum::<f64>();
+            let (ha, b) = (&self.ha[k], &self.b[k]);
+            self.grad[k]
+                .par_iter_mut()
+                .zip(ha.par_iter())
+                .zip(b.par_iter())
+                .for_each(|((g, &h), &bv)| *g = 2.0 / nv * (h - bv));
+        }
+        ((quad + self.c) / (nv * np)).max(0.0)
+    }
+}

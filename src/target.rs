@@ -1,0 +1,170 @@
+//! The target (MODEL.md, "Target"): the input luminance scaled so that its
+//! reference peak maps to the display peak, clipped to the display range,
+//! and turned into absorbance `A* = -ln(L*/B)`.
+
+use crate::display::Display;
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// How the reference peak of the input is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "lowercase")]
+pub enum PeakRule {
+    /// The given percentile of `Y` over all pixels (default 99.9),
+    /// linearly interpolated between ranks.
+    Percentile { percentile: f64 },
+    /// The maximum of `Y`.
+    Max,
+    /// The input is in absolute cd/m^2 and this luminance maps to the
+    /// display peak.
+    Nits { peak_cd_m2: f64 },
+}
+
+impl Default for PeakRule {
+    fn default() -> Self {
+        PeakRule::Percentile { percentile: 99.9 }
+    }
+}
+
+impl PeakRule {
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            PeakRule::Percentile { percentile } if !(percentile > 0.0 && percentile <= 100.0) => {
+                Err(Error::param(format!(
+                    "peak percentile must be in (0, 100], got {percentile}"
+                )))
+            }
+            PeakRule::Nits { peak_cd_m2 } if !(peak_cd_m2.is_finite() && peak_cd_m2 > 0.0) => {
+                Err(Error::param(format!(
+                    "peak luminance must be > 0 cd/m^2, got {peak_cd_m2}"
+                )))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The `p`-th percentile (0..=100) of `values`, linearly interpolated
+/// between ranks (rank `p/100 * (n-1)`, as numpy's default).
+pub fn percentile(values: &[f64], p: f64) -> f64 {
+    assert!(!values.is_empty());
+    let mut v = values.to_vec();
+    let rank = p / 100.0 * (v.len() - 1) as f64;
+    let lo = rank.floor() as usize;
+    let hi = rank.ceil() as usize;
+    let (_, &mut vlo, rest) = v.select_nth_unstable_by(lo, f64::total_cmp);
+    let vhi = if hi == lo {
+        vlo
+    } else {
+        // The next order statistic is the minimum of the upper part.
+        rest.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    vlo + (vhi - vlo) * (rank - lo as f64)
+}
+
+/// The luminance target of one run.
+#[derive(Debug, Clone)]
+pub struct Target {
+    pub width: usize,
+    pub height: usize,
+    /// Input units -> cd/m^2 on the display.
+    pub scale: f64,
+    /// The reference peak in input units.
+    pub reference_peak: f64,
+    /// `A*`, nepers, one per pixel.
+    pub absorbance: Vec<f64>,
+    pub clipped_low_fraction: f64,
+    pub clipped_high_fraction: f64,
+}
+
+/// Scale factor, clipping range and fractions for a luminance image.
+pub fn build(
+    y: &[f64],
+    width: usize,
+    height: usize,
+    display: &Display,
+    rule: PeakRule,
+) -> Result<Target> {
+    rule.validate()?;
+    assert_eq!(y.len(), width * height);
+    let clean: Vec<f64> = y
+        .iter()
+        .map(|&v| if v.is_finite() && v > 0.0 { v } else { 0.0 })
+        .collect();
+    let reference_peak = match rule {
+        PeakRule::Percentile { percentile: p } => percentile(&clean, p),
+        PeakRule::Max => clean.iter().copied().fold(0.0, f64::max),
+        PeakRule::Nits { peak_cd_m2 } => peak_cd_m2,
+    };
+    if !(reference_peak > 0.0) {
+        return Err(Error::param(format!(
+            "the reference peak of the input luminance is {reference_peak} (the image is black at that percentile); choose --peak-max or a higher --peak-percentile"
+        )));
+    }
+    let scale = display.peak_cd_m2() / reference_peak;
+    let (absorbance, lo, hi) = absorbance_of(&clean, scale, display);
+    let n = clean.len() as f64;
+    Ok(Target {
+        width,
+        height,
+        scale,
+        reference_peak,
+        absorbance,
+        clipped_low_fraction: lo as f64 / n,
+        clipped_high_fraction: hi as f64 / n,
+    })
+}
+
+/// `A* = -ln(clip(scale * v) / B)` for any channel, with the counts of
+/// samples clipped at black and at peak (strictly outside the range).
+pub fn absorbance_of(values: &[f64], scale: f64, display: &Display) -> (Vec<f64>, usize, usize) {
+    let (black, peak, b) = (
+        display.black_cd_m2(),
+        display.peak_cd_m2(),
+        display.backlight_cd_m2,
+    );
+    let (mut lo, mut hi) = (0, 0);
+    let a = values
+        .iter()
+        .map(|&v| {
+            let v = if v.is_finite() && v > 0.0 { v } else { 0.0 };
+            let l = scale * v;
+            let l = if l < black {
+                lo += 1;
+                black
+            } else if l > peak {
+                hi += 1;
+                peak
+            } else {
+                l
+            };
+            -(l / b).ln()
+        })
+        .collect();
+    (a, lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_interpolates_between_ranks() {
+        let v = [4.0, 1.0, 3.0, 2.0, 5.0];
+        assert_eq!(percentile(&v, 0.0), 1.0);
+        assert_eq!(percentile(&v, 100.0), 5.0);
+        assert_eq!(percentile(&v, 50.0), 3.0);
+        // rank 0.999 * 4 = 3.996 -> 4 + 0.996 * (5 - 4)
+        assert!((percentile(&v, 99.9) - 4.996).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_peak_rules_are_rejected() {
+        assert!(PeakRule::Percentile { percentile: 0.0 }.validate().is_err());
+        assert!(PeakRule::Percentile { percentile: 101.0 }
+            .validate()
+            .is_err());
+        assert!(PeakRule::Nits { peak_cd_m2: -1.0 }.validate().is_err());
+        assert!(PeakRule::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,172 @@
+//! The projector against an explicit matrix built here from MODEL.md, the
+//! dot-product identity, and the normal operator against `P^T P`.
+
+use l3d_hdr::display::{DisplayFile, DisplayOverrides};
+use l3d_hdr::model::Geometry;
+use l3d_hdr::projector::{NormalOperator, Projector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn display(layers: usize, gap: f64, views: usize) -> l3d_hdr::display::Display {
+    let file = DisplayFile::preset("paper-hdr-3").unwrap();
+    file.resolve(&DisplayOverrides {
+        layers: Some(layers),
+        gap_mm: Some(gap),
+        views_per_axis: Some(views),
+        fov_deg: Some(20.0),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+/// Dense `P` (rows: view-major then pixel; columns: layer-major then
+/// pixel), written directly from MODEL.md: ray through front pixel (i, j)
+/// crosses layer k at (i - s_k(theta_x), j - s_k(theta_y)), bilinear with
+/// clamp-to-edge.
+fn explicit_matrix(d: &l3d_hdr::display::Display, w: usize, h: usize) -> Vec<Vec<f64>> {
+    let n = d.views_per_axis;
+    let angles: Vec<f64> = (0..n)
+        .map(|i| {
+            if n == 1 {
+                0.0
+            } else {
+                -d.fov_deg / 2.0 + d.fov_deg * i as f64 / (n - 1) as f64
+            }
+        })
+        .collect();
+    let shift = |z: f64, t: f64| {
+        let inside = (t.to_radians().sin() / d.spacer_index).asin();
+        z * inside.tan() / d.pitch_mm
+    };
+    let np = w * h;
+    let nl = d.layers.len();
+    let mut m = vec![vec![0.0; nl * np]; n * n * np];
+    for vy in 0..n {
+        for vx in 0..n {
+            let v = vy * n + vx;
+            for j in 0..h {
+                for i in 0..w {
+                    let row = &mut m[v * np + j * w + i];
+                    for (k, l) in d.layers.iter().enumerate() {
+                        let x = i as f64 - shift(l.depth_mm, angles[vx]);
+                        let y = j as f64 - shift(l.depth_mm, angles[vy]);
+                        let (x0, y0) = (x.floor(), y.floor());
+                        let (fx, fy) = (x - x0, y - y0);
+                        for (dy, wy) in [(0.0, 1.0 - fy), (1.0, fy)] {
+                            for (dx, wx) in [(0.0, 1.0 - fx), (1.0, fx)] {
+                                let xi = (x0 + dx).clamp(0.0, (w - 1) as f64) as usize;
+                                let yi = (y0 + dy).clamp(0.0, (h - 1) as f64) as usize;
+                                row[k * np + yi * w + xi] += wx * wy;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    m
+}
+
+fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
+    (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect()
+}
+
+#[test]
+fn matrix_free_projector_equals_explicit_matrix() {
+    for (layers, gap, views, w, h) in [(2, 0.5, 3, 7, 5), (3, 0.31, 4, 6, 6), (3, 1.1, 7, 9, 4)] {
+        let d = display(layers, gap, views);
+        let m = explicit_matrix(&d, w, h);
+        let p = Projector::new(Geometry::new(&d, w, h));
+        let np = w * h;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let a: Vec<Vec<f64>> = (0..layers).map(|_| random(&mut rng, np)).collect();
+        let refs: Vec<&[f64]> = a.iter().map(|x| x.as_slice()).collect();
+        let fast = p.forward(&refs);
+        let flat: Vec<f64> = a.concat();
+        for (v, view) in fast.iter().enumerate() {
+            for (q, val) in view.iter().enumerate() {
+                let want: f64 = m[v * np + q].iter().zip(&flat).map(|(x, y)| x * y).sum();
+                assert!(
+                    (val - want).abs() < 1e-12,
+                    "view {v} pixel {q}: {val} vs {want}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn adjoint_satisfies_the_dot_product_identity() {
+    let d = display(3, 0.8, 7);
+    let (w, h) = (23, 17);
+    let p = Projector::new(Geometry::new(&d, w, h));
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let x: Vec<Vec<f64>> = (0..3).map(|_| random(&mut rng, w * h)).collect();
+    let y: Vec<Vec<f64>> = (0..49).map(|_| random(&mut rng, w * h)).collect();
+    let refs: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+    let px = p.forward(&refs);
+    let pty = p.adjoint(&y);
+    let lhs: f64 = px
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>())
+        .sum();
+    let rhs: f64 = x
+        .iter()
+        .zip(&pty)
+        .map(|(a, b)| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>())
+        .sum();
+    assert!(
+        (lhs - rhs).abs() <= 1e-10 * lhs.abs().max(1.0),
+        "{lhs} vs {rhs}"
+    );
+}
+
+#[test]
+fn normal_operator_equals_adjoint_of_forward() {
+    let d = display(3, 0.9, 5);
+    let (w, h) = (19, 13);
+    let g = Geometry::new(&d, w, h);
+    let p = Projector::new(g.clone());
+    let op = NormalOperator::new(g);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let x: Vec<Vec<f64>> = (0..3).map(|_| random(&mut rng, w * h)).collect();
+    let refs: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+    let slow = p.adjoint(&p.forward(&refs));
+    let fast = op.normal(&refs);
+    for (s, f) in slow.iter().zip(&fast) {
+        for (a, b) in s.iter().zip(f) {
+            assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+        }
+    }
+    // P^T applied to one image in every view.
+    let t = random(&mut rng, w * h);
+    let slow = p.adjoint(&vec![t.clone(); 25]);
+    let fast = op.adjoint_of_constant(&t);
+    for (s, f) in slow.iter().zip(&fast) {
+        for (a, b) in s.iter().zip(f) {
+            assert!((a - b).abs() < 1e-10);
+        }
+    }
+}
+
+#[test]
+fn parallel_projection_is_deterministic() {
+    let d = display(3, 1.3, 7);
+    let (w, h) = (64, 48);
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let x: Vec<Vec<f64>> = (0..3).map(|_| random(&mut rng, w * h)).collect();
+    let refs: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let a = one.install(|| op.normal(&refs));
+    let b = two.install(|| op.normal(&refs));
+    assert_eq!(a, b);
+}

@@ -1,0 +1,78 @@
+#!/usr/bin/env python3
+"""Check l3d-hdr's OpenColorIO conversions and luminance weights against
+colour-science (an independent implementation of the same standards).
+
+usage: colour_reference.py CASES.json
+CASES.json (written by tests/colour_reference.rs) holds, for each case,
+the source and destination colourspace names, the input pixels and what the
+tool produced; plus the luminance weights the tool derived per working
+space. Exits non-zero, naming the worst case, if anything differs by more
+than the stated tolerance.
+"""
+import json
+import sys
+import warnings
+
+warnings.filterwarnings("ignore")
+import numpy as np  # noqa: E402
+import colour  # noqa: E402
+
+# OCIO name -> (colour-science colourspace, encoded?)
+SPACES = {
+    "Linear Rec.709 (sRGB)": ("sRGB", False),
+    "sRGB - Texture": ("sRGB", True),
+    "ACEScg": ("ACEScg", False),
+    "ACES2065-1": ("ACES2065-1", False),
+    "Linear Rec.2020": ("ITU-R BT.2020", False),
+    "Linear P3-D65": ("Display P3", False),
+}
+# OCIO applies its matrices in float32: 1e-4 relative plus 1e-6 absolute.
+REL_TOL = 1e-4
+ABS_TOL = 1e-6
+D65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+
+
+def convert(rgb, src, dst):
+    s, s_enc = SPACES[src]
+    d, d_enc = SPACES[dst]
+    if s_enc:
+        rgb = colour.cctf_decoding(rgb, function="sRGB")
+    out = colour.RGB_to_RGB(rgb, s, d, chromatic_adaptation_transform="Bradford")
+    if d_enc:
+        out = colour.cctf_encoding(out, function="sRGB")
+    return out
+
+
+def weights(space):
+    cs = colour.RGB_COLOURSPACES[SPACES[space][0]]
+    m = colour.RGB_to_XYZ(np.eye(3), cs, illuminant=D65,
+                          chromatic_adaptation_transform="Bradford")
+    return m[:, 1]  # Y of each primary
+
+
+def main():
+    with open(sys.argv[1]) as f:
+        cases = json.load(f)
+    worst = (0.0, "")
+    n = 0
+    for c in cases["conversions"]:
+        src = np.asarray(c["input"], float).reshape(-1, 3)
+        got = np.asarray(c["output"], float).reshape(-1, 3)
+        want = convert(src, c["src"], c["dst"])
+        err = np.max(np.abs(got - want) / (ABS_TOL + REL_TOL * np.abs(want)))
+        n += src.shape[0]
+        if err > worst[0]:
+            worst = (err, f"{c['src']} -> {c['dst']}")
+    for space, got in cases["weights"].items():
+        want = weights(space)
+        err = np.max(np.abs(np.asarray(got) - want) / (ABS_TOL + REL_TOL * np.abs(want)))
+        n += 1
+        if err > worst[0]:
+            worst = (err, f"luminance weights of {space}: got {got}, want {list(want)}")
+    print(f"colour reference: {n} checks, worst error {worst[0]:.3f} x tolerance ({worst[1]})")
+    if worst[0] > 1.0:
+        sys.exit(f"colour reference check failed: {worst[1]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,305 @@
+//! The fast solver against a slow projected-gradient reference written
+//! here, against scipy (trf and L-BFGS-B) through
+//! tests/reference/solver_reference.py, bound feasibility, and the chroma
+//! step's per-channel optimality.
+
+mod common;
+
+use l3d_hdr::display::{Display, DisplayFile, DisplayOverrides};
+use l3d_hdr::model::Geometry;
+use l3d_hdr::pipeline::ProblemDump;
+use l3d_hdr::projector::{NormalOperator, Projector};
+use l3d_hdr::solver::{self, Bounds, SolverParams};
+use proptest::prelude::*;
+
+fn display(preset: &str, ov: DisplayOverrides) -> Display {
+    DisplayFile::preset(preset).unwrap().resolve(&ov).unwrap()
+}
+
+fn bounds(d: &Display) -> Vec<Bounds> {
+    d.layers
+        .iter()
+        .map(|l| {
+            let (lo, hi) = l.absorbance_bounds();
+            Bounds { lo, hi }
+        })
+        .collect()
+}
+
+/// A smooth target with sharp features, spanning beyond the display range.
+fn test_target(w: usize, h: usize, lo: f64, hi: f64, seed: u64) -> Vec<f64> {
+    let s = seed as f64;
+    (0..w * h)
+        .map(|p| {
+            let (x, y) = ((p % w) as f64 / w as f64, (p / w) as f64 / h as f64);
+            let smooth = 0.5 + 0.45 * (6.0 * x + s).sin() * (4.0 * y + 0.5 * s).cos();
+            let edge = if (x - 0.5).abs() < 0.1 && (y - 0.4).abs() < 0.2 {
+                0.6
+            } else {
+                0.0
+            };
+            let v = (smooth + edge).min(1.15);
+            lo - 0.1 + v * (hi - lo + 0.2)
+        })
+        .collect()
+}
+
+fn objective_slow(p: &Projector, layers: &[Vec<f64>], target: &[f64]) -> f64 {
+    let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+    let views = p.forward(&refs);
+    let n = (views.len() * target.len()) as f64;
+    views
+        .iter()
+        .map(|v| {
+            v.iter()
+                .zip(target)
+                .map(|(a, t)| (a - t) * (a - t))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n
+}
+
+/// Plain projected gradient on all layers through the matrix-free
+/// projector: slow, obviously correct.
+fn reference_solve(p: &Projector, target: &[f64], b: &[Bounds], iters: usize) -> Vec<Vec<f64>> {
+    let nl = b.len();
+    let nv = p.geometry.num_views();
+    let mut a: Vec<Vec<f64>> = (0..nl)
+        .map(|k| target.iter().map(|&t| b[k].clamp(t / nl as f64)).collect())
+        .collect();
+    // Lipschitz constant of the per-pixel gradient: 2 ||P||^2 / V <= 2 * nl.
+    let step = 1.0 / (2.0 * nl as f64);
+    for _ in 0..iters {
+        let refs: Vec<&[f64]> = a.iter().map(|l| l.as_slice()).collect();
+        let resid: Vec<Vec<f64>> = p
+            .forward(&refs)
+            .into_iter()
+            .map(|v| v.iter().zip(target).map(|(x, t)| x - t).collect())
+            .collect();
+        let g = p.adjoint(&resid);
+        for k in 0..nl {
+            for (x, gr) in a[k].iter_mut().zip(&g[k]) {
+                *x = b[k].clamp(*x - step * 2.0 / nv as f64 * gr);
+            }
+        }
+    }
+    a
+}
+
+#[test]
+fn fast_solver_matches_slow_reference() {
+    let d = display(
+        "paper-hdr-3",
+        DisplayOverrides {
+            views_per_axis: Some(3),
+            gap_mm: Some(1.0),
+            ..Default::default()
+        },
+    );
+    let (w, h) = (10, 8);
+    let g = Geometry::new(&d, w, h);
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t = test_target(w, h, lo, hi, 1);
+    let op = NormalOperator::new(g.clone());
+    let (layers, info) =
+        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+    assert!(info.converged, "{info:?}");
+    let p = Projector::new(g);
+    let slow = reference_solve(&p, &t, &b, 30000);
+    let j_fast = objective_slow(&p, &layers, &t);
+    let j_slow = objective_slow(&p, &slow, &t);
+    assert!(
+        (j_fast - info.objective).abs() <= 1e-10 * j_fast.max(1e-12),
+        "{j_fast} vs reported {}",
+        info.objective
+    );
+    assert!(
+        j_fast <= j_slow * (1.0 + 1e-6),
+        "fast {j_fast} slow {j_slow}"
+    );
+    assert!(
+        (j_fast - j_slow).abs() <= 1e-4 * j_slow,
+        "fast {j_fast} slow {j_slow}"
+    );
+}
+
+fn dump(d: &Display, w: usize, h: usize, target: Vec<f64>, objective: f64, path: &std::path::Path) {
+    let p = ProblemDump {
+        width: w,
+        height: h,
+        depths_mm: d.layers.iter().map(|l| l.depth_mm).collect(),
+        pitch_mm: d.pitch_mm,
+        spacer_index: d.spacer_index,
+        views_per_axis: d.views_per_axis,
+        fov_deg: d.fov_deg,
+        bounds: bounds(d).iter().map(|b| [b.lo, b.hi]).collect(),
+        target_absorbance: target,
+        objective,
+    };
+    std::fs::write(path, serde_json::to_string(&p).unwrap()).unwrap();
+}
+
+/// Solve here, solve with scipy, compare objectives to 1e-4 relative.
+fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64) {
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t = test_target(w, h, lo, hi, seed);
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    let (_, info) =
+        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+    assert!(info.converged, "{info:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let prob = dir.path().join("problem.json");
+    let res = dir.path().join("result.json");
+    dump(&d, w, h, t, info.objective, &prob);
+    common::python(
+        "solver_reference.py",
+        &[
+            &prob,
+            std::path::Path::new("--methods"),
+            std::path::Path::new(methods),
+            std::path::Path::new("--out"),
+            &res,
+        ],
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&res).unwrap()).unwrap();
+    for m in methods.split(',') {
+        let j_ref = r[format!("{m}_objective")].as_f64().unwrap();
+        let rel = (info.objective - j_ref) / j_ref;
+        eprintln!(
+            "{}x{} {} layers {}x{} views: ours {:.9e} {m} {:.9e} rel {rel:.2e}",
+            w,
+            h,
+            d.layers.len(),
+            d.views_per_axis,
+            d.views_per_axis,
+            info.objective,
+            j_ref
+        );
+        assert!(
+            rel.abs() <= 1e-4,
+            "{m}: ours {} vs reference {j_ref} (rel {rel:.3e})",
+            info.objective
+        );
+    }
+}
+
+#[test]
+fn matches_scipy_trf_two_layers_3x3_views() {
+    let d = display(
+        "paper-hdr-2",
+        DisplayOverrides {
+            views_per_axis: Some(3),
+            ..Default::default()
+        },
+    );
+    check_against_scipy(d, 24, 16, "trf,lbfgsb", 2);
+}
+
+#[test]
+fn matches_scipy_trf_three_layers_7x7_views() {
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    check_against_scipy(d, 24, 16, "trf,lbfgsb", 3);
+}
+
+#[test]
+fn matches_scipy_lbfgsb_three_layers_7x7_views_48x32() {
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    check_against_scipy(d, 48, 32, "lbfgsb", 4);
+}
+
+#[test]
+fn matches_scipy_dual_lcd() {
+    let d = display(
+        "dual-lcd",
+        DisplayOverrides {
+            views_per_axis: Some(7),
+            ..Default::default()
+        },
+    );
+    check_against_scipy(d, 32, 24, "trf,lbfgsb", 5);
+}
+
+#[test]
+fn front_chroma_is_the_per_channel_optimum() {
+    let d = display(
+        "paper-hdr-3",
+        DisplayOverrides {
+            views_per_axis: Some(5),
+            ..Default::default()
+        },
+    );
+    let (w, h) = (16, 12);
+    let g = Geometry::new(&d, w, h);
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let op = NormalOperator::new(g.clone());
+    let t = test_target(w, h, lo, hi, 6);
+    let (layers, _) =
+        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+    // A "red" channel target: the luminance target plus a colour offset.
+    let tc: Vec<f64> = t
+        .iter()
+        .enumerate()
+        .map(|(p, v)| v + 0.3 * ((p % 7) as f64 / 7.0 - 0.5))
+        .collect();
+    let front =
+        l3d_hdr::chroma::front_layers(&op, std::slice::from_ref(&tc), &layers[1..], b[0]).remove(0);
+    let p = Projector::new(g);
+    let obj = |f: &Vec<f64>| {
+        let mut l = vec![f.clone()];
+        l.extend(layers[1..].iter().cloned());
+        objective_slow(&p, &l, &tc)
+    };
+    let j = obj(&front);
+    assert!(front.iter().all(|&v| v >= b[0].lo && v <= b[0].hi));
+    // The objective is separable per front pixel: no single-pixel move
+    // inside the bounds lowers it.
+    for q in 0..w * h {
+        for delta in [-1e-3, 1e-3] {
+            let mut f = front.clone();
+            f[q] = b[0].clamp(f[q] + delta);
+            assert!(obj(&f) >= j - 1e-15, "pixel {q} delta {delta}");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    #[test]
+    fn bounds_are_never_violated(
+        layers in 1usize..4,
+        views in 1usize..6,
+        gap in 0.0f64..4.0,
+        contrast in 1.5f64..50.0,
+        w in 3usize..12,
+        h in 3usize..10,
+        seed in 0u64..1000,
+        spread in 0.5f64..3.0,
+    ) {
+        let d = display("paper-hdr-3", DisplayOverrides {
+            layers: Some(layers), views_per_axis: Some(views), gap_mm: Some(gap),
+            contrast: Some(contrast), ..Default::default()
+        });
+        let b = bounds(&d);
+        let lo: f64 = b.iter().map(|x| x.lo).sum();
+        let hi: f64 = b.iter().map(|x| x.hi).sum();
+        let t: Vec<f64> = test_target(w, h, lo, hi, seed).iter().map(|v| lo + (v - lo) * spread).collect();
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let params = SolverParams { max_iterations: 300, ..Default::default() };
+        let (sol, info) = solver::solve(&op, &t, &b, &params, None, &mut |_| {}).unwrap();
+        prop_assert_eq!(sol.len(), layers);
+        for (k, l) in sol.iter().enumerate() {
+            for &v in l {
+                prop_assert!(v >= b[k].lo && v <= b[k].hi, "layer {} value {} outside [{}, {}]", k, v, b[k].lo, b[k].hi);
+            }
+        }
+        prop_assert!(info.objective.is_finite() && info.objective >= 0.0);
+    }
+}
