@@ -34,7 +34,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Decompose an HDR image into layer transmittances for a display.
-    Decompose(DecomposeArgs),
+    Decompose(Box<DecomposeArgs>),
     /// List the shipped display presets.
     Presets,
 }
@@ -51,7 +51,7 @@ struct DisplayArgs {
     #[arg(long)]
     layers: Option<usize>,
     /// Uniform gap between layers, mm.
-    #[arg(long = "gap", value_name = "MM")]
+    #[arg(long = "gap", value_name = "MM", allow_negative_numbers = true)]
     gap_mm: Option<f64>,
     /// Pixel pitch, mm.
     #[arg(long = "pitch", value_name = "MM")]

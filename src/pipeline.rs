@@ -177,6 +177,9 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     progress(Progress::Stage("colour setup"));
     let colour = Colour::open(&cfg.colour)?;
     let working = colour.working_space(&cfg.colour)?;
+    if cfg.colour.input_colourspace.is_some() {
+        colour.input_space(&cfg.colour, None, false)?;
+    }
     let luts: Vec<ResponseLut> = display
         .layers
         .iter()

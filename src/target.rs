@@ -96,7 +96,7 @@ pub fn build(
         PeakRule::Max => clean.iter().copied().fold(0.0, f64::max),
         PeakRule::Nits { peak_cd_m2 } => peak_cd_m2,
     };
-    if !(reference_peak > 0.0) {
+    if reference_peak.is_nan() || reference_peak <= 0.0 {
         return Err(Error::param(format!(
             "the reference peak of the input luminance is {reference_peak} (the image is black at that percentile); choose --peak-max or a higher --peak-percentile"
         )));

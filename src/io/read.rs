@@ -106,14 +106,14 @@ impl InputImage {
                 for sy in y * factor..((y + 1) * factor).min(self.height) {
                     for sx in x * factor..((x + 1) * factor).min(self.width) {
                         let o = 3 * (sy * self.width + sx);
-                        for c in 0..3 {
-                            acc[c] += self.rgb[o + c] as f64;
+                        for (a, v) in acc.iter_mut().zip(&self.rgb[o..o + 3]) {
+                            *a += *v as f64;
                         }
                         n += 1;
                     }
                 }
-                for c in 0..3 {
-                    rgb[3 * (y * w + x) + c] = (acc[c] / n as f64) as f32;
+                for (dst, a) in rgb[3 * (y * w + x)..][..3].iter_mut().zip(acc) {
+                    *dst = (a / n as f64) as f32;
                 }
             }
         }
@@ -128,7 +128,10 @@ impl InputImage {
 
 /// Read any supported image, choosing the reader by content, not by name.
 pub fn read_image(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Error::bad_input(path, "no such file"),
+        _ => Error::io(path, e),
+    })?;
     if meta.is_dir() {
         return Err(Error::bad_input(path, "is a directory, not an image"));
     }

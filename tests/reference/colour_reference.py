@@ -26,15 +26,26 @@ SPACES = {
     "Linear Rec.2020": ("ITU-R BT.2020", False),
     "Linear P3-D65": ("Display P3", False),
 }
-# OCIO applies its matrices in float32: 1e-4 relative plus 1e-6 absolute.
+# OCIO applies its matrices in float32: 1e-4 of the pixel's largest
+# component plus 1e-6 absolute.
 REL_TOL = 1e-4
 ABS_TOL = 1e-6
 D65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
 
 
+def space(name):
+    """The colour-science colourspace with its matrices derived from the
+    primaries and white point (the sRGB entry otherwise carries the
+    IEC 61966-2-1 matrix rounded to 4 decimals)."""
+    cs = colour.RGB_COLOURSPACES[name].copy()
+    cs.use_derived_transformation_matrices(True)
+    return cs
+
+
 def convert(rgb, src, dst):
     s, s_enc = SPACES[src]
     d, d_enc = SPACES[dst]
+    s, d = space(s), space(d)
     if s_enc:
         rgb = colour.cctf_decoding(rgb, function="sRGB")
     out = colour.RGB_to_RGB(rgb, s, d, chromatic_adaptation_transform="Bradford")
@@ -43,8 +54,8 @@ def convert(rgb, src, dst):
     return out
 
 
-def weights(space):
-    cs = colour.RGB_COLOURSPACES[SPACES[space][0]]
+def weights(name):
+    cs = space(SPACES[name][0])
     m = colour.RGB_to_XYZ(np.eye(3), cs, illuminant=D65,
                           chromatic_adaptation_transform="Bradford")
     return m[:, 1]  # Y of each primary
@@ -59,16 +70,19 @@ def main():
         src = np.asarray(c["input"], float).reshape(-1, 3)
         got = np.asarray(c["output"], float).reshape(-1, 3)
         want = convert(src, c["src"], c["dst"])
-        err = np.max(np.abs(got - want) / (ABS_TOL + REL_TOL * np.abs(want)))
+        # float32 matrix arithmetic errs relative to the pixel's largest
+        # component, so that is what the tolerance scales with.
+        mag = np.max(np.abs(want), axis=1, keepdims=True)
+        err = np.max(np.abs(got - want) / (ABS_TOL + REL_TOL * mag))
         n += src.shape[0]
         if err > worst[0]:
             worst = (err, f"{c['src']} -> {c['dst']}")
-    for space, got in cases["weights"].items():
-        want = weights(space)
+    for name, got in cases["weights"].items():
+        want = weights(name)
         err = np.max(np.abs(np.asarray(got) - want) / (ABS_TOL + REL_TOL * np.abs(want)))
         n += 1
         if err > worst[0]:
-            worst = (err, f"luminance weights of {space}: got {got}, want {list(want)}")
+            worst = (err, f"luminance weights of {name}: got {got}, want {list(want)}")
     print(f"colour reference: {n} checks, worst error {worst[0]:.3f} x tolerance ({worst[1]})")
     if worst[0] > 1.0:
         sys.exit(f"colour reference check failed: {worst[1]}")

@@ -1,0 +1,725 @@
+//! The real binary in temporary folders: the bundled sample, generated
+//! files of every supported kind, and every broken input in tests/invalid/.
+
+mod common;
+
+use assert_cmd::Command;
+use exr::prelude::*;
+use std::path::{Path, PathBuf};
+
+fn bin() -> Command {
+    Command::cargo_bin("l3d-hdr").unwrap()
+}
+
+fn report(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// Decompose `input` with small-cone options, returning the output folder.
+fn decompose_ok(input: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut cmd = bin();
+    cmd.arg("decompose").arg(input).arg("-o").arg(out).arg("-q");
+    cmd.args(extra);
+    let o = cmd.output().unwrap();
+    assert!(
+        o.status.success(),
+        "decompose {} failed: {}",
+        input.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r = report(out);
+    let nl = r["display"]["layer"].as_array().unwrap().len();
+    for k in 0..nl {
+        for ext in ["exr", "tif", "png"] {
+            assert!(
+                out.join(format!("layer-{k}.{ext}")).is_file(),
+                "layer-{k}.{ext}"
+            );
+        }
+    }
+    for f in r["outputs"].as_array().unwrap() {
+        assert!(out.join(f.as_str().unwrap()).is_file(), "{f}");
+    }
+    // No temporary file is left behind.
+    for e in std::fs::read_dir(out).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.contains(".partial"), "{name}");
+    }
+    r
+}
+
+/// A small HDR test pattern: a dim gradient with a bright patch and colour.
+fn pattern(w: usize, h: usize) -> Vec<[f32; 3]> {
+    (0..w * h)
+        .map(|p| {
+            let (x, y) = ((p % w) as f32 / w as f32, (p / w) as f32 / h as f32);
+            let base = 0.05 + 0.5 * x * y;
+            let bright = if (x - 0.6).abs() < 0.15 && (y - 0.5).abs() < 0.2 {
+                4.0
+            } else {
+                0.0
+            };
+            [
+                base + bright,
+                0.8 * base + bright,
+                0.5 * base + 0.6 * bright,
+            ]
+        })
+        .collect()
+}
+
+fn write_exr_rgb(
+    path: &Path,
+    w: usize,
+    h: usize,
+    compression: Compression,
+    tiled: bool,
+    half: bool,
+    alpha: bool,
+) {
+    let px = pattern(w, h);
+    let chan = |name: &str, c: usize| {
+        let v: Vec<f32> = px.iter().map(|p| p[c]).collect();
+        if half {
+            AnyChannel::new(
+                name,
+                FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect()),
+            )
+        } else {
+            AnyChannel::new(name, FlatSamples::F32(v))
+        }
+    };
+    let mut list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
+        smallvec::smallvec![chan("R", 0), chan("G", 1), chan("B", 2)];
+    if alpha {
+        list.push(AnyChannel::new("A", FlatSamples::F32(vec![1.0; w * h])));
+    }
+    let enc = Encoding {
+        compression,
+        blocks: if tiled {
+            Blocks::Tiles(Vec2(16, 16))
+        } else {
+            Blocks::ScanLines
+        },
+        line_order: LineOrder::Increasing,
+    };
+    let layer = Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        enc,
+        AnyChannels::sort(list),
+    );
+    Image::from_layer(layer).write().to_file(path).unwrap();
+}
+
+const W: usize = 40;
+const H: usize = 24;
+const FAST: &[&str] = &["--views", "3"];
+
+#[test]
+fn bundled_dwab_sample_default_preset() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("out");
+    let sample = common::root().join("samples/studio.exr");
+    let r = decompose_ok(&sample, &out, &["--downsample", "4"]);
+    assert_eq!(r["display"]["name"], "paper-hdr-3");
+    assert!(r["input"]["compression"]
+        .as_str()
+        .unwrap()
+        .starts_with("DWAB"));
+    assert_eq!(r["input"]["width"], 1024);
+    assert_eq!(r["input"]["solved_width"], 256);
+    assert!(r["input"]["invalid_samples"]["negative"].as_u64().unwrap() > 0);
+    assert!(r["solver"]["converged"].as_bool().unwrap());
+    assert!(r["objective"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["metrics"]["per_view"].as_array().unwrap().len(), 49);
+    for v in ["view-0-0", "view-6-0", "view-0-6", "view-6-6", "view-3-3"] {
+        assert!(out.join(format!("{v}.exr")).is_file(), "{v}");
+    }
+    assert!(r["tool"]["opencolorio_version"]
+        .as_str()
+        .unwrap()
+        .starts_with('2'));
+    // The front layer has R, G, B and Y; a rear one only Y.
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("layer-0.exr"))
+        .unwrap();
+    let names: Vec<String> = img
+        .layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    assert_eq!(names, ["B", "G", "R", "Y"]);
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("layer-2.exr"))
+        .unwrap();
+    let names: Vec<String> = img
+        .layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    assert_eq!(names, ["Y"]);
+}
+
+#[test]
+fn every_exr_flavour_decomposes() {
+    let d = tempfile::tempdir().unwrap();
+    let cases: Vec<(&str, Compression, bool, bool, bool)> = vec![
+        (
+            "none-f32-scan",
+            Compression::Uncompressed,
+            false,
+            false,
+            false,
+        ),
+        ("rle-f16-tiled", Compression::RLE, true, true, false),
+        ("zip1-f32-rgba", Compression::ZIP1, false, false, true),
+        ("zip16-f16-tiled", Compression::ZIP16, true, true, false),
+        ("piz-f16-rgba", Compression::PIZ, false, true, true),
+        ("pxr24-f32", Compression::PXR24, false, false, false),
+        ("b44-f16", Compression::B44, false, true, false),
+        ("b44a-f16-tiled", Compression::B44A, true, true, false),
+        ("dwaa-f16", Compression::DWAA(None), false, true, false),
+        (
+            "dwab-f32-tiled",
+            Compression::DWAB(None),
+            true,
+            false,
+            false,
+        ),
+    ];
+    let mut objectives = Vec::new();
+    for (name, c, tiled, half, alpha) in cases {
+        let p = d.path().join(format!("{name}.exr"));
+        write_exr_rgb(&p, W, H, c, tiled, half, alpha);
+        let r = decompose_ok(&p, &d.path().join(name), FAST);
+        assert_eq!(
+            r["input"]["sample_type"],
+            if half { "f16" } else { "f32" },
+            "{name}"
+        );
+        objectives.push((name, r["objective"].as_f64().unwrap()));
+    }
+    // Lossless files of the same pattern give the same problem.
+    let lossless: Vec<f64> = objectives
+        .iter()
+        .filter(|(n, _)| n.contains("f32") && !n.contains("pxr24") && !n.contains("dwa"))
+        .map(|x| x.1)
+        .collect();
+    for o in &lossless {
+        assert!(
+            (o - lossless[0]).abs() <= 1e-9 * lossless[0],
+            "{objectives:?}"
+        );
+    }
+}
+
+#[test]
+fn luminance_only_exr_gives_a_neutral_front_layer() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("y.exr");
+    let y: Vec<f32> = pattern(W, H).iter().map(|p| p[0]).collect();
+    let layer = Layer::new(
+        (W, H),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(smallvec::smallvec![AnyChannel::new(
+            "Y",
+            FlatSamples::F32(y)
+        )]),
+    );
+    Image::from_layer(layer).write().to_file(&p).unwrap();
+    let out = d.path().join("o");
+    let r = decompose_ok(&p, &out, FAST);
+    assert_eq!(r["input"]["channels"], serde_json::json!(["Y"]));
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("layer-0.exr"))
+        .unwrap();
+    let get = |n: &str| -> Vec<f32> {
+        match &img
+            .layer_data
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == n)
+            .unwrap()
+            .sample_data
+        {
+            FlatSamples::F32(v) => v.clone(),
+            _ => panic!("float expected"),
+        }
+    };
+    let (r_, g_, b_) = (get("R"), get("G"), get("B"));
+    for i in 0..W * H {
+        assert!((r_[i] - g_[i]).abs() < 1e-6 && (g_[i] - b_[i]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn multipart_and_data_window() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("multi.exr");
+    let px = pattern(W, H);
+    let rgb = |s: f32| -> SmallVec<[AnyChannel<FlatSamples>; 4]> {
+        smallvec::smallvec![
+            AnyChannel::new("R", FlatSamples::F32(px.iter().map(|q| s * q[0]).collect())),
+            AnyChannel::new("G", FlatSamples::F32(px.iter().map(|q| s * q[1]).collect())),
+            AnyChannel::new("B", FlatSamples::F32(px.iter().map(|q| s * q[2]).collect())),
+        ]
+    };
+    let depth = Layer::new(
+        (W, H),
+        LayerAttributes::named("depth"),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(smallvec::smallvec![AnyChannel::new(
+            "Z",
+            FlatSamples::F32(vec![1.0; W * H])
+        )]),
+    );
+    let mut beauty_attrs = LayerAttributes::named("beauty");
+    beauty_attrs.layer_position = Vec2(10, -7);
+    let beauty = Layer::new(
+        (W, H),
+        beauty_attrs,
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(rgb(1.0)),
+    );
+    let mut diffuse_attrs = LayerAttributes::named("diffuse");
+    diffuse_attrs.layer_position = Vec2(10, -7);
+    let diffuse = Layer::new(
+        (W, H),
+        diffuse_attrs,
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(rgb(0.25)),
+    );
+    Image::from_layers(
+        ImageAttributes::new(IntegerBounds::new((0, -7), (60, 40))),
+        vec![depth, beauty, diffuse],
+    )
+    .write()
+    .to_file(&p)
+    .unwrap();
+    // Default: the first part with colour channels.
+    let r = decompose_ok(&p, &d.path().join("a"), FAST);
+    assert_eq!(r["input"]["part"], "beauty");
+    assert_eq!(
+        r["input"]["data_window_origin"],
+        serde_json::json!([10, -7])
+    );
+    // --part picks another.
+    let r2 = decompose_ok(
+        &p,
+        &d.path().join("b"),
+        &["--views", "3", "--part", "diffuse"],
+    );
+    assert_eq!(r2["input"]["part"], "diffuse");
+    // Percentile scaling makes the two identical problems.
+    assert!((r["objective"].as_f64().unwrap() - r2["objective"].as_f64().unwrap()).abs() < 1e-9);
+    // A missing part is an error naming the parts.
+    let o = bin()
+        .args([
+            "decompose",
+            p.to_str().unwrap(),
+            "--part",
+            "nope",
+            "-q",
+            "-o",
+        ])
+        .arg(d.path().join("c"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("beauty"));
+    assert!(!d.path().join("c").exists());
+}
+
+#[test]
+fn hdr_pfm_png_and_tiff_inputs() {
+    let d = tempfile::tempdir().unwrap();
+    let px = pattern(W, H);
+    // Radiance HDR.
+    let hdr = d.path().join("a.hdr");
+    let buf = image::Rgb32FImage::from_fn(W as u32, H as u32, |x, y| {
+        image::Rgb(px[y as usize * W + x as usize])
+    });
+    image::DynamicImage::ImageRgb32F(buf).save(&hdr).unwrap();
+    let r = decompose_ok(&hdr, &d.path().join("hdr"), FAST);
+    assert_eq!(r["input"]["format"], "hdr");
+    // PFM (bottom-up rows, little-endian).
+    let pfm = d.path().join("a.pfm");
+    let mut bytes = format!("PF\n{W} {H}\n-1.0\n").into_bytes();
+    for y in (0..H).rev() {
+        for x in 0..W {
+            for v in px[y * W + x] {
+                bytes.extend(v.to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(&pfm, bytes).unwrap();
+    let r_pfm = decompose_ok(&pfm, &d.path().join("pfm"), FAST);
+    assert_eq!(r_pfm["input"]["format"], "pfm");
+    // The same pixels as float EXR give the same objective (PFM row order).
+    let exr_path = d.path().join("a.exr");
+    write_exr_rgb(&exr_path, W, H, Compression::ZIP16, false, false, false);
+    let r_exr = decompose_ok(&exr_path, &d.path().join("exr"), FAST);
+    assert!(
+        (r_pfm["objective"].as_f64().unwrap() - r_exr["objective"].as_f64().unwrap()).abs() < 1e-12
+    );
+    // 16-bit PNG and TIFF: encoded, linearised by OCIO from sRGB.
+    let enc =
+        image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_fn(W as u32, H as u32, |x, y| {
+            let v = ((x as f32 / W as f32) * 60000.0) as u16 + (y as u16) * 10;
+            image::Rgb([v, v / 2, 65535 - v])
+        });
+    for ext in ["png", "tif"] {
+        let p = d.path().join(format!("a.{ext}"));
+        enc.save(&p).unwrap();
+        let r = decompose_ok(&p, &d.path().join(ext), FAST);
+        assert_eq!(r["input"]["encoded"], true);
+        assert_eq!(r["input"]["sample_type"], "u16");
+        assert!(r["colour"]["input_colourspace"]
+            .as_str()
+            .unwrap()
+            .starts_with("sRGB"));
+    }
+}
+
+#[test]
+fn drive_images_carry_the_pitch_and_views_match_the_input_scale() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    // Zero gap: every view equals the centre and a flat-enough image is
+    // reproduced exactly inside the display range.
+    let r = decompose_ok(&p, &out, &["--views", "3", "--gap", "0", "--peak-max"]);
+    let pitch = r["display"]["stack"]["pitch_mm"].as_f64().unwrap();
+    // TIFF resolution in DPI.
+    let mut dec =
+        tiff::decoder::Decoder::new(std::fs::File::open(out.join("layer-1.tif")).unwrap()).unwrap();
+    let xres = match dec.get_tag(tiff::tags::Tag::XResolution).unwrap() {
+        tiff::decoder::ifd::Value::Rational(n, d) => n as f64 / d as f64,
+        other => panic!("XResolution is {other:?}"),
+    };
+    assert!((xres - 25.4 / pitch).abs() < 0.01, "{xres}");
+    let unit = dec
+        .get_tag(tiff::tags::Tag::ResolutionUnit)
+        .unwrap()
+        .into_u16()
+        .unwrap();
+    assert_eq!(unit, 2); // inch
+    assert_eq!(dec.colortype().unwrap(), tiff::ColorType::Gray(16));
+    // PNG pHYs in pixels per metre.
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(out.join("layer-0.png")).unwrap(),
+    ));
+    let rd = dec.read_info().unwrap();
+    let dims = rd.info().pixel_dims.unwrap();
+    assert_eq!(dims.xppu, (1000.0 / pitch).round() as u32);
+    assert_eq!(rd.info().bit_depth, png::BitDepth::Sixteen);
+    // The centre view, in input units, matches the input where nothing
+    // clips (peak-max: nothing clips at the top; dark pixels may).
+    let view = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("view-1-1.exr"))
+        .unwrap();
+    let rch = match &view
+        .layer_data
+        .channel_data
+        .list
+        .iter()
+        .find(|c| c.name.to_string() == "R")
+        .unwrap()
+        .sample_data
+    {
+        FlatSamples::F32(v) => v.clone(),
+        _ => panic!(),
+    };
+    let src = pattern(W, H);
+    let peak = src
+        .iter()
+        .map(|p| 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2])
+        .fold(0f32, f32::max);
+    let range = r["target"]["dynamic_range"].as_f64().unwrap() as f32;
+    let mut checked = 0;
+    for (i, p) in src.iter().enumerate() {
+        if p[0] > 1.05 * peak / range && p[0] < 0.95 * peak {
+            assert!(
+                (rch[i] - p[0]).abs() <= 2e-3 * p[0],
+                "pixel {i}: {} vs {}",
+                rch[i],
+                p[0]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked}");
+}
+
+#[test]
+fn every_broken_input_fails_cleanly_and_writes_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let invalid = common::root().join("tests/invalid");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&invalid)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 8);
+    let expect = |name: &str| -> &str {
+        match name {
+            "empty.exr" => "empty",
+            "not-an-image.exr" => "not an OpenEXR",
+            "truncated.exr" | "corrupt.exr" => "OpenEXR",
+            "no-colour-channels.exr" => "no colour channels",
+            "huge-declared.pfm" => "memory limit",
+            "truncated.pfm" => "truncated",
+            "truncated.png" => "decode",
+            other => panic!("add an expectation for {other}"),
+        }
+    };
+    for f in files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        let out = d.path().join(&name);
+        let o = bin()
+            .arg("decompose")
+            .arg(&f)
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{name} succeeded");
+        assert!(
+            o.status.code().unwrap() > 0 && o.status.code().unwrap() < 100,
+            "{name}: {:?}",
+            o.status
+        );
+        assert!(err.contains(expect(&name)), "{name}: {err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+            "{name}: {err}"
+        );
+        assert_eq!(
+            err.trim().lines().count(),
+            1,
+            "{name}: one line expected: {err}"
+        );
+        assert!(!out.exists(), "{name}: wrote output");
+    }
+}
+
+#[test]
+fn bad_parameters_and_display_files_fail_cleanly() {
+    let d = tempfile::tempdir().unwrap();
+    let sample = common::root().join("samples/studio.exr");
+    let displays = common::root().join("tests/invalid/displays");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["missing.exr".into()], "no such file"),
+        (
+            vec![
+                sample.display().to_string(),
+                "--preset".into(),
+                "nope".into(),
+            ],
+            "unknown preset",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--input-colourspace".into(),
+                "Nope".into(),
+            ],
+            "unknown input colourspace 'Nope'",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--max-memory".into(),
+                "1".into(),
+            ],
+            "memory limit",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--display".into(),
+                displays.join("negative-gap.toml").display().to_string(),
+            ],
+            "gap must be >= 0",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--display".into(),
+                displays.join("tmin-above-tmax.toml").display().to_string(),
+            ],
+            "t_min must be < t_max",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--display".into(),
+                displays.join("zero-views.toml").display().to_string(),
+            ],
+            "views per axis must be >= 1",
+        ),
+        (
+            vec![sample.display().to_string(), "--views".into(), "0".into()],
+            "views per axis must be >= 1",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--contrast".into(),
+                "1".into(),
+            ],
+            "contrast",
+        ),
+        (
+            vec![sample.display().to_string(), "--gap".into(), "-1".into()],
+            "gap must be >= 0",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--peak-percentile".into(),
+                "0".into(),
+            ],
+            "percentile",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--ocio-config".into(),
+                "/nonexistent/config.ocio".into(),
+            ],
+            "does not exist",
+        ),
+        (
+            vec![sample.display().to_string(), "--strict".into()],
+            "negative samples",
+        ),
+    ];
+    for (i, (args, want)) in cases.iter().enumerate() {
+        let out = d.path().join(format!("o{i}"));
+        let o = bin()
+            .arg("decompose")
+            .args(args)
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} wrote output");
+    }
+    // An existing non-empty folder needs --force, and is left as it was.
+    let out = d.path().join("full");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), b"mine").unwrap();
+    let o = bin()
+        .arg("decompose")
+        .arg(&sample)
+        .arg("-o")
+        .arg(&out)
+        .arg("--downsample")
+        .arg("8")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+    assert_eq!(std::fs::read(out.join("keep.txt")).unwrap(), b"mine");
+}
+
+#[test]
+fn overrides_reach_the_report_and_presets_list() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let r = decompose_ok(
+        &p,
+        &d.path().join("o"),
+        &[
+            "--preset",
+            "dual-lcd",
+            "--layers",
+            "3",
+            "--gap",
+            "0.7",
+            "--views",
+            "5",
+            "--fov",
+            "12",
+            "--contrast",
+            "500",
+            "--pitch",
+            "0.3",
+            "--spacer-index",
+            "1.2",
+            "--backlight-nits",
+            "800",
+        ],
+    );
+    let disp = &r["display"];
+    assert_eq!(disp["layer"].as_array().unwrap().len(), 3);
+    assert_eq!(disp["views"]["n"], 5);
+    assert_eq!(disp["views"]["fov_deg"], 12.0);
+    assert_eq!(disp["stack"]["pitch_mm"], 0.3);
+    assert_eq!(disp["stack"]["spacer_index"], 1.2);
+    assert_eq!(disp["backlight"]["luminance_cd_m2"], 800.0);
+    let depths = disp["stack"]["depths_mm"].as_array().unwrap();
+    assert!((depths[2].as_f64().unwrap() - 1.4).abs() < 1e-12);
+    let c =
+        disp["layer"][1]["t_max"].as_f64().unwrap() / disp["layer"][1]["t_min"].as_f64().unwrap();
+    assert!((c - 500.0).abs() < 1e-9);
+    // The effective display written into the report loads back as a
+    // display file and gives the same problem.
+    let disp_file = d.path().join("effective.toml");
+    std::fs::write(
+        &disp_file,
+        toml::to_string(
+            &serde_json::from_value::<l3d_hdr::display::DisplayFile>(disp.clone()).unwrap(),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let r2 = decompose_ok(
+        &p,
+        &d.path().join("o2"),
+        &["--display", disp_file.to_str().unwrap()],
+    );
+    assert!((r["objective"].as_f64().unwrap() - r2["objective"].as_f64().unwrap()).abs() < 1e-12);
+    let o = bin().arg("presets").output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    for n in ["paper-hdr-1", "paper-hdr-2", "paper-hdr-3", "dual-lcd"] {
+        assert!(s.contains(n));
+    }
+}
