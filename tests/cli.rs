@@ -723,3 +723,90 @@ fn overrides_reach_the_report_and_presets_list() {
         assert!(s.contains(n));
     }
 }
+
+#[test]
+fn response_lut_maps_transmittance_to_drive_values() {
+    let d = tempfile::tempdir().unwrap();
+    // A gamma-2.2 response: drive d -> transmittance d^2.2.
+    let n = 4096;
+    let mut lut = format!("Version 1\nFrom 0.0 1.0\nLength {n}\nComponents 1\n{{\n");
+    for i in 0..n {
+        let dv = i as f64 / (n - 1) as f64;
+        lut.push_str(&format!("{:.9}\n", dv.powf(2.2)));
+    }
+    lut.push_str("}\n");
+    std::fs::write(d.path().join("gamma22.spi1d"), lut).unwrap();
+    let preset =
+        std::fs::read_to_string(common::root().join("calibration/presets/paper-hdr-2.toml"))
+            .unwrap();
+    let with_lut = preset.replace(
+        "contrast = 3.3\nt_max = 1.0\n",
+        "contrast = 3.3\nt_max = 1.0\nlut = \"gamma22.spi1d\"\n",
+    );
+    assert!(with_lut.contains("gamma22"));
+    let disp = d.path().join("display.toml");
+    std::fs::write(&disp, with_lut).unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    decompose_ok(
+        &p,
+        &out,
+        &["--display", disp.to_str().unwrap(), "--views", "3"],
+    );
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("layer-1.exr"))
+        .unwrap();
+    let t = match &img.layer_data.channel_data.list[0].sample_data {
+        FlatSamples::F32(v) => v.clone(),
+        _ => panic!(),
+    };
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(out.join("layer-1.png")).unwrap(),
+    ));
+    let mut rd = dec.read_info().unwrap();
+    let mut buf = vec![0u8; rd.output_buffer_size().unwrap()];
+    rd.next_frame(&mut buf).unwrap();
+    let codes: Vec<u16> = buf
+        .chunks_exact(2)
+        .map(|b| u16::from_be_bytes([b[0], b[1]]))
+        .collect();
+    assert_eq!(codes.len(), t.len());
+    let mut worst = 0f64;
+    for (c, tv) in codes.iter().zip(&t) {
+        let want = (*tv as f64).powf(1.0 / 2.2);
+        worst = worst.max((*c as f64 / 65535.0 - want).abs());
+    }
+    // OCIO inverts the 4096-entry LUT numerically.
+    assert!(worst < 1e-3, "worst drive error {worst}");
+    // And the identity response (no LUT) writes the transmittance itself.
+    let out2 = d.path().join("o2");
+    decompose_ok(&p, &out2, &["--preset", "paper-hdr-2", "--views", "3"]);
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(out2.join("layer-1.png")).unwrap(),
+    ));
+    let mut rd = dec.read_info().unwrap();
+    let mut buf = vec![0u8; rd.output_buffer_size().unwrap()];
+    rd.next_frame(&mut buf).unwrap();
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out2.join("layer-1.exr"))
+        .unwrap();
+    let t = match &img.layer_data.channel_data.list[0].sample_data {
+        FlatSamples::F32(v) => v.clone(),
+        _ => panic!(),
+    };
+    for (b, tv) in buf.chunks_exact(2).zip(&t) {
+        let c = u16::from_be_bytes([b[0], b[1]]);
+        assert_eq!(c, (tv * 65535.0).round() as u16);
+    }
+}
