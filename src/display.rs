@@ -352,33 +352,45 @@ fn resolve_layer(spec: &LayerSpec, ov: &DisplayOverrides) -> Result<(f64, f64)> 
             }
         }
     }
-    let (t_min, t_max) =
-        match (s.t_min, s.t_max, s.contrast, s.black_level) {
-            (Some(lo), Some(hi), None, None) => (lo, hi),
-            (None, hi, Some(c), None) => {
-                let hi = hi.unwrap_or(1.0);
-                (hi / c, hi)
+    let (t_min, t_max) = match (s.t_min, s.t_max, s.contrast, s.black_level) {
+        (Some(lo), Some(hi), None, None) => (lo, hi),
+        (None, hi, Some(c), None) => {
+            let hi = hi.unwrap_or(1.0);
+            (hi / c, hi)
+        }
+        (None, None, Some(c), Some(b)) => (b, b * c),
+        (Some(_), None, None, None) | (None, None, None, Some(_)) => {
+            return Err(Error::param(
+                "a black level alone does not fix the layer: give t_max or contrast too",
+            ))
+        }
+        (None, Some(_), None, None) => {
+            return Err(Error::param(
+                "t_max alone does not fix the layer: give t_min, contrast or black_level too",
+            ))
+        }
+        (None, None, None, None) => match &s.lut {
+            // The bounds default to the response LUT's range.
+            Some(path) => {
+                let (lo, hi) = crate::lut::ResponseLut::open(path)?.range()?;
+                if lo.is_nan() || lo <= 0.0 {
+                    return Err(Error::param(format!(
+                            "the response LUT {} reaches transmittance {lo} at drive 0: give the layer a black_level (or t_min) above 0",
+                            path.display()
+                        )));
+                }
+                (lo, hi)
             }
-            (None, None, Some(c), Some(b)) => (b, b * c),
-            (Some(_), None, None, None) | (None, None, None, Some(_)) => {
-                return Err(Error::param(
-                    "a black level alone does not fix the layer: give t_max or contrast too",
-                ))
-            }
-            (None, Some(_), None, None) => {
-                return Err(Error::param(
-                    "t_max alone does not fix the layer: give t_min, contrast or black_level too",
-                ))
-            }
-            (None, None, None, None) => {
-                return Err(Error::param(
-                    "give t_min and t_max, or contrast (with black_level or t_max)",
-                ))
-            }
-            _ => return Err(Error::param(
-                "over-specified: give t_min and t_max, or contrast with one of black_level / t_max",
+            None => return Err(Error::param(
+                "give t_min and t_max, or contrast (with black_level or t_max), or a response lut",
             )),
-        };
+        },
+        _ => {
+            return Err(Error::param(
+                "over-specified: give t_min and t_max, or contrast with one of black_level / t_max",
+            ))
+        }
+    };
     if let Some(c) = s.contrast {
         if !(c.is_finite() && c > 1.0) {
             return Err(Error::param(format!("contrast must be > 1, got {c}")));

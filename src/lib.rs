@@ -16,11 +16,14 @@
 //! | chrominance onto the front layer | [`chroma`] |
 //! | simulated views and error metrics | [`simulate`] |
 //! | response LUTs (transmittance -> drive) | [`lut`] |
+//! | print preparation: DPI, marks, mirror, layout page | [`print`] |
 //! | writing layers, views and the report | [`io::write`], [`report`] |
 //! | the whole `decompose` job | [`pipeline`] |
+//! | step-wedge calibration, LUT writing | [`calibrate`] |
 #![deny(unsafe_code)]
 
 pub mod banded;
+pub mod calibrate;
 pub mod chroma;
 pub mod colour;
 pub mod display;
@@ -29,6 +32,7 @@ pub mod io;
 pub mod lut;
 pub mod model;
 pub mod pipeline;
+pub mod print;
 pub mod projector;
 pub mod report;
 pub mod simulate;

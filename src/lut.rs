@@ -82,6 +82,14 @@ impl ResponseLut {
         Ok(())
     }
 
+    /// Transmittance at drive 0 and at drive 1 (the layer's bounds when the
+    /// display file gives none); the identity's is `(0, 1)`.
+    pub fn range(&self) -> Result<(f64, f64)> {
+        let mut px = [0f32, 0.0, 0.0, 1.0, 1.0, 1.0];
+        self.to_transmittance(&mut px)?;
+        Ok((px[0] as f64, px[3] as f64))
+    }
+
     /// Transmittance -> drive value, interleaved RGB in place.
     pub fn to_drive(&self, rgb: &mut [f32]) -> Result<()> {
         Self::apply(self.to_drive.as_ref(), rgb, "transmittance -> drive")
@@ -105,4 +113,96 @@ pub fn to_code16(v: f32) -> u16 {
         0.0
     };
     (v * 65535.0).round() as u16
+}
+
+/// `l3d-hdr lut apply`: apply `lut` (or its inverse) to every channel of
+/// every part of an EXR and write the result as float EXR. `R`, `G`, `B`
+/// go through the LUT together (as a pixel, which matters for 3-D LUTs);
+/// every other channel goes through on its own, as a grey value.
+pub fn apply_exr(
+    input: &Path,
+    lut_path: &Path,
+    inverse: bool,
+    output: &Path,
+    force: bool,
+) -> Result<usize> {
+    use exr::prelude::traits::*;
+    use exr::prelude::FlatSamples;
+    let lut = ResponseLut::open(lut_path)?;
+    if output.exists() && !force {
+        return Err(Error::Output {
+            path: output.to_path_buf(),
+            reason: "exists (use --force to replace it)".into(),
+        });
+    }
+    let read_opts = crate::io::ReadOptions::default();
+    // Reuse the reader's checks (empty, non-EXR, truncated) on the header.
+    let head = crate::io::read_image(input, &read_opts);
+    if let Err(e) = head {
+        if !matches!(e, Error::BadInput { ref reason, .. } if reason.starts_with("no colour channels"))
+        {
+            return Err(e);
+        }
+    }
+    let mut image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(input)
+        .map_err(|e| Error::bad_input(input, format!("cannot read OpenEXR: {e}")))?;
+    let apply = |v: &mut [f32]| -> Result<()> {
+        if inverse {
+            lut.to_drive(v)
+        } else {
+            lut.to_transmittance(v)
+        }
+    };
+    let mut count = 0;
+    for layer in image.layer_data.iter_mut() {
+        let chans = &mut layer.channel_data.list;
+        let as_f32 = |s: &FlatSamples| -> Vec<f32> {
+            match s {
+                FlatSamples::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
+                FlatSamples::F32(v) => v.clone(),
+                FlatSamples::U32(v) => v.iter().map(|&x| x as f32).collect(),
+            }
+        };
+        let names: Vec<String> = chans.iter().map(|c| c.name.to_string()).collect();
+        let idx = |n: &str| names.iter().position(|c| c == n);
+        let rgb = match (idx("R"), idx("G"), idx("B")) {
+            (Some(r), Some(g), Some(b)) => Some([r, g, b]),
+            _ => None,
+        };
+        if let Some(ix) = rgb {
+            let planes: Vec<Vec<f32>> = ix.iter().map(|&i| as_f32(&chans[i].sample_data)).collect();
+            let mut inter: Vec<f32> = (0..planes[0].len())
+                .flat_map(|p| [planes[0][p], planes[1][p], planes[2][p]])
+                .collect();
+            apply(&mut inter)?;
+            for (c, &i) in ix.iter().enumerate() {
+                chans[i].sample_data =
+                    FlatSamples::F32(inter.iter().skip(c).step_by(3).copied().collect());
+            }
+            count += 3;
+        }
+        for (i, ch) in chans.iter_mut().enumerate() {
+            if rgb.is_some_and(|ix| ix.contains(&i)) {
+                continue;
+            }
+            let v = as_f32(&ch.sample_data);
+            let mut inter: Vec<f32> = v.iter().flat_map(|&x| [x, x, x]).collect();
+            apply(&mut inter)?;
+            ch.sample_data = FlatSamples::F32(inter.iter().step_by(3).copied().collect());
+            count += 1;
+        }
+    }
+    crate::io::write::atomic_write(output, |w| {
+        image.write().to_buffered(w).map_err(|e| Error::Output {
+            path: output.to_path_buf(),
+            reason: format!("cannot write OpenEXR: {e}"),
+        })
+    })?;
+    Ok(count)
 }

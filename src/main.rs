@@ -37,6 +37,55 @@ enum Command {
     Decompose(Box<DecomposeArgs>),
     /// List the shipped display presets.
     Presets,
+    /// Fit a response LUT to step-wedge measurements (CSV).
+    Calibrate(CalibrateArgs),
+    /// Response LUT tools.
+    Lut {
+        #[command(subcommand)]
+        command: LutCommand,
+    },
+}
+
+#[derive(Args)]
+struct CalibrateArgs {
+    /// Measurements: drive values with luminance, density or transmittance
+    /// (see calibration/README.md).
+    measurements: PathBuf,
+    /// Output LUT; the format follows the extension (.spi1d, .cube, .clf).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// LUT entries.
+    #[arg(long, default_value_t = 4096)]
+    size: usize,
+    /// Stray light added to every luminance reading, cd/m^2 (overrides
+    /// the file's `# flare_cd_m2`).
+    #[arg(long, value_name = "CD_M2")]
+    flare: Option<f64>,
+    /// Replace an existing LUT file.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Subcommand)]
+enum LutCommand {
+    /// Apply a LUT (drive -> transmittance; --inverse for transmittance ->
+    /// drive) to every channel of an EXR.
+    Apply {
+        /// Input OpenEXR.
+        image: PathBuf,
+        /// Any LUT OpenColorIO reads.
+        #[arg(long)]
+        lut: PathBuf,
+        /// Apply the inverse (transmittance -> drive value).
+        #[arg(long)]
+        inverse: bool,
+        /// Output OpenEXR (float).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 #[derive(Args)]
@@ -161,6 +210,15 @@ struct DecomposeArgs {
     /// Also write the solved problem as JSON (for reference solvers).
     #[arg(long, value_name = "FILE")]
     dump_problem: Option<PathBuf>,
+    /// Resample drive images to this printer resolution (dots per inch).
+    #[arg(long, value_name = "DPI")]
+    print_dpi: Option<f64>,
+    /// Registration marks in a margin around each drive image.
+    #[arg(long)]
+    marks: bool,
+    /// Mirror drive images left-right (printing on the film's back).
+    #[arg(long)]
+    mirror: bool,
 }
 
 impl DecomposeArgs {
@@ -207,6 +265,11 @@ impl DecomposeArgs {
             downsample: self.downsample,
             all_views: self.all_views,
             dump_problem: self.dump_problem.clone(),
+            print: l3d_hdr::print::PrintOptions {
+                dpi: self.print_dpi,
+                marks: self.marks,
+                mirror: self.mirror,
+            },
         }
     }
 }
@@ -324,6 +387,48 @@ fn main() -> ExitCode {
         .init();
     let result = match &cli.command {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
+        Command::Calibrate(a) => {
+            l3d_hdr::calibrate::run(&a.measurements, &a.output, a.size, a.flare, a.force).map(|r| {
+                if !cli.quiet {
+                    let f = &r.response;
+                    println!("l3d-hdr calibrate: {}", r.measurements.display());
+                    println!(
+                        "  fit        RMS {:.4} density, max {:.4} density over {} readings",
+                        f.rms_error_density,
+                        f.max_error_density,
+                        f.knots.len()
+                    );
+                    if f.corrected_points > 0 {
+                        println!(
+                            "  corrected  the readings were not monotone: {} of them moved to make the response monotone",
+                            f.corrected_points
+                        );
+                    }
+                    if f.dropped_points > 0 {
+                        println!("  dropped    {} readings at or below the flare level", f.dropped_points);
+                    }
+                    println!(
+                        "  range      t_min {:.6} (black level), t_max {:.6}, contrast {:.2}:1",
+                        f.t_min, f.t_max, r.contrast
+                    );
+                    println!("  wrote      {} ({} entries)\n\ndisplay-file snippet:\n{}", r.lut.display(), r.lut_size, r.display_snippet());
+                }
+            })
+        }
+        Command::Lut {
+            command: LutCommand::Apply { image, lut, inverse, output, force },
+        } => l3d_hdr::lut::apply_exr(image, lut, *inverse, output, *force).map(|n| {
+            if !cli.quiet {
+                println!(
+                    "l3d-hdr lut apply: {} channels of {} through {}{} -> {}",
+                    n,
+                    image.display(),
+                    lut.display(),
+                    if *inverse { " (inverse)" } else { "" },
+                    output.display()
+                );
+            }
+        }),
         Command::Presets => {
             for (name, text) in PRESETS {
                 let desc = text

@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 use crate::io::{self, write, ReadOptions, SampleRule};
 use crate::lut::{self, ResponseLut};
 use crate::model::Geometry;
+use crate::print::{self, PrintOptions};
 use crate::projector::{NormalOperator, Projector};
 use crate::report::{InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION};
 use crate::simulate;
@@ -71,6 +72,9 @@ pub struct DecomposeConfig {
     /// Also write the solved problem (geometry, bounds, target) as JSON for
     /// the independent reference solvers.
     pub dump_problem: Option<PathBuf>,
+    /// Printer resolution, registration marks, mirroring of drive images.
+    #[serde(default)]
+    pub print: PrintOptions,
 }
 
 impl Default for DecomposeConfig {
@@ -90,6 +94,7 @@ impl Default for DecomposeConfig {
             downsample: 1,
             all_views: false,
             dump_problem: None,
+            print: PrintOptions::default(),
         }
     }
 }
@@ -126,6 +131,7 @@ impl DecomposeConfig {
             return Err(Error::param("memory limit must be > 0 MiB, got 0"));
         }
         self.peak.validate()?;
+        self.print.validate()?;
         self.solver.validate()
     }
 }
@@ -296,7 +302,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     progress(Progress::Stage("write"));
     let dir = &cfg.output_dir;
     let chroma_tag = (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities);
-    let total = 3 * layers.len() + views.len() + 1 + cfg.dump_problem.is_some() as usize;
+    let total = 3 * layers.len() + views.len() + 2 + cfg.dump_problem.is_some() as usize;
     let mut outputs = Vec::new();
     let mut done = 0;
     let mut wrote =
@@ -305,6 +311,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             done += 1;
             progress(Progress::Writing { done, total });
         };
+    let mut layout = Vec::new();
     for (k, a) in layers.iter().enumerate() {
         let np = w * h;
         let y_t = to_transmittance(a);
@@ -348,18 +355,36 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
                     .collect(),
             )
         };
+        let img = print::prepare(&codes, w, h, nch, display.pitch_mm, k, &cfg.print);
+        layout.push((
+            format!("layer-{k}.png"),
+            img.width as f64 * img.pitch_mm,
+            img.height as f64 * img.pitch_mm,
+        ));
+        type Writer = fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>;
         for (ext, f) in [
-            (
-                "tif",
-                write::write_tiff16 as fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>,
-            ),
+            ("tif", write::write_tiff16 as Writer),
             ("png", write::write_png16),
         ] {
             let name = format!("layer-{k}.{ext}");
-            f(&dir.join(&name), w, h, nch, &codes, display.pitch_mm)?;
+            f(
+                &dir.join(&name),
+                img.width,
+                img.height,
+                nch,
+                &img.codes,
+                img.pitch_mm,
+            )?;
             wrote(name, &mut outputs, progress);
         }
     }
+    let svg = print::layout_svg(&layout, &display.name, cfg.print.mirror);
+    write::atomic_write(&dir.join("print-layout.svg"), |f| {
+        use std::io::Write;
+        f.write_all(svg.as_bytes())
+            .map_err(|e| Error::io(dir.join("print-layout.svg"), e))
+    })?;
+    wrote("print-layout.svg".into(), &mut outputs, progress);
     for (name, tx, ty) in &views {
         let rgb = simulate::render_view_rgb(
             &display,
