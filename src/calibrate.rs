@@ -417,9 +417,29 @@ pub fn fit(m: &Measurements) -> Result<Response> {
         .into_iter()
         .map(|v| v.min(0.0))
         .collect();
-    // Pooled runs are flat; the monotone cubic keeps them flat (zero
-    // slopes where neighbouring secants change sign or vanish).
-    let knots: Vec<(f64, f64)> = xs.iter().copied().zip(mono.iter().copied()).collect();
+    // Each pooled (flat) run becomes one knot at its mean drive (at the
+    // end drive for the first and last runs), so that the response is
+    // strictly increasing inside and every drive value stays distinct.
+    let mut knots: Vec<(f64, f64)> = Vec::new();
+    let mut i = 0;
+    while i < xs.len() {
+        let mut j = i;
+        while j + 1 < xs.len() && (mono[j + 1] - mono[i]).abs() < 1e-12 {
+            j += 1;
+        }
+        let x = if i == 0 {
+            xs[0]
+        } else if j == xs.len() - 1 {
+            xs[j]
+        } else {
+            (i..=j).map(|q| xs[q] * ws[q]).sum::<f64>() / (i..=j).map(|q| ws[q]).sum::<f64>()
+        };
+        knots.push((x, mono[i]));
+        i = j + 1;
+    }
+    if knots.len() == 1 {
+        knots.push((xs[xs.len() - 1], mono[0]));
+    }
     let mut resp = Response {
         knots,
         t_min: 0.0,

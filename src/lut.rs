@@ -49,7 +49,11 @@ impl ResponseLut {
             let p = config
                 .processor_from_transform(&ft, TransformDirection::Forward)
                 .map_err(|e| lut_err(path, e))?;
-            p.default_cpu_processor().map_err(|e| lut_err(path, e))
+            // Lossless optimisation only: the default would replace the
+            // exact LUT inversion by a fast approximation, which loses
+            // several 16-bit code values near a steep black toe.
+            p.optimized_cpu_processor(ocio_rs::OptimizationFlags::LOSSLESS.0 as u64)
+                .map_err(|e| lut_err(path, e))
         };
         Ok(Self {
             path: Some(path.to_path_buf()),

@@ -810,3 +810,72 @@ fn response_lut_maps_transmittance_to_drive_values() {
         assert_eq!(c, (tv * 65535.0).round() as u16);
     }
 }
+
+#[test]
+fn print_options_resample_mark_and_mirror_drive_images() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let plain = d.path().join("plain");
+    let r = decompose_ok(&p, &plain, &["--views", "3", "--pitch", "0.254"]);
+    let printed = d.path().join("printed");
+    decompose_ok(
+        &p,
+        &printed,
+        &[
+            "--views",
+            "3",
+            "--pitch",
+            "0.254",
+            "--print-dpi",
+            "300",
+            "--marks",
+            "--mirror",
+        ],
+    );
+    let load = |path: &Path| -> (u32, u32, Vec<u16>) {
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut rd = dec.read_info().unwrap();
+        let mut buf = vec![0u8; rd.output_buffer_size().unwrap()];
+        let info = rd.next_frame(&mut buf).unwrap();
+        (
+            info.width,
+            info.height,
+            buf.chunks_exact(2)
+                .map(|b| u16::from_be_bytes([b[0], b[1]]))
+                .collect(),
+        )
+    };
+    let (w0, h0, c0) = load(&plain.join("layer-1.png"));
+    let (w1, h1, c1) = load(&printed.join("layer-1.png"));
+    assert_eq!((w0, h0), (W as u32, H as u32));
+    // 40 px of 0.254 mm at 300 dpi = 120 dots, plus a 6 mm margin (71 dots) each side.
+    let margin = (6.0f64 / (25.4 / 300.0)).round() as u32;
+    assert_eq!((w1, h1), (120 + 2 * margin, 72 + 2 * margin));
+    // Inside: each layer pixel becomes 3x3 dots, mirrored left-right.
+    for y in 0..72u32 {
+        for x in 0..120u32 {
+            let src = c0[((y / 3) * w0 + (W as u32 - 1 - x / 3)) as usize];
+            assert_eq!(c1[((y + margin) * w1 + x + margin) as usize], src);
+        }
+    }
+    // Marks (drive 0) only in the margin.
+    assert!(c1.iter().enumerate().any(|(i, &v)| {
+        let (x, y) = (i as u32 % w1, i as u32 / w1);
+        v == 0 && (x < margin || y < margin)
+    }));
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(printed.join("layer-1.png")).unwrap(),
+    ));
+    let dims = dec.read_info().unwrap().info().pixel_dims.unwrap();
+    assert_eq!(dims.xppu, (300.0f64 / 0.0254).round() as u32);
+    // The layout page names every layer, in order, at physical size.
+    let svg = std::fs::read_to_string(printed.join("print-layout.svg")).unwrap();
+    assert!(svg.starts_with("<?xml") && svg.trim_end().ends_with("</svg>"));
+    let n = r["display"]["layer"].as_array().unwrap().len();
+    for k in 0..n {
+        assert!(svg.contains(&format!("href=\"layer-{k}.png\"")), "{svg}");
+        assert!(svg.contains(&format!("layer {k} (")));
+    }
+    assert!(svg.contains("mirrored"));
+}
