@@ -19,6 +19,7 @@
 //! | print preparation: DPI, marks, mirror, layout page | [`print`] |
 //! | writing layers, views and the report | [`io::write`], [`report`] |
 //! | the whole `decompose` job | [`pipeline`] |
+//! | MTF reports and the contrast-resolution chart | [`mtf`], [`plot`] |
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
 #![deny(unsafe_code)]
 
@@ -31,7 +32,9 @@ pub mod error;
 pub mod io;
 pub mod lut;
 pub mod model;
+pub mod mtf;
 pub mod pipeline;
+pub mod plot;
 pub mod print;
 pub mod projector;
 pub mod report;

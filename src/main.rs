@@ -37,6 +37,8 @@ enum Command {
     Decompose(Box<DecomposeArgs>),
     /// List the shipped display presets.
     Presets,
+    /// MTF report: contrast surviving at each frequency across the cone.
+    Mtf(Box<MtfArgs>),
     /// Fit a response LUT to step-wedge measurements (CSV).
     Calibrate(CalibrateArgs),
     /// Response LUT tools.
@@ -44,6 +46,37 @@ enum Command {
         #[command(subcommand)]
         command: LutCommand,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MtfMode {
+    Tomographic,
+    Heuristic,
+    Both,
+}
+
+#[derive(Args)]
+struct MtfArgs {
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "mtf")]
+    output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    display: DisplayArgs,
+    /// Decomposition(s) to measure.
+    #[arg(long, value_enum, default_value = "tomographic")]
+    mode: MtfMode,
+    /// Grating modulations as fractions of the largest the display shows.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    modulation: Vec<f64>,
+    /// Viewing distance for cycles/degree, mm.
+    #[arg(long = "viewing-distance", value_name = "MM", default_value_t = 500.0)]
+    viewing_distance_mm: f64,
+    /// Parameter sweep, e.g. `gap=0,1,2,4` (mm).
+    #[arg(long)]
+    sweep: Option<String>,
 }
 
 #[derive(Args)]
@@ -210,6 +243,9 @@ struct DecomposeArgs {
     /// Also write the solved problem as JSON (for reference solvers).
     #[arg(long, value_name = "FILE")]
     dump_problem: Option<PathBuf>,
+    /// Decomposition: the tomographic optimum or the Seetzen-style heuristic.
+    #[arg(long, value_enum, default_value = "tomographic")]
+    mode: l3d_hdr::solver::Mode,
     /// Resample drive images to this printer resolution (dots per inch).
     #[arg(long, value_name = "DPI")]
     print_dpi: Option<f64>,
@@ -265,6 +301,7 @@ impl DecomposeArgs {
             downsample: self.downsample,
             all_views: self.all_views,
             dump_problem: self.dump_problem.clone(),
+            mode: self.mode,
             print: l3d_hdr::print::PrintOptions {
                 dpi: self.print_dpi,
                 marks: self.marks,
@@ -370,6 +407,88 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
     Ok(())
 }
 
+fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    use l3d_hdr::solver::Mode;
+    let sweep_gap_mm = match &a.sweep {
+        None => Vec::new(),
+        Some(s) => {
+            let (name, values) = s.split_once('=').ok_or_else(|| {
+                l3d_hdr::Error::param(format!("--sweep must look like gap=0,1,2 (got '{s}')"))
+            })?;
+            if name.trim() != "gap" {
+                return Err(l3d_hdr::Error::param(format!(
+                    "--sweep supports 'gap' (mm), got '{name}'"
+                )));
+            }
+            values
+                .split(',')
+                .map(|v| {
+                    v.trim().parse::<f64>().map_err(|_| {
+                        l3d_hdr::Error::param(format!("--sweep gap value '{v}' is not a number"))
+                    })
+                })
+                .collect::<Result<Vec<f64>, _>>()?
+        }
+    };
+    let cfg = l3d_hdr::mtf::MtfConfig {
+        display: a.display.source(),
+        overrides: a.display.overrides(),
+        modes: match a.mode {
+            MtfMode::Tomographic => vec![Mode::Tomographic],
+            MtfMode::Heuristic => vec![Mode::Heuristic],
+            MtfMode::Both => vec![Mode::Tomographic, Mode::Heuristic],
+        },
+        modulations: a.modulation.clone(),
+        viewing_distance_mm: a.viewing_distance_mm,
+        sweep_gap_mm,
+        ..Default::default()
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template("{spinner} mtf     [{bar:30}] curve {pos}/{len}")
+                .expect("template")
+                .progress_chars("=> "),
+        )
+    };
+    let report = l3d_hdr::mtf::run(&cfg, &a.output, a.force, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let report = report?;
+    if !quiet {
+        println!(
+            "l3d-hdr mtf: {} ({} curves)",
+            report.display.name,
+            report.curves.len()
+        );
+        for c in report
+            .curves
+            .iter()
+            .filter(|c| c.orientation == l3d_hdr::mtf::Orientation::Horizontal)
+        {
+            println!(
+                "  {:40} MTF50 {:>9}  finest grille {}",
+                c.label,
+                c.mtf50_cycles_per_mm
+                    .map(|v| format!("{v:.2}/mm"))
+                    .unwrap_or_else(|| "> Nyquist".into()),
+                c.finest_grille_contrast
+                    .map(|v| format!("{v:.3}"))
+                    .unwrap_or_else(|| "-".into())
+            );
+        }
+        println!(
+            "  wrote      {} files to {}",
+            report.outputs.len(),
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let level = if cli.quiet {
@@ -387,6 +506,7 @@ fn main() -> ExitCode {
         .init();
     let result = match &cli.command {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
+        Command::Mtf(a) => run_mtf(a, cli.quiet),
         Command::Calibrate(a) => {
             l3d_hdr::calibrate::run(&a.measurements, &a.output, a.size, a.flare, a.force).map(|r| {
                 if !cli.quiet {

@@ -72,6 +72,9 @@ pub struct DecomposeConfig {
     /// Also write the solved problem (geometry, bounds, target) as JSON for
     /// the independent reference solvers.
     pub dump_problem: Option<PathBuf>,
+    /// Tomographic optimum or the Seetzen-style heuristic.
+    #[serde(default)]
+    pub mode: solver::Mode,
     /// Printer resolution, registration marks, mirroring of drive images.
     #[serde(default)]
     pub print: PrintOptions,
@@ -95,6 +98,7 @@ impl Default for DecomposeConfig {
             all_views: false,
             dump_problem: None,
             print: PrintOptions::default(),
+            mode: solver::Mode::default(),
         }
     }
 }
@@ -268,10 +272,28 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let geometry = Geometry::new(&display, w, h);
     let op = NormalOperator::new(geometry.clone());
     let bounds = layer_bounds(&display);
-    let (layers, info) =
-        solver::solve(&op, &tgt.absorbance, &bounds, &cfg.solver, None, &mut |s| {
-            progress(Progress::Solver(*s))
-        })?;
+    let (layers, info) = match cfg.mode {
+        solver::Mode::Tomographic => {
+            solver::solve(&op, &tgt.absorbance, &bounds, &cfg.solver, None, &mut |s| {
+                progress(Progress::Solver(*s))
+            })?
+        }
+        solver::Mode::Heuristic => {
+            let layers = solver::heuristic::solve(&display, &tgt.absorbance, w, h, &bounds);
+            let (objective, optimality) =
+                solver::tomographic::evaluate(&op, &tgt.absorbance, &bounds, &layers);
+            let info = solver::SolveInfo {
+                iterations: 0,
+                objective,
+                optimality,
+                converged: false,
+                tolerance: cfg.solver.tolerance,
+                restarts: 0,
+                time_s: t.elapsed().as_secs_f64(),
+            };
+            (layers, info)
+        }
+    };
     stage("solve", t, &mut timings);
 
     progress(Progress::Stage("chroma"));
@@ -460,7 +482,10 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             channel_clipped_low_fraction: ch_lo,
             channel_clipped_high_fraction: ch_hi,
         },
-        solver_method: solver::METHOD.into(),
+        solver_method: match cfg.mode {
+            solver::Mode::Tomographic => solver::METHOD.into(),
+            solver::Mode::Heuristic => solver::heuristic::METHOD.into(),
+        },
         objective: info.objective,
         optimality: info.optimality,
         solver: info,

@@ -5,6 +5,7 @@
 //! on the exact separable normal operator, with the front layer eliminated
 //! in closed form). The slow references live in the tests.
 
+pub mod heuristic;
 pub mod tomographic;
 
 pub use tomographic::{solve, SolveInfo, SolverParams};
@@ -13,6 +14,17 @@ pub use tomographic::{solve, SolveInfo, SolverParams};
 pub const METHOD: &str = "FISTA with adaptive restart on the rear layers, front layer eliminated in closed form, exact separable normal operator";
 
 use serde::{Deserialize, Serialize};
+
+/// Which decomposition to compute.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The optimum of the tomographic objective (MODEL.md).
+    #[default]
+    Tomographic,
+    /// The Seetzen-style heuristic ([`heuristic`]).
+    Heuristic,
+}
 
 /// Box bounds on one layer's absorbance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

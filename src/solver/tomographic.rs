@@ -337,3 +337,29 @@ impl<'a> Evaluator<'a> {
         ((quad + self.c) / (nv * np)).max(0.0)
     }
 }
+
+/// Objective `J` and optimality measure (infinity norm of the projected
+/// per-pixel gradient) of any layers, e.g. a heuristic's.
+pub fn evaluate(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    layers: &[Vec<f64>],
+) -> (f64, f64) {
+    let nv = op.geometry.num_views() as f64;
+    let np = target.len() as f64;
+    let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+    let ha = op.normal(&refs);
+    let b = op.adjoint_of_constant(target);
+    let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+    let mut quad = 0.0;
+    let mut opt = 0.0f64;
+    for k in 0..layers.len() {
+        for ((&a, &h), &bv) in layers[k].iter().zip(&ha[k]).zip(&b[k]) {
+            quad += a * (h - 2.0 * bv);
+            let g = 2.0 / nv * (h - bv);
+            opt = opt.max((a - bounds[k].clamp(a - g)).abs());
+        }
+    }
+    (((quad + c) / (nv * np)).max(0.0), opt)
+}
