@@ -383,7 +383,9 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             r.solver.iterations,
             r.objective,
             r.optimality,
-            if r.solver.converged {
+            if r.config.mode == l3d_hdr::solver::Mode::Heuristic {
+                "heuristic, not an optimum"
+            } else if r.solver.converged {
                 "converged"
             } else {
                 "NOT converged"
