@@ -303,3 +303,62 @@ proptest! {
         prop_assert!(info.objective.is_finite() && info.objective >= 0.0);
     }
 }
+
+#[test]
+fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
+    for (preset, seed) in [
+        ("paper-hdr-2", 11u64),
+        ("paper-hdr-3", 12),
+        ("dual-lcd", 13),
+    ] {
+        let d = display(
+            preset,
+            DisplayOverrides {
+                views_per_axis: Some(5),
+                ..Default::default()
+            },
+        );
+        let (w, h) = (32, 24);
+        let b = bounds(&d);
+        let lo: f64 = b.iter().map(|x| x.lo).sum();
+        let hi: f64 = b.iter().map(|x| x.hi).sum();
+        let t = test_target(w, h, lo, hi, seed);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let (_, info) =
+            solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+        let heur = solver::heuristic::solve(&d, &t, w, h, &b);
+        let (j_heur, _) = solver::tomographic::evaluate(&op, &t, &b, &heur);
+        assert!(
+            j_heur >= info.objective * (1.0 - 1e-9),
+            "{preset}: heuristic {j_heur} < optimum {}",
+            info.objective
+        );
+        // Zero gap: every target inside the range is reproduced exactly.
+        let d0 = display(
+            preset,
+            DisplayOverrides {
+                views_per_axis: Some(5),
+                gap_mm: Some(0.0),
+                ..Default::default()
+            },
+        );
+        let inside: Vec<f64> = t.iter().map(|v| v.clamp(lo, hi)).collect();
+        let op0 = NormalOperator::new(Geometry::new(&d0, w, h));
+        let heur0 = solver::heuristic::solve(&d0, &inside, w, h, &b);
+        let (j0, _) = solver::tomographic::evaluate(&op0, &inside, &b, &heur0);
+        let (_, info0) = solver::solve(
+            &op0,
+            &inside,
+            &b,
+            &SolverParams::default(),
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert!(
+            j0 < 1e-20 && info0.objective < 1e-12,
+            "{preset}: {j0} {}",
+            info0.objective
+        );
+    }
+}
