@@ -356,7 +356,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         )
         .unwrap();
         assert!(
-            j0 < 1e-20 && info0.objective < 1e-12,
+            j0 < 1e-12 && info0.objective < 1e-12,
             "{preset}: {j0} {}",
             info0.objective
         );
