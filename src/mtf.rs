@@ -155,16 +155,6 @@ pub struct MtfCurve {
     pub finest_grille_contrast: Option<f64>,
 }
 
-fn bounds_of(d: &Display) -> Vec<Bounds> {
-    d.layers
-        .iter()
-        .map(|l| {
-            let (lo, hi) = l.absorbance_bounds();
-            Bounds { lo, hi }
-        })
-        .collect()
-}
-
 /// Largest Michelson modulation the display can show.
 pub fn max_modulation(d: &Display) -> f64 {
     let (p, b) = (d.peak_cd_m2(), d.black_cd_m2());
@@ -188,7 +178,7 @@ pub fn measure_curve(
     };
     let m = modulation * max_modulation(d);
     let l0 = 0.5 * (d.peak_cd_m2() + d.black_cd_m2());
-    let bounds = bounds_of(d);
+    let bounds = Bounds::of_display(d);
     let op = NormalOperator::new(Geometry::new(d, w, h));
     let proj = Projector::new(Geometry::new(d, w, h));
     let n = d.views_per_axis;
@@ -381,7 +371,7 @@ pub fn contrast_resolution_chart(
         .iter()
         .map(|l| -(l / d.backlight_cd_m2).ln())
         .collect();
-    let bounds = bounds_of(d);
+    let bounds = Bounds::of_display(d);
     let layers = match mode {
         Mode::Tomographic => {
             let op = NormalOperator::new(Geometry::new(d, w, h));

@@ -158,17 +158,6 @@ pub struct Outcome {
     pub output_dir: PathBuf,
 }
 
-fn layer_bounds(display: &Display) -> Vec<Bounds> {
-    display
-        .layers
-        .iter()
-        .map(|l| {
-            let (lo, hi) = l.absorbance_bounds();
-            Bounds { lo, hi }
-        })
-        .collect()
-}
-
 fn to_transmittance(a: &[f64]) -> Vec<f32> {
     a.iter().map(|v| (-v).exp() as f32).collect()
 }
@@ -271,7 +260,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let t = Instant::now();
     let geometry = Geometry::new(&display, w, h);
     let op = NormalOperator::new(geometry.clone());
-    let bounds = layer_bounds(&display);
+    let bounds = Bounds::of_display(&display);
     let (layers, info) = match cfg.mode {
         solver::Mode::Tomographic => {
             solver::solve(&op, &tgt.absorbance, &bounds, &cfg.solver, None, &mut |s| {

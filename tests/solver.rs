@@ -17,13 +17,7 @@ fn display(preset: &str, ov: DisplayOverrides) -> Display {
 }
 
 fn bounds(d: &Display) -> Vec<Bounds> {
-    d.layers
-        .iter()
-        .map(|l| {
-            let (lo, hi) = l.absorbance_bounds();
-            Bounds { lo, hi }
-        })
-        .collect()
+    Bounds::of_display(d)
 }
 
 /// A smooth target with sharp features, spanning beyond the display range.

@@ -36,6 +36,18 @@ pub struct Bounds {
 }
 
 impl Bounds {
+    /// The absorbance bounds of every layer of `display`, front first.
+    pub fn of_display(display: &crate::display::Display) -> Vec<Bounds> {
+        display
+            .layers
+            .iter()
+            .map(|l| {
+                let (lo, hi) = l.absorbance_bounds();
+                Bounds { lo, hi }
+            })
+            .collect()
+    }
+
     /// Clamp one absorbance.
     #[inline]
     pub fn clamp(&self, a: f64) -> f64 {
