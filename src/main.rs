@@ -552,14 +552,11 @@ fn main() -> ExitCode {
             }
         }),
         Command::Presets => {
-            for (name, text) in PRESETS {
-                let desc = text
-                    .lines()
-                    .find_map(|l| l.strip_prefix("name = "))
-                    .unwrap_or(name);
-                println!("{name:12} {desc}");
-            }
-            Ok(())
+            PRESETS.iter().try_for_each(|(name, _)| {
+                let file = l3d_hdr::display::DisplayFile::preset(name)?;
+                println!("{name:12} {}", file.description);
+                Ok(())
+            })
         }
     };
     match result {
