@@ -48,6 +48,36 @@ fn decompose_ok(input: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     r
 }
 
+/// The float channels of an EXR's first part, as `(name, samples)` in
+/// the file's (sorted) order.
+fn exr_channels(path: &Path) -> Vec<(String, Vec<f32>)> {
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .unwrap();
+    img.layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|c| match &c.sample_data {
+            FlatSamples::F32(v) => (c.name.to_string(), v.clone()),
+            _ => panic!("{}: float samples expected", c.name),
+        })
+        .collect()
+}
+
+fn exr_channel(path: &Path, name: &str) -> Vec<f32> {
+    exr_channels(path)
+        .into_iter()
+        .find(|(n, _)| n == name)
+        .unwrap()
+        .1
+}
+
 /// A small HDR test pattern: a dim gradient with a bright patch and colour.
 fn pattern(w: usize, h: usize) -> Vec<[f32; 3]> {
     (0..w * h)
@@ -141,36 +171,14 @@ fn bundled_dwab_sample_default_preset() {
         .unwrap()
         .starts_with('2'));
     // The front layer has R, G, B and Y; a rear one only Y.
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out.join("layer-0.exr"))
-        .unwrap();
-    let names: Vec<String> = img
-        .layer_data
-        .channel_data
-        .list
-        .iter()
-        .map(|c| c.name.to_string())
+    let names: Vec<String> = exr_channels(&out.join("layer-0.exr"))
+        .into_iter()
+        .map(|c| c.0)
         .collect();
     assert_eq!(names, ["B", "G", "R", "Y"]);
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out.join("layer-2.exr"))
-        .unwrap();
-    let names: Vec<String> = img
-        .layer_data
-        .channel_data
-        .list
-        .iter()
-        .map(|c| c.name.to_string())
+    let names: Vec<String> = exr_channels(&out.join("layer-2.exr"))
+        .into_iter()
+        .map(|c| c.0)
         .collect();
     assert_eq!(names, ["Y"]);
 }
@@ -246,28 +254,7 @@ fn luminance_only_exr_gives_a_neutral_front_layer() {
     let out = d.path().join("o");
     let r = decompose_ok(&p, &out, FAST);
     assert_eq!(r["input"]["channels"], serde_json::json!(["Y"]));
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out.join("layer-0.exr"))
-        .unwrap();
-    let get = |n: &str| -> Vec<f32> {
-        match &img
-            .layer_data
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == n)
-            .unwrap()
-            .sample_data
-        {
-            FlatSamples::F32(v) => v.clone(),
-            _ => panic!("float expected"),
-        }
-    };
+    let get = |n: &str| exr_channel(&out.join("layer-0.exr"), n);
     let (r_, g_, b_) = (get("R"), get("G"), get("B"));
     for i in 0..W * H {
         assert!((r_[i] - g_[i]).abs() < 1e-6 && (g_[i] - b_[i]).abs() < 1e-6);
@@ -438,26 +425,7 @@ fn drive_images_carry_the_pitch_and_views_match_the_input_scale() {
     assert_eq!(rd.info().bit_depth, png::BitDepth::Sixteen);
     // The centre view, in input units, matches the input where nothing
     // clips (peak-max: nothing clips at the top; dark pixels may).
-    let view = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out.join("view-1-1.exr"))
-        .unwrap();
-    let rch = match &view
-        .layer_data
-        .channel_data
-        .list
-        .iter()
-        .find(|c| c.name.to_string() == "R")
-        .unwrap()
-        .sample_data
-    {
-        FlatSamples::F32(v) => v.clone(),
-        _ => panic!(),
-    };
+    let rch = exr_channel(&out.join("view-1-1.exr"), "R");
     let src = pattern(W, H);
     let peak = src
         .iter()
@@ -754,18 +722,7 @@ fn response_lut_maps_transmittance_to_drive_values() {
         &out,
         &["--display", disp.to_str().unwrap(), "--views", "3"],
     );
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out.join("layer-1.exr"))
-        .unwrap();
-    let t = match &img.layer_data.channel_data.list[0].sample_data {
-        FlatSamples::F32(v) => v.clone(),
-        _ => panic!(),
-    };
+    let t = exr_channel(&out.join("layer-1.exr"), "Y");
     let dec = png::Decoder::new(std::io::BufReader::new(
         std::fs::File::open(out.join("layer-1.png")).unwrap(),
     ));
@@ -793,18 +750,7 @@ fn response_lut_maps_transmittance_to_drive_values() {
     let mut rd = dec.read_info().unwrap();
     let mut buf = vec![0u8; rd.output_buffer_size().unwrap()];
     rd.next_frame(&mut buf).unwrap();
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(out2.join("layer-1.exr"))
-        .unwrap();
-    let t = match &img.layer_data.channel_data.list[0].sample_data {
-        FlatSamples::F32(v) => v.clone(),
-        _ => panic!(),
-    };
+    let t = exr_channel(&out2.join("layer-1.exr"), "Y");
     for (b, tv) in buf.chunks_exact(2).zip(&t) {
         let c = u16::from_be_bytes([b[0], b[1]]);
         assert_eq!(c, (tv * 65535.0).round() as u16);
