@@ -36,24 +36,25 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
         .collect();
     let s: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|v| v / s).collect();
-    let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            tmp[y * w + x] = (-r..=r)
-                .map(|d| {
-                    let xx = (x as isize + d).clamp(0, w as isize - 1) as usize;
-                    k[(d + r) as usize] * img[y * w + xx]
-                })
-                .sum();
-        }
-    }
+    let along_x = convolve_axis(img, w, h, &k, true);
+    convolve_axis(&along_x, w, h, &k, false)
+}
+
+/// Convolve rows (`along_x`) or columns with the odd kernel `k`, clamping
+/// at the edges.
+fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f64> {
+    let r = (k.len() / 2) as isize;
     let mut out = vec![0.0; w * h];
     for y in 0..h {
         for x in 0..w {
             out[y * w + x] = (-r..=r)
                 .map(|d| {
-                    let yy = (y as isize + d).clamp(0, h as isize - 1) as usize;
-                    k[(d + r) as usize] * tmp[yy * w + x]
+                    let q = if along_x {
+                        y * w + (x as isize + d).clamp(0, w as isize - 1) as usize
+                    } else {
+                        (y as isize + d).clamp(0, h as isize - 1) as usize * w + x
+                    };
+                    k[(d + r) as usize] * img[q]
                 })
                 .sum();
         }
