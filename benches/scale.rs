@@ -220,18 +220,7 @@ fn scipy_side_by_side() {
         let ours = start.elapsed().as_secs_f64();
         let dir = tempfile::tempdir().unwrap();
         let prob = dir.path().join("p.json");
-        let dump = l3d_hdr::pipeline::ProblemDump {
-            width: n,
-            height: n,
-            depths_mm: d.layers.iter().map(|l| l.depth_mm).collect(),
-            pitch_mm: d.pitch_mm,
-            spacer_index: d.spacer_index,
-            views_per_axis: d.views_per_axis,
-            fov_deg: d.fov_deg,
-            bounds: b.iter().map(|x| [x.lo, x.hi]).collect(),
-            target_absorbance: t,
-            objective: info.objective,
-        };
+        let dump = l3d_hdr::pipeline::ProblemDump::new(&d, n, n, t, info.objective);
         std::fs::write(&prob, serde_json::to_string(&dump).unwrap()).unwrap();
         let res = dir.path().join("r.json");
         let st = Command::new("python3")

@@ -416,18 +416,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         wrote(file, &mut outputs, progress);
     }
     if let Some(p) = &cfg.dump_problem {
-        let problem = ProblemDump {
-            width: w,
-            height: h,
-            depths_mm: display.layers.iter().map(|l| l.depth_mm).collect(),
-            pitch_mm: display.pitch_mm,
-            spacer_index: display.spacer_index,
-            views_per_axis: display.views_per_axis,
-            fov_deg: display.fov_deg,
-            bounds: bounds.iter().map(|b| [b.lo, b.hi]).collect(),
-            target_absorbance: tgt.absorbance.clone(),
-            objective: info.objective,
-        };
+        let problem = ProblemDump::new(&display, w, h, tgt.absorbance.clone(), info.objective);
         write::write_json(p, &problem)?;
         wrote(p.display().to_string(), &mut outputs, progress);
     }
@@ -516,4 +505,32 @@ pub struct ProblemDump {
     pub target_absorbance: Vec<f64>,
     /// The objective this tool reached.
     pub objective: f64,
+}
+
+impl ProblemDump {
+    /// The problem of `display` for target absorbance `target_absorbance`
+    /// (`width x height`), with the objective this tool reached.
+    pub fn new(
+        display: &Display,
+        width: usize,
+        height: usize,
+        target_absorbance: Vec<f64>,
+        objective: f64,
+    ) -> Self {
+        Self {
+            width,
+            height,
+            depths_mm: display.layers.iter().map(|l| l.depth_mm).collect(),
+            pitch_mm: display.pitch_mm,
+            spacer_index: display.spacer_index,
+            views_per_axis: display.views_per_axis,
+            fov_deg: display.fov_deg,
+            bounds: Bounds::of_display(display)
+                .iter()
+                .map(|b| [b.lo, b.hi])
+                .collect(),
+            target_absorbance,
+            objective,
+        }
+    }
 }

@@ -121,18 +121,7 @@ fn fast_solver_matches_slow_reference() {
 }
 
 fn dump(d: &Display, w: usize, h: usize, target: Vec<f64>, objective: f64, path: &std::path::Path) {
-    let p = ProblemDump {
-        width: w,
-        height: h,
-        depths_mm: d.layers.iter().map(|l| l.depth_mm).collect(),
-        pitch_mm: d.pitch_mm,
-        spacer_index: d.spacer_index,
-        views_per_axis: d.views_per_axis,
-        fov_deg: d.fov_deg,
-        bounds: bounds(d).iter().map(|b| [b.lo, b.hi]).collect(),
-        target_absorbance: target,
-        objective,
-    };
+    let p = ProblemDump::new(d, w, h, target, objective);
     std::fs::write(path, serde_json::to_string(&p).unwrap()).unwrap();
 }
 
