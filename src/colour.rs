@@ -22,6 +22,12 @@ pub const BUILTIN_CONFIG: &str = "ocio://default";
 pub const DEFAULT_LINEAR: &str = "Linear Rec.709 (sRGB)";
 /// Default input space for display-encoded integer files (PNG/TIFF).
 pub const DEFAULT_ENCODED: &str = "sRGB - Texture";
+
+/// Rec.709 luminance weights, derived from its primaries and D65 (the values
+/// `Colour::luminance_weights` derives through OCIO; tests/colour_reference.rs
+/// checks them). Used where an image has no colourspace to speak of, as a
+/// measured PSF.
+pub const REC709_WEIGHTS: [f64; 3] = [0.212639, 0.715169, 0.072192];
 const AP0_TO_XYZ_D65: &str = "UTILITY - ACES-AP0_to_CIE-XYZ-D65_BFD";
 
 /// What the user asked for.

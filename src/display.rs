@@ -6,6 +6,7 @@
 //! and validates. Presets live in `calibration/presets/*.toml` and are
 //! compiled into the binary so that `--preset NAME` works from any folder.
 
+use crate::backlight::{Led, LedSpec, PsfSpec};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -30,6 +31,10 @@ pub const PRESETS: &[(&str, &str)] = &[
     (
         "dual-lcd",
         include_str!("../calibration/presets/dual-lcd.toml"),
+    ),
+    (
+        "led-lcd",
+        include_str!("../calibration/presets/led-lcd.toml"),
     ),
 ];
 
@@ -90,6 +95,8 @@ pub enum BacklightSpec {
         /// Luminance in cd/m^2 (seen through the layers at `t = 1`).
         luminance_cd_m2: f64,
     },
+    /// An array of individually driven LEDs ([`crate::backlight`]).
+    Led(LedSpec),
 }
 
 /// The viewing cone.
@@ -155,8 +162,12 @@ pub struct Display {
     pub spacer_index: f64,
     /// Layers, front first.
     pub layers: Vec<Layer>,
-    /// Uniform backlight luminance, cd/m^2.
+    /// Backlight luminance `B`, cd/m^2: the uniform backlight's, or an LED
+    /// backlight's nominal full white ([`Led::full_white_cd_m2`]).
     pub backlight_cd_m2: f64,
+    /// The LED backlight, when the display has one instead of a uniform
+    /// backlight.
+    pub led: Option<Led>,
     /// Views per axis.
     pub views_per_axis: usize,
     /// Full field of view, degrees.
@@ -178,6 +189,20 @@ pub struct DisplayOverrides {
     pub black_level: Option<f64>,
     pub t_max: Option<f64>,
     pub backlight_cd_m2: Option<f64>,
+    /// LED backlights only: LED pitch, mm.
+    #[serde(default)]
+    pub led_pitch_mm: Option<f64>,
+    /// LED backlights only: width of the PSF, mm (Gaussian sigma or
+    /// Lambertian height).
+    #[serde(default)]
+    pub psf_width_mm: Option<f64>,
+    /// LED backlights only: distance of the emitting plane behind the
+    /// rearmost layer, mm.
+    #[serde(default)]
+    pub led_distance_mm: Option<f64>,
+    /// LED backlights only: total power cap, W.
+    #[serde(default)]
+    pub power_cap_w: Option<f64>,
 }
 
 impl DisplayFile {
@@ -205,13 +230,7 @@ impl DisplayFile {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut file = Self::from_toml(&text, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
-        for layer in &mut file.layer {
-            if let Some(lut) = &layer.lut {
-                if lut.is_relative() {
-                    layer.lut = Some(base.join(lut));
-                }
-            }
-        }
+        file.anchor_paths(base);
         Ok(file)
     }
 
@@ -227,15 +246,31 @@ impl DisplayFile {
         let origin = PathBuf::from(format!("calibration/presets/{name}.toml"));
         let mut file = Self::from_toml(text, &origin)?;
         // Preset LUT paths are relative to the crate root (shipped in luts/).
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        for layer in &mut file.layer {
-            if let Some(lut) = &layer.lut {
-                if lut.is_relative() {
-                    layer.lut = Some(root.join(lut));
-                }
+        file.anchor_paths(Path::new(env!("CARGO_MANIFEST_DIR")));
+        Ok(file)
+    }
+
+    /// Make every relative path in the file (layer LUTs, the LED drive LUT,
+    /// a measured PSF) relative to `base`.
+    fn anchor_paths(&mut self, base: &Path) {
+        let anchor = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
+        for layer in &mut self.layer {
+            if let Some(lut) = &mut layer.lut {
+                anchor(lut);
             }
         }
-        Ok(file)
+        if let BacklightSpec::Led(spec) = &mut self.backlight {
+            if let Some(lut) = &mut spec.drive_lut {
+                anchor(lut);
+            }
+            if let PsfSpec::Measured { path, .. } = &mut spec.psf {
+                anchor(path);
+            }
+        }
     }
 
     /// Apply command-line overrides, resolve and validate.
@@ -297,14 +332,56 @@ impl DisplayFile {
             views,
             ..
         } = self;
-        let BacklightSpec::Uniform { luminance_cd_m2 } = backlight;
+        let led_override = ov.led_pitch_mm.is_some()
+            || ov.psf_width_mm.is_some()
+            || ov.led_distance_mm.is_some()
+            || ov.power_cap_w.is_some();
+        let (backlight_cd_m2, led) = match backlight {
+            BacklightSpec::Uniform { luminance_cd_m2 } => {
+                if led_override {
+                    return Err(Error::param(
+                        "LED pitch, PSF width, LED distance and power cap apply to LED backlights; this display has a uniform backlight",
+                    ));
+                }
+                (ov.backlight_cd_m2.unwrap_or(*luminance_cd_m2), None)
+            }
+            BacklightSpec::Led(spec) => {
+                if ov.backlight_cd_m2.is_some() {
+                    return Err(Error::param(
+                        "an LED backlight's luminance follows from led_peak_cd_m2 and its PSF: set those in the display file instead of --backlight",
+                    ));
+                }
+                let mut spec = spec.clone();
+                if let Some(p) = ov.led_pitch_mm {
+                    spec.pitch_mm = p;
+                }
+                if let Some(d) = ov.led_distance_mm {
+                    spec.distance_mm = d;
+                }
+                if let Some(c) = ov.power_cap_w {
+                    spec.power_cap_w = Some(c);
+                }
+                if let Some(wd) = ov.psf_width_mm {
+                    match &mut spec.psf {
+                        PsfSpec::Gaussian { sigma_mm } => *sigma_mm = wd,
+                        PsfSpec::Lambertian { height_mm } => *height_mm = wd,
+                        PsfSpec::Measured { .. } => {
+                            return Err(Error::param("a measured PSF has no width to override"))
+                        }
+                    }
+                }
+                let led = Led::resolve(spec)?;
+                (led.full_white_cd_m2(), Some(led))
+            }
+        };
         let display = Display {
             name: name.clone(),
             description: description.clone(),
             pitch_mm: ov.pitch_mm.unwrap_or(stack.pitch_mm),
             spacer_index: ov.spacer_index.unwrap_or(stack.spacer_index),
             layers,
-            backlight_cd_m2: ov.backlight_cd_m2.unwrap_or(*luminance_cd_m2),
+            backlight_cd_m2,
+            led,
             views_per_axis: ov.views_per_axis.unwrap_or(views.n),
             fov_deg: ov.fov_deg.unwrap_or(views.fov_deg),
         };
@@ -494,14 +571,29 @@ impl Display {
         self.backlight_cd_m2 * self.layers.iter().map(|l| l.t_max).product::<f64>()
     }
 
-    /// Display black `B * prod t_min`, cd/m^2.
+    /// Display black `B * prod t_min` (times the LEDs' dimming floor where
+    /// the backlight is an LED array), cd/m^2.
     pub fn black_cd_m2(&self) -> f64 {
-        self.backlight_cd_m2 * self.layers.iter().map(|l| l.t_min).product::<f64>()
+        self.backlight_cd_m2
+            * self.backlight_floor()
+            * self.layers.iter().map(|l| l.t_min).product::<f64>()
     }
 
-    /// Dynamic range `prod c_k`.
+    /// Dynamic range `prod c_k` (divided by the LEDs' dimming floor where
+    /// the backlight is an LED array).
     pub fn dynamic_range(&self) -> f64 {
-        self.layers.iter().map(Layer::contrast).product()
+        self.layers.iter().map(Layer::contrast).product::<f64>() / self.backlight_floor()
+    }
+
+    /// The lowest relative backlight level: the LEDs' `min_level`, or 1.
+    pub fn backlight_floor(&self) -> f64 {
+        self.led.as_ref().map_or(1.0, |l| l.spec.min_level)
+    }
+
+    /// Number of modulating planes: the layers, plus the LED backlight's
+    /// emitting plane where there is one (it is the last plane).
+    pub fn num_planes(&self) -> usize {
+        self.layers.len() + self.led.is_some() as usize
     }
 
     /// This display written back as a display file (version 1), so a run can
@@ -527,8 +619,11 @@ impl Display {
                     ..Default::default()
                 })
                 .collect(),
-            backlight: BacklightSpec::Uniform {
-                luminance_cd_m2: self.backlight_cd_m2,
+            backlight: match &self.led {
+                None => BacklightSpec::Uniform {
+                    luminance_cd_m2: self.backlight_cd_m2,
+                },
+                Some(led) => BacklightSpec::Led(led.to_spec()),
             },
             views: ViewSpec {
                 n: self.views_per_axis,

@@ -23,6 +23,7 @@
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
 #![deny(unsafe_code)]
 
+pub mod backlight;
 pub mod banded;
 pub mod calibrate;
 pub mod chroma;

@@ -159,6 +159,18 @@ struct DisplayArgs {
     /// Backlight luminance, cd/m^2.
     #[arg(long = "backlight-nits", value_name = "CD_M2")]
     backlight_cd_m2: Option<f64>,
+    /// LED backlights: distance between neighbouring LEDs, mm.
+    #[arg(long = "led-pitch", value_name = "MM")]
+    led_pitch_mm: Option<f64>,
+    /// LED backlights: PSF width, mm (Gaussian sigma, Lambertian height).
+    #[arg(long = "psf-width", value_name = "MM")]
+    psf_width_mm: Option<f64>,
+    /// LED backlights: distance of the diffuser behind the rearmost layer, mm.
+    #[arg(long = "led-distance", value_name = "MM")]
+    led_distance_mm: Option<f64>,
+    /// LED backlights: cap on the total LED power, W.
+    #[arg(long = "power-cap", value_name = "W")]
+    power_cap_w: Option<f64>,
 }
 
 impl DisplayArgs {
@@ -181,6 +193,10 @@ impl DisplayArgs {
             black_level: self.black_level,
             t_max: self.t_max,
             backlight_cd_m2: self.backlight_cd_m2,
+            led_pitch_mm: self.led_pitch_mm,
+            psf_width_mm: self.psf_width_mm,
+            led_distance_mm: self.led_distance_mm,
+            power_cap_w: self.power_cap_w,
         }
     }
 }

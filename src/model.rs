@@ -55,7 +55,7 @@ impl Geometry {
         height: usize,
         angles_deg: Vec<f64>,
     ) -> Self {
-        let shifts_px = display
+        let mut shifts_px: Vec<Vec<f64>> = display
             .layers
             .iter()
             .map(|l| {
@@ -65,6 +65,25 @@ impl Geometry {
                     .collect()
             })
             .collect();
+        // An LED backlight's emitting plane is one more plane, behind the
+        // rearmost layer across a cavity of its own refractive index.
+        if let Some(led) = &display.led {
+            let z_last = display.layers.last().map_or(0.0, |l| l.depth_mm);
+            shifts_px.push(
+                angles_deg
+                    .iter()
+                    .map(|&t| {
+                        shift_px(z_last, t, display.spacer_index, display.pitch_mm)
+                            + shift_px(
+                                led.spec.distance_mm,
+                                t,
+                                led.spec.cavity_index,
+                                display.pitch_mm,
+                            )
+                    })
+                    .collect(),
+            );
+        }
         Self {
             width,
             height,
@@ -73,7 +92,8 @@ impl Geometry {
         }
     }
 
-    /// Number of layers.
+    /// Number of planes: the layers, plus an LED backlight's emitting plane
+    /// (the last) where the display has one.
     pub fn num_layers(&self) -> usize {
         self.shifts_px.len()
     }

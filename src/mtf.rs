@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::model::Geometry;
 use crate::pipeline::DisplaySource;
 use crate::projector::{NormalOperator, Projector};
-use crate::solver::{self, Bounds, Mode, SolverParams};
+use crate::solver::{self, Mode, SolverParams};
 use serde::{Deserialize, Serialize};
 
 /// Samples in the measurement window along the grating (frequencies are
@@ -178,7 +178,6 @@ pub fn measure_curve(
     };
     let m = modulation * max_modulation(d);
     let l0 = 0.5 * (d.peak_cd_m2() + d.black_cd_m2());
-    let bounds = Bounds::of_display(d);
     let op = NormalOperator::new(Geometry::new(d, w, h));
     let proj = Projector::new(Geometry::new(d, w, h));
     let n = d.views_per_axis;
@@ -196,13 +195,9 @@ pub fn measure_curve(
                 -(l.clamp(d.black_cd_m2(), d.peak_cd_m2()) / d.backlight_cd_m2).ln()
             })
             .collect();
-        let layers = match mode {
-            Mode::Tomographic => {
-                solver::solve(&op, &target, &bounds, &cfg.solver, None, &mut |_| {})?.0
-            }
-            Mode::Heuristic => solver::heuristic::solve(d, &target, w, h, &bounds),
-        };
-        let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+        let solution =
+            solver::decompose_luminance(d, &op, &target, mode, &cfg.solver, &mut |_| {})?;
+        let refs = solution.planes();
         let (mut sum, mut worst, mut worst_view) = (0.0, f64::INFINITY, (0, 0));
         for v in 0..n * n {
             let (vx, vy) = (v % n, v / n);
@@ -371,16 +366,10 @@ pub fn contrast_resolution_chart(
         .iter()
         .map(|l| -(l / d.backlight_cd_m2).ln())
         .collect();
-    let bounds = Bounds::of_display(d);
-    let layers = match mode {
-        Mode::Tomographic => {
-            let op = NormalOperator::new(Geometry::new(d, w, h));
-            solver::solve(&op, &a_star, &bounds, solver, None, &mut |_| {})?.0
-        }
-        Mode::Heuristic => solver::heuristic::solve(d, &a_star, w, h, &bounds),
-    };
+    let op = NormalOperator::new(Geometry::new(d, w, h));
+    let solution = solver::decompose_luminance(d, &op, &a_star, mode, solver, &mut |_| {})?;
     let proj = Projector::new(Geometry::from_angles(d, w, h, vec![0.0]));
-    let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+    let refs = solution.planes();
     let view: Vec<f64> = proj
         .forward_view(&refs, 0, 0)
         .iter()

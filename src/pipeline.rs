@@ -14,7 +14,9 @@ use crate::lut::{self, ResponseLut};
 use crate::model::Geometry;
 use crate::print::{self, PrintOptions};
 use crate::projector::{NormalOperator, Projector};
-use crate::report::{InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION};
+use crate::report::{
+    BacklightReport, InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION,
+};
 use crate::simulate;
 use crate::solver::{self, Bounds, IterationState, SolverParams};
 use crate::target::{self, PeakRule};
@@ -171,6 +173,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     };
     cfg.validate()?;
     let display = cfg.display.resolve(&cfg.overrides)?;
+    if display.led.is_some() && cfg.dump_problem.is_some() {
+        return Err(Error::param(
+            "--dump-problem writes the stacked problem for the reference solvers, which model no LED backlight; use a display with a uniform backlight",
+        ));
+    }
 
     // Colour config and LUTs first: a bad name fails before any decoding.
     progress(Progress::Stage("colour setup"));
@@ -191,7 +198,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         part: cfg.part.clone(),
         sample_rule: cfg.sample_rule,
         max_bytes: Some(cfg.max_memory_mib << 20),
-        bytes_per_pixel: bytes_per_pixel(display.num_layers()),
+        bytes_per_pixel: bytes_per_pixel(display.num_planes()),
     };
     let original = io::read_image(&cfg.input, &read_opts)?;
     if original.info.invalid_samples.total() > 0 {
@@ -261,40 +268,30 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let geometry = Geometry::new(&display, w, h);
     let op = NormalOperator::new(geometry.clone());
     let bounds = Bounds::of_display(&display);
-    let (layers, info) = match cfg.mode {
-        solver::Mode::Tomographic => {
-            solver::solve(&op, &tgt.absorbance, &bounds, &cfg.solver, None, &mut |s| {
-                progress(Progress::Solver(*s))
-            })?
-        }
-        solver::Mode::Heuristic => {
-            let layers = solver::heuristic::solve(&display, &tgt.absorbance, w, h, &bounds);
-            let (objective, optimality) =
-                solver::tomographic::evaluate(&op, &tgt.absorbance, &bounds, &layers);
-            let info = solver::SolveInfo {
-                iterations: 0,
-                objective,
-                optimality,
-                converged: false,
-                tolerance: cfg.solver.tolerance,
-                restarts: 0,
-                time_s: t.elapsed().as_secs_f64(),
-            };
-            (layers, info)
-        }
-    };
+    let solution = solver::decompose_luminance(
+        &display,
+        &op,
+        &tgt.absorbance,
+        cfg.mode,
+        &cfg.solver,
+        &mut |s| progress(Progress::Solver(*s)),
+    )?;
+    let info = solution.info.clone();
+    let layers = solution.layers.clone();
+    let rear_planes = solution.rear_planes();
     stage("solve", t, &mut timings);
 
     progress(Progress::Stage("chroma"));
     let t = Instant::now();
-    let front_rgb = chroma::front_layers(&op, &channel_targets, &layers[1..], bounds[0]);
+    let front_rgb = chroma::front_layers(&op, &channel_targets, &rear_planes, bounds[0]);
     drop(op);
     stage("chroma", t, &mut timings);
 
     progress(Progress::Stage("simulate"));
     let t = Instant::now();
     let projector = Projector::new(geometry);
-    let metrics = simulate::cone_metrics(&projector, &layers, &tgt.absorbance, &display);
+    let planes: Vec<Vec<f64>> = solution.planes().iter().map(|p| p.to_vec()).collect();
+    let metrics = simulate::cone_metrics(&projector, &planes, &tgt.absorbance, &display);
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);
@@ -313,7 +310,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     progress(Progress::Stage("write"));
     let dir = &cfg.output_dir;
     let chroma_tag = (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities);
-    let total = 3 * layers.len() + views.len() + 2 + cfg.dump_problem.is_some() as usize;
+    let total = 3 * layers.len()
+        + views.len()
+        + 2
+        + 2 * solution.led.is_some() as usize
+        + cfg.dump_problem.is_some() as usize;
     let mut outputs = Vec::new();
     let mut done = 0;
     let mut wrote =
@@ -402,7 +403,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             w,
             h,
             &front_rgb,
-            &layers[1..],
+            &rear_planes,
             (*tx, *ty),
             tgt.scale,
         );
@@ -415,6 +416,29 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         write::write_exr(&dir.join(&file), w, h, &chans, chroma_tag)?;
         wrote(file, &mut outputs, progress);
     }
+    let led_report = match (&solution.led, &display.led) {
+        (Some(sol), Some(led)) => {
+            let (name, csv) = write_led_outputs(dir, w, h, &display, led, sol, chroma_tag)?;
+            wrote(name, &mut outputs, progress);
+            wrote(csv, &mut outputs, progress);
+            let n = sol.levels.len();
+            let fold =
+                |f: fn(f64, f64) -> f64, init: f64, v: &[f64]| v.iter().copied().fold(init, f);
+            Some(BacklightReport {
+                leds: n,
+                full_white_cd_m2: display.backlight_cd_m2,
+                power_w: sol.power_w,
+                full_power_w: n as f64 * led.spec.led_power_w,
+                power_cap_w: led.spec.power_cap_w,
+                level_min: fold(f64::min, f64::INFINITY, &sol.levels),
+                level_mean: sol.levels.iter().sum::<f64>() / n as f64,
+                level_max: fold(f64::max, 0.0, &sol.levels),
+                field_min_cd_m2: fold(f64::min, f64::INFINITY, &sol.field_cd_m2),
+                field_max_cd_m2: fold(f64::max, 0.0, &sol.field_cd_m2),
+            })
+        }
+        _ => None,
+    };
     if let Some(p) = &cfg.dump_problem {
         let problem = ProblemDump::new(&display, w, h, tgt.absorbance.clone(), info.objective);
         write::write_json(p, &problem)?;
@@ -460,10 +484,8 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             channel_clipped_low_fraction: ch_lo,
             channel_clipped_high_fraction: ch_hi,
         },
-        solver_method: match cfg.mode {
-            solver::Mode::Tomographic => solver::METHOD.into(),
-            solver::Mode::Heuristic => solver::heuristic::METHOD.into(),
-        },
+        solver_method: solution.method.into(),
+        backlight: led_report,
         objective: info.objective,
         optimality: info.optimality,
         solver: info,
@@ -485,6 +507,50 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         report,
         output_dir: dir.clone(),
     })
+}
+
+/// Write `backlight.exr` (the backlight's luminance at every pixel centre,
+/// cd/m^2, channel Y) and `leds.csv` (one row per LED: position, level,
+/// drive value through the drive LUT, 16-bit code, power). Returns the two
+/// names.
+pub fn write_led_outputs(
+    dir: &Path,
+    w: usize,
+    h: usize,
+    display: &Display,
+    led: &crate::backlight::Led,
+    sol: &solver::led::LedSolution,
+    chroma_tag: Option<exr::meta::attribute::Chromaticities>,
+) -> Result<(String, String)> {
+    let field = crate::backlight::LedField::new(led, w, h, display.pitch_mm)?;
+    let name = "backlight.exr".to_string();
+    let y: Vec<f32> = sol.field_cd_m2.iter().map(|&v| v as f32).collect();
+    write::write_exr(&dir.join(&name), w, h, &[("Y", y)], chroma_tag)?;
+    let drive_lut = ResponseLut::for_layer(led.spec.drive_lut.as_deref())?;
+    let mut rgb: Vec<f32> = sol.levels.iter().flat_map(|&u| [u as f32; 3]).collect();
+    drive_lut.to_drive(&mut rgb)?;
+    let csv_name = "leds.csv".to_string();
+    let path = dir.join(&csv_name);
+    write::atomic_write(&path, |f| {
+        use std::io::Write;
+        let mut text = String::from("led,row,x_mm,y_mm,level,drive,code16,power_w\n");
+        for (i, (s, &u)) in field.sites.iter().zip(&sol.levels).enumerate() {
+            let d = rgb[3 * i];
+            text.push_str(&format!(
+                "{i},{},{:.4},{:.4},{:.6},{:.6},{},{:.6}\n",
+                s.row,
+                s.x_mm,
+                s.y_mm,
+                u,
+                d,
+                lut::to_code16(d),
+                u * led.spec.led_power_w
+            ));
+        }
+        f.write_all(text.as_bytes())
+            .map_err(|e| Error::io(&path, e))
+    })?;
+    Ok((name, csv_name))
 }
 
 /// The solved problem, for the independent reference solvers in

@@ -66,6 +66,9 @@ pub struct Report {
     pub colour: ColourSummary,
     pub target: TargetSummary,
     pub solver_method: String,
+    /// The LED backlight's solution, for LED displays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub backlight: Option<BacklightReport>,
     pub solver: SolveInfo,
     /// `J` at the solution (nepers^2), MODEL.md "Objective".
     pub objective: f64,
@@ -77,4 +80,23 @@ pub struct Report {
     pub total_time_s: f64,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
+}
+
+/// What an LED backlight did in one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BacklightReport {
+    pub leds: usize,
+    /// Nominal full white `B`, cd/m^2.
+    pub full_white_cd_m2: f64,
+    /// Electrical power of the solution, W.
+    pub power_w: f64,
+    /// Power with every LED at full output, W.
+    pub full_power_w: f64,
+    pub power_cap_w: Option<f64>,
+    pub level_min: f64,
+    pub level_mean: f64,
+    pub level_max: f64,
+    /// Backlight luminance over the image, cd/m^2.
+    pub field_min_cd_m2: f64,
+    pub field_max_cd_m2: f64,
 }

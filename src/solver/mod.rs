@@ -6,6 +6,7 @@
 //! in closed form). The slow references live in the tests.
 
 pub mod heuristic;
+pub mod led;
 pub mod tomographic;
 
 pub use tomographic::{solve, SolveInfo, SolverParams};
@@ -64,4 +65,122 @@ pub struct IterationState {
     pub objective: f64,
     /// Gradient-mapping norm, the stopping measure (nepers).
     pub optimality: f64,
+}
+
+/// A luminance decomposition in either mode, for stacked or LED displays.
+#[derive(Debug, Clone)]
+pub struct Decomposition {
+    /// Layer absorbances, front first.
+    pub layers: Vec<Vec<f64>>,
+    /// The LED backlight's levels and field, for LED displays.
+    pub led: Option<led::LedSolution>,
+    pub info: SolveInfo,
+    /// The method, as written into reports.
+    pub method: &'static str,
+}
+
+impl Decomposition {
+    /// Every plane of the model: the layers, then the backlight plane.
+    pub fn planes(&self) -> Vec<&[f64]> {
+        let mut p: Vec<&[f64]> = self.layers.iter().map(|l| l.as_slice()).collect();
+        if let Some(l) = &self.led {
+            p.push(&l.absorbance);
+        }
+        p
+    }
+
+    /// The planes behind the front layer (what the front compensates).
+    pub fn rear_planes(&self) -> Vec<Vec<f64>> {
+        self.planes()[1..].iter().map(|p| p.to_vec()).collect()
+    }
+}
+
+/// Decompose target absorbance `target` (`width x height`) on `display` in
+/// `mode`. `op` is the normal operator of all the display's planes
+/// (`NormalOperator::new(Geometry::new(display, width, height))`).
+pub fn decompose_luminance(
+    display: &crate::display::Display,
+    op: &crate::projector::NormalOperator,
+    target: &[f64],
+    mode: Mode,
+    params: &SolverParams,
+    callback: &mut dyn FnMut(&IterationState),
+) -> crate::error::Result<Decomposition> {
+    let start = std::time::Instant::now();
+    let (w, h) = (op.geometry.width, op.geometry.height);
+    let bounds = Bounds::of_display(display);
+    match &display.led {
+        None => {
+            let (layers, info, method) = match mode {
+                Mode::Tomographic => {
+                    let (l, i) = solve(op, target, &bounds, params, None, callback)?;
+                    (l, i, METHOD)
+                }
+                Mode::Heuristic => {
+                    let layers = heuristic::solve(display, target, w, h, &bounds);
+                    let (objective, optimality) =
+                        tomographic::evaluate(op, target, &bounds, &layers);
+                    let info = SolveInfo {
+                        iterations: 0,
+                        objective,
+                        optimality,
+                        converged: false,
+                        tolerance: params.tolerance,
+                        restarts: 0,
+                        time_s: start.elapsed().as_secs_f64(),
+                        led_optimality: None,
+                    };
+                    (layers, info, heuristic::METHOD)
+                }
+            };
+            Ok(Decomposition {
+                layers,
+                led: None,
+                info,
+                method,
+            })
+        }
+        Some(spec) => {
+            let field = crate::backlight::LedField::new(spec, w, h, display.pitch_mm)?;
+            match mode {
+                Mode::Tomographic => {
+                    let (layers, led, info) =
+                        led::solve_tomographic(display, &field, op, target, params, callback)?;
+                    Ok(Decomposition {
+                        layers,
+                        led: Some(led),
+                        info,
+                        method: led::METHOD,
+                    })
+                }
+                Mode::Heuristic => {
+                    let (layers, led) = led::solve_heuristic(display, &field, op, target)?;
+                    let mut all = layers.clone();
+                    all.push(led.absorbance.clone());
+                    let mut pb = bounds.clone();
+                    pb.push(Bounds {
+                        lo: f64::NEG_INFINITY,
+                        hi: f64::INFINITY,
+                    });
+                    let (objective, optimality) = tomographic::evaluate(op, target, &pb, &all);
+                    let info = SolveInfo {
+                        iterations: 0,
+                        objective,
+                        optimality,
+                        converged: false,
+                        tolerance: params.tolerance,
+                        restarts: 0,
+                        time_s: start.elapsed().as_secs_f64(),
+                        led_optimality: None,
+                    };
+                    Ok(Decomposition {
+                        layers,
+                        led: Some(led),
+                        info,
+                        method: led::HEURISTIC_METHOD,
+                    })
+                }
+            }
+        }
+    }
 }

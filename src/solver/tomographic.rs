@@ -77,6 +77,10 @@ pub struct SolveInfo {
     pub tolerance: f64,
     pub restarts: usize,
     pub time_s: f64,
+    /// LED backlights: the LED levels' stationarity measure
+    /// ([`super::led`]); `converged` then needs it below `tolerance` too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub led_optimality: Option<f64>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -86,6 +90,22 @@ pub fn solve(
     op: &NormalOperator,
     target: &[f64],
     bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    solve_partial(op, target, bounds, 0, params, init_rear, callback)
+}
+
+/// [`solve`] with the last `frozen` planes held at their values in
+/// `init_rear` (which must then be given): the LED solver uses it for the
+/// LCD layers in front of a fixed backlight. `bounds` of frozen planes are
+/// not used; the optimality measure covers the free planes only.
+pub(crate) fn solve_partial(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    frozen: usize,
     params: &SolverParams,
     init_rear: Option<Vec<Vec<f64>>>,
     callback: &mut dyn FnMut(&IterationState),
@@ -101,6 +121,12 @@ pub fn solve(
     let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
     let b = op.adjoint_of_constant(target);
 
+    assert!(frozen < nl, "the front plane is always free");
+    assert!(
+        frozen == 0 || init_rear.is_some(),
+        "frozen planes need values"
+    );
+    let free = nl - 1 - frozen;
     if nl == 1 {
         let a0: Vec<f64> = target.iter().map(|&t| bounds[0].clamp(t)).collect();
         let objective = a0
@@ -117,12 +143,13 @@ pub fn solve(
             tolerance: params.tolerance,
             restarts: 0,
             time_s: start.elapsed().as_secs_f64(),
+            led_optimality: None,
         };
         return Ok((vec![a0], info));
     }
 
     let rear_bounds = &bounds[1..];
-    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound() * 1.01);
+    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound_of(1..1 + free).max(1e-300) * 1.01);
 
     let mut x: Vec<Vec<f64>> = match init_rear {
         Some(r) => r,
@@ -146,7 +173,7 @@ pub fn solve(
         // x_new = clamp(y - step * grad); measure = |y - x_new|_inf / step.
         let mut x_new = y.clone();
         let mut gm = 0.0f64;
-        for (k, xk) in x_new.iter_mut().enumerate() {
+        for (k, xk) in x_new.iter_mut().enumerate().take(free) {
             let grad = &ev.grad[k + 1];
             let bk = rear_bounds[k];
             let m = xk
@@ -174,7 +201,7 @@ pub fn solve(
             break;
         }
         // Adaptive restart: momentum points uphill.
-        let uphill: f64 = (0..nl - 1)
+        let uphill: f64 = (0..free)
             .map(|k| {
                 y[k].par_iter()
                     .zip(x_new[k].par_iter())
@@ -189,7 +216,7 @@ pub fn solve(
         }
         let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
         let beta = (t - 1.0) / t_new;
-        for k in 0..nl - 1 {
+        for k in 0..free {
             y[k].par_iter_mut()
                 .zip(x_new[k].par_iter())
                 .zip(x[k].par_iter())
@@ -205,7 +232,7 @@ pub fn solve(
     let objective = ev.eval(&x);
     let front = ev.front.clone();
     let mut optimality = 0.0f64;
-    let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter()).collect();
+    let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter().take(free)).collect();
     for (k, a) in all.iter().enumerate() {
         let bk = bounds[k];
         let m = a
@@ -234,28 +261,29 @@ pub fn solve(
         tolerance: params.tolerance,
         restarts,
         time_s: start.elapsed().as_secs_f64(),
+        led_optimality: None,
     };
     Ok((layers, info))
 }
 
 /// Evaluates the reduced objective and the full per-pixel gradient.
-struct Evaluator<'a> {
+pub(crate) struct Evaluator<'a> {
     op: &'a NormalOperator,
     target: &'a [f64],
     b: &'a [Vec<f64>],
     bounds: &'a [Bounds],
     c: f64,
     /// Eliminated front layer at the last evaluated point.
-    front: Vec<f64>,
+    pub(crate) front: Vec<f64>,
     /// `H a` per layer at the last point.
     ha: Vec<Vec<f64>>,
     /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
-    grad: Vec<Vec<f64>>,
+    pub(crate) grad: Vec<Vec<f64>>,
     scratch: Vec<f64>,
 }
 
 impl<'a> Evaluator<'a> {
-    fn new(
+    pub(crate) fn new(
         op: &'a NormalOperator,
         target: &'a [f64],
         b: &'a [Vec<f64>],
@@ -278,7 +306,7 @@ impl<'a> Evaluator<'a> {
     }
 
     /// Objective at (optimal front | rear); fills `front`, `ha`, `grad`.
-    fn eval(&mut self, rear: &[Vec<f64>]) -> f64 {
+    pub(crate) fn eval(&mut self, rear: &[Vec<f64>]) -> f64 {
         let op = self.op;
         let nl = op.geometry.num_layers();
         let nv = op.geometry.num_views() as f64;
@@ -339,7 +367,9 @@ impl<'a> Evaluator<'a> {
 }
 
 /// Objective `J` and optimality measure (infinity norm of the projected
-/// per-pixel gradient) of any layers, e.g. a heuristic's.
+/// per-pixel gradient) of any layers, e.g. a heuristic's. Planes with
+/// unbounded `bounds` (an LED backlight's, whose freedom is the LEDs')
+/// count in `J` but not in the measure.
 pub fn evaluate(
     op: &NormalOperator,
     target: &[f64],
@@ -358,7 +388,9 @@ pub fn evaluate(
         for ((&a, &h), &bv) in layers[k].iter().zip(&ha[k]).zip(&b[k]) {
             quad += a * (h - 2.0 * bv);
             let g = 2.0 / nv * (h - bv);
-            opt = opt.max((a - bounds[k].clamp(a - g)).abs());
+            if bounds[k].lo.is_finite() || bounds[k].hi.is_finite() {
+                opt = opt.max((a - bounds[k].clamp(a - g)).abs());
+            }
         }
     }
     (((quad + c) / (nv * np)).max(0.0), opt)
