@@ -650,31 +650,6 @@ impl LedField {
         }
         Ok(())
     }
-
-    /// Euclidean projection onto `{min_level <= u_i <= 1, sum u_i <= budget}`.
-    pub fn project(&self, u: &mut [f64]) {
-        let lo = self.led.spec.min_level;
-        u.iter_mut().for_each(|v| *v = v.clamp(lo, 1.0));
-        let budget = self.level_budget();
-        if u.iter().sum::<f64>() <= budget {
-            return;
-        }
-        // sum clamp(u - lambda) is decreasing in lambda: bisect.
-        let orig = u.to_vec();
-        let (mut a, mut b) = (0.0, 1.0);
-        let total = |l: f64| orig.iter().map(|v| (v - l).clamp(lo, 1.0)).sum::<f64>();
-        for _ in 0..200 {
-            let m = 0.5 * (a + b);
-            if total(m) > budget {
-                a = m;
-            } else {
-                b = m;
-            }
-        }
-        for (v, o) in u.iter_mut().zip(&orig) {
-            *v = (o - b).clamp(lo, 1.0);
-        }
-    }
 }
 
 fn rows_len(rows: &[RowKernel], r: &RowKernel, n_leds: usize) -> usize {

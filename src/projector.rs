@@ -216,12 +216,7 @@ impl NormalOperator {
     /// (layers `1..`): `||[P_1 .. P_m]||^2 <= sum_k ||P_k||^2`, and
     /// `||P_k||^2 = lambda_max(Mx_kk) lambda_max(My_kk)` exactly.
     pub fn rear_lipschitz_bound(&self) -> f64 {
-        self.rear_lipschitz_bound_of(1..self.geometry.num_layers())
-    }
-
-    /// The same bound for the block of planes `planes`.
-    pub fn rear_lipschitz_bound_of(&self, planes: std::ops::Range<usize>) -> f64 {
-        planes
+        (1..self.geometry.num_layers())
             .map(|k| self.h[k][k].x.lambda_max_psd() * self.h[k][k].y.lambda_max_psd())
             .sum()
     }

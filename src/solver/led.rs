@@ -16,9 +16,10 @@
 //! projected-gradient step when the direction does not descend. (Spectral
 //! projected gradient, tried first, needed over 10x the iterations: the
 //! objective is flat wherever the LCD can compensate the backlight.)
-//! Rear LCD layers, where the stack has more than one, alternate with the
-//! LEDs: FISTA on the layers with the backlight held, then L-BFGS on the LEDs
-//! with the layers held, until both blocks are stationary. Gradients with
+//! Rear LCD layers, where the stack has more than one, are solved jointly
+//! with the LEDs in the same L-BFGS (alternating the two blocks, tried
+//! first, crawled: the front and rear layers keep compensating each
+//! other's moves). Gradients with
 //! respect to `u` are exact: `dJ/du_i = -sum_p G_B(p) L_led psf_i(p) /
 //! L_B(p)`, `G_B` the per-pixel gradient on the backlight plane.
 //!
@@ -41,7 +42,7 @@
 //!    leaves, `A* - a_B`; the front layer the compensating ratio averaged
 //!    over the cone ([`crate::chroma::front_channel`]).
 
-use super::tomographic::{solve_partial, Evaluator, SolveInfo, SolverParams};
+use super::tomographic::{Evaluator, SolveInfo, SolverParams};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
 use crate::display::Display;
@@ -53,7 +54,7 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 /// Name of the tomographic LED method, as written into reports.
-pub const METHOD: &str = "LED log-levels by projected L-BFGS (exact gradient, front layer eliminated in closed form), alternating with FISTA on rear layers";
+pub const METHOD: &str = "projected L-BFGS jointly on the LED log-levels and rear layers (exact gradient, front layer eliminated in closed form)";
 
 /// Name of the heuristic LED method, as written into reports.
 pub const HEURISTIC_METHOD: &str = "Seetzen-style LED heuristic: (N+1)-th root of the target at the LED cells, 10 multiplicative refinement passes, global dimming to the power cap, LCD compensation averaged over the cone";
@@ -90,50 +91,166 @@ impl LedSolution {
     }
 }
 
-/// The reduced objective as a function of the LED levels (front layer
-/// eliminated, rear LCD layers held).
-struct LedObjective<'a> {
+/// The reduced objective over all free variables, with the front layer
+/// eliminated: `x = [rear layers (pixels each) | sigma * v]`, `v = ln u`
+/// the log LED levels, scaled by `sigma = sqrt(pixels / LEDs)` so that
+/// both blocks have curvature of the same order (an LED's level moves
+/// its whole footprint). `f = J * pixels`.
+struct Joint<'a> {
     field: &'a LedField,
     b_cd_m2: f64,
     ev: Evaluator<'a>,
-    /// Rear LCD layers, then the backlight plane (overwritten per call).
+    bounds: Vec<Bounds>,
+    set: LogLevels,
+    np: usize,
+    sigma: f64,
+    /// Rear layers then the backlight plane, filled per evaluation.
     rear: Vec<Vec<f64>>,
-    scale: f64,
+    /// Augmented-Lagrangian term for the power cap, `(lambda, rho)`: while
+    /// it is set, the cap is not part of the projection.
+    penalty: Option<(f64, f64)>,
 }
 
-impl<'a> LedObjective<'a> {
-    /// `(f, grad f, J)` with `f = J * pixels / LEDs`.
-    fn eval(&mut self, u: &[f64]) -> (f64, Vec<f64>, f64) {
-        let l = self.field.synthesize(u);
-        let last = self.rear.len() - 1;
-        self.rear[last]
+impl<'a> Joint<'a> {
+    fn nrear(&self) -> usize {
+        self.bounds.len() - 1
+    }
+
+    fn levels(&self, x: &[f64]) -> Vec<f64> {
+        x[self.nrear() * self.np..]
+            .iter()
+            .map(|z| (z / self.sigma).exp())
+            .collect()
+    }
+
+    /// `(f, grad f, J)`.
+    fn eval(&mut self, x: &[f64]) -> (f64, Vec<f64>, f64) {
+        let (np, nr) = (self.np, self.nrear());
+        for k in 0..nr {
+            self.rear[k].copy_from_slice(&x[k * np..(k + 1) * np]);
+        }
+        let u = self.levels(x);
+        let l = self.field.synthesize(&u);
+        self.rear[nr]
             .par_iter_mut()
             .zip(l.par_iter())
             .for_each(|(a, lv)| *a = -(lv / self.b_cd_m2).ln());
         let j = self.ev.eval(&self.rear);
-        let gb = &self.ev.grad[last + 1];
-        // The per-pixel gradient is that of J * pixels.
+        let mut g = Vec::with_capacity(x.len());
+        for k in 0..nr {
+            g.extend_from_slice(&self.ev.grad[k + 1]);
+        }
+        let gb = &self.ev.grad[nr + 1];
         let w: Vec<f64> = gb
             .par_iter()
             .zip(l.par_iter())
             .map(|(g, lv)| -g / lv)
             .collect();
-        let mut g = self.field.adjoint(&w);
-        g.iter_mut()
-            .for_each(|v| *v /= self.field.num_leds() as f64);
-        (j * self.scale, g, j)
+        let gu = self.field.adjoint(&w);
+        // d/dx_v = (1/sigma) u d/du.
+        let mut f = j * np as f64;
+        let mut pen = 0.0;
+        if let Some((lambda, rho)) = self.penalty {
+            // (rho/2) max(0, c + lambda/rho)^2 - lambda^2/(2 rho), with
+            // c = sum u - budget.
+            let c = u.iter().sum::<f64>() - self.set.budget;
+            let m = (c + lambda / rho).max(0.0);
+            f += 0.5 * rho * m * m - lambda * lambda / (2.0 * rho);
+            pen = rho * m;
+        }
+        g.extend(
+            gu.iter()
+                .zip(&u)
+                .map(|(gv, uv)| (gv + pen) * uv / self.sigma),
+        );
+        (f, g, j)
+    }
+
+    fn project(&self, x: &mut [f64]) {
+        let np = self.np;
+        for (k, bk) in self.bounds[1..].iter().enumerate() {
+            x[k * np..(k + 1) * np]
+                .par_iter_mut()
+                .for_each(|v| *v = bk.clamp(*v));
+        }
+        let off = self.nrear() * np;
+        let mut v: Vec<f64> = x[off..].iter().map(|z| z / self.sigma).collect();
+        if self.penalty.is_some() {
+            self.set.box_only().project(&mut v);
+        } else {
+            self.set.project(&mut v);
+        }
+        for (z, vv) in x[off..].iter_mut().zip(v) {
+            *z = vv * self.sigma;
+        }
+    }
+
+    /// `(layer measure, LED measure)`: the projected per-pixel gradient of
+    /// the rear layers (nepers) and the LEDs' `||v - P_V(v - grad_v (f /
+    /// LEDs))||_inf`.
+    fn measures(&self, x: &[f64], g: &[f64]) -> (f64, f64) {
+        let (np, nr) = (self.np, self.nrear());
+        let mut lcd = 0.0f64;
+        for (k, bk) in self.bounds[1..].iter().enumerate() {
+            let r = k * np..(k + 1) * np;
+            lcd = lcd.max(
+                x[r.clone()]
+                    .par_iter()
+                    .zip(g[r].par_iter())
+                    .map(|(&v, &gr)| (v - bk.clamp(v - gr)).abs())
+                    .reduce(|| 0.0, f64::max),
+            );
+        }
+        let off = nr * np;
+        let n = self.field.num_leds() as f64;
+        let v: Vec<f64> = x[off..].iter().map(|z| z / self.sigma).collect();
+        let gv: Vec<f64> = g[off..].iter().map(|gz| gz * self.sigma / n).collect();
+        let set = if self.penalty.is_some() {
+            self.set.box_only()
+        } else {
+            self.set
+        };
+        (lcd, set.measure(&v, &gv))
+    }
+
+    /// Variables held at a box bound by the gradient.
+    fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
+        let (np, nr) = (self.np, self.nrear());
+        let lo_v = self.set.lo * self.sigma;
+        x.par_iter()
+            .zip(g.par_iter())
+            .enumerate()
+            .map(|(i, (&xv, &gv))| {
+                let (lo, hi) = if i < nr * np {
+                    let b = self.bounds[1 + i / np];
+                    (b.lo, b.hi)
+                } else {
+                    (lo_v, 0.0)
+                };
+                (xv <= lo + 1e-12 && gv > 0.0) || (xv >= hi - 1e-12 && gv < 0.0)
+            })
+            .collect()
     }
 }
 
 /// The LED levels' feasible set in log levels `v = ln u`:
 /// `ln(min_level) <= v_i <= 0`, `sum exp(v_i) <= budget` (a convex set:
 /// the sum of exponentials is convex).
+#[derive(Clone, Copy)]
 struct LogLevels {
     lo: f64,
     budget: f64,
 }
 
 impl LogLevels {
+    /// The same box without the power cap.
+    fn box_only(&self) -> Self {
+        Self {
+            lo: self.lo,
+            budget: f64::INFINITY,
+        }
+    }
+
     fn of(field: &LedField) -> Self {
         Self {
             lo: field.led.spec.min_level.ln(),
@@ -146,11 +263,11 @@ impl LogLevels {
     /// `mu >= 0`, found by bisection.
     fn project(&self, v: &mut [f64]) {
         let lo = self.lo;
+        let orig = v.to_vec();
         v.iter_mut().for_each(|x| *x = x.clamp(lo, 0.0));
         if v.iter().map(|x| x.exp()).sum::<f64>() <= self.budget {
             return;
         }
-        let orig = v.to_vec();
         let solve = |x: f64, mu: f64| -> f64 {
             // f(w) = w + mu e^w - x is convex and increasing: Newton from
             // w = x (where f >= 0) decreases monotonically to the root.
@@ -194,49 +311,44 @@ impl LogLevels {
     }
 }
 
-struct BlockOutcome {
+struct Outcome {
     iterations: usize,
-    measure_at_start: f64,
-    measure: f64,
 }
 
-/// Projected L-BFGS on the log LED levels, from `u` (updated in place):
-/// L-BFGS directions (memory 10) on the LEDs not held at a bound, a
-/// projected backtracking (Armijo) line search, and a projected-gradient
-/// step whenever the quasi-Newton direction does not descend. `obj.eval`
-/// takes levels; its gradient is turned into one in log levels.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.par_chunks(4096)
+        .zip(b.par_chunks(4096))
+        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum()
+}
+
+/// Projected L-BFGS on `x` (updated in place): L-BFGS directions (memory
+/// 10) on the variables not held at a bound, a projected backtracking
+/// (Armijo) line search, and a projected-gradient step whenever the
+/// quasi-Newton direction does not descend. Stops when both measures are
+/// at most `tol`.
 fn lbfgs(
-    obj: &mut LedObjective,
-    u: &mut [f64],
+    obj: &mut Joint,
+    x: &mut Vec<f64>,
     tol: f64,
     max_iter: usize,
-    done_before: usize,
     callback: &mut dyn FnMut(&IterationState),
-) -> BlockOutcome {
+) -> Outcome {
     const MEMORY: usize = 10;
-    let set = LogLevels::of(obj.field);
-    let mut v: Vec<f64> = u.iter().map(|x| x.ln()).collect();
-    set.project(&mut v);
-    let eval = |obj: &mut LedObjective, v: &[f64]| {
-        let uu: Vec<f64> = v.iter().map(|x| x.exp()).collect();
-        let (f, mut g, j) = obj.eval(&uu);
-        g.iter_mut().zip(&uu).for_each(|(gv, uv)| *gv *= uv);
-        (f, g, j)
+    obj.project(x);
+    let (mut f, mut g, _) = obj.eval(x);
+    let measure = |obj: &Joint, x: &[f64], g: &[f64]| {
+        let (a, b) = obj.measures(x, g);
+        a.max(b)
     };
-    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let (mut f, mut g, _) = eval(obj, &v);
-    let mut measure = set.measure(&v, &g);
-    let measure_at_start = measure;
+    let mut m = measure(obj, x, &g);
     let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
     let mut it = 0;
-    while measure > tol && it < max_iter {
+    while m > tol && it < max_iter {
         it += 1;
-        // LEDs held at a bound by the gradient take no part in the step.
-        let held: Vec<bool> = v
-            .iter()
-            .zip(&g)
-            .map(|(&x, &gv)| (x <= set.lo + 1e-12 && gv > 0.0) || (x >= -1e-12 && gv < 0.0))
-            .collect();
+        let held = obj.held(x, &g);
         let mut q: Vec<f64> = g
             .iter()
             .zip(&held)
@@ -245,40 +357,43 @@ fn lbfgs(
         let mut alphas = Vec::with_capacity(hist.len());
         for (sk, yk, rho) in hist.iter().rev() {
             let a = rho * dot(sk, &q);
-            q.iter_mut().zip(yk).for_each(|(qv, yv)| *qv -= a * yv);
+            q.par_iter_mut()
+                .zip(yk.par_iter())
+                .for_each(|(qv, yv)| *qv -= a * yv);
             alphas.push(a);
         }
-        let gamma = hist.back().map_or(1.0 / measure.max(1e-12), |(sk, yk, _)| {
-            dot(sk, yk) / dot(yk, yk)
-        });
-        q.iter_mut().for_each(|x| *x *= gamma);
+        let gamma = hist
+            .back()
+            .map_or(1.0 / m.max(1e-12), |(sk, yk, _)| dot(sk, yk) / dot(yk, yk));
+        q.par_iter_mut().for_each(|v| *v *= gamma);
         for ((sk, yk, rho), a) in hist.iter().zip(alphas.iter().rev()) {
             let b = rho * dot(yk, &q);
-            q.iter_mut()
-                .zip(sk)
+            q.par_iter_mut()
+                .zip(sk.par_iter())
                 .for_each(|(qv, sv)| *qv += (a - b) * sv);
         }
         let mut d: Vec<f64> = q
             .iter()
             .zip(&held)
-            .map(|(&x, &h)| if h { 0.0 } else { -x })
+            .map(|(&v, &h)| if h { 0.0 } else { -v })
             .collect();
-        if dot(&g, &d).is_nan() || dot(&g, &d) >= 0.0 {
+        let gd = dot(&g, &d);
+        if gd.is_nan() || gd >= 0.0 {
             hist.clear();
-            d = g.iter().map(|x| -x / measure.max(1e-12)).collect();
+            d = g.iter().map(|v| -v / m.max(1e-12)).collect();
         }
         let mut alpha = 1.0;
-        let (v_new, f_new, g_new, j_new) = loop {
-            let mut t: Vec<f64> = v.iter().zip(&d).map(|(a, b)| a + alpha * b).collect();
-            set.project(&mut t);
-            let step: Vec<f64> = t.iter().zip(&v).map(|(a, b)| a - b).collect();
-            let (ft, gt, jt) = eval(obj, &t);
+        let (x_new, f_new, g_new, j_new) = loop {
+            let mut t: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + alpha * b).collect();
+            obj.project(&mut t);
+            let step: Vec<f64> = t.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
+            let (ft, gt, jt) = obj.eval(&t);
             if ft <= f + 1e-4 * dot(&g, &step) || alpha < 1e-12 {
                 break (t, ft, gt, jt);
             }
             alpha *= 0.5;
         };
-        let s: Vec<f64> = v_new.iter().zip(&v).map(|(a, b)| a - b).collect();
+        let s: Vec<f64> = x_new.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
         let y: Vec<f64> = g_new.iter().zip(&g).map(|(a, b)| a - b).collect();
         let sy = dot(&s, &y);
         if sy > 1e-12 * dot(&s, &s).sqrt() * dot(&y, &y).sqrt() && sy > 0.0 {
@@ -288,28 +403,21 @@ fn lbfgs(
             }
         }
         let stalled = f_new >= f && alpha < 1e-12;
-        v = v_new;
+        *x = x_new;
         f = f_new;
         g = g_new;
-        measure = set.measure(&v, &g);
+        m = measure(obj, x, &g);
         callback(&IterationState {
-            iteration: done_before + it,
+            iteration: it,
             max_iterations: max_iter,
             objective: j_new,
-            optimality: measure,
+            optimality: m,
         });
         if stalled {
             break;
         }
     }
-    for (uv, x) in u.iter_mut().zip(&v) {
-        *uv = x.exp();
-    }
-    BlockOutcome {
-        iterations: it,
-        measure_at_start,
-        measure,
-    }
+    Outcome { iterations: it }
 }
 
 /// Bounds of every plane: the layers', then an unused one for the
@@ -344,119 +452,98 @@ pub fn solve_tomographic(
     let nv = op.geometry.num_views() as f64;
     let b = op.adjoint_of_constant(target);
     let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
-    let b_cd_m2 = display.backlight_cd_m2;
+    let sigma = (np as f64 / field.num_leds() as f64).sqrt();
 
     // Start from the heuristic.
     let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
-    let mut u = h_led.levels;
-    let mut rear_lcd: Vec<Vec<f64>> = h_layers[1..].to_vec();
+    let mut x: Vec<f64> = h_layers[1..].iter().flatten().copied().collect();
+    x.extend(h_led.levels.iter().map(|u| u.ln() * sigma));
+    let mut obj = Joint {
+        field,
+        b_cd_m2: display.backlight_cd_m2,
+        ev: Evaluator::new(op, target, &b, &pb, c),
+        bounds: bounds.clone(),
+        set: LogLevels::of(field),
+        np,
+        sigma,
+        rear: vec![vec![0.0; np]; nlcd],
+        penalty: None,
+    };
     let mut iterations = 0;
-    let mut rounds = 0;
-    let mut last_measure;
-    loop {
-        rounds += 1;
-        let mut lcd_opt_at_start = 0.0;
-        if nlcd > 1 {
-            let a_b = LedSolution::of_levels(field, b_cd_m2, u.clone()).absorbance;
-            let mut init = rear_lcd.clone();
-            init.push(a_b);
-            let (layers, info) = solve_partial(
-                op,
-                target,
-                &pb,
-                1,
-                params,
-                Some(init),
-                &mut |s: &IterationState| {
-                    callback(&IterationState {
-                        iteration: iterations + s.iteration,
-                        ..*s
-                    })
-                },
-            )?;
-            iterations += info.iterations;
-            lcd_opt_at_start = if info.iterations <= 1 {
-                info.optimality
-            } else {
-                f64::INFINITY
-            };
-            rear_lcd = layers[1..nlcd].to_vec();
-        }
-        let mut rear = rear_lcd.clone();
-        rear.push(vec![0.0; np]);
-        let mut obj = LedObjective {
-            field,
-            b_cd_m2,
-            ev: Evaluator::new(op, target, &b, &pb, c),
-            rear,
-            scale: np as f64 / field.num_leds() as f64,
-        };
+    let mut run = |obj: &mut Joint, x: &mut Vec<f64>, iterations: &mut usize| {
+        let done = *iterations;
         let out = lbfgs(
-            &mut obj,
-            &mut u[..],
+            obj,
+            x,
             params.tolerance,
-            params.max_iterations.saturating_sub(iterations).max(1),
-            iterations,
-            callback,
+            params.max_iterations.saturating_sub(done).max(1),
+            &mut |s: &IterationState| {
+                callback(&IterationState {
+                    iteration: done + s.iteration,
+                    max_iterations: params.max_iterations,
+                    ..*s
+                })
+            },
         );
-        iterations += out.iterations;
-        last_measure = out.measure;
-        let settled = nlcd == 1
-            || (lcd_opt_at_start <= params.tolerance && out.measure_at_start <= params.tolerance);
-        if settled || iterations >= params.max_iterations || rounds >= 200 {
-            break;
-        }
-    }
-
-    // Final point: objective, layer optimality over every layer, LED measure.
-    let led = LedSolution::of_levels(field, b_cd_m2, u);
-    let mut rear = rear_lcd.clone();
-    rear.push(led.absorbance.clone());
-    let mut ev = Evaluator::new(op, target, &b, &pb, c);
-    let objective = ev.eval(&rear);
-    let front = ev.front.clone();
-    let mut optimality = 0.0f64;
-    for k in 0..nlcd {
-        let a = if k == 0 { &front } else { &rear_lcd[k - 1] };
-        let bk = bounds[k];
-        optimality = optimality.max(
-            a.par_iter()
-                .zip(ev.grad[k].par_iter())
-                .map(|(&v, &gr)| (v - bk.clamp(v - gr)).abs())
-                .reduce(|| 0.0, f64::max),
-        );
-    }
-    let gb = &ev.grad[nlcd];
-    let w: Vec<f64> = gb
-        .iter()
-        .zip(&led.field_cd_m2)
-        .map(|(g, lv)| -g / lv)
-        .collect();
-    let mut gv = field.adjoint(&w);
+        *iterations += out.iterations;
+    };
+    let budget = obj.set.budget;
     let nleds = field.num_leds() as f64;
-    gv.iter_mut()
-        .zip(&led.levels)
-        .for_each(|(g, u)| *g *= u / nleds);
-    let log_levels: Vec<f64> = led.levels.iter().map(|u| u.ln()).collect();
-    let led_opt = LogLevels::of(field).measure(&log_levels, &gv);
-    let _ = last_measure;
+    if budget < nleds {
+        // The power cap by an augmented Lagrangian (box-only inner solves,
+        // multiplier updates), then the exact projection and a last solve
+        // with the cap in the projection to certify the point.
+        let (mut lambda, mut rho) = (0.0, np as f64 / nleds);
+        let mut last_violation = f64::INFINITY;
+        for _ in 0..30 {
+            obj.penalty = Some((lambda, rho));
+            run(&mut obj, &mut x, &mut iterations);
+            let c = obj.levels(&x).iter().sum::<f64>() - budget;
+            lambda = (lambda + rho * c).max(0.0);
+            if c <= 1e-9 * budget || iterations >= params.max_iterations {
+                break;
+            }
+            if c > 0.25 * last_violation {
+                rho *= 10.0;
+            }
+            last_violation = c;
+        }
+        obj.penalty = None;
+    }
+    run(&mut obj, &mut x, &mut iterations);
+    let out = Outcome { iterations };
+
+    // Final point: objective, optimality over every layer, LED measure.
+    let (_, g, objective) = obj.eval(&x);
+    let front = obj.ev.front.clone();
+    let (rear_opt, led_opt) = obj.measures(&x, &g);
+    let b0 = bounds[0];
+    let front_opt = front
+        .par_iter()
+        .zip(obj.ev.grad[0].par_iter())
+        .map(|(&v, &gr)| (v - b0.clamp(v - gr)).abs())
+        .reduce(|| 0.0, f64::max);
+    let optimality = rear_opt.max(front_opt);
     let converged = optimality <= params.tolerance && led_opt <= params.tolerance;
     if params.require_convergence && !converged {
         return Err(Error::NotConverged {
-            iterations,
+            iterations: out.iterations,
             optimality: optimality.max(led_opt),
             tolerance: params.tolerance,
         });
     }
+    let led = LedSolution::of_levels(field, display.backlight_cd_m2, obj.levels(&x));
     let mut layers = vec![front];
-    layers.extend(rear_lcd);
+    for k in 0..nlcd - 1 {
+        layers.push(x[k * np..(k + 1) * np].to_vec());
+    }
     let info = SolveInfo {
-        iterations,
+        iterations: out.iterations,
         objective,
         optimality,
         converged,
         tolerance: params.tolerance,
-        restarts: rounds,
+        restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: Some(led_opt),
     };
@@ -586,4 +673,105 @@ pub fn solve_heuristic(
     let mut layers = vec![front];
     layers.extend(rear);
     Ok((layers, led))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::display::{DisplayFile, DisplayOverrides};
+    use crate::model::Geometry;
+
+    fn setup(cap: Option<f64>) -> (Display, LedField, NormalOperator, Vec<f64>) {
+        let d = DisplayFile::preset("led-lcd")
+            .unwrap()
+            .resolve(&DisplayOverrides {
+                pitch_mm: Some(1.0),
+                power_cap_w: cap,
+                ..Default::default()
+            })
+            .unwrap();
+        let (w, h) = (40, 30);
+        let field = LedField::new(d.led.as_ref().unwrap(), w, h, 1.0).unwrap();
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let (lo, hi) = (d.black_cd_m2(), d.peak_cd_m2());
+        let target = (0..w * h)
+            .map(|p| {
+                let (x, y) = ((p % w) as f64, (p / w) as f64);
+                let v = 0.5 + 0.5 * (x / 5.0).sin() * (y / 7.0).cos();
+                -((lo * (hi / lo).powf(v)) / d.backlight_cd_m2).ln()
+            })
+            .collect();
+        (d, field, op, target)
+    }
+
+    #[test]
+    fn led_gradient_matches_finite_differences() {
+        let (d, field, op, target) = setup(None);
+        let pb = plane_bounds(&Bounds::of_display(&d));
+        let b = op.adjoint_of_constant(&target);
+        let nv = op.geometry.num_views() as f64;
+        let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+        let np = target.len();
+        let sigma = (np as f64 / field.num_leds() as f64).sqrt();
+        let mut obj = Joint {
+            field: &field,
+            b_cd_m2: d.backlight_cd_m2,
+            ev: Evaluator::new(&op, &target, &b, &pb, c),
+            bounds: Bounds::of_display(&d),
+            set: LogLevels::of(&field),
+            np,
+            sigma,
+            rear: vec![vec![0.0; np]],
+            penalty: None,
+        };
+        let x: Vec<f64> = (0..field.num_leds())
+            .map(|i| sigma * (0.05 + 0.9 * ((i * 37 % 11) as f64 / 10.0)).ln())
+            .collect();
+        let (_, g, _) = obj.eval(&x);
+        for i in [0, field.num_leds() / 3, field.num_leds() - 1] {
+            let hstep = 1e-2;
+            let mut up = x.clone();
+            up[i] += hstep;
+            let mut dn = x.clone();
+            dn[i] -= hstep;
+            let fd = (obj.eval(&up).0 - obj.eval(&dn).0) / (2.0 * hstep);
+            assert!(
+                (fd - g[i]).abs() <= 1e-5 * (g[i].abs() + 1e-3),
+                "LED {i}: analytic {} vs finite difference {fd}",
+                g[i]
+            );
+        }
+    }
+
+    #[test]
+    fn log_level_projection_is_the_euclidean_projection() {
+        let (_, field, _, _) = setup(Some(2.0));
+        let set = LogLevels::of(&field);
+        let n = field.num_leds();
+        assert!(set.budget < n as f64);
+        for seed in 0..5u64 {
+            let x: Vec<f64> = (0..n)
+                .map(|i| (((i as u64 * 7919 + seed * 104729) % 1000) as f64 / 1000.0) * 3.0 - 2.5)
+                .collect();
+            let mut p = x.clone();
+            set.project(&mut p);
+            let sum: f64 = p.iter().map(|v| v.exp()).sum();
+            assert!(sum <= set.budget * (1.0 + 1e-9), "{sum} > {}", set.budget);
+            assert!(p.iter().all(|&v| v >= set.lo - 1e-12 && v <= 1e-12));
+            // Variational inequality: (x - p).(z - p) <= 0 for feasible z.
+            for k in 0..20 {
+                let mut z: Vec<f64> = (0..n)
+                    .map(|i| set.lo + (((i * 31 + k * 17) % 97) as f64 / 97.0) * -set.lo)
+                    .collect();
+                set.project(&mut z);
+                let vi: f64 = x
+                    .iter()
+                    .zip(&p)
+                    .zip(&z)
+                    .map(|((a, b), c)| (a - b) * (c - b))
+                    .sum();
+                assert!(vi <= 1e-7, "seed {seed}, z {k}: {vi}");
+            }
+        }
+    }
 }

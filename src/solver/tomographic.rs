@@ -94,22 +94,6 @@ pub fn solve(
     init_rear: Option<Vec<Vec<f64>>>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
-    solve_partial(op, target, bounds, 0, params, init_rear, callback)
-}
-
-/// [`solve`] with the last `frozen` planes held at their values in
-/// `init_rear` (which must then be given): the LED solver uses it for the
-/// LCD layers in front of a fixed backlight. `bounds` of frozen planes are
-/// not used; the optimality measure covers the free planes only.
-pub(crate) fn solve_partial(
-    op: &NormalOperator,
-    target: &[f64],
-    bounds: &[Bounds],
-    frozen: usize,
-    params: &SolverParams,
-    init_rear: Option<Vec<Vec<f64>>>,
-    callback: &mut dyn FnMut(&IterationState),
-) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
     params.validate()?;
     let start = Instant::now();
     let g = &op.geometry;
@@ -121,12 +105,7 @@ pub(crate) fn solve_partial(
     let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
     let b = op.adjoint_of_constant(target);
 
-    assert!(frozen < nl, "the front plane is always free");
-    assert!(
-        frozen == 0 || init_rear.is_some(),
-        "frozen planes need values"
-    );
-    let free = nl - 1 - frozen;
+    let free = nl - 1;
     if nl == 1 {
         let a0: Vec<f64> = target.iter().map(|&t| bounds[0].clamp(t)).collect();
         let objective = a0
@@ -149,7 +128,7 @@ pub(crate) fn solve_partial(
     }
 
     let rear_bounds = &bounds[1..];
-    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound_of(1..1 + free).max(1e-300) * 1.01);
+    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound() * 1.01);
 
     let mut x: Vec<Vec<f64>> = match init_rear {
         Some(r) => r,

@@ -1,0 +1,365 @@
+//! LED backlights: the grid, the PSF, power, and both modes.
+
+use l3d_hdr::backlight::{Layout, Led, LedField, LedSpec, PsfSpec};
+use l3d_hdr::display::{Display, DisplayFile, DisplayOverrides};
+use l3d_hdr::model::Geometry;
+use l3d_hdr::projector::NormalOperator;
+use l3d_hdr::solver::{self, Mode, SolverParams};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn spec(layout: Layout, psf: PsfSpec) -> LedSpec {
+    LedSpec {
+        layout,
+        pitch_mm: 10.0,
+        extent_mm: None,
+        distance_mm: 4.0,
+        cavity_index: 1.0,
+        led_peak_cd_m2: 1000.0,
+        min_level: 1e-3,
+        drive_lut: None,
+        led_power_w: 0.5,
+        power_cap_w: None,
+        psf,
+    }
+}
+
+fn gaussian(sigma_mm: f64) -> PsfSpec {
+    PsfSpec::Gaussian { sigma_mm }
+}
+
+/// The led-lcd preset at 1 mm pixels (small images, few LEDs), with
+/// `layers` LCD layers 1 mm apart and any further overrides.
+fn led_display(layers: usize, ov: DisplayOverrides) -> Display {
+    DisplayFile::preset("led-lcd")
+        .unwrap()
+        .resolve(&DisplayOverrides {
+            layers: Some(layers),
+            gap_mm: Some(if layers > 1 { 1.0 } else { 0.0 }),
+            pitch_mm: Some(1.0),
+            ..ov
+        })
+        .unwrap()
+}
+
+#[test]
+fn one_led_lit_gives_exactly_its_psf() {
+    let sigma = 6.0;
+    let (w, h, p) = (80, 60, 1.0);
+    let cut = (2.0 * 1e6f64.ln()).sqrt() * sigma;
+    for layout in [Layout::Rect, Layout::Hex] {
+        let led = Led::resolve(spec(layout, gaussian(sigma))).unwrap();
+        let field = LedField::new(&led, w, h, p).unwrap();
+        for i in [0, field.num_leds() / 2, field.num_leds() - 1] {
+            let mut u = vec![0.0; field.num_leds()];
+            u[i] = 1.0;
+            let s = field.sites[i];
+            for got in [field.synthesize(&u), field.synthesize_reference(&u)] {
+                for y in 0..h {
+                    for x in 0..w {
+                        let dx = (x as f64 + 0.5) * p - s.x_mm;
+                        let dy = (y as f64 + 0.5) * p - s.y_mm;
+                        let want = if dx.abs() <= cut && dy.abs() <= cut {
+                            1000.0 * (-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp()
+                        } else {
+                            0.0
+                        };
+                        let g = got[y * w + x];
+                        assert!(
+                            (g - want).abs() <= 1e-12 * 1000.0,
+                            "{layout:?} LED {i} at ({x},{y}): {g} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // The Lambertian profile (1 + r^2/h^2)^-2, through the direct path.
+    let hgt = 5.0;
+    let led = Led::resolve(spec(Layout::Hex, PsfSpec::Lambertian { height_mm: hgt })).unwrap();
+    let field = LedField::new(&led, w, h, p).unwrap();
+    let i = field.num_leds() / 2;
+    let mut u = vec![0.0; field.num_leds()];
+    u[i] = 1.0;
+    let got = field.synthesize(&u);
+    let s = field.sites[i];
+    for y in 0..h {
+        for x in 0..w {
+            let dx = (x as f64 + 0.5) * p - s.x_mm;
+            let dy = (y as f64 + 0.5) * p - s.y_mm;
+            let q = 1.0 + (dx * dx + dy * dy) / (hgt * hgt);
+            let v = 1.0 / (q * q);
+            let want = if v < 1e-4 { 0.0 } else { 1000.0 * v };
+            assert!((got[y * w + x] - want).abs() <= 1e-12 * 1000.0);
+        }
+    }
+}
+
+#[test]
+fn separable_fast_path_matches_the_direct_sum_and_is_adjoint() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (w, h) = (97, 61);
+    for layout in [Layout::Rect, Layout::Hex] {
+        let led = Led::resolve(spec(layout, gaussian(4.5))).unwrap();
+        let field = LedField::new(&led, w, h, 0.8).unwrap();
+        let u: Vec<f64> = (0..field.num_leds()).map(|_| rng.gen::<f64>()).collect();
+        let g: Vec<f64> = (0..w * h).map(|_| rng.gen::<f64>() - 0.5).collect();
+        let fast = field.synthesize(&u);
+        let slow = field.synthesize_reference(&u);
+        let scale = slow.iter().copied().fold(0.0, f64::max);
+        for (a, b) in fast.iter().zip(&slow) {
+            assert!((a - b).abs() <= 1e-12 * scale, "{layout:?}: {a} vs {b}");
+        }
+        let ta = field.adjoint(&g);
+        let tb = field.adjoint_reference(&g);
+        for (a, b) in ta.iter().zip(&tb) {
+            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        // <K u, g> = <u, K^T g>.
+        let lhs: f64 = fast.iter().zip(&g).map(|(a, b)| a * b).sum();
+        let rhs: f64 = u.iter().zip(&ta).map(|(a, b)| a * b).sum();
+        assert!(
+            (lhs - rhs).abs() <= 1e-9 * lhs.abs().max(1.0),
+            "{lhs} vs {rhs}"
+        );
+    }
+}
+
+#[test]
+fn grids_have_the_documented_pitch() {
+    for (layout, neighbours) in [(Layout::Hex, 6), (Layout::Rect, 4)] {
+        let mut s = spec(layout, gaussian(6.0));
+        s.pitch_mm = 7.5;
+        let led = Led::resolve(s).unwrap();
+        let sites = led.positions_mm(400, 300, 0.25);
+        assert!(sites.len() > 100);
+        let mut interior_checked = 0;
+        for (i, a) in sites.iter().enumerate() {
+            let mut d: Vec<f64> = sites
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, b)| (a.x_mm - b.x_mm).hypot(a.y_mm - b.y_mm))
+                .collect();
+            d.sort_by(f64::total_cmp);
+            // Every LED's nearest neighbour is exactly one pitch away.
+            assert!((d[0] - 7.5).abs() < 1e-9, "{layout:?} LED {i}: {}", d[0]);
+            let at_pitch = d.iter().filter(|x| (**x - 7.5).abs() < 1e-9).count();
+            assert!(at_pitch <= neighbours);
+            if at_pitch == neighbours {
+                interior_checked += 1;
+                // The next ring is farther: sqrt(3) p (hex) or sqrt(2) p (rect).
+                let ring2 = if layout == Layout::Hex {
+                    3f64.sqrt()
+                } else {
+                    2f64.sqrt()
+                };
+                assert!((d[neighbours] - ring2 * 7.5).abs() < 1e-9);
+            }
+        }
+        assert!(interior_checked > sites.len() / 2, "{layout:?}");
+    }
+}
+
+#[test]
+fn full_white_is_the_nominal_backlight_away_from_the_edges() {
+    let d = led_display(1, DisplayOverrides::default());
+    let led = d.led.clone().unwrap();
+    // 2612 cd/m^2 = 1000 * 2 pi 36 / (100 sqrt(3)/2).
+    let want = 1000.0 * 2.0 * std::f64::consts::PI * 36.0 / (100.0 * 3f64.sqrt() / 2.0);
+    assert!((d.backlight_cd_m2 - want).abs() < 1e-9 * want);
+    let field = LedField::new(&led, 200, 160, 1.0).unwrap();
+    let all_on = field.synthesize(&vec![1.0; field.num_leds()]);
+    // The central 100 x 80 mm, a PSF radius from the array's edge.
+    for y in 40..120 {
+        for x in 50..150 {
+            let r = all_on[y * 200 + x] / want;
+            assert!((r - 1.0).abs() < 0.01, "ripple {r} at ({x},{y})");
+        }
+    }
+}
+
+fn random_target(d: &Display, w: usize, h: usize, seed: u64) -> Vec<f64> {
+    // Smooth blobs plus fine texture, spanning the display's whole range.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (lo, hi) = (d.black_cd_m2().ln(), d.peak_cd_m2().ln());
+    let blobs: Vec<(f64, f64, f64, f64)> = (0..6)
+        .map(|_| {
+            (
+                rng.gen::<f64>() * w as f64,
+                rng.gen::<f64>() * h as f64,
+                3.0 + rng.gen::<f64>() * 10.0,
+                rng.gen::<f64>(),
+            )
+        })
+        .collect();
+    (0..w * h)
+        .map(|p| {
+            let (x, y) = ((p % w) as f64, (p / w) as f64);
+            let mut v = 0.15 * rng.gen::<f64>();
+            for &(bx, by, r, a) in &blobs {
+                v += a * (-((x - bx).powi(2) + (y - by).powi(2)) / (2.0 * r * r)).exp();
+            }
+            let l = (lo + (hi - lo) * v.min(1.0)).exp();
+            -(l / d.backlight_cd_m2).ln()
+        })
+        .collect()
+}
+
+fn studio_target(d: &Display, w: usize, h: usize) -> Vec<f64> {
+    let img = l3d_hdr::io::read_image(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/studio.exr"),
+        &Default::default(),
+    )
+    .unwrap();
+    let f = img.width / w;
+    let small = img.downsample(f);
+    let y = l3d_hdr::colour::luminance(&small.rgb, l3d_hdr::colour::REC709_WEIGHTS);
+    let y: Vec<f64> = (0..h)
+        .flat_map(|j| (0..w).map(move |i| (i, j)))
+        .map(|(i, j)| y[j * small.width + i])
+        .collect();
+    let t = l3d_hdr::target::build(
+        &y,
+        w,
+        h,
+        d,
+        l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 },
+    )
+    .unwrap();
+    t.absorbance
+}
+
+fn both(
+    d: &Display,
+    target: &[f64],
+    w: usize,
+    h: usize,
+) -> (solver::Decomposition, solver::Decomposition) {
+    let op = NormalOperator::new(Geometry::new(d, w, h));
+    let params = SolverParams {
+        tolerance: 1e-5,
+        max_iterations: 5000,
+        require_convergence: false,
+    };
+    let opt = solver::decompose_luminance(d, &op, target, Mode::Tomographic, &params, &mut |_| {})
+        .unwrap();
+    let heu =
+        solver::decompose_luminance(d, &op, target, Mode::Heuristic, &params, &mut |_| {}).unwrap();
+    (opt, heu)
+}
+
+#[test]
+fn heuristic_never_beats_the_led_optimum() {
+    let (w, h) = (64, 32);
+    for (layers, power_cap) in [(1, None), (1, Some(3.0)), (2, None)] {
+        let d = led_display(
+            layers,
+            DisplayOverrides {
+                power_cap_w: power_cap,
+                ..Default::default()
+            },
+        );
+        let targets = [
+            random_target(&d, w, h, 1),
+            random_target(&d, w, h, 2),
+            studio_target(&d, w, h),
+        ];
+        for (ti, target) in targets.iter().enumerate() {
+            let (opt, heu) = both(&d, target, w, h);
+            let (jo, jh) = (opt.info.objective, heu.info.objective);
+            assert!(
+                jh >= jo * (1.0 - 1e-9),
+                "{layers} layers, cap {power_cap:?}, target {ti}: heuristic {jh} < optimum {jo}"
+            );
+            assert!(opt.info.led_optimality.unwrap() < 1e-3, "{:?}", opt.info);
+            // Both respect the power cap.
+            if let Some(cap) = power_cap {
+                for s in [&opt, &heu] {
+                    let p = s.led.as_ref().unwrap().power_w;
+                    assert!(p <= cap * (1.0 + 1e-9), "power {p} W over the cap {cap} W");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn power_cap_binds_and_costs_error() {
+    let (w, h) = (64, 32);
+    let free = led_display(1, DisplayOverrides::default());
+    let target = random_target(&free, w, h, 3);
+    let (opt_free, _) = both(&free, &target, w, h);
+    let used = opt_free.led.as_ref().unwrap().power_w;
+    let cap = 0.5 * used;
+    let capped = led_display(
+        1,
+        DisplayOverrides {
+            power_cap_w: Some(cap),
+            ..Default::default()
+        },
+    );
+    let (opt_cap, heu_cap) = both(&capped, &target, w, h);
+    let p = opt_cap.led.as_ref().unwrap().power_w;
+    assert!(
+        p <= cap * (1.0 + 1e-9) && p >= 0.99 * cap,
+        "{p} vs cap {cap}"
+    );
+    assert!(heu_cap.led.as_ref().unwrap().power_w <= cap * (1.0 + 1e-9));
+    assert!(opt_cap.info.objective > opt_free.info.objective);
+    // A cap below the LEDs' floor is an error naming the numbers.
+    let tiny = led_display(
+        1,
+        DisplayOverrides {
+            power_cap_w: Some(1e-6),
+            ..Default::default()
+        },
+    );
+    let op = NormalOperator::new(Geometry::new(&tiny, w, h));
+    let e = solver::decompose_luminance(
+        &tiny,
+        &op,
+        &target,
+        Mode::Tomographic,
+        &SolverParams::default(),
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("power cap") && e.contains("floor"), "{e}");
+}
+
+#[test]
+fn bad_led_parameters_are_rejected_by_name() {
+    for (s, needle) in [
+        (
+            LedSpec {
+                pitch_mm: 0.0,
+                ..spec(Layout::Hex, gaussian(6.0))
+            },
+            "LED pitch",
+        ),
+        (
+            LedSpec {
+                min_level: 0.0,
+                ..spec(Layout::Hex, gaussian(6.0))
+            },
+            "min_level",
+        ),
+        (spec(Layout::Hex, gaussian(-1.0)), "sigma"),
+        (
+            LedSpec {
+                power_cap_w: Some(-3.0),
+                ..spec(Layout::Rect, gaussian(6.0))
+            },
+            "power cap",
+        ),
+    ] {
+        let e = Led::resolve(s).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    // A PSF too narrow for the pitch leaves pixels dark.
+    let led = Led::resolve(spec(Layout::Rect, gaussian(0.3))).unwrap();
+    let e = LedField::new(&led, 50, 50, 1.0).unwrap_err().to_string();
+    assert!(e.contains("gets no light"), "{e}");
+}
