@@ -164,10 +164,34 @@ fn to_transmittance(a: &[f64]) -> Vec<f32> {
     a.iter().map(|v| (-v).exp() as f32).collect()
 }
 
-/// Run `decompose`.
-pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
-    let t_all = Instant::now();
-    let mut timings = BTreeMap::new();
+/// What every job that decomposes an image needs before its solve: the
+/// display, the colour setup, the working-space image and the targets.
+pub struct Prepared {
+    pub display: Display,
+    pub colour: Colour,
+    pub working: String,
+    pub input_space: String,
+    pub weights: [f64; 3],
+    pub weights_source: String,
+    pub luts: Vec<ResponseLut>,
+    /// The image in the working space, at the solved size.
+    pub img: io::InputImage,
+    /// The input's size before downsampling.
+    pub input_size: (usize, usize),
+    pub tgt: target::Target,
+    /// Each channel's target absorbance.
+    pub channel_targets: Vec<Vec<f64>>,
+    pub channel_clipped_low: [f64; 3],
+    pub channel_clipped_high: [f64; 3],
+}
+
+/// Validate `cfg`, read the image, manage its colour and build the targets
+/// (stages "colour setup", "read", "colour", "target"). Writes nothing.
+pub fn prepare(
+    cfg: &DecomposeConfig,
+    progress: &mut dyn FnMut(Progress),
+    timings: &mut BTreeMap<String, f64>,
+) -> Result<Prepared> {
     let stage = |name: &'static str, t: Instant, timings: &mut BTreeMap<String, f64>| {
         timings.insert(name.to_string(), t.elapsed().as_secs_f64());
     };
@@ -214,7 +238,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let (in_w, in_h) = (original.width, original.height);
     let mut img = original.downsample(cfg.downsample);
     drop(original);
-    stage("read", t, &mut timings);
+    stage("read", t, timings);
 
     progress(Progress::Stage("colour"));
     let t = Instant::now();
@@ -235,7 +259,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     }
     let (weights, weights_source) = colour.luminance_weights(&working)?;
     let y = colour::luminance(&img.rgb, weights);
-    stage("colour", t, &mut timings);
+    stage("colour", t, timings);
 
     progress(Progress::Stage("target"));
     let t = Instant::now();
@@ -258,7 +282,47 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         channel_targets.push(a);
     }
     drop(y);
-    stage("target", t, &mut timings);
+    stage("target", t, timings);
+    Ok(Prepared {
+        display,
+        colour,
+        working,
+        input_space,
+        weights,
+        weights_source,
+        luts,
+        img,
+        input_size: (in_w, in_h),
+        tgt,
+        channel_targets,
+        channel_clipped_low: ch_lo,
+        channel_clipped_high: ch_hi,
+    })
+}
+
+/// Run `decompose`.
+pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
+    let t_all = Instant::now();
+    let mut timings = BTreeMap::new();
+    let stage = |name: &'static str, t: Instant, timings: &mut BTreeMap<String, f64>| {
+        timings.insert(name.to_string(), t.elapsed().as_secs_f64());
+    };
+    let Prepared {
+        display,
+        colour,
+        working,
+        input_space,
+        weights,
+        weights_source,
+        luts,
+        img,
+        input_size: (in_w, in_h),
+        tgt,
+        channel_targets,
+        channel_clipped_low: ch_lo,
+        channel_clipped_high: ch_hi,
+    } = prepare(cfg, progress, &mut timings)?;
+    let (w, h) = (img.width, img.height);
 
     // Everything is validated: now the output folder may be touched.
     write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
