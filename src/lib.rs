@@ -21,6 +21,9 @@
 //! | the whole `decompose` job | [`pipeline`] |
 //! | MTF reports and the contrast-resolution chart | [`mtf`], [`plot`] |
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
+//! | LED backlights: grid, PSF, field, power | [`backlight`] |
+//! | optimum against heuristic, side by side | [`compare`] |
+//! | one display parameter swept over images | [`sweep`] |
 #![deny(unsafe_code)]
 
 pub mod backlight;
@@ -28,6 +31,7 @@ pub mod banded;
 pub mod calibrate;
 pub mod chroma;
 pub mod colour;
+pub mod compare;
 pub mod display;
 pub mod error;
 pub mod io;
@@ -41,6 +45,7 @@ pub mod projector;
 pub mod report;
 pub mod simulate;
 pub mod solver;
+pub mod sweep;
 pub mod target;
 
 pub use error::{Error, Result};

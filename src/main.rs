@@ -41,11 +41,166 @@ enum Command {
     Mtf(Box<MtfArgs>),
     /// Fit a response LUT to step-wedge measurements (CSV).
     Calibrate(CalibrateArgs),
+    /// Run both modes on one display and write compare.html and compare.json.
+    Compare(Box<CompareArgs>),
+    /// Sweep one display parameter over images, in both modes.
+    DesignSweep(Box<SweepArgs>),
     /// Response LUT tools.
     Lut {
         #[command(subcommand)]
         command: LutCommand,
     },
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    #[command(flatten)]
+    job: JobArgs,
+    /// Error threshold for the "pixels over" figure and the halo, log10
+    /// units (default log10 1.1 = 0.0414: a 10 % luminance error).
+    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    threshold_log10: Option<f64>,
+    /// How far from bright sources the halo is searched, mm.
+    #[arg(long = "halo-radius", value_name = "MM", default_value_t = 60.0)]
+    halo_radius_mm: f64,
+    /// Top of the error maps' colour scale, log10 units.
+    #[arg(long = "error-max-log10", value_name = "LOG10", default_value_t = 0.5)]
+    error_max_log10: f64,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Input images (any format decompose reads).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// The display parameter to vary.
+    #[arg(long, value_enum)]
+    param: l3d_hdr::sweep::SweepParam,
+    /// Its values, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_negative_numbers = true
+    )]
+    values: Vec<f64>,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "sweep")]
+    output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    display: DisplayArgs,
+    /// OpenColorIO config file (default: OCIO's built-in default config).
+    #[arg(long)]
+    ocio_config: Option<PathBuf>,
+    /// Input colourspace of every image.
+    #[arg(long)]
+    input_colourspace: Option<String>,
+    /// Reference peak: this percentile of the luminance (default 99.9).
+    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
+    peak_percentile: Option<f64>,
+    /// Reference peak: the maximum luminance.
+    #[arg(long, conflicts_with = "peak_nits")]
+    peak_max: bool,
+    /// Inputs are in cd/m^2; this luminance maps to the display peak.
+    #[arg(long, value_name = "CD_M2")]
+    peak_nits: Option<f64>,
+    /// Solver tolerance on the projected-gradient norm (nepers).
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Solver iteration limit.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+    /// Box-downsample every input by this integer factor first.
+    #[arg(long, default_value_t = 1)]
+    downsample: usize,
+    /// Error threshold, log10 units (default log10 1.1).
+    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    threshold_log10: Option<f64>,
+}
+
+fn peak_rule(max: bool, nits: Option<f64>, pct: Option<f64>) -> PeakRule {
+    if max {
+        PeakRule::Max
+    } else if let Some(n) = nits {
+        PeakRule::Nits { peak_cd_m2: n }
+    } else if let Some(p) = pct {
+        PeakRule::Percentile { percentile: p }
+    } else {
+        PeakRule::default()
+    }
+}
+
+fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let mut solver = SolverParams::default();
+    if let Some(t) = a.tolerance {
+        solver.tolerance = t;
+    }
+    if let Some(m) = a.max_iterations {
+        solver.max_iterations = m;
+    }
+    let cfg = l3d_hdr::sweep::SweepConfig {
+        images: a.images.clone(),
+        param: a.param,
+        values: a.values.clone(),
+        job: DecomposeConfig {
+            output_dir: a.output.clone(),
+            force: a.force,
+            display: a.display.source(),
+            overrides: a.display.overrides(),
+            colour: ColourSettings {
+                ocio_config: a.ocio_config.clone(),
+                input_colourspace: a.input_colourspace.clone(),
+                working_colourspace: None,
+            },
+            peak: peak_rule(a.peak_max, a.peak_nits, a.peak_percentile),
+            solver,
+            downsample: a.downsample,
+            ..DecomposeConfig::default()
+        },
+        threshold_log10: a.threshold_log10.unwrap_or(1.1f64.log10()),
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs")
+                .expect("template")
+                .progress_chars("=> "),
+        )
+    };
+    let report = l3d_hdr::sweep::run(&cfg, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let r = report?;
+    if !quiet {
+        println!(
+            "l3d-hdr design-sweep: {} image(s), {} = {:?}",
+            cfg.images.len(),
+            cfg.param.label(),
+            cfg.values
+        );
+        for row in &r.rows {
+            println!(
+                "  {:>8} {:<12} PSNR(log10) {:6.2} dB  PU21-PSNR {:6.2} dB  J {:.4e}  {}",
+                row.value,
+                format!("{:?}", row.mode).to_lowercase(),
+                row.cone.psnr_log10_db,
+                row.cone.pu21_psnr_db,
+                row.objective,
+                row.image
+            );
+        }
+        println!(
+            "  wrote      sweep.csv, sweep.json, sweep.svg, sweep.png to {}",
+            cfg.job.output_dir.display()
+        );
+    }
+    Ok(())
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -202,7 +357,7 @@ impl DisplayArgs {
 }
 
 #[derive(Args)]
-struct DecomposeArgs {
+struct JobArgs {
     /// Input image: OpenEXR, Radiance .hdr, PFM, 16-bit PNG or TIFF.
     input: PathBuf,
     /// Output folder (created if missing).
@@ -253,6 +408,12 @@ struct DecomposeArgs {
     /// Box-downsample the input by this integer factor first.
     #[arg(long, default_value_t = 1)]
     downsample: usize,
+}
+
+#[derive(Args)]
+struct DecomposeArgs {
+    #[command(flatten)]
+    job: JobArgs,
     /// Write every view of the cone, not only the centre and corners.
     #[arg(long)]
     all_views: bool,
@@ -273,7 +434,7 @@ struct DecomposeArgs {
     mirror: bool,
 }
 
-impl DecomposeArgs {
+impl JobArgs {
     fn config(&self) -> DecomposeConfig {
         let peak = if self.peak_max {
             PeakRule::Max
@@ -315,6 +476,14 @@ impl DecomposeArgs {
                 .unwrap_or_else(pipeline::default_max_memory_mib),
             force: self.force,
             downsample: self.downsample,
+            ..DecomposeConfig::default()
+        }
+    }
+}
+
+impl DecomposeArgs {
+    fn config(&self) -> DecomposeConfig {
+        DecomposeConfig {
             all_views: self.all_views,
             dump_problem: self.dump_problem.clone(),
             mode: self.mode,
@@ -323,8 +492,66 @@ impl DecomposeArgs {
                 marks: self.marks,
                 mirror: self.mirror,
             },
+            ..self.job.config()
         }
     }
+}
+
+fn stage_spinner(quiet: bool) -> ProgressBar {
+    if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new_spinner();
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    }
+}
+
+fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let mut cfg = l3d_hdr::compare::CompareConfig {
+        job: args.job.config(),
+        halo_radius_mm: args.halo_radius_mm,
+        error_map_max_log10: args.error_max_log10,
+        ..Default::default()
+    };
+    if let Some(t) = args.threshold_log10 {
+        cfg.threshold_log10 = t;
+    }
+    let bar = stage_spinner(quiet);
+    let report = l3d_hdr::compare::run(&cfg, &mut |p| {
+        if let Progress::Stage(s) = p {
+            bar.set_message(s.to_string());
+        }
+    });
+    bar.finish_and_clear();
+    let r = report?;
+    if !quiet {
+        println!("l3d-hdr compare: {}", cfg.job.input.display());
+        println!(
+            "  display    {} ({}x{} solved)",
+            r.display.name, r.width, r.height
+        );
+        for m in &r.modes {
+            println!(
+                "  {:<12} J {:.4e}  PSNR(log10) {:.2} dB  PU21-PSNR {:.2} dB  over thr {:.2} %  halo {}  {}time {:.2} s",
+                format!("{:?}", m.mode).to_lowercase(),
+                m.objective,
+                m.cone.psnr_log10_db,
+                m.cone.pu21_psnr_db,
+                100.0 * m.cone.fraction_over_threshold,
+                m.halo
+                    .as_ref()
+                    .map_or("-".to_string(), |h| format!("{:.1} mm", h.extent_mm)),
+                m.power_w.map_or(String::new(), |p| format!("power {p:.2} W  ")),
+                m.time_s
+            );
+        }
+        println!(
+            "  wrote      compare.html, compare.json to {}",
+            cfg.job.output_dir.display()
+        );
+    }
+    Ok(())
 }
 
 fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
@@ -525,6 +752,8 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
         Command::Mtf(a) => run_mtf(a, cli.quiet),
+        Command::Compare(a) => run_compare(a, cli.quiet),
+        Command::DesignSweep(a) => run_sweep(a, cli.quiet),
         Command::Calibrate(a) => {
             l3d_hdr::calibrate::run(&a.measurements, &a.output, a.size, a.flare, a.force).map(|r| {
                 if !cli.quiet {

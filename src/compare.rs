@@ -1,0 +1,968 @@
+//! `l3d-hdr compare`: the tomographic optimum and the Seetzen-style
+//! heuristic on the same display and image, side by side (the paper's
+//! Fig. 11, with numbers).
+//!
+//! Writes `compare.json` and a self-contained `compare.html` (every image
+//! embedded as a PNG data URI, no external files, scripts or fonts): the
+//! target tone-mapped for viewing, each mode's layers and backlight, its
+//! centre and corner views, absolute-error maps in log10 luminance, and the
+//! metrics per view and over the cone.
+//!
+//! The metrics, for luminance `L` shown and `L*` wanted (cd/m^2, on the
+//! display's absolute scale):
+//! - RMS log error in nepers and PSNR of log10 luminance, as MODEL.md
+//!   defines them ([`crate::simulate`]);
+//! - PU21-PSNR: PSNR of the PU21 encoding (Mantiuk and Azimi 2021,
+//!   "banding + glare" parameters) of `L` against that of `L*`, with the
+//!   encoded display peak as the peak: `10 log10(V(peak)^2 / mse)`;
+//! - the fraction of pixels whose `|log10 L - log10 L*|` exceeds the stated
+//!   threshold (default `log10 1.1`: a 10 % luminance error);
+//! - halo extent (centre view): the bright sources are the pixels whose
+//!   target is at least half the display peak; around them, by Euclidean
+//!   distance, the mean overshoot `max(0, log10 L - log10 L*)` of the other
+//!   pixels in rings one pitch wide (at least 1/64 of the search radius);
+//!   the extent is the outer radius of the farthest ring whose mean
+//!   overshoot exceeds the threshold;
+//! - LED power where the display has an LED backlight, and wall time.
+
+use crate::display::Display;
+use crate::error::{Error, Result};
+use crate::io::write;
+use crate::model::Geometry;
+use crate::pipeline::{self, DecomposeConfig, Prepared, Progress};
+use crate::projector::{NormalOperator, Projector};
+use crate::solver::{self, Decomposition, Mode};
+use base64::Engine;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// PU21 "banding + glare" parameters (Mantiuk and Azimi 2021, Table 1;
+/// the reference implementation's `banding_glare`).
+pub const PU21_PARAMS: [f64; 7] = [
+    0.353487901,
+    0.3734658629,
+    8.277049286e-05,
+    0.9062562627,
+    0.09150303166,
+    0.9099517204,
+    596.3148142,
+];
+
+/// PU21's valid luminance range, cd/m^2; inputs are clamped to it.
+pub const PU21_RANGE_CD_M2: (f64, f64) = (0.005, 10000.0);
+
+/// PU21 encoding of absolute luminance `y_cd_m2` (cd/m^2): `V = p6 *
+/// (((p0 + p1 Y^p3) / (1 + p2 Y^p3))^p4 - p5)`, clamped at 0; 100 cd/m^2
+/// encodes to about 256, as the encoding is built to do.
+pub fn pu21_encode(y_cd_m2: f64) -> f64 {
+    let p = PU21_PARAMS;
+    let y = y_cd_m2.clamp(PU21_RANGE_CD_M2.0, PU21_RANGE_CD_M2.1);
+    let yp = y.powf(p[3]);
+    (p[6] * (((p[0] + p[1] * yp) / (1.0 + p[2] * yp)).powf(p[4]) - p[5])).max(0.0)
+}
+
+/// `compare` settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompareConfig {
+    /// Input, output folder, display, colour, peak, solver (its `mode`,
+    /// print and view options are not used: both modes run).
+    pub job: DecomposeConfig,
+    /// Error threshold, log10 units.
+    pub threshold_log10: f64,
+    /// How far from bright sources the halo is searched, mm.
+    pub halo_radius_mm: f64,
+    /// Top of the error maps' colour scale, log10 units.
+    pub error_map_max_log10: f64,
+}
+
+impl Default for CompareConfig {
+    fn default() -> Self {
+        Self {
+            job: DecomposeConfig::default(),
+            threshold_log10: 1.1f64.log10(),
+            halo_radius_mm: 60.0,
+            error_map_max_log10: 0.5,
+        }
+    }
+}
+
+impl CompareConfig {
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.threshold_log10) {
+            return Err(Error::param(format!(
+                "error threshold must be > 0 log10 units, got {}",
+                self.threshold_log10
+            )));
+        }
+        if !pos(self.halo_radius_mm) {
+            return Err(Error::param(format!(
+                "halo search radius must be > 0 mm, got {}",
+                self.halo_radius_mm
+            )));
+        }
+        if !pos(self.error_map_max_log10) {
+            return Err(Error::param(format!(
+                "error map scale must be > 0 log10 units, got {}",
+                self.error_map_max_log10
+            )));
+        }
+        self.job.validate()
+    }
+}
+
+/// Error figures of one view or of the whole cone.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    pub rms_log_error: f64,
+    pub psnr_log10_db: f64,
+    pub pu21_psnr_db: f64,
+    /// Fraction of pixels with `|log10 error| > threshold`.
+    pub fraction_over_threshold: f64,
+    pub max_abs_error_log10: f64,
+}
+
+/// Sums from which [`ErrorStats`] follow.
+#[derive(Debug, Clone, Copy, Default)]
+struct Acc {
+    n: usize,
+    sq_ln: f64,
+    sq_pu: f64,
+    over: usize,
+    max10: f64,
+}
+
+impl Acc {
+    fn add(&mut self, o: &Acc) {
+        self.n += o.n;
+        self.sq_ln += o.sq_ln;
+        self.sq_pu += o.sq_pu;
+        self.over += o.over;
+        self.max10 = self.max10.max(o.max10);
+    }
+
+    fn stats(&self, peak_log10: f64, pu_peak: f64) -> ErrorStats {
+        let n = self.n.max(1) as f64;
+        let mse = self.sq_ln / n;
+        let mse10 = mse / std::f64::consts::LN_10.powi(2);
+        ErrorStats {
+            rms_log_error: mse.sqrt(),
+            psnr_log10_db: 10.0 * (peak_log10 * peak_log10 / mse10).log10(),
+            pu21_psnr_db: 10.0 * (pu_peak * pu_peak / (self.sq_pu / n)).log10(),
+            fraction_over_threshold: self.over as f64 / n,
+            max_abs_error_log10: self.max10,
+        }
+    }
+}
+
+/// One view's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewStats {
+    pub view: (usize, usize),
+    pub angle_deg: (f64, f64),
+    #[serde(flatten)]
+    pub stats: ErrorStats,
+}
+
+/// The halo around bright sources, centre view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Halo {
+    /// Pixels at or above this target luminance are the sources, cd/m^2.
+    pub source_threshold_cd_m2: f64,
+    pub source_pixels: usize,
+    /// Ring width, mm.
+    pub ring_mm: f64,
+    /// Per ring: outer radius (mm), mean overshoot (log10), pixels.
+    pub profile: Vec<(f64, f64, usize)>,
+    /// Outer radius of the farthest ring over the threshold, mm (0 when
+    /// none is).
+    pub extent_mm: f64,
+}
+
+/// One mode's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeResult {
+    pub mode: Mode,
+    pub method: String,
+    pub objective: f64,
+    pub optimality: f64,
+    pub led_optimality: Option<f64>,
+    pub converged: bool,
+    pub iterations: usize,
+    pub time_s: f64,
+    /// LED power, W (LED displays).
+    pub power_w: Option<f64>,
+    /// Power with every LED at full output, W (LED displays).
+    pub full_power_w: Option<f64>,
+    pub cone: ErrorStats,
+    pub per_view: Vec<ViewStats>,
+    /// `None` when the target has no bright source.
+    pub halo: Option<Halo>,
+}
+
+/// `compare.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CompareReport {
+    pub tool_version: String,
+    pub config: CompareConfig,
+    pub display: crate::display::DisplayFile,
+    pub width: usize,
+    pub height: usize,
+    pub scale: f64,
+    pub display_peak_cd_m2: f64,
+    pub display_black_cd_m2: f64,
+    pub clipped_low_fraction: f64,
+    pub clipped_high_fraction: f64,
+    /// PU21 encoding of the display peak: the PU21-PSNR peak.
+    pub pu21_peak: f64,
+    pub modes: Vec<ModeResult>,
+    /// Heuristic minus optimum, dB, over the cone (negative: the optimum
+    /// wins).
+    pub psnr_log10_gain_db: f64,
+    pub pu21_psnr_gain_db: f64,
+    /// Objective of the heuristic over that of the optimum.
+    pub objective_ratio: f64,
+    pub timings_s: BTreeMap<String, f64>,
+    pub outputs: Vec<String>,
+}
+
+/// Exact squared Euclidean distance transform (Felzenszwalb and
+/// Huttenlocher 2012) of the mask `src` (distance 0 on it), in pixels^2.
+pub fn squared_distance_transform(src: &[bool], w: usize, h: usize) -> Vec<f64> {
+    const INF: f64 = 1e20;
+    fn dt1(f: &[f64]) -> Vec<f64> {
+        let n = f.len();
+        let mut d = vec![0.0; n];
+        let mut v = vec![0usize; n];
+        let mut z = vec![0.0; n + 1];
+        let mut k = 0;
+        z[0] = f64::NEG_INFINITY;
+        z[1] = f64::INFINITY;
+        for q in 1..n {
+            loop {
+                let p = v[k];
+                let s =
+                    ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q - p) as f64);
+                if s <= z[k] && k > 0 {
+                    k -= 1;
+                    continue;
+                }
+                if s <= z[k] {
+                    // k == 0 and the new parabola dominates from -inf.
+                    v[0] = q;
+                    z[1] = f64::INFINITY;
+                    break;
+                }
+                k += 1;
+                v[k] = q;
+                z[k] = s;
+                z[k + 1] = f64::INFINITY;
+                break;
+            }
+        }
+        k = 0;
+        for (q, dq) in d.iter_mut().enumerate() {
+            while z[k + 1] < q as f64 {
+                k += 1;
+            }
+            let p = v[k];
+            *dq = (q as f64 - p as f64).powi(2) + f[p];
+        }
+        d
+    }
+    let mut g: Vec<f64> = src.iter().map(|&s| if s { 0.0 } else { INF }).collect();
+    // Columns, then rows.
+    let cols: Vec<Vec<f64>> = (0..w)
+        .into_par_iter()
+        .map(|x| dt1(&(0..h).map(|y| g[y * w + x]).collect::<Vec<f64>>()))
+        .collect();
+    for (x, c) in cols.iter().enumerate() {
+        for (y, v) in c.iter().enumerate() {
+            g[y * w + x] = *v;
+        }
+    }
+    g.par_chunks_mut(w).for_each(|row| {
+        let r = dt1(row);
+        row.copy_from_slice(&r);
+    });
+    g
+}
+
+/// The halo of the centre view `shown` against `wanted` (cd/m^2).
+fn halo(
+    shown: &[f64],
+    wanted: &[f64],
+    w: usize,
+    h: usize,
+    display: &Display,
+    cfg: &CompareConfig,
+) -> Option<Halo> {
+    let thr = 0.5 * display.peak_cd_m2();
+    let src: Vec<bool> = wanted.iter().map(|&l| l >= thr).collect();
+    let n_src = src.iter().filter(|s| **s).count();
+    if n_src == 0 {
+        return None;
+    }
+    let d2 = squared_distance_transform(&src, w, h);
+    let ring = display.pitch_mm.max(cfg.halo_radius_mm / 64.0);
+    let bins = (cfg.halo_radius_mm / ring).ceil() as usize;
+    let mut sum = vec![0.0; bins];
+    let mut cnt = vec![0usize; bins];
+    for p in 0..w * h {
+        if src[p] {
+            continue;
+        }
+        let r_mm = d2[p].sqrt() * display.pitch_mm;
+        let b = (r_mm / ring) as usize;
+        if b < bins {
+            sum[b] += (shown[p] / wanted[p]).log10().max(0.0);
+            cnt[b] += 1;
+        }
+    }
+    let profile: Vec<(f64, f64, usize)> = (0..bins)
+        .map(|b| {
+            let m = if cnt[b] > 0 {
+                sum[b] / cnt[b] as f64
+            } else {
+                0.0
+            };
+            ((b + 1) as f64 * ring, m, cnt[b])
+        })
+        .collect();
+    let extent_mm = profile
+        .iter()
+        .filter(|(_, m, n)| *n > 0 && *m > cfg.threshold_log10)
+        .map(|(r, _, _)| *r)
+        .fold(0.0, f64::max);
+    Some(Halo {
+        source_threshold_cd_m2: thr,
+        source_pixels: n_src,
+        ring_mm: ring,
+        profile,
+        extent_mm,
+    })
+}
+
+/// Error sums of one view.
+fn view_acc(shown: &[f64], wanted: &[f64], threshold: f64) -> Acc {
+    shown
+        .par_iter()
+        .zip(wanted.par_iter())
+        .fold(Acc::default, |mut a, (&s, &t)| {
+            let e = (s / t).ln();
+            let e10 = (e / std::f64::consts::LN_10).abs();
+            a.n += 1;
+            a.sq_ln += e * e;
+            let dp = pu21_encode(s) - pu21_encode(t);
+            a.sq_pu += dp * dp;
+            a.over += (e10 > threshold) as usize;
+            a.max10 = a.max10.max(e10);
+            a
+        })
+        .reduce(Acc::default, |mut a, b| {
+            a.add(&b);
+            a
+        })
+}
+
+/// Error figures of `planes` (every plane of `display`, front first)
+/// against target absorbance `target` over the cone, and per view.
+pub fn cone_stats(
+    display: &Display,
+    projector: &Projector,
+    planes: &[&[f64]],
+    target: &[f64],
+    threshold_log10: f64,
+) -> (ErrorStats, Vec<ViewStats>) {
+    let b = display.backlight_cd_m2;
+    let wanted: Vec<f64> = target.par_iter().map(|a| b * (-a).exp()).collect();
+    let n = display.views_per_axis;
+    let angles = &projector.geometry.angles_deg;
+    let peak10 = display.dynamic_range().log10();
+    let pu_peak = pu21_encode(display.peak_cd_m2());
+    let mut cone = Acc::default();
+    let mut per_view = Vec::with_capacity(n * n);
+    for v in 0..n * n {
+        let (vx, vy) = (v % n, v / n);
+        let shown: Vec<f64> = projector
+            .forward_view(planes, vx, vy)
+            .par_iter()
+            .map(|a| b * (-a).exp())
+            .collect();
+        let acc = view_acc(&shown, &wanted, threshold_log10);
+        cone.add(&acc);
+        per_view.push(ViewStats {
+            view: (vx, vy),
+            angle_deg: (angles[vx], angles[vy]),
+            stats: acc.stats(peak10, pu_peak),
+        });
+    }
+    (cone.stats(peak10, pu_peak), per_view)
+}
+
+/// A mode's solution with what the report shows of it.
+struct Run {
+    solution: Decomposition,
+    front_rgb: Vec<Vec<f64>>,
+    result: ModeResult,
+}
+
+fn run_mode(
+    prep: &Prepared,
+    op: &NormalOperator,
+    projector: &Projector,
+    mode: Mode,
+    cfg: &CompareConfig,
+) -> Result<Run> {
+    let t = Instant::now();
+    let display = &prep.display;
+    let target = &prep.tgt.absorbance;
+    let solution =
+        solver::decompose_luminance(display, op, target, mode, &cfg.job.solver, &mut |_| {})?;
+    let bounds = solver::Bounds::of_display(display);
+    let front_rgb = crate::chroma::front_layers(
+        op,
+        &prep.channel_targets,
+        &solution.rear_planes(),
+        bounds[0],
+    );
+    let time_s = t.elapsed().as_secs_f64();
+
+    let b = display.backlight_cd_m2;
+    let wanted: Vec<f64> = target.par_iter().map(|a| b * (-a).exp()).collect();
+    let planes = solution.planes();
+    let (cone, per_view) = cone_stats(display, projector, &planes, target, cfg.threshold_log10);
+    // The centre direction (0, 0), rendered even for an even grid.
+    let g0 = Geometry::from_angles(display, op.geometry.width, op.geometry.height, vec![0.0]);
+    let centre: Vec<f64> = Projector::new(g0)
+        .forward_view(&planes, 0, 0)
+        .par_iter()
+        .map(|a| b * (-a).exp())
+        .collect();
+    let halo = halo(
+        &centre,
+        &wanted,
+        op.geometry.width,
+        op.geometry.height,
+        display,
+        cfg,
+    );
+    let led = solution.led.as_ref();
+    let result = ModeResult {
+        mode,
+        method: solution.method.to_string(),
+        objective: solution.info.objective,
+        optimality: solution.info.optimality,
+        led_optimality: solution.info.led_optimality,
+        converged: solution.info.converged,
+        iterations: solution.info.iterations,
+        time_s,
+        power_w: led.map(|l| l.power_w),
+        full_power_w: display
+            .led
+            .as_ref()
+            .zip(led)
+            .map(|(d, l)| d.spec.led_power_w * l.levels.len() as f64),
+        cone,
+        per_view,
+        halo,
+    };
+    Ok(Run {
+        solution,
+        front_rgb,
+        result,
+    })
+}
+
+/// sRGB encoding of a linear value in [0, 1].
+fn srgb(v: f64) -> u8 {
+    let v = v.clamp(0.0, 1.0);
+    let e = if v <= 0.0031308 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
+    (e * 255.0 + 0.5) as u8
+}
+
+/// Images are embedded at most this wide (box-downsampled).
+const PREVIEW_MAX_PX: usize = 1024;
+
+/// An 8-bit RGB image.
+struct Rgb8 {
+    w: usize,
+    h: usize,
+    data: Vec<u8>,
+}
+
+impl Rgb8 {
+    fn png_data_uri(&self) -> Result<String> {
+        let mut buf = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut buf, self.w as u32, self.h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut wr = enc
+                .write_header()
+                .map_err(|e| Error::param(format!("PNG encoding failed: {e}")))?;
+            wr.write_image_data(&self.data)
+                .map_err(|e| Error::param(format!("PNG encoding failed: {e}")))?;
+        }
+        Ok(format!(
+            "data:image/png;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(buf)
+        ))
+    }
+}
+
+/// Box-downsample interleaved `c`-channel float data to at most
+/// [`PREVIEW_MAX_PX`] wide, then map every pixel to RGB with `f`.
+fn preview(
+    data: &[f64],
+    c: usize,
+    w: usize,
+    h: usize,
+    f: &(dyn Fn(&[f64]) -> [u8; 3] + Sync),
+) -> Rgb8 {
+    let k = w.div_ceil(PREVIEW_MAX_PX).max(1);
+    let (pw, ph) = (w.div_ceil(k), h.div_ceil(k));
+    let data: Vec<u8> = (0..pw * ph)
+        .into_par_iter()
+        .flat_map_iter(|p| {
+            let (x, y) = (p % pw, p / pw);
+            let mut acc = vec![0.0; c];
+            let mut n = 0.0;
+            for sy in y * k..((y + 1) * k).min(h) {
+                for sx in x * k..((x + 1) * k).min(w) {
+                    for (a, v) in acc.iter_mut().zip(&data[c * (sy * w + sx)..][..c]) {
+                        *a += v;
+                    }
+                    n += 1.0;
+                }
+            }
+            acc.iter_mut().for_each(|a| *a /= n);
+            f(&acc)
+        })
+        .collect();
+    Rgb8 { w: pw, h: ph, data }
+}
+
+/// Global Reinhard tone map (key 0.18 on the log-average of the target's
+/// luminance), one for every image of the report so they compare.
+struct ToneMap {
+    k: f64,
+    weights: [f64; 3],
+}
+
+impl ToneMap {
+    fn new(y_cd_m2: &[f64], weights: [f64; 3]) -> Self {
+        let la =
+            (y_cd_m2.iter().map(|y| (y.max(1e-6)).ln()).sum::<f64>() / y_cd_m2.len() as f64).exp();
+        Self {
+            k: 0.18 / la,
+            weights,
+        }
+    }
+
+    fn map(&self, rgb: &[f64]) -> [u8; 3] {
+        let y = self.weights[0] * rgb[0] + self.weights[1] * rgb[1] + self.weights[2] * rgb[2];
+        let lm = self.k * y;
+        let s = if y > 0.0 { lm / (1.0 + lm) / y } else { 0.0 };
+        [srgb(rgb[0] * s), srgb(rgb[1] * s), srgb(rgb[2] * s)]
+    }
+}
+
+/// Error colour map (black, purple, orange, yellow-white) at `t` in [0, 1].
+fn error_colour(t: f64) -> [u8; 3] {
+    const STOPS: [(f64, [f64; 3]); 5] = [
+        (0.0, [0.0, 0.0, 0.02]),
+        (0.25, [0.34, 0.06, 0.43]),
+        (0.5, [0.73, 0.21, 0.33]),
+        (0.75, [0.98, 0.55, 0.04]),
+        (1.0, [0.99, 1.0, 0.64]),
+    ];
+    let t = t.clamp(0.0, 1.0);
+    let i = STOPS.iter().rposition(|s| s.0 <= t).unwrap_or(0).min(3);
+    let (t0, c0) = STOPS[i];
+    let (t1, c1) = STOPS[i + 1];
+    let u = (t - t0) / (t1 - t0);
+    let mut out = [0u8; 3];
+    for k in 0..3 {
+        out[k] = ((c0[k] + u * (c1[k] - c0[k])) * 255.0 + 0.5) as u8;
+    }
+    out
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Run `compare`.
+pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<CompareReport> {
+    cfg.validate()?;
+    let mut timings = BTreeMap::new();
+    let prep = pipeline::prepare(&cfg.job, progress, &mut timings)?;
+    let display = &prep.display;
+    let (w, h) = (prep.img.width, prep.img.height);
+    write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;
+
+    let geometry = Geometry::new(display, w, h);
+    let op = NormalOperator::new(geometry.clone());
+    let projector = Projector::new(geometry);
+    let mut runs = Vec::new();
+    for (mode, name) in [
+        (Mode::Tomographic, "solve tomographic"),
+        (Mode::Heuristic, "solve heuristic"),
+    ] {
+        progress(Progress::Stage(name));
+        let t = Instant::now();
+        runs.push(run_mode(&prep, &op, &projector, mode, cfg)?);
+        timings.insert(name.into(), t.elapsed().as_secs_f64());
+    }
+
+    progress(Progress::Stage("report"));
+    let t = Instant::now();
+    let scale = prep.tgt.scale;
+    let b = display.backlight_cd_m2;
+    let (black, peak) = (display.black_cd_m2(), display.peak_cd_m2());
+    let wanted: Vec<f64> = prep.tgt.absorbance.iter().map(|a| b * (-a).exp()).collect();
+    let tm = ToneMap::new(&wanted, prep.weights);
+    let target_rgb: Vec<f64> = prep
+        .img
+        .rgb
+        .iter()
+        .map(|&v| (scale * v as f64).clamp(black, peak))
+        .collect();
+    let grey = |v: &[f64]| {
+        let g = srgb(v[0]);
+        [g, g, g]
+    };
+    let emax = cfg.error_map_max_log10;
+    let err_map = |v: &[f64]| error_colour(v[0] / emax);
+
+    let mut html = String::new();
+    let views = crate::simulate::written_views(display);
+    let mut sections = String::new();
+    for run in &runs {
+        let r = &run.result;
+        let name = match r.mode {
+            Mode::Tomographic => "Tomographic optimum",
+            Mode::Heuristic => "Seetzen-style heuristic",
+        };
+        sections.push_str(&format!(
+            "<section><h2>{name}</h2><p class=\"method\">{}</p>",
+            html_escape(&r.method)
+        ));
+        sections.push_str(
+            "<h3>Layers (transmittance, sRGB-encoded for viewing)</h3><div class=\"row\">",
+        );
+        for (k, layer) in run.solution.layers.iter().enumerate() {
+            let uri = if k == 0 {
+                let mut rgb = vec![0.0; 3 * w * h];
+                for p in 0..w * h {
+                    for c in 0..3 {
+                        rgb[3 * p + c] = (-run.front_rgb[c][p]).exp();
+                    }
+                }
+                preview(&rgb, 3, w, h, &|v| [srgb(v[0]), srgb(v[1]), srgb(v[2])]).png_data_uri()?
+            } else {
+                let t: Vec<f64> = layer.iter().map(|a| (-a).exp()).collect();
+                preview(&t, 1, w, h, &grey).png_data_uri()?
+            };
+            sections.push_str(&format!(
+                "<figure><img alt=\"layer {k}\" src=\"{uri}\"><figcaption>layer {k}{}</figcaption></figure>",
+                if k == 0 { " (front, colour)" } else { "" }
+            ));
+        }
+        if let Some(led) = &run.solution.led {
+            let rel: Vec<f64> = led.field_cd_m2.iter().map(|l| l / b).collect();
+            let uri = preview(&rel, 1, w, h, &grey).png_data_uri()?;
+            sections.push_str(&format!(
+                "<figure><img alt=\"backlight\" src=\"{uri}\"><figcaption>LED backlight, relative to full white {:.0} cd/m&sup2;; {:.2} W of {:.1} W</figcaption></figure>",
+                b,
+                led.power_w,
+                r.full_power_w.unwrap_or(0.0)
+            ));
+        }
+        sections
+            .push_str("</div><h3>Views (tone-mapped) and |log10 error|</h3><div class=\"row\">");
+        for (vname, tx, ty) in &views {
+            let rgb: Vec<f64> = crate::simulate::render_view_rgb(
+                display,
+                w,
+                h,
+                &run.front_rgb,
+                &run.solution.rear_planes(),
+                (*tx, *ty),
+                1.0,
+            )
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+            let uri = preview(&rgb, 3, w, h, &|v| tm.map(v)).png_data_uri()?;
+            // Luminance error of this view.
+            let g1 = Geometry::from_angles(display, w, h, vec![*tx, *ty]);
+            let shown = Projector::new(g1).forward_view(&run.solution.planes(), 0, 1);
+            let err: Vec<f64> = shown
+                .iter()
+                .zip(&prep.tgt.absorbance)
+                .map(|(s, t)| ((s - t) / std::f64::consts::LN_10).abs())
+                .collect();
+            let euri = preview(&err, 1, w, h, &err_map).png_data_uri()?;
+            sections.push_str(&format!(
+                "<figure><img alt=\"{vname}\" src=\"{uri}\"><figcaption>{vname} ({tx:+.1}&deg;, {ty:+.1}&deg;)</figcaption></figure><figure><img alt=\"{vname} error\" src=\"{euri}\"><figcaption>{vname} |log10 error|</figcaption></figure>"
+            ));
+        }
+        sections.push_str("</div>");
+        if let Some(hl) = &r.halo {
+            sections.push_str(&format!(
+                "<p>Halo: {} source pixels (target &ge; {:.0} cd/m&sup2;); mean overshoot above {:.4} log10 out to <b>{:.1} mm</b>.</p>",
+                hl.source_pixels, hl.source_threshold_cd_m2, cfg.threshold_log10, hl.extent_mm
+            ));
+        }
+        sections.push_str("</section>");
+    }
+
+    // Metrics table.
+    let mut table = String::from("<table><tr><th>view</th><th>angle (deg)</th>");
+    for run in &runs {
+        let m = match run.result.mode {
+            Mode::Tomographic => "optimum",
+            Mode::Heuristic => "heuristic",
+        };
+        table.push_str(&format!(
+            "<th>{m} RMS log (Np)</th><th>{m} PSNR log10 (dB)</th><th>{m} PU21-PSNR (dB)</th><th>{m} &gt; thr</th><th>{m} max log10</th>"
+        ));
+    }
+    table.push_str("</tr>");
+    let row = |label: String, angle: String, stats: Vec<ErrorStats>| {
+        let mut s = format!("<tr><td>{label}</td><td>{angle}</td>");
+        for st in stats {
+            s.push_str(&format!(
+                "<td>{:.4}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2} %</td><td>{:.3}</td>",
+                st.rms_log_error,
+                st.psnr_log10_db,
+                st.pu21_psnr_db,
+                100.0 * st.fraction_over_threshold,
+                st.max_abs_error_log10
+            ));
+        }
+        s.push_str("</tr>");
+        s
+    };
+    table.push_str(&row(
+        "<b>cone</b>".into(),
+        format!("{} views", display.views_per_axis.pow(2)),
+        runs.iter().map(|r| r.result.cone).collect(),
+    ));
+    for (i, vs) in runs[0].result.per_view.iter().enumerate() {
+        table.push_str(&row(
+            format!("{}-{}", vs.view.0, vs.view.1),
+            format!("{:+.2}, {:+.2}", vs.angle_deg.0, vs.angle_deg.1),
+            runs.iter().map(|r| r.result.per_view[i].stats).collect(),
+        ));
+    }
+    table.push_str("</table>");
+
+    let (opt, heu) = (&runs[0].result, &runs[1].result);
+    let summary = format!(
+        "<table><tr><th></th><th>optimum</th><th>heuristic</th></tr>\
+<tr><td>objective J (Np&sup2;)</td><td>{:.4e}</td><td>{:.4e}</td></tr>\
+<tr><td>optimality (Np)</td><td>{:.2e}{}</td><td>{:.2e}</td></tr>\
+<tr><td>PSNR log10, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
+<tr><td>PU21-PSNR, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
+<tr><td>pixels over {:.4} log10</td><td>{:.2} %</td><td>{:.2} %</td></tr>\
+<tr><td>halo extent (mm)</td><td>{}</td><td>{}</td></tr>\
+<tr><td>LED power (W)</td><td>{}</td><td>{}</td></tr>\
+<tr><td>time (s)</td><td>{:.2}</td><td>{:.2}</td></tr></table>",
+        opt.objective,
+        heu.objective,
+        opt.optimality,
+        opt.led_optimality
+            .map(|v| format!(", LEDs {v:.2e}"))
+            .unwrap_or_default(),
+        heu.optimality,
+        opt.cone.psnr_log10_db,
+        heu.cone.psnr_log10_db,
+        opt.cone.pu21_psnr_db,
+        heu.cone.pu21_psnr_db,
+        cfg.threshold_log10,
+        100.0 * opt.cone.fraction_over_threshold,
+        100.0 * heu.cone.fraction_over_threshold,
+        opt.halo
+            .as_ref()
+            .map_or("no sources".into(), |x| format!("{:.1}", x.extent_mm)),
+        heu.halo
+            .as_ref()
+            .map_or("no sources".into(), |x| format!("{:.1}", x.extent_mm)),
+        opt.power_w.map_or("-".into(), |p| format!("{p:.2}")),
+        heu.power_w.map_or("-".into(), |p| format!("{p:.2}")),
+        opt.time_s,
+        heu.time_s,
+    );
+    let target_uri = preview(&target_rgb, 3, w, h, &|v| tm.map(v)).png_data_uri()?;
+    let bar: Vec<f64> = (0..256 * 16)
+        .map(|p| (p % 256) as f64 / 255.0 * emax)
+        .collect();
+    let bar_uri = preview(&bar, 1, 256, 16, &err_map).png_data_uri()?;
+    html.push_str(&format!(
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>l3d-hdr compare: {title}</title>
+<style>
+body{{font-family:sans-serif;margin:1.5em;color:#111;background:#fafafa}}
+figure{{display:inline-block;margin:0 .6em .8em 0;vertical-align:top}}
+figure img{{max-width:420px;width:100%;image-rendering:pixelated;border:1px solid #ccc}}
+figcaption{{font-size:.8em}}
+table{{border-collapse:collapse;font-size:.8em;margin:.5em 0}}
+td,th{{border:1px solid #bbb;padding:2px 6px;text-align:right}}
+.method{{font-size:.85em;color:#444}}
+</style>
+<script>
+window.__errors = [];
+window.addEventListener('error', function (e) {{ window.__errors.push(String(e.message)); }});
+(function () {{ var orig = console.error; console.error = function () {{ window.__errors.push(Array.prototype.join.call(arguments, ' ')); orig.apply(console, arguments); }}; }})();
+window.addEventListener('load', function () {{
+  var imgs = Array.prototype.slice.call(document.images);
+  var ok = imgs.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
+  document.body.setAttribute('data-images', String(imgs.length));
+  document.body.setAttribute('data-images-decoded', String(ok));
+  document.body.setAttribute('data-errors', String(window.__errors.length));
+}});
+</script></head><body>
+<h1>Optimum against heuristic: {title}</h1>
+<p>Display <b>{dname}</b>: {layers} layer(s){led}, {n}&times;{n} views over {fov}&deg;, range {range:.0}:1 ({black:.4} to {peak:.1} cd/m&sup2;). Image {w}&times;{h}; clipped {lo:.3} % at black, {hi:.3} % at peak.</p>
+{summary}
+<h2>Target (tone-mapped for viewing)</h2>
+<figure><img alt="target" src="{target_uri}"><figcaption>target, clipped to the display range</figcaption></figure>
+<figure><img alt="error scale" src="{bar_uri}" style="height:16px"><figcaption>|log10 error| scale: 0 to {emax} (a factor {fac:.2})</figcaption></figure>
+{sections}
+<h2>Metrics</h2>
+<p>RMS log error in nepers; PSNR of log10 luminance with peak log10 of the range; PU21-PSNR on absolute cd/m&sup2; with the encoded display peak as peak; "&gt; thr": pixels whose |log10 error| exceeds {thr:.4}.</p>
+{table}
+</body></html>
+"#,
+        title = html_escape(&cfg.job.input.display().to_string()),
+        dname = html_escape(&display.name),
+        layers = display.num_layers(),
+        led = if display.led.is_some() {
+            " over an LED backlight"
+        } else {
+            ""
+        },
+        n = display.views_per_axis,
+        fov = display.fov_deg,
+        range = display.dynamic_range(),
+        black = black,
+        peak = peak,
+        lo = 100.0 * prep.tgt.clipped_low_fraction,
+        hi = 100.0 * prep.tgt.clipped_high_fraction,
+        fac = 10f64.powf(emax),
+        thr = cfg.threshold_log10,
+    ));
+    timings.insert("report".into(), t.elapsed().as_secs_f64());
+
+    let dir = &cfg.job.output_dir;
+    let report = CompareReport {
+        tool_version: crate::VERSION.into(),
+        config: cfg.clone(),
+        display: display.to_file(),
+        width: w,
+        height: h,
+        scale,
+        display_peak_cd_m2: peak,
+        display_black_cd_m2: black,
+        clipped_low_fraction: prep.tgt.clipped_low_fraction,
+        clipped_high_fraction: prep.tgt.clipped_high_fraction,
+        pu21_peak: pu21_encode(peak),
+        psnr_log10_gain_db: heu.cone.psnr_log10_db - opt.cone.psnr_log10_db,
+        pu21_psnr_gain_db: heu.cone.pu21_psnr_db - opt.cone.pu21_psnr_db,
+        objective_ratio: heu.objective / opt.objective,
+        modes: runs.into_iter().map(|r| r.result).collect(),
+        timings_s: timings,
+        outputs: vec!["compare.html".into(), "compare.json".into()],
+    };
+    let html_path = dir.join("compare.html");
+    write::atomic_write(&html_path, |f| {
+        use std::io::Write;
+        f.write_all(html.as_bytes())
+            .map_err(|e| Error::io(&html_path, e))
+    })?;
+    write::write_json(&dir.join("compare.json"), &report)?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pu21_matches_its_published_anchor_points() {
+        // The encoding is built so that 100 cd/m^2 maps to about 256 (the
+        // top of an 8-bit SDR signal), and it spans 0 to about 600.
+        let v100 = pu21_encode(100.0);
+        assert!((v100 - 256.0).abs() < 1.0, "V(100) = {v100}");
+        let v_min = pu21_encode(PU21_RANGE_CD_M2.0);
+        assert!(v_min < 1.0, "V(0.005) = {v_min}");
+        let v_max = pu21_encode(PU21_RANGE_CD_M2.1);
+        assert!((550.0..=620.0).contains(&v_max), "V(10000) = {v_max}");
+        // Values by hand from the formula and Table 1's parameters.
+        let p = PU21_PARAMS;
+        for y in [0.1f64, 1.0, 10.0, 1000.0] {
+            let yp = y.powf(p[3]);
+            let want = p[6] * (((p[0] + p[1] * yp) / (1.0 + p[2] * yp)).powf(p[4]) - p[5]);
+            assert!((pu21_encode(y) - want).abs() < 1e-9);
+        }
+        // Clamped outside its range, strictly increasing inside it.
+        assert_eq!(pu21_encode(1e-9), pu21_encode(PU21_RANGE_CD_M2.0));
+        assert_eq!(pu21_encode(1e9), v_max);
+        let mut last = -1.0;
+        for i in 0..200 {
+            let y = 0.005 * (2e6f64).powf(i as f64 / 199.0);
+            let v = pu21_encode(y);
+            assert!(v > last, "not increasing at {y}");
+            last = v;
+        }
+    }
+
+    #[test]
+    fn distance_transform_is_exact() {
+        let (w, h) = (23, 17);
+        let mut src = vec![false; w * h];
+        for &(x, y) in &[(3usize, 4usize), (15, 2), (20, 16), (0, 0)] {
+            src[y * w + x] = true;
+        }
+        let d = squared_distance_transform(&src, w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let want = (0..w * h)
+                    .filter(|&p| src[p])
+                    .map(|p| {
+                        let (sx, sy) = ((p % w) as f64, (p / w) as f64);
+                        (x as f64 - sx).powi(2) + (y as f64 - sy).powi(2)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert_eq!(d[y * w + x], want, "at ({x},{y})");
+            }
+        }
+    }
+
+    #[test]
+    fn error_stats_of_a_known_error() {
+        // Every pixel shown 10x too bright: 1 log10 everywhere.
+        let wanted = vec![10.0; 100];
+        let shown = vec![100.0; 100];
+        let s = view_acc(&shown, &wanted, 0.5).stats(3.0, 256.0);
+        assert!((s.max_abs_error_log10 - 1.0).abs() < 1e-12);
+        assert!((s.rms_log_error - std::f64::consts::LN_10).abs() < 1e-12);
+        // Peak 3 log10, error 1 log10: 20 log10(3) dB.
+        assert!((s.psnr_log10_db - 20.0 * 3f64.log10()).abs() < 1e-9);
+        assert_eq!(s.fraction_over_threshold, 1.0);
+        let dv = pu21_encode(100.0) - pu21_encode(10.0);
+        assert!((s.pu21_psnr_db - 20.0 * (256.0 / dv).log10()).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,239 @@
+//! `compare` and `design-sweep` through the real binary; the HTML report
+//! in headless Chromium (scripts/setup installs Debian's chromium).
+
+mod common;
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn bin() -> Command {
+    Command::cargo_bin("l3d-hdr").unwrap()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Chromium flags for this machine's closed network (see the env notes).
+fn chromium(profile: &Path) -> std::process::Command {
+    let mut c = std::process::Command::new("chromium");
+    c.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--virtual-time-budget=10000",
+    ]);
+    c.arg(format!("--user-data-dir={}", profile.display()));
+    c
+}
+
+fn run_compare(preset: &str, out: &Path) -> serde_json::Value {
+    let o = bin()
+        .args(["compare", "-q", "--preset", preset, "--downsample", "8"])
+        .args(["--peak-percentile", "99.5", "--tolerance", "1e-5"])
+        .arg(common::root().join("samples/studio.exr"))
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "compare failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    json(&out.join("compare.json"))
+}
+
+#[test]
+fn compare_report_opens_in_headless_chromium() {
+    let tmp = tempfile::tempdir().unwrap();
+    for preset in ["led-lcd", "paper-hdr-3"] {
+        let out = tmp.path().join(preset);
+        let r = run_compare(preset, &out);
+        let modes = r["modes"].as_array().unwrap();
+        assert_eq!(modes.len(), 2);
+        let (opt, heu) = (&modes[0], &modes[1]);
+        assert_eq!(opt["mode"], "tomographic");
+        let jo = opt["objective"].as_f64().unwrap();
+        let jh = heu["objective"].as_f64().unwrap();
+        assert!(
+            jh >= jo * (1.0 - 1e-9),
+            "{preset}: heuristic {jh} < optimum {jo}"
+        );
+        assert!(r["psnr_log10_gain_db"].as_f64().unwrap() <= 1e-9);
+        // The cone's PSNR is the objective's: J = mse in nepers^2.
+        let peak = (r["display_peak_cd_m2"].as_f64().unwrap()
+            / r["display_black_cd_m2"].as_f64().unwrap())
+        .log10();
+        let mse10 = jo / std::f64::consts::LN_10.powi(2);
+        let psnr = 10.0 * (peak * peak / mse10).log10();
+        let got = opt["cone"]["psnr_log10_db"].as_f64().unwrap();
+        assert!((got - psnr).abs() < 1e-6, "{got} vs {psnr}");
+        assert_eq!(opt["per_view"].as_array().unwrap().len(), 49);
+        if preset == "led-lcd" {
+            assert!(opt["power_w"].as_f64().unwrap() > 0.0);
+            assert!(opt["led_optimality"].as_f64().is_some());
+        } else {
+            assert!(opt["power_w"].is_null());
+        }
+
+        // Headless Chromium: every image decoded, no script or console
+        // error (the page records both on its <body> at load).
+        let html = out.join("compare.html");
+        let text = std::fs::read_to_string(&html).unwrap();
+        assert!(!text.contains("src=\"http") && !text.contains("src=\"file"));
+        let dom = chromium(&tmp.path().join(format!("profile-dom-{preset}")))
+            .arg("--dump-dom")
+            .arg(format!("file://{}", html.display()))
+            .output()
+            .expect("chromium must be installed (scripts/setup installs it)");
+        assert!(
+            dom.status.success(),
+            "{}",
+            String::from_utf8_lossy(&dom.stderr)
+        );
+        let dom = String::from_utf8_lossy(&dom.stdout).into_owned();
+        let attr = |name: &str| -> usize {
+            let key = format!("{name}=\"");
+            let at = dom
+                .find(&key)
+                .unwrap_or_else(|| panic!("no {name} in the DOM"));
+            dom[at + key.len()..]
+                .split('"')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        };
+        let images = attr("data-images");
+        // Target, scale bar; per mode its layers (+ backlight) and 5 views
+        // with their error maps.
+        let per_mode =
+            10 + r["display"]["layer"].as_array().unwrap().len() + (preset == "led-lcd") as usize;
+        assert_eq!(images, 2 + 2 * per_mode, "{preset}");
+        assert_eq!(attr("data-images-decoded"), images, "{preset}");
+        assert_eq!(attr("data-errors"), 0, "{preset}");
+
+        // The screenshot shows a rendered page, not a blank one.
+        let shot = tmp.path().join(format!("{preset}.png"));
+        let s = chromium(&tmp.path().join(format!("profile-shot-{preset}")))
+            .arg("--window-size=1280,1600")
+            .arg(format!("--screenshot={}", shot.display()))
+            .arg(format!("file://{}", html.display()))
+            .output()
+            .unwrap();
+        assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+        let img = image::open(&shot).unwrap().to_luma8();
+        assert_eq!((img.width(), img.height()), (1280, 1600));
+        let px: Vec<f64> = img.pixels().map(|p| p.0[0] as f64).collect();
+        let mean = px.iter().sum::<f64>() / px.len() as f64;
+        let var = px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64;
+        assert!(var.sqrt() > 20.0, "{preset}: screenshot nearly uniform");
+        let dark = px.iter().filter(|v| **v < 40.0).count() as f64 / px.len() as f64;
+        assert!(dark > 0.05, "{preset}: no image content drawn ({dark})");
+    }
+}
+
+#[test]
+fn design_sweep_writes_table_and_plots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("sweep");
+    let o = bin()
+        .args([
+            "design-sweep",
+            "-q",
+            "--preset",
+            "paper-hdr-2",
+            "--downsample",
+            "16",
+        ])
+        .args([
+            "--param",
+            "gap",
+            "--values",
+            "0,2,6",
+            "--peak-percentile",
+            "90",
+        ])
+        .arg(common::root().join("samples/studio.exr"))
+        .arg(common::root().join("samples/interior.exr"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 2 * 3 * 2, "{csv}");
+    let r = json(&out.join("sweep.json"));
+    let rows = r["rows"].as_array().unwrap();
+    for pair in rows.chunks(2) {
+        assert_eq!(pair[0]["mode"], "tomographic");
+        assert_eq!(pair[1]["mode"], "heuristic");
+        assert_eq!(pair[0]["value"], pair[1]["value"]);
+        let (jo, jh) = (
+            pair[0]["objective"].as_f64().unwrap(),
+            pair[1]["objective"].as_f64().unwrap(),
+        );
+        assert!(jh >= jo * (1.0 - 1e-9), "{jh} < {jo}");
+    }
+    // The optimum loses quality as the gap grows (more parallax); at
+    // zero gap the in-range part is exact.
+    for img in 0..2 {
+        let j = |k: usize| rows[img * 6 + 2 * k]["objective"].as_f64().unwrap();
+        assert!(
+            j(0) < j(1) && j(1) < j(2),
+            "image {img}: {} {} {}",
+            j(0),
+            j(1),
+            j(2)
+        );
+        let psnr = |k: usize| rows[img * 6 + 2 * k]["psnr_log10_db"].as_f64();
+        assert!(psnr(1).unwrap() > psnr(2).unwrap(), "image {img}");
+    }
+    assert_eq!(r["displays"].as_array().unwrap().len(), 3);
+    let svg = std::fs::read_to_string(out.join("sweep.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let texts: String = doc
+        .descendants()
+        .filter_map(|n| n.text())
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(
+        texts.contains("layer gap (mm)") && texts.contains("heuristic"),
+        "{texts}"
+    );
+    let png = image::open(out.join("sweep.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (1200, 800));
+
+    // A bad value is refused before anything is written.
+    let bad = tmp.path().join("bad");
+    let o = bin()
+        .args(["design-sweep", "-q", "--preset", "paper-hdr-2"])
+        .args(["--param", "layers", "--values", "2,2.5"])
+        .arg(common::root().join("samples/studio.exr"))
+        .arg("-o")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("whole numbers"));
+    assert!(!bad.exists());
+    // LED parameters on a stacked display are refused by name.
+    let o = bin()
+        .args(["design-sweep", "-q", "--preset", "paper-hdr-2"])
+        .args(["--param", "led-pitch", "--values", "8,12"])
+        .arg(common::root().join("samples/studio.exr"))
+        .arg("-o")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("LED backlights"));
+    assert!(!bad.exists());
+}
