@@ -405,6 +405,9 @@ struct JobArgs {
     /// Fail if the solver does not reach its tolerance.
     #[arg(long)]
     require_convergence: bool,
+    /// First-order method for stacked displays.
+    #[arg(long, value_enum, default_value = "fista")]
+    method: l3d_hdr::solver::Method,
     /// Box-downsample the input by this integer factor first.
     #[arg(long, default_value_t = 1)]
     downsample: usize,
@@ -453,6 +456,7 @@ impl JobArgs {
             solver.max_iterations = m;
         }
         solver.require_convergence = self.require_convergence;
+        solver.method = self.method;
         DecomposeConfig {
             input: self.input.clone(),
             output_dir: self.output.clone(),

@@ -240,7 +240,7 @@ fn both(
     let params = SolverParams {
         tolerance: 1e-5,
         max_iterations: 5000,
-        require_convergence: false,
+        ..Default::default()
     };
     let opt = solver::decompose_luminance(d, &op, target, Mode::Tomographic, &params, &mut |_| {})
         .unwrap();

@@ -135,6 +135,13 @@ fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64)
     let (_, info) =
         solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
     assert!(info.converged, "{info:?}");
+    // The alternative method reaches the same optimum.
+    let lbfgs = SolverParams {
+        method: solver::Method::Lbfgs,
+        ..Default::default()
+    };
+    let (_, info_lbfgs) = solver::solve(&op, &t, &b, &lbfgs, None, &mut |_| {}).unwrap();
+    assert!(info_lbfgs.converged, "{info_lbfgs:?}");
     let dir = tempfile::tempdir().unwrap();
     let prob = dir.path().join("problem.json");
     let res = dir.path().join("result.json");
@@ -168,6 +175,12 @@ fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64)
             rel.abs() <= 1e-4,
             "{m}: ours {} vs reference {j_ref} (rel {rel:.3e})",
             info.objective
+        );
+        let rel_l = (info_lbfgs.objective - j_ref) / j_ref;
+        assert!(
+            rel_l.abs() <= 1e-4,
+            "{m}: L-BFGS {} vs reference {j_ref} (rel {rel_l:.3e})",
+            info_lbfgs.objective
         );
     }
 }
@@ -343,5 +356,73 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
             "{preset}: {j0} {}",
             info0.objective
         );
+    }
+}
+
+#[test]
+fn solves_are_identical_with_one_and_two_threads() {
+    let pools: Vec<rayon::ThreadPool> = [1, 2, 3]
+        .iter()
+        .map(|&n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    // Stacked, both methods.
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    let (w, h) = (40, 28);
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t = test_target(w, h, lo, hi, 11);
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    for method in [solver::Method::Fista, solver::Method::Lbfgs] {
+        let p = SolverParams {
+            method,
+            ..Default::default()
+        };
+        let runs: Vec<_> = pools
+            .iter()
+            .map(|pool| pool.install(|| solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap()))
+            .collect();
+        for r in &runs[1..] {
+            assert_eq!(
+                r.0, runs[0].0,
+                "{method:?}: layers differ between thread counts"
+            );
+            assert_eq!(r.1.iterations, runs[0].1.iterations);
+        }
+    }
+    // An LED display: LED levels and layers.
+    let d = DisplayFile::preset("led-lcd")
+        .unwrap()
+        .resolve(&DisplayOverrides {
+            pitch_mm: Some(1.0),
+            ..Default::default()
+        })
+        .unwrap();
+    let t: Vec<f64> = test_target(w, h, 0.0, (1e6f64).ln(), 12);
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    let runs: Vec<_> = pools
+        .iter()
+        .map(|pool| {
+            pool.install(|| {
+                solver::decompose_luminance(
+                    &d,
+                    &op,
+                    &t,
+                    solver::Mode::Tomographic,
+                    &SolverParams::default(),
+                    &mut |_| {},
+                )
+                .unwrap()
+            })
+        })
+        .collect();
+    for r in &runs[1..] {
+        assert_eq!(r.layers, runs[0].layers);
+        assert_eq!(r.led, runs[0].led);
     }
 }

@@ -42,6 +42,7 @@
 //!    leaves, `A* - a_B`; the front layer the compensating ratio averaged
 //!    over the cone ([`crate::chroma::front_channel`]).
 
+use super::lbfgs::lbfgs;
 use super::tomographic::{Evaluator, SolveInfo, SolverParams};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
@@ -50,7 +51,6 @@ use crate::error::{Error, Result};
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
 use std::time::Instant;
 
 /// Name of the tomographic LED method, as written into reports.
@@ -112,7 +112,7 @@ struct Joint<'a> {
 }
 
 impl<'a> Joint<'a> {
-    fn nrear(&self) -> usize {
+    pub(crate) fn nrear(&self) -> usize {
         self.bounds.len() - 1
     }
 
@@ -233,6 +233,22 @@ impl<'a> Joint<'a> {
     }
 }
 
+impl<'a> super::lbfgs::Problem for Joint<'a> {
+    fn eval(&mut self, x: &[f64]) -> (f64, Vec<f64>, f64) {
+        Joint::eval(self, x)
+    }
+    fn project(&self, x: &mut [f64]) {
+        Joint::project(self, x)
+    }
+    fn measure(&self, x: &[f64], g: &[f64]) -> f64 {
+        let (a, b) = self.measures(x, g);
+        a.max(b)
+    }
+    fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
+        Joint::held(self, x, g)
+    }
+}
+
 /// The LED levels' feasible set in log levels `v = ln u`:
 /// `ln(min_level) <= v_i <= 0`, `sum exp(v_i) <= budget` (a convex set:
 /// the sum of exponentials is convex).
@@ -309,115 +325,6 @@ impl LogLevels {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max)
     }
-}
-
-struct Outcome {
-    iterations: usize,
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.par_chunks(4096)
-        .zip(b.par_chunks(4096))
-        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum()
-}
-
-/// Projected L-BFGS on `x` (updated in place): L-BFGS directions (memory
-/// 10) on the variables not held at a bound, a projected backtracking
-/// (Armijo) line search, and a projected-gradient step whenever the
-/// quasi-Newton direction does not descend. Stops when both measures are
-/// at most `tol`.
-fn lbfgs(
-    obj: &mut Joint,
-    x: &mut Vec<f64>,
-    tol: f64,
-    max_iter: usize,
-    callback: &mut dyn FnMut(&IterationState),
-) -> Outcome {
-    const MEMORY: usize = 10;
-    obj.project(x);
-    let (mut f, mut g, _) = obj.eval(x);
-    let measure = |obj: &Joint, x: &[f64], g: &[f64]| {
-        let (a, b) = obj.measures(x, g);
-        a.max(b)
-    };
-    let mut m = measure(obj, x, &g);
-    let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
-    let mut it = 0;
-    while m > tol && it < max_iter {
-        it += 1;
-        let held = obj.held(x, &g);
-        let mut q: Vec<f64> = g
-            .iter()
-            .zip(&held)
-            .map(|(&gv, &h)| if h { 0.0 } else { gv })
-            .collect();
-        let mut alphas = Vec::with_capacity(hist.len());
-        for (sk, yk, rho) in hist.iter().rev() {
-            let a = rho * dot(sk, &q);
-            q.par_iter_mut()
-                .zip(yk.par_iter())
-                .for_each(|(qv, yv)| *qv -= a * yv);
-            alphas.push(a);
-        }
-        let gamma = hist
-            .back()
-            .map_or(1.0 / m.max(1e-12), |(sk, yk, _)| dot(sk, yk) / dot(yk, yk));
-        q.par_iter_mut().for_each(|v| *v *= gamma);
-        for ((sk, yk, rho), a) in hist.iter().zip(alphas.iter().rev()) {
-            let b = rho * dot(yk, &q);
-            q.par_iter_mut()
-                .zip(sk.par_iter())
-                .for_each(|(qv, sv)| *qv += (a - b) * sv);
-        }
-        let mut d: Vec<f64> = q
-            .iter()
-            .zip(&held)
-            .map(|(&v, &h)| if h { 0.0 } else { -v })
-            .collect();
-        let gd = dot(&g, &d);
-        if gd.is_nan() || gd >= 0.0 {
-            hist.clear();
-            d = g.iter().map(|v| -v / m.max(1e-12)).collect();
-        }
-        let mut alpha = 1.0;
-        let (x_new, f_new, g_new, j_new) = loop {
-            let mut t: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + alpha * b).collect();
-            obj.project(&mut t);
-            let step: Vec<f64> = t.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
-            let (ft, gt, jt) = obj.eval(&t);
-            if ft <= f + 1e-4 * dot(&g, &step) || alpha < 1e-12 {
-                break (t, ft, gt, jt);
-            }
-            alpha *= 0.5;
-        };
-        let s: Vec<f64> = x_new.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
-        let y: Vec<f64> = g_new.iter().zip(&g).map(|(a, b)| a - b).collect();
-        let sy = dot(&s, &y);
-        if sy > 1e-12 * dot(&s, &s).sqrt() * dot(&y, &y).sqrt() && sy > 0.0 {
-            hist.push_back((s, y, 1.0 / sy));
-            if hist.len() > MEMORY {
-                hist.pop_front();
-            }
-        }
-        let stalled = f_new >= f && alpha < 1e-12;
-        *x = x_new;
-        f = f_new;
-        g = g_new;
-        m = measure(obj, x, &g);
-        callback(&IterationState {
-            iteration: it,
-            max_iterations: max_iter,
-            objective: j_new,
-            optimality: m,
-        });
-        if stalled {
-            break;
-        }
-    }
-    Outcome { iterations: it }
 }
 
 /// Bounds of every plane: the layers', then an unused one for the
@@ -511,7 +418,7 @@ pub fn solve_tomographic(
         obj.penalty = None;
     }
     run(&mut obj, &mut x, &mut iterations);
-    let out = Outcome { iterations };
+    let out = super::lbfgs::Outcome { iterations };
 
     // Final point: objective, optimality over every layer, LED measure.
     let (_, g, objective) = obj.eval(&x);

@@ -6,10 +6,11 @@
 //! in closed form). The slow references live in the tests.
 
 pub mod heuristic;
+mod lbfgs;
 pub mod led;
 pub mod tomographic;
 
-pub use tomographic::{solve, SolveInfo, SolverParams};
+pub use tomographic::{solve, Method, SolveInfo, SolverParams};
 
 /// Name of the fast method, as written into reports.
 pub const METHOD: &str = "FISTA with adaptive restart on the rear layers, front layer eliminated in closed form, exact separable normal operator";

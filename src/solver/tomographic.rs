@@ -35,6 +35,67 @@ pub struct SolverParams {
     /// iterate when the limit is reached. Default false (the report then
     /// carries the measured optimality).
     pub require_convergence: bool,
+    /// The first-order method for stacked displays.
+    #[serde(default)]
+    pub method: Method,
+}
+
+/// The method [`solve`] uses on the rear layers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// FISTA with adaptive restart, step from the exact Lipschitz bound.
+    #[default]
+    Fista,
+    /// Projected L-BFGS (memory 10) with an Armijo line search.
+    Lbfgs,
+}
+
+/// The stacked problem over the flattened rear layers, for L-BFGS.
+struct Stacked<'a> {
+    ev: Evaluator<'a>,
+    bounds: Vec<Bounds>,
+    np: usize,
+    rear: Vec<Vec<f64>>,
+}
+
+impl<'a> super::lbfgs::Problem for Stacked<'a> {
+    fn eval(&mut self, x: &[f64]) -> (f64, Vec<f64>, f64) {
+        let np = self.np;
+        for (k, r) in self.rear.iter_mut().enumerate() {
+            r.copy_from_slice(&x[k * np..(k + 1) * np]);
+        }
+        let j = self.ev.eval(&self.rear);
+        let mut g = Vec::with_capacity(x.len());
+        for k in 0..self.rear.len() {
+            g.extend_from_slice(&self.ev.grad[k + 1]);
+        }
+        (j * np as f64, g, j)
+    }
+    fn project(&self, x: &mut [f64]) {
+        for (k, b) in self.bounds.iter().enumerate() {
+            x[k * self.np..(k + 1) * self.np]
+                .par_iter_mut()
+                .for_each(|v| *v = b.clamp(*v));
+        }
+    }
+    fn measure(&self, x: &[f64], g: &[f64]) -> f64 {
+        x.par_iter()
+            .zip(g.par_iter())
+            .enumerate()
+            .map(|(i, (&v, &gr))| (v - self.bounds[i / self.np].clamp(v - gr)).abs())
+            .reduce(|| 0.0, f64::max)
+    }
+    fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
+        x.par_iter()
+            .zip(g.par_iter())
+            .enumerate()
+            .map(|(i, (&v, &gr))| {
+                let b = self.bounds[i / self.np];
+                (v <= b.lo + 1e-12 && gr > 0.0) || (v >= b.hi - 1e-12 && gr < 0.0)
+            })
+            .collect()
+    }
 }
 
 impl Default for SolverParams {
@@ -43,6 +104,7 @@ impl Default for SolverParams {
             tolerance: 1e-5,
             max_iterations: 20000,
             require_convergence: false,
+            method: Method::default(),
         }
     }
 }
@@ -139,14 +201,36 @@ pub fn solve(
     for (xk, bk) in x.iter_mut().zip(rear_bounds) {
         xk.par_iter_mut().for_each(|v| *v = bk.clamp(*v));
     }
-    let mut y = x.clone();
-    let mut t = 1.0f64;
     let mut ev = Evaluator::new(op, target, &b, bounds, c);
     let mut restarts = 0;
     let mut iterations = 0;
-    let mut last_opt;
+    let mut last_opt = f64::INFINITY;
+    if params.method == Method::Lbfgs {
+        let np = target.len();
+        let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let mut prob = Stacked {
+            ev,
+            bounds: rear_bounds.to_vec(),
+            np,
+            rear: x.clone(),
+        };
+        let out = super::lbfgs::lbfgs(
+            &mut prob,
+            &mut flat,
+            params.tolerance,
+            params.max_iterations,
+            callback,
+        );
+        iterations = out.iterations;
+        for (k, xk) in x.iter_mut().enumerate() {
+            xk.copy_from_slice(&flat[k * np..(k + 1) * np]);
+        }
+        ev = prob.ev;
+    }
+    let mut y = x.clone();
+    let mut t = 1.0f64;
 
-    loop {
+    while params.method == Method::Fista {
         // Gradient at y (front layer eliminated).
         let obj_y = ev.eval(&y);
         // x_new = clamp(y - step * grad); measure = |y - x_new|_inf / step.
