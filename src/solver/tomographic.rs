@@ -230,7 +230,10 @@ pub fn solve(
     let mut y = x.clone();
     let mut t = 1.0f64;
 
-    while params.method == Method::Fista {
+    loop {
+        if params.method != Method::Fista {
+            break;
+        }
         // Gradient at y (front layer eliminated).
         let obj_y = ev.eval(&y);
         // x_new = clamp(y - step * grad); measure = |y - x_new|_inf / step.
