@@ -642,6 +642,21 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
             r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
         );
+        if let Some(b) = &r.backlight {
+            println!(
+                "  backlight  {} LEDs, {:.2} W of {:.1} W{}, levels {:.4}..{:.4}{}",
+                b.leds,
+                b.power_w,
+                b.full_power_w,
+                b.power_cap_w
+                    .map_or(String::new(), |c| format!(" (cap {c} W)")),
+                b.level_min,
+                b.level_max,
+                r.solver
+                    .led_optimality
+                    .map_or(String::new(), |o| format!(", LED optimality {o:.2e}"))
+            );
+        }
         println!(
             "  wrote      {} files to {}",
             r.outputs.len(),

@@ -363,3 +363,134 @@ fn bad_led_parameters_are_rejected_by_name() {
     let e = LedField::new(&led, 50, 50, 1.0).unwrap_err().to_string();
     assert!(e.contains("gets no light"), "{e}");
 }
+
+#[test]
+fn measured_psf_reproduces_the_profile_it_was_sampled_from() {
+    // A Gaussian of sigma 6 mm sampled at 0.25 mm on 129 x 129 pixels.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("psf.exr");
+    let (n, pitch, sigma) = (129usize, 0.25, 6.0);
+    let c = (n as f64 - 1.0) / 2.0;
+    let y: Vec<f32> = (0..n * n)
+        .map(|p| {
+            let dx = ((p % n) as f64 - c) * pitch;
+            let dy = ((p / n) as f64 - c) * pitch;
+            (2.0 * (-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp()) as f32
+        })
+        .collect();
+    let chans = vec![("B", y.clone()), ("G", y.clone()), ("R", y)];
+    l3d_hdr::io::write::write_exr(&path, n, n, &chans, None).unwrap();
+    let mut s = spec(
+        Layout::Hex,
+        PsfSpec::Measured {
+            path: path.clone(),
+            pitch_mm: pitch,
+        },
+    );
+    s.pitch_mm = 5.0;
+    let led = Led::resolve(s).unwrap();
+    let field = LedField::new(&led, 80, 60, 0.5).unwrap();
+    let i = field.num_leds() / 2;
+    let mut u = vec![0.0; field.num_leds()];
+    u[i] = 1.0;
+    let got = field.synthesize(&u);
+    let site = field.sites[i];
+    let half = c * pitch;
+    let mut checked = 0;
+    for yy in 0..60 {
+        for xx in 0..80 {
+            let dx = (xx as f64 + 0.5) * 0.5 - site.x_mm;
+            let dy = (yy as f64 + 0.5) * 0.5 - site.y_mm;
+            let g = got[yy * 80 + xx] / 1000.0;
+            if dx.abs() < half - pitch && dy.abs() < half - pitch {
+                // Normalised to peak 1; bilinear between samples.
+                let want = (-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp();
+                assert!((g - want).abs() < 1e-3, "({dx}, {dy}): {g} vs {want}");
+                checked += 1;
+            } else if dx.abs() > half + pitch || dy.abs() > half + pitch {
+                assert_eq!(g, 0.0, "outside the PSF image at ({dx}, {dy})");
+            }
+        }
+    }
+    assert!(checked > 1000);
+    // The integral sets the nominal full white: 2 pi sigma^2 within the
+    // image's truncation (2.7 sigma) and the sampling.
+    let ratio = led.psf_integral_mm2() / (2.0 * std::f64::consts::PI * sigma * sigma);
+    assert!((ratio - 1.0).abs() < 0.03, "{ratio}");
+    // An encoded (8-bit) image is refused.
+    let png = dir.path().join("psf.png");
+    image::RgbImage::from_pixel(9, 9, image::Rgb([200, 200, 200]))
+        .save(&png)
+        .unwrap();
+    let e = Led::resolve(spec(
+        Layout::Hex,
+        PsfSpec::Measured {
+            path: png,
+            pitch_mm: 1.0,
+        },
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("linear"), "{e}");
+}
+
+#[test]
+fn decompose_writes_led_drive_values_through_the_drive_lut() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lut = root.join("luts/gamma22-lcd-1000.cube");
+    let text = std::fs::read_to_string(root.join("calibration/presets/led-lcd.toml"))
+        .unwrap()
+        .replace(
+            "led_power_w = 0.5",
+            &format!("led_power_w = 0.5\ndrive_lut = \"{}\"", lut.display()),
+        );
+    let display = dir.path().join("led.toml");
+    std::fs::write(&display, text).unwrap();
+    let out = dir.path().join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_l3d-hdr"))
+        .args([
+            "decompose",
+            "-q",
+            "--downsample",
+            "8",
+            "--peak-percentile",
+            "99",
+        ])
+        .arg(root.join("samples/studio.exr"))
+        .arg("--display")
+        .arg(&display)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(out.join("backlight.exr").is_file());
+    let csv = std::fs::read_to_string(out.join("leds.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "led,row,x_mm,y_mm,level,drive,code16,power_w"
+    );
+    let mut power = 0.0;
+    let mut n = 0;
+    for l in lines {
+        let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+        let (level, drive, code, p) = (f[4], f[5], f[6], f[7]);
+        // The LUT: light = 0.001 + 0.999 drive^2.2.
+        let back = 0.001 + 0.999 * drive.powf(2.2);
+        assert!(
+            (back - level).abs() < 2e-4 * level.max(0.01),
+            "{level} -> {drive}"
+        );
+        assert!((code - (drive * 65535.0).round()).abs() <= 1.0);
+        assert!((p - 0.5 * level).abs() < 1e-6);
+        power += p;
+        n += 1;
+    }
+    assert_eq!(n, r["backlight"]["leds"].as_u64().unwrap() as usize);
+    assert!((power - r["backlight"]["power_w"].as_f64().unwrap()).abs() < 1e-3);
+    assert!(r["solver"]["led_optimality"].as_f64().unwrap() <= 1e-5);
+}
