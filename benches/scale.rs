@@ -67,14 +67,22 @@ fn peak_rss_mib() -> f64 {
 }
 
 /// Run one case in this process and print one result line.
-fn run_case(w: usize, h: usize, layers: usize, views: usize, tol: f64) {
+fn run_case(
+    w: usize,
+    h: usize,
+    layers: usize,
+    views: usize,
+    tol: f64,
+    preset: &str,
+    method: l3d_hdr::solver::Method,
+) {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.exr");
     synthetic_exr(&input, w, h);
     let cfg = DecomposeConfig {
         input,
         output_dir: dir.path().join("out"),
-        display: DisplaySource::Preset("paper-hdr-3".into()),
+        display: DisplaySource::Preset(preset.into()),
         overrides: DisplayOverrides {
             layers: Some(layers),
             views_per_axis: Some(views),
@@ -83,6 +91,7 @@ fn run_case(w: usize, h: usize, layers: usize, views: usize, tol: f64) {
         peak: l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 },
         solver: l3d_hdr::solver::SolverParams {
             tolerance: tol,
+            method,
             ..Default::default()
         },
         ..Default::default()
@@ -91,12 +100,15 @@ fn run_case(w: usize, h: usize, layers: usize, views: usize, tol: f64) {
     let out = pipeline::decompose(&cfg, &mut |_| {}).unwrap();
     let wall = t.elapsed().as_secs_f64();
     let r = &out.report;
+    // For LED displays the optimality is the larger of the layers' and
+    // the LEDs' measures.
+    let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
         "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
-        r.optimality,
+        opt,
         peak_rss_mib()
     );
 }
@@ -117,48 +129,69 @@ fn main() {
             .iter()
             .map(|a| a.parse().unwrap())
             .collect();
+        let method = match args[i + 7].as_str() {
+            "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
+            _ => l3d_hdr::solver::Method::Fista,
+        };
         run_case(
             v[0] as usize,
             v[1] as usize,
             v[2] as usize,
             v[3] as usize,
             v[4],
+            &args[i + 6],
+            method,
         );
         return;
     }
     let exe = PathBuf::from(&args[0]);
     let bench = args.iter().any(|a| a == "--bench");
-    let mut cases: Vec<(usize, usize, usize, usize)> = Vec::new();
+    let mut cases: Vec<(usize, usize, usize, usize, &str, &str)> = Vec::new();
+    let p3 = "paper-hdr-3";
     if !bench {
-        cases.push((64, 48, 3, 7));
+        cases.push((64, 48, 3, 7, p3, "fista"));
+        cases.push((64, 48, 1, 7, "led-lcd", "fista"));
     } else {
         for (w, h) in [(512, 512), (1024, 1024), (1920, 1080)] {
-            cases.push((w, h, 3, 7));
+            cases.push((w, h, 3, 7, p3, "fista"));
         }
         if args.iter().any(|a| a == "--4k") {
-            cases.push((3840, 2160, 3, 7));
+            cases.push((3840, 2160, 3, 7, p3, "fista"));
         }
         for layers in [1, 2, 4, 5] {
-            cases.push((512, 512, layers, 7));
+            cases.push((512, 512, layers, 7, p3, "fista"));
         }
         for views in [3, 11, 15] {
-            cases.push((512, 512, 3, views));
+            cases.push((512, 512, 3, views, p3, "fista"));
         }
+        cases.push((512, 512, 3, 7, p3, "lbfgs"));
+        cases.push((512, 512, 2, 7, p3, "lbfgs"));
+        cases.push((512, 512, 1, 7, "led-lcd", "fista"));
+        cases.push((1024, 1024, 1, 7, "led-lcd", "fista"));
+        cases.push((512, 512, 2, 7, "led-lcd", "fista"));
     }
     let tol = 1e-5;
-    println!("| size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | peak RSS (MiB) |");
-    println!("|---|---|---|---|---|---|---|---|---|");
-    for (w, h, l, v) in cases {
+    println!("| display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for (w, h, l, v, preset, method) in cases {
         let a = vec![
             w.to_string(),
             h.to_string(),
             l.to_string(),
             v.to_string(),
             tol.to_string(),
+            preset.to_string(),
+            method.to_string(),
         ];
+        // LED displays solve the LEDs by L-BFGS whatever the method.
+        let method = if preset == "led-lcd" {
+            "lbfgs (LEDs)"
+        } else {
+            method
+        };
         match child(&exe, &a) {
             Some(r) => println!(
-                "| {}x{} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]
             ),
             None => {
