@@ -439,15 +439,7 @@ struct DecomposeArgs {
 
 impl JobArgs {
     fn config(&self) -> DecomposeConfig {
-        let peak = if self.peak_max {
-            PeakRule::Max
-        } else if let Some(n) = self.peak_nits {
-            PeakRule::Nits { peak_cd_m2: n }
-        } else if let Some(p) = self.peak_percentile {
-            PeakRule::Percentile { percentile: p }
-        } else {
-            PeakRule::default()
-        };
+        let peak = peak_rule(self.peak_max, self.peak_nits, self.peak_percentile);
         let mut solver = SolverParams::default();
         if let Some(t) = self.tolerance {
             solver.tolerance = t;

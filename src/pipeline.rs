@@ -341,7 +341,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         &mut |s| progress(Progress::Solver(*s)),
     )?;
     let info = solution.info.clone();
-    let layers = solution.layers.clone();
+    let layers = &solution.layers;
     let rear_planes = solution.rear_planes();
     stage("solve", t, &mut timings);
 
@@ -349,13 +349,13 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let t = Instant::now();
     let front_rgb = chroma::front_layers(&op, &channel_targets, &rear_planes, bounds[0]);
     drop(op);
+    drop(channel_targets);
     stage("chroma", t, &mut timings);
 
     progress(Progress::Stage("simulate"));
     let t = Instant::now();
     let projector = Projector::new(geometry);
-    let planes: Vec<Vec<f64>> = solution.planes().iter().map(|p| p.to_vec()).collect();
-    let metrics = simulate::cone_metrics(&projector, &planes, &tgt.absorbance, &display);
+    let metrics = simulate::cone_metrics(&projector, &solution.planes(), &tgt.absorbance, &display);
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);

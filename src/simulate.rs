@@ -44,20 +44,20 @@ fn psnr_db(mse_ln: f64, peak_log10: f64) -> f64 {
 /// against target absorbance `target`, over every view of `projector`.
 pub fn cone_metrics(
     projector: &Projector,
-    layers: &[Vec<f64>],
+    layers: &[&[f64]],
     target: &[f64],
     display: &Display,
 ) -> ConeMetrics {
     let g = &projector.geometry;
     let n = g.views_per_axis();
-    let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+    let refs = layers;
     let peak = display.dynamic_range().log10();
     let mut per_view = Vec::with_capacity(n * n);
     let mut sum_sq = 0.0;
     let mut max_abs: f64 = 0.0;
     for v in 0..n * n {
         let (vx, vy) = (v % n, v / n);
-        let sim = projector.forward_view(&refs, vx, vy);
+        let sim = projector.forward_view(refs, vx, vy);
         let mut sq = 0.0;
         let mut mx: f64 = 0.0;
         for (s, t) in sim.iter().zip(target) {

@@ -119,18 +119,7 @@ pub fn decompose_luminance(
                 }
                 Mode::Heuristic => {
                     let layers = heuristic::solve(display, target, w, h, &bounds);
-                    let (objective, optimality) =
-                        tomographic::evaluate(op, target, &bounds, &layers);
-                    let info = SolveInfo {
-                        iterations: 0,
-                        objective,
-                        optimality,
-                        converged: false,
-                        tolerance: params.tolerance,
-                        restarts: 0,
-                        time_s: start.elapsed().as_secs_f64(),
-                        led_optimality: None,
-                    };
+                    let info = heuristic_info(op, target, &bounds, &layers, params, start);
                     (layers, info, heuristic::METHOD)
                 }
             };
@@ -163,17 +152,7 @@ pub fn decompose_luminance(
                         lo: f64::NEG_INFINITY,
                         hi: f64::INFINITY,
                     });
-                    let (objective, optimality) = tomographic::evaluate(op, target, &pb, &all);
-                    let info = SolveInfo {
-                        iterations: 0,
-                        objective,
-                        optimality,
-                        converged: false,
-                        tolerance: params.tolerance,
-                        restarts: 0,
-                        time_s: start.elapsed().as_secs_f64(),
-                        led_optimality: None,
-                    };
+                    let info = heuristic_info(op, target, &pb, &all, params, start);
                     Ok(Decomposition {
                         layers,
                         led: Some(led),
@@ -183,5 +162,28 @@ pub fn decompose_luminance(
                 }
             }
         }
+    }
+}
+
+/// A heuristic's report: its objective and optimality measure (how far it
+/// is from the optimum), never "converged".
+fn heuristic_info(
+    op: &crate::projector::NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    planes: &[Vec<f64>],
+    params: &SolverParams,
+    start: std::time::Instant,
+) -> SolveInfo {
+    let (objective, optimality) = tomographic::evaluate(op, target, bounds, planes);
+    SolveInfo {
+        iterations: 0,
+        objective,
+        optimality,
+        converged: false,
+        tolerance: params.tolerance,
+        restarts: 0,
+        time_s: start.elapsed().as_secs_f64(),
+        led_optimality: None,
     }
 }
