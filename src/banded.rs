@@ -140,45 +140,46 @@ pub struct Separable {
 }
 
 impl Separable {
-    /// `dst += (Mx ⊗ My) src`, using `scratch` (same size) for the
-    /// intermediate. Parallel over rows; every output value is computed by
-    /// the same sequence of operations whatever the thread count.
-    pub fn mul_add(&self, src: &[f64], dst: &mut [f64], scratch: &mut [f64]) {
+    /// `dst += (Mx ⊗ My) src`. Parallel over rows; every output value is
+    /// computed by the same sequence of operations whatever the thread
+    /// count.
+    pub fn mul_add(&self, src: &[f64], dst: &mut [f64]) {
         let w = self.x.n;
         let h = self.y.n;
         debug_assert_eq!(src.len(), w * h);
-        // Along y: scratch row p = sum_d My[p][p+d] * src row (p+d).
+        // Row by row, fused: the y combination of the source rows into a
+        // row buffer, then the x band of that row into the output row (no
+        // intermediate image goes through memory).
         let my = &self.y;
-        let hy = my.half as isize;
-        scratch.par_chunks_mut(w).enumerate().for_each(|(p, out)| {
-            out.iter_mut().for_each(|o| *o = 0.0);
-            for d in -hy..=hy {
-                let q = p as isize + d;
-                if q < 0 || q >= h as isize {
-                    continue;
-                }
-                let wgt = my.diag[(d + hy) as usize * h + p];
-                if wgt == 0.0 {
-                    continue;
-                }
-                let row = &src[q as usize * w..][..w];
-                for (o, &s) in out.iter_mut().zip(row) {
-                    *o += wgt * s;
-                }
-            }
-        });
-        // Along x within each row.
         let mx = &self.x;
-        dst.par_chunks_mut(w)
-            .zip(scratch.par_chunks(w))
-            .for_each(|(out, row)| mx.mul_add_vec(row, out));
+        let hy = my.half as isize;
+        dst.par_chunks_mut(w).enumerate().for_each_init(
+            || vec![0.0; w],
+            |tmp, (p, out)| {
+                tmp.iter_mut().for_each(|o| *o = 0.0);
+                for d in -hy..=hy {
+                    let q = p as isize + d;
+                    if q < 0 || q >= h as isize {
+                        continue;
+                    }
+                    let wgt = my.diag[(d + hy) as usize * h + p];
+                    if wgt == 0.0 {
+                        continue;
+                    }
+                    let row = &src[q as usize * w..][..w];
+                    for (o, &s) in tmp.iter_mut().zip(row) {
+                        *o += wgt * s;
+                    }
+                }
+                mx.mul_add_vec(tmp, out);
+            },
+        );
     }
 
     /// `(Mx ⊗ My) src` into a new image.
     pub fn apply(&self, src: &[f64]) -> Vec<f64> {
         let mut dst = vec![0.0; src.len()];
-        let mut scratch = vec![0.0; src.len()];
-        self.mul_add(src, &mut dst, &mut scratch);
+        self.mul_add(src, &mut dst);
         dst
     }
 

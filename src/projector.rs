@@ -180,12 +180,11 @@ impl NormalOperator {
     /// `P^T P a`, one image per layer.
     pub fn normal(&self, layers: &[&[f64]]) -> Vec<Vec<f64>> {
         let np = self.geometry.num_pixels();
-        let mut scratch = vec![0.0; np];
         (0..layers.len())
             .map(|k| {
                 let mut out = vec![0.0; np];
                 for (l, a) in layers.iter().enumerate() {
-                    self.h[k][l].mul_add(a, &mut out, &mut scratch);
+                    self.h[k][l].mul_add(a, &mut out);
                 }
                 out
             })
@@ -199,9 +198,8 @@ impl NormalOperator {
         let np = self.geometry.num_pixels();
         let nv = self.geometry.num_views() as f64;
         let mut out = vec![0.0; np];
-        let mut scratch = vec![0.0; np];
         for (l, a) in rear.iter().enumerate() {
-            self.h[0][l + 1].mul_add(a, &mut out, &mut scratch);
+            self.h[0][l + 1].mul_add(a, &mut out);
         }
         out.iter_mut().for_each(|v| *v /= nv);
         out

@@ -345,7 +345,6 @@ pub(crate) struct Evaluator<'a> {
     ha: Vec<Vec<f64>>,
     /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
     pub(crate) grad: Vec<Vec<f64>>,
-    scratch: Vec<f64>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -367,7 +366,6 @@ impl<'a> Evaluator<'a> {
             front: vec![0.0; np],
             ha: vec![vec![0.0; np]; nl],
             grad: vec![vec![0.0; np]; nl],
-            scratch: vec![0.0; np],
         }
     }
 
@@ -380,7 +378,7 @@ impl<'a> Evaluator<'a> {
         let mut r = std::mem::take(&mut self.ha[0]);
         r.par_iter_mut().for_each(|v| *v = 0.0);
         for (l, a) in rear.iter().enumerate() {
-            op.h[0][l + 1].mul_add(a, &mut r, &mut self.scratch);
+            op.h[0][l + 1].mul_add(a, &mut r);
         }
         let b0 = self.bounds[0];
         self.front
@@ -396,9 +394,9 @@ impl<'a> Evaluator<'a> {
         for k in 1..nl {
             let mut out = std::mem::take(&mut self.ha[k]);
             out.par_iter_mut().for_each(|v| *v = 0.0);
-            op.h[k][0].mul_add(&self.front, &mut out, &mut self.scratch);
+            op.h[k][0].mul_add(&self.front, &mut out);
             for (l, a) in rear.iter().enumerate() {
-                op.h[k][l + 1].mul_add(a, &mut out, &mut self.scratch);
+                op.h[k][l + 1].mul_add(a, &mut out);
             }
             self.ha[k] = out;
         }
