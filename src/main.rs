@@ -92,55 +92,14 @@ struct SweepArgs {
     force: bool,
     #[command(flatten)]
     display: DisplayArgs,
-    /// OpenColorIO config file (default: OCIO's built-in default config).
-    #[arg(long)]
-    ocio_config: Option<PathBuf>,
-    /// Input colourspace of every image.
-    #[arg(long)]
-    input_colourspace: Option<String>,
-    /// Reference peak: this percentile of the luminance (default 99.9).
-    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
-    peak_percentile: Option<f64>,
-    /// Reference peak: the maximum luminance.
-    #[arg(long, conflicts_with = "peak_nits")]
-    peak_max: bool,
-    /// Inputs are in cd/m^2; this luminance maps to the display peak.
-    #[arg(long, value_name = "CD_M2")]
-    peak_nits: Option<f64>,
-    /// Solver tolerance on the projected-gradient norm (nepers).
-    #[arg(long)]
-    tolerance: Option<f64>,
-    /// Solver iteration limit.
-    #[arg(long)]
-    max_iterations: Option<usize>,
-    /// Box-downsample every input by this integer factor first.
-    #[arg(long, default_value_t = 1)]
-    downsample: usize,
+    #[command(flatten)]
+    shared: SharedArgs,
     /// Error threshold, log10 units (default log10 1.1).
     #[arg(long = "threshold-log10", value_name = "LOG10")]
     threshold_log10: Option<f64>,
 }
 
-fn peak_rule(max: bool, nits: Option<f64>, pct: Option<f64>) -> PeakRule {
-    if max {
-        PeakRule::Max
-    } else if let Some(n) = nits {
-        PeakRule::Nits { peak_cd_m2: n }
-    } else if let Some(p) = pct {
-        PeakRule::Percentile { percentile: p }
-    } else {
-        PeakRule::default()
-    }
-}
-
 fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
-    let mut solver = SolverParams::default();
-    if let Some(t) = a.tolerance {
-        solver.tolerance = t;
-    }
-    if let Some(m) = a.max_iterations {
-        solver.max_iterations = m;
-    }
     let cfg = l3d_hdr::sweep::SweepConfig {
         images: a.images.clone(),
         param: a.param,
@@ -150,14 +109,10 @@ fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
             force: a.force,
             display: a.display.source(),
             overrides: a.display.overrides(),
-            colour: ColourSettings {
-                ocio_config: a.ocio_config.clone(),
-                input_colourspace: a.input_colourspace.clone(),
-                working_colourspace: None,
-            },
-            peak: peak_rule(a.peak_max, a.peak_nits, a.peak_percentile),
-            solver,
-            downsample: a.downsample,
+            colour: a.shared.colour(),
+            peak: a.shared.peak(),
+            solver: a.shared.solver(),
+            downsample: a.shared.downsample,
             ..DecomposeConfig::default()
         },
         threshold_log10: a.threshold_log10.unwrap_or(1.1f64.log10()),
@@ -356,18 +311,9 @@ impl DisplayArgs {
     }
 }
 
+/// Colour, target and solver options every decomposing job takes.
 #[derive(Args)]
-struct JobArgs {
-    /// Input image: OpenEXR, Radiance .hdr, PFM, 16-bit PNG or TIFF.
-    input: PathBuf,
-    /// Output folder (created if missing).
-    #[arg(short, long, default_value = "out")]
-    output: PathBuf,
-    /// Write into a non-empty output folder.
-    #[arg(long)]
-    force: bool,
-    #[command(flatten)]
-    display: DisplayArgs,
+struct SharedArgs {
     /// OpenColorIO config file (default: OCIO's built-in default config).
     #[arg(long)]
     ocio_config: Option<PathBuf>,
@@ -378,9 +324,6 @@ struct JobArgs {
     /// Linear working and output colourspace.
     #[arg(long)]
     working_colourspace: Option<String>,
-    /// EXR part (layer) to read.
-    #[arg(long)]
-    part: Option<String>,
     /// Reference peak: this percentile of the luminance (default 99.9).
     #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
     peak_percentile: Option<f64>,
@@ -390,12 +333,6 @@ struct JobArgs {
     /// Input is in cd/m^2; this luminance maps to the display peak.
     #[arg(long, value_name = "CD_M2")]
     peak_nits: Option<f64>,
-    /// Fail on NaN, infinite or negative samples instead of setting them to 0.
-    #[arg(long)]
-    strict: bool,
-    /// Memory budget in MiB (default: half the machine's memory).
-    #[arg(long, value_name = "MIB")]
-    max_memory: Option<u64>,
     /// Solver tolerance on the projected-gradient norm (nepers).
     #[arg(long)]
     tolerance: Option<f64>,
@@ -411,6 +348,66 @@ struct JobArgs {
     /// Box-downsample the input by this integer factor first.
     #[arg(long, default_value_t = 1)]
     downsample: usize,
+}
+
+impl SharedArgs {
+    fn colour(&self) -> ColourSettings {
+        ColourSettings {
+            ocio_config: self.ocio_config.clone(),
+            input_colourspace: self.input_colourspace.clone(),
+            working_colourspace: self.working_colourspace.clone(),
+        }
+    }
+
+    fn peak(&self) -> PeakRule {
+        if self.peak_max {
+            PeakRule::Max
+        } else if let Some(n) = self.peak_nits {
+            PeakRule::Nits { peak_cd_m2: n }
+        } else if let Some(p) = self.peak_percentile {
+            PeakRule::Percentile { percentile: p }
+        } else {
+            PeakRule::default()
+        }
+    }
+
+    fn solver(&self) -> SolverParams {
+        let mut solver = SolverParams::default();
+        if let Some(t) = self.tolerance {
+            solver.tolerance = t;
+        }
+        if let Some(m) = self.max_iterations {
+            solver.max_iterations = m;
+        }
+        solver.require_convergence = self.require_convergence;
+        solver.method = self.method;
+        solver
+    }
+}
+
+#[derive(Args)]
+struct JobArgs {
+    /// Input image: OpenEXR, Radiance .hdr, PFM, 16-bit PNG or TIFF.
+    input: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "out")]
+    output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    display: DisplayArgs,
+    #[command(flatten)]
+    shared: SharedArgs,
+    /// EXR part (layer) to read.
+    #[arg(long)]
+    part: Option<String>,
+    /// Fail on NaN, infinite or negative samples instead of setting them to 0.
+    #[arg(long)]
+    strict: bool,
+    /// Memory budget in MiB (default: half the machine's memory).
+    #[arg(long, value_name = "MIB")]
+    max_memory: Option<u64>,
 }
 
 #[derive(Args)]
@@ -439,28 +436,14 @@ struct DecomposeArgs {
 
 impl JobArgs {
     fn config(&self) -> DecomposeConfig {
-        let peak = peak_rule(self.peak_max, self.peak_nits, self.peak_percentile);
-        let mut solver = SolverParams::default();
-        if let Some(t) = self.tolerance {
-            solver.tolerance = t;
-        }
-        if let Some(m) = self.max_iterations {
-            solver.max_iterations = m;
-        }
-        solver.require_convergence = self.require_convergence;
-        solver.method = self.method;
         DecomposeConfig {
             input: self.input.clone(),
             output_dir: self.output.clone(),
             display: self.display.source(),
             overrides: self.display.overrides(),
-            colour: ColourSettings {
-                ocio_config: self.ocio_config.clone(),
-                input_colourspace: self.input_colourspace.clone(),
-                working_colourspace: self.working_colourspace.clone(),
-            },
-            peak,
-            solver,
+            colour: self.shared.colour(),
+            peak: self.shared.peak(),
+            solver: self.shared.solver(),
             part: self.part.clone(),
             sample_rule: if self.strict {
                 SampleRule::Strict
@@ -471,7 +454,7 @@ impl JobArgs {
                 .max_memory
                 .unwrap_or_else(pipeline::default_max_memory_mib),
             force: self.force,
-            downsample: self.downsample,
+            downsample: self.shared.downsample,
             ..DecomposeConfig::default()
         }
     }
