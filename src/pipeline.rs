@@ -586,7 +586,8 @@ pub fn write_led_outputs(
     sol: &solver::led::LedSolution,
     chroma_tag: Option<exr::meta::attribute::Chromaticities>,
 ) -> Result<(String, String)> {
-    let field = crate::backlight::LedField::new(led, w, h, display.pitch_mm)?;
+    // The grid alone: the solve already built and checked the field.
+    let sites = led.positions_mm(w, h, display.pitch_mm);
     let name = "backlight.exr".to_string();
     let y: Vec<f32> = sol.field_cd_m2.iter().map(|&v| v as f32).collect();
     write::write_exr(&dir.join(&name), w, h, &[("Y", y)], chroma_tag)?;
@@ -598,7 +599,7 @@ pub fn write_led_outputs(
     write::atomic_write(&path, |f| {
         use std::io::Write;
         let mut text = String::from("led,row,x_mm,y_mm,level,drive,code16,power_w\n");
-        for (i, (s, &u)) in field.sites.iter().zip(&sol.levels).enumerate() {
+        for (i, (s, &u)) in sites.iter().zip(&sol.levels).enumerate() {
             let d = rgb[3 * i];
             text.push_str(&format!(
                 "{i},{},{:.4},{:.4},{:.6},{:.6},{},{:.6}\n",

@@ -211,29 +211,26 @@ fn design_sweep_writes_table_and_plots() {
     let png = image::open(out.join("sweep.png")).unwrap();
     assert_eq!((png.width(), png.height()), (1200, 800));
 
-    // A bad value is refused before anything is written.
+    // Bad values are refused by name before anything is written: a
+    // non-integer layer count, LED parameters on a stacked display.
     let bad = tmp.path().join("bad");
-    let o = bin()
-        .args(["design-sweep", "-q", "--preset", "paper-hdr-2"])
-        .args(["--param", "layers", "--values", "2,2.5"])
-        .arg(common::root().join("samples/studio.exr"))
-        .arg("-o")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("whole numbers"));
-    assert!(!bad.exists());
-    // LED parameters on a stacked display are refused by name.
-    let o = bin()
-        .args(["design-sweep", "-q", "--preset", "paper-hdr-2"])
-        .args(["--param", "led-pitch", "--values", "8,12"])
-        .arg(common::root().join("samples/studio.exr"))
-        .arg("-o")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("LED backlights"));
-    assert!(!bad.exists());
+    for (param, values, needle) in [
+        ("layers", "2,2.5", "whole numbers"),
+        ("led-pitch", "8,12", "LED backlights"),
+    ] {
+        let o = bin()
+            .args(["design-sweep", "-q", "--preset", "paper-hdr-2"])
+            .args(["--param", param, "--values", values])
+            .arg(common::root().join("samples/studio.exr"))
+            .arg("-o")
+            .arg(&bad)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{param}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{param}"
+        );
+        assert!(!bad.exists(), "{param}");
+    }
 }
