@@ -432,6 +432,11 @@ struct DecomposeArgs {
     /// Mirror drive images left-right (printing on the film's back).
     #[arg(long)]
     mirror: bool,
+    /// Solve in overlapping tiles with this core size in pixels (96 px
+    /// halo); without it, tiles are used only when the solve would exceed
+    /// --max-memory.
+    #[arg(long, value_name = "PX")]
+    tile: Option<usize>,
 }
 
 impl JobArgs {
@@ -466,6 +471,7 @@ impl DecomposeArgs {
             all_views: self.all_views,
             dump_problem: self.dump_problem.clone(),
             mode: self.mode,
+            tile_px: self.tile,
             print: l3d_hdr::print::PrintOptions {
                 dpi: self.print_dpi,
                 marks: self.marks,
@@ -550,6 +556,11 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
         ProgressStyle::with_template("{spinner} write   [{bar:30}] {pos}/{len} files")
             .expect("template")
             .progress_chars("=> ");
+    let tile_style = ProgressStyle::with_template(
+        "{spinner} solve   [{bar:30}] tile {pos}/{len}  {elapsed} (eta {eta})",
+    )
+    .expect("template")
+    .progress_chars("=> ");
     let mut mode = "";
     let outcome = pipeline::decompose(&cfg, &mut |p| match p {
         Progress::Stage(s) => {
@@ -572,6 +583,13 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
         Progress::Writing { done, total } => {
             if done <= 1 {
                 bar.set_style(write_style.clone());
+                bar.set_length(total as u64);
+            }
+            bar.set_position(done as u64);
+        }
+        Progress::Tiles { done, total } => {
+            if done == 0 {
+                bar.set_style(tile_style.clone());
                 bar.set_length(total as u64);
             }
             bar.set_position(done as u64);
@@ -617,6 +635,21 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
             r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
         );
+        if let Some(t) = &r.solver.tiles {
+            println!(
+                "  tiles      {} tiles of {} px (+{} px halo), slowest {} iterations, {} iterations in all, {}",
+                t.count,
+                t.plan.core_px,
+                t.plan.halo_px,
+                t.max_tile_iterations,
+                t.total_iterations,
+                if t.all_tiles_converged {
+                    "every tile converged"
+                } else {
+                    "NOT every tile converged"
+                }
+            );
+        }
         if let Some(b) = &r.backlight {
             println!(
                 "  backlight  {} LEDs, {:.2} W of {:.1} W{}, levels {:.4}..{:.4}{}",

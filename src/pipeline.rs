@@ -80,6 +80,10 @@ pub struct DecomposeConfig {
     /// Printer resolution, registration marks, mirroring of drive images.
     #[serde(default)]
     pub print: PrintOptions,
+    /// Solve in tiles with this core size (pixels) whatever the memory
+    /// budget; `None` tiles only when the solver would exceed the budget.
+    #[serde(default)]
+    pub tile_px: Option<usize>,
 }
 
 impl Default for DecomposeConfig {
@@ -101,6 +105,7 @@ impl Default for DecomposeConfig {
             dump_problem: None,
             print: PrintOptions::default(),
             mode: solver::Mode::default(),
+            tile_px: None,
         }
     }
 }
@@ -122,10 +127,76 @@ pub fn default_max_memory_mib() -> u64 {
     total_kib / 1024 / 2
 }
 
-/// Bytes the job holds per pixel for `layers` layers (input, targets,
-/// solver state, outputs), for the memory check before decoding.
+/// Bytes the job holds per pixel for `layers` planes besides the solver's
+/// state (input, targets, layers, front colour, outputs being written).
+pub fn pipeline_bytes_per_pixel(layers: usize) -> u64 {
+    (8 * layers + 88) as u64
+}
+
+/// Bytes the tomographic solver's state takes per solved pixel (iterates,
+/// momentum, gradients, `H a`, `P^T A*` for every plane).
+pub fn solver_bytes_per_pixel(layers: usize) -> u64 {
+    (40 * layers + 40) as u64
+}
+
+/// Everything per pixel for an untiled job.
 pub fn bytes_per_pixel(layers: usize) -> u64 {
-    (8 * (6 * layers + 8) + 64) as u64
+    pipeline_bytes_per_pixel(layers) + solver_bytes_per_pixel(layers)
+}
+
+/// An explicit `--tile` must fit the job: the tomographic mode of a
+/// stacked display.
+fn check_tile_request(cfg: &DecomposeConfig, display: &Display) -> Result<()> {
+    if cfg.tile_px.is_none() {
+        return Ok(());
+    }
+    if cfg.mode != solver::Mode::Tomographic {
+        return Err(Error::param(
+            "--tile applies to the tomographic mode (the heuristic is local and needs no tiles)",
+        ));
+    }
+    if display.led.is_some() {
+        return Err(Error::param(
+            "--tile: tiled solving covers stacked displays; an LED backlight couples the whole image",
+        ));
+    }
+    Ok(())
+}
+
+/// Whether and how to tile the solve of a `w x h` image within
+/// `budget_mib`: `Ok(None)` when the untiled solve fits (or tiling does
+/// not apply: heuristic mode, LED backlights), the plan otherwise.
+pub fn tile_plan(
+    cfg: &DecomposeConfig,
+    display: &Display,
+    w: usize,
+    h: usize,
+) -> Result<Option<solver::tiled::TilePlan>> {
+    check_tile_request(cfg, display)?;
+    if let Some(core) = cfg.tile_px {
+        return solver::tiled::TilePlan::new(core).map(Some);
+    }
+    if cfg.mode != solver::Mode::Tomographic || display.led.is_some() {
+        return Ok(None);
+    }
+    let planes = display.num_planes();
+    let np = (w * h) as u64;
+    let budget = cfg.max_memory_mib << 20;
+    if np * bytes_per_pixel(planes) <= budget {
+        return Ok(None);
+    }
+    let left = budget.saturating_sub(np * pipeline_bytes_per_pixel(planes));
+    solver::tiled::TilePlan::for_region_pixels(left / solver_bytes_per_pixel(planes))
+        .map(Some)
+        .ok_or_else(|| Error::TooLarge {
+            what: format!("a {w}x{h} image, even solved in the smallest tiles,"),
+            needed_mib: (np * pipeline_bytes_per_pixel(planes)
+                + (4 * solver::tiled::DEFAULT_BLEND_PX + 2 * solver::tiled::DEFAULT_HALO_PX).pow(2)
+                    as u64
+                    * solver_bytes_per_pixel(planes))
+                >> 20,
+            limit_mib: cfg.max_memory_mib,
+        })
 }
 
 impl DecomposeConfig {
@@ -135,6 +206,9 @@ impl DecomposeConfig {
         }
         if self.max_memory_mib == 0 {
             return Err(Error::param("memory limit must be > 0 MiB, got 0"));
+        }
+        if let Some(t) = self.tile_px {
+            solver::tiled::TilePlan::new(t)?;
         }
         self.peak.validate()?;
         self.print.validate()?;
@@ -151,6 +225,8 @@ pub enum Progress {
     Solver(IterationState),
     /// Output files written so far.
     Writing { done: usize, total: usize },
+    /// Tiles solved so far (tiled solves only).
+    Tiles { done: usize, total: usize },
 }
 
 /// What a run produced, for the binary's summary.
@@ -197,6 +273,7 @@ pub fn prepare(
     };
     cfg.validate()?;
     let display = cfg.display.resolve(&cfg.overrides)?;
+    check_tile_request(cfg, &display)?;
     if display.led.is_some() && cfg.dump_problem.is_some() {
         return Err(Error::param(
             "--dump-problem writes the stacked problem for the reference solvers, which model no LED backlight; use a display with a uniform backlight",
@@ -222,7 +299,13 @@ pub fn prepare(
         part: cfg.part.clone(),
         sample_rule: cfg.sample_rule,
         max_bytes: Some(cfg.max_memory_mib << 20),
-        bytes_per_pixel: bytes_per_pixel(display.num_planes()),
+        // Stacked tomographic solves can be tiled, so only the rest of
+        // the job must fit; LED solves cannot.
+        bytes_per_pixel: if display.led.is_some() {
+            bytes_per_pixel(display.num_planes())
+        } else {
+            pipeline_bytes_per_pixel(display.num_planes())
+        },
     };
     let original = io::read_image(&cfg.input, &read_opts)?;
     if original.info.invalid_samples.total() > 0 {
@@ -324,6 +407,8 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     } = prepare(cfg, progress, &mut timings)?;
     let (w, h) = (img.width, img.height);
 
+    let plan = tile_plan(cfg, &display, w, h)?;
+
     // Everything is validated: now the output folder may be touched.
     write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
 
@@ -332,14 +417,33 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let geometry = Geometry::new(&display, w, h);
     let op = NormalOperator::new(geometry.clone());
     let bounds = Bounds::of_display(&display);
-    let solution = solver::decompose_luminance(
-        &display,
-        &op,
-        &tgt.absorbance,
-        cfg.mode,
-        &cfg.solver,
-        &mut |s| progress(Progress::Solver(*s)),
-    )?;
+    let solution = match plan {
+        Some(plan) => {
+            let (layers, info, _) = solver::tiled::solve(
+                &display,
+                &op,
+                &tgt.absorbance,
+                &cfg.solver,
+                &plan,
+                &mut |done, total| progress(Progress::Tiles { done, total }),
+                &mut |_| {},
+            )?;
+            solver::Decomposition {
+                layers,
+                led: None,
+                info,
+                method: solver::tiled::METHOD,
+            }
+        }
+        _ => solver::decompose_luminance(
+            &display,
+            &op,
+            &tgt.absorbance,
+            cfg.mode,
+            &cfg.solver,
+            &mut |s| progress(Progress::Solver(*s)),
+        )?,
+    };
     let info = solution.info.clone();
     let layers = &solution.layers;
     let rear_planes = solution.rear_planes();

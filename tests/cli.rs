@@ -592,6 +592,30 @@ fn bad_parameters_and_display_files_fail_cleanly() {
             vec![sample.display().to_string(), "--strict".into()],
             "negative samples",
         ),
+        (
+            vec![sample.display().to_string(), "--tile".into(), "10".into()],
+            "tile size must be >= 64 px",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--tile".into(),
+                "200".into(),
+                "--mode".into(),
+                "heuristic".into(),
+            ],
+            "--tile applies to the tomographic mode",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
+                "--tile".into(),
+                "200".into(),
+                "--preset".into(),
+                "led-lcd".into(),
+            ],
+            "tiled solving covers stacked displays",
+        ),
     ];
     for (i, (args, want)) in cases.iter().enumerate() {
         let out = d.path().join(format!("o{i}"));
@@ -824,4 +848,56 @@ fn print_options_resample_mark_and_mirror_drive_images() {
         assert!(svg.contains(&format!("layer {k} (")));
     }
     assert!(svg.contains("mirrored"));
+}
+
+/// A memory budget below the untiled solve's needs switches to tiles sized
+/// to the budget, with the same result as the untiled solve (measured:
+/// 3.6e-5 nepers at most in the centre view).
+#[test]
+fn memory_budget_tiles_the_solve() {
+    let d = tempfile::tempdir().unwrap();
+    let sample = common::root().join("samples/studio.exr");
+    // Tolerance 1e-7: at the default 1e-5 the untiled solve's own views
+    // lie 6.1e-3 from its 1e-7 solution, more than tiling changes them.
+    let common_args = [
+        "--layers",
+        "2",
+        "--peak-percentile",
+        "50",
+        "--tolerance",
+        "1e-7",
+    ];
+    let full = decompose_ok(&sample, &d.path().join("full"), &common_args);
+    assert!(full["solver"].get("tiles").is_none());
+    // 1024x512, 2 layers: 104 bytes per pixel outside the solver (52 MiB),
+    // 120 inside; 100 MiB leaves 48 MiB, a tile region of 647 px square.
+    let mut args = common_args.to_vec();
+    args.extend(["--max-memory", "100"]);
+    let tiled = decompose_ok(&sample, &d.path().join("tiled"), &args);
+    let t = &tiled["solver"]["tiles"];
+    assert_eq!(t["plan"]["halo_px"], 160);
+    let core = t["plan"]["core_px"].as_u64().unwrap();
+    let region = (core + 320) * (core + 320);
+    assert!(region * 120 <= 48 << 20, "core {core}");
+    assert!(
+        ((48u64 << 20) / 120) < (core + 321) * (core + 321),
+        "core {core} is not the largest"
+    );
+    assert!(t["count"].as_u64().unwrap() > 1);
+    assert_eq!(t["all_tiles_converged"], true);
+    let (jf, jt) = (
+        full["objective"].as_f64().unwrap(),
+        tiled["objective"].as_f64().unwrap(),
+    );
+    assert!(((jt - jf) / jf).abs() < 1e-6, "untiled {jf} tiled {jt}");
+    // The centre views agree.
+    let a = exr_channel(&d.path().join("full/view-3-3.exr"), "G");
+    let b = exr_channel(&d.path().join("tiled/view-3-3.exr"), "G");
+    let worst = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(x, y)| ((*y as f64) / (*x as f64)).ln().abs())
+        .fold(0.0f64, f64::max);
+    assert!(worst <= 1e-3, "centre view differs by {worst} nepers");
 }

@@ -426,3 +426,90 @@ fn solves_are_identical_with_one_and_two_threads() {
         assert_eq!(r.led, runs[0].led);
     }
 }
+
+/// Tiled solving: cross-faded tiles with the default halo reproduce the untiled
+/// optimum's views to 1e-3 in log luminance, and the same measure sees
+/// the seams of a tiling whose halo is too small.
+#[test]
+fn tiled_solve_matches_the_untiled_optimum() {
+    use l3d_hdr::solver::tiled::{self, TilePlan};
+    let d = display(
+        "paper-hdr-3",
+        DisplayOverrides {
+            layers: Some(2),
+            ..Default::default()
+        },
+    );
+    let (w, h) = (512, 384);
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t: Vec<f64> = test_target(w, h, lo, hi, 5)
+        .into_iter()
+        .map(|v| v.clamp(lo, hi))
+        .collect();
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    let p = SolverParams {
+        tolerance: 1e-7,
+        ..Default::default()
+    };
+    let (full, info) = solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap();
+    assert!(info.converged);
+    let proj = Projector::new(Geometry::new(&d, w, h));
+    let views = |l: &[Vec<f64>]| {
+        let r: Vec<&[f64]> = l.iter().map(|x| x.as_slice()).collect();
+        proj.forward(&r)
+    };
+    let vf = views(&full);
+    let max_view_diff = |l: &[Vec<f64>]| {
+        views(l)
+            .iter()
+            .zip(&vf)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .fold(0.0f64, f64::max)
+    };
+    let plan = TilePlan::new(160).unwrap();
+    assert_eq!(plan.halo_px, tiled::DEFAULT_HALO_PX);
+    let mut ticks = vec![];
+    let (tl, tinfo, ti) = tiled::solve(
+        &d,
+        &op,
+        &t,
+        &p,
+        &plan,
+        &mut |done, total| ticks.push((done, total)),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(ti.count, 4 * 3);
+    assert_eq!(ticks.first(), Some(&(0, 24)));
+    assert_eq!(ticks.last(), Some(&(24, 24)));
+    eprintln!("tiled: {ti:?}");
+    assert!(ti.all_tiles_converged && tinfo.converged);
+    for (k, l) in tl.iter().enumerate() {
+        assert!(l.iter().all(|&v| v >= b[k].lo && v <= b[k].hi));
+    }
+    let diff = max_view_diff(&tl);
+    assert!(diff <= 1e-3, "tiled views differ by {diff:.3e}");
+    let rel = (tinfo.objective - info.objective) / info.objective;
+    // Not below the optimum by more than the untiled solve's own
+    // tolerance allows, and not measurably above it.
+    assert!((-1e-6..1e-6).contains(&rel), "objective {rel:.3e} relative");
+    // The front is the exact per-pixel optimum given the rear layers.
+    let mean = op.rear_view_mean(&tl[1..]);
+    for p in 0..w * h {
+        assert!((tl[0][p] - b[0].clamp(t[p] - mean[p])).abs() < 1e-12);
+    }
+    // Without the Schwarz pass, and with a halo of 4 px, the seams show,
+    // and the measure sees them.
+    let thin = TilePlan {
+        halo_px: 4,
+        blend_px: 4,
+        passes: 0,
+        ..plan
+    };
+    let (tl4, _, _) = tiled::solve(&d, &op, &t, &p, &thin, &mut |_, _| {}, &mut |_| {}).unwrap();
+    let diff4 = max_view_diff(&tl4);
+    eprintln!("thin halo: max view difference {diff4:.3e}");
+    assert!(diff4 > 1e-2, "thin halo: {diff4:.3e}");
+}

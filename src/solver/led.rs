@@ -453,6 +453,7 @@ pub fn solve_tomographic(
         restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: Some(led_opt),
+        tiles: None,
     };
     Ok((layers, led, info))
 }

@@ -8,6 +8,7 @@
 pub mod heuristic;
 mod lbfgs;
 pub mod led;
+pub mod tiled;
 pub mod tomographic;
 
 pub use tomographic::{solve, Method, SolveInfo, SolverParams};
@@ -185,5 +186,6 @@ fn heuristic_info(
         restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
+        tiles: None,
     }
 }

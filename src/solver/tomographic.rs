@@ -143,6 +143,12 @@ pub struct SolveInfo {
     /// ([`super::led`]); `converged` then needs it below `tolerance` too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub led_optimality: Option<f64>,
+    /// Tiled solves ([`super::tiled`]): the plan and the tiles' outcome;
+    /// `iterations` is then the slowest tile's, `converged` whether every
+    /// tile converged, and `objective` and `optimality` are measured on
+    /// the assembled layers over the whole image.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tiles: Option<super::tiled::TiledInfo>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -156,7 +162,30 @@ pub fn solve(
     init_rear: Option<Vec<Vec<f64>>>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    solve_with_fixed(op, target, bounds, params, init_rear, None, callback)
+}
+
+/// [`solve`] with some rear pixels held at their `init_rear` values
+/// (`fixed[k][p]` for rear layer `k`): the minimum over the others, which
+/// is what a tile of a larger image solves with its surroundings given
+/// ([`super::tiled`]). FISTA only; held pixels are left out of the
+/// optimality measure.
+pub fn solve_with_fixed(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    fixed: Option<&[Vec<bool>]>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
     params.validate()?;
+    if fixed.is_some() && (params.method != Method::Fista || init_rear.is_none()) {
+        return Err(Error::param(
+            "held pixels need FISTA and starting rear layers",
+        ));
+    }
+    let held = |k: usize, p: usize| fixed.is_some_and(|f| f[k][p]);
     let start = Instant::now();
     let g = &op.geometry;
     let nl = g.num_layers();
@@ -185,6 +214,7 @@ pub fn solve(
             restarts: 0,
             time_s: start.elapsed().as_secs_f64(),
             led_optimality: None,
+            tiles: None,
         };
         return Ok((vec![a0], info));
     }
@@ -245,7 +275,11 @@ pub fn solve(
             let m = xk
                 .par_iter_mut()
                 .zip(grad.par_iter())
-                .map(|(v, &gr)| {
+                .enumerate()
+                .map(|(p, (v, &gr))| {
+                    if held(k, p) {
+                        return 0.0;
+                    }
                     let nv = bk.clamp(*v - step * gr);
                     let d = (*v - nv).abs();
                     *v = nv;
@@ -304,7 +338,14 @@ pub fn solve(
         let m = a
             .par_iter()
             .zip(ev.grad[k].par_iter())
-            .map(|(&v, &gr)| (v - bk.clamp(v - gr)).abs())
+            .enumerate()
+            .map(|(p, (&v, &gr))| {
+                if k > 0 && held(k - 1, p) {
+                    0.0
+                } else {
+                    (v - bk.clamp(v - gr)).abs()
+                }
+            })
             .reduce(|| 0.0, f64::max);
         optimality = optimality.max(m);
     }
@@ -328,6 +369,7 @@ pub fn solve(
         restarts,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
+        tiles: None,
     };
     Ok((layers, info))
 }
@@ -442,14 +484,17 @@ pub fn evaluate(
 ) -> (f64, f64) {
     let nv = op.geometry.num_views() as f64;
     let np = target.len() as f64;
-    let refs: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
-    let ha = op.normal(&refs);
-    let b = op.adjoint_of_constant(target);
     let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+    // One layer at a time, so that only two extra images are held.
     let mut quad = 0.0;
     let mut opt = 0.0f64;
     for k in 0..layers.len() {
-        for ((&a, &h), &bv) in layers[k].iter().zip(&ha[k]).zip(&b[k]) {
+        let mut ha = vec![0.0; target.len()];
+        for (l, a) in layers.iter().enumerate() {
+            op.h[k][l].mul_add(a, &mut ha);
+        }
+        let b = op.fsum_t[k].apply(target);
+        for ((&a, &h), &bv) in layers[k].iter().zip(&ha).zip(&b) {
             quad += a * (h - 2.0 * bv);
             let g = 2.0 / nv * (h - bv);
             if bounds[k].lo.is_finite() || bounds[k].hi.is_finite() {
