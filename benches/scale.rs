@@ -6,6 +6,7 @@
 //!     cargo bench --bench scale                 # the scaling table
 //!     cargo bench --bench scale -- --scipy      # also trf / L-BFGS-B side by side
 //!     cargo bench --bench scale -- --4k         # include 3840x2160
+//!     cargo bench --bench scale -- --tiles      # tiled solves: seams, memory
 //!
 //! Each case runs in a child process (this binary with `--case`), so that
 //! its peak RSS (`VmHWM`) is its own. Under `cargo test` (no `--bench`
@@ -75,6 +76,8 @@ fn run_case(
     tol: f64,
     preset: &str,
     method: l3d_hdr::solver::Method,
+    max_memory_mib: Option<u64>,
+    max_iterations: Option<usize>,
 ) {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.exr");
@@ -92,8 +95,10 @@ fn run_case(
         solver: l3d_hdr::solver::SolverParams {
             tolerance: tol,
             method,
+            max_iterations: max_iterations.unwrap_or(20_000),
             ..Default::default()
         },
+        max_memory_mib: max_memory_mib.unwrap_or_else(pipeline::default_max_memory_mib),
         ..Default::default()
     };
     let t = Instant::now();
@@ -141,7 +146,19 @@ fn main() {
             v[4],
             &args[i + 6],
             method,
+            args.get(i + 8)
+                .and_then(|m| m.parse().ok())
+                .filter(|&m| m > 0),
+            args.get(i + 9).and_then(|m| m.parse().ok()),
         );
+        return;
+    }
+    if args.iter().any(|a| a == "--certify") {
+        certify(&PathBuf::from(&args[0]));
+        return;
+    }
+    if args.iter().any(|a| a == "--tiles") {
+        tiles(&PathBuf::from(&args[0]));
         return;
     }
     let exe = PathBuf::from(&args[0]);
@@ -205,6 +222,154 @@ fn main() {
     }
     if args.iter().any(|a| a == "--scipy") {
         scipy_side_by_side();
+    }
+}
+
+/// The certificate on a large problem: solve to the default tolerance,
+/// then run 10x as many iterations (tolerance 1e-12, so the limit stops
+/// it) and report how much lower the objective got.
+fn certify(exe: &Path) {
+    println!("| size | layers | tolerance | iterations | objective | optimality | wall (s) |");
+    println!("|---|---|---|---|---|---|---|");
+    for (w, l) in [(512usize, 3usize), (1024, 2)] {
+        let base = |tol: &str, it: Option<usize>| {
+            let mut a: Vec<String> = [
+                &w.to_string(),
+                &w.to_string(),
+                &l.to_string(),
+                "7",
+                tol,
+                "paper-hdr-3",
+                "fista",
+                "0",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+            if let Some(it) = it {
+                a.push(it.to_string());
+            }
+            child(exe, &a).expect("certify case")
+        };
+        let r1 = base("1e-5", None);
+        let it: usize = r1[6].parse().unwrap();
+        let r2 = base("1e-12", Some(10 * it));
+        for (tol, r) in [("1e-5", &r1), ("10x longer", &r2)] {
+            println!(
+                "| {w}x{w} | {l} | {tol} | {} | {} | {} | {} |",
+                r[6], r[7], r[8], r[4]
+            );
+        }
+        let (j1, j2): (f64, f64) = (r1[7].parse().unwrap(), r2[7].parse().unwrap());
+        println!("| | | | | relative decrease {:.2e} | | |", (j1 - j2) / j1);
+    }
+}
+
+/// Tiled solves. (1) Seams: a 2048x2048 synthetic target on paper-hdr-3
+/// with 2 layers, solved whole and in 3x3 tiles (cores of about 683 px),
+/// both to tolerance 1e-7; the largest difference of any view's log
+/// luminance over all 49 views. (2) Memory: end-to-end decompose of a
+/// 2048x2048 frame (3 layers) untiled, and under a budget that forces tiles.
+fn tiles(exe: &Path) {
+    use l3d_hdr::display::DisplayFile;
+    use l3d_hdr::model::Geometry;
+    use l3d_hdr::projector::{NormalOperator, Projector};
+    use l3d_hdr::solver::{self, tiled, Bounds, SolverParams};
+    let n = 2048;
+    let d = DisplayFile::preset("paper-hdr-3")
+        .unwrap()
+        .resolve(&DisplayOverrides {
+            layers: Some(2),
+            ..Default::default()
+        })
+        .unwrap();
+    let b = Bounds::of_display(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t: Vec<f64> = (0..n * n)
+        .map(|p| {
+            let (x, y) = ((p % n) as f64 / n as f64, (p / n) as f64 / n as f64);
+            let base = 0.5 + 0.55 * (9.0 * x).sin() * (7.0 * y).cos();
+            let tex = 0.05 * (97.0 * x).sin() * (61.0 * y).sin();
+            let spot = if ((x * 12.0).fract() - 0.5).abs() < 0.03
+                && ((y * 6.0).fract() - 0.5).abs() < 0.05
+            {
+                0.6
+            } else {
+                0.0
+            };
+            (lo - 0.2 + (base + tex + spot).clamp(0.0, 1.2) * (hi - lo + 0.2)).clamp(lo, hi)
+        })
+        .collect();
+    let op = NormalOperator::new(Geometry::new(&d, n, n));
+    let p = SolverParams {
+        tolerance: 1e-7,
+        max_iterations: 100_000,
+        ..Default::default()
+    };
+    let s = Instant::now();
+    let (full, fi) = solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap();
+    let t_full = s.elapsed().as_secs_f64();
+    let plan = tiled::TilePlan::new(683).unwrap();
+    let s = Instant::now();
+    let (tl, tinfo, ti) =
+        tiled::solve(&d, &op, &t, &p, &plan, &mut |_, _| {}, &mut |_| {}).unwrap();
+    let t_tiled = s.elapsed().as_secs_f64();
+    let proj = Projector::new(Geometry::new(&d, n, n));
+    let fr: Vec<&[f64]> = full.iter().map(|l| l.as_slice()).collect();
+    let tr: Vec<&[f64]> = tl.iter().map(|l| l.as_slice()).collect();
+    let nv = d.views_per_axis;
+    let mut worst = 0.0f64;
+    for v in 0..nv * nv {
+        let a = proj.forward_view(&fr, v % nv, v / nv);
+        let c = proj.forward_view(&tr, v % nv, v / nv);
+        worst = a
+            .iter()
+            .zip(&c)
+            .map(|(x, y)| (x - y).abs())
+            .fold(worst, f64::max);
+    }
+    println!("\n| solve | tiles | wall (s) | iterations | objective | optimality |");
+    println!("|---|---|---|---|---|---|");
+    println!(
+        "| 2048x2048, 2 layers, untiled | 1 | {t_full:.1} | {} | {:.9e} | {:.2e} |",
+        fi.iterations, fi.objective, fi.optimality
+    );
+    println!(
+        "| 2048x2048, 2 layers, tiled (core {}, halo {}, {} Schwarz pass) | {} | {t_tiled:.1} | {} slowest, {} in all | {:.9e} | {:.2e} |",
+        plan.core_px, plan.halo_px, plan.passes, ti.count, ti.max_tile_iterations, ti.total_iterations, tinfo.objective, tinfo.optimality
+    );
+    println!(
+        "\nlargest |log luminance difference|, all {} views: {worst:.3e} nepers; objective {:+.2e} relative",
+        nv * nv,
+        (tinfo.objective - fi.objective) / fi.objective
+    );
+    drop((full, tl, t, op, proj));
+    // Memory: end to end, untiled and under a budget.
+    println!("\n| run | budget (MiB) | wall (s) | solve (s) | iterations | objective | optimality | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for budget in [None, Some(640u64)] {
+        let mut a: Vec<String> = ["2048", "2048", "3", "7", "1e-5", "paper-hdr-3", "fista"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        if let Some(m) = budget {
+            a.push(m.to_string());
+        }
+        match child(exe, &a) {
+            Some(r) => println!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                if budget.is_some() { "tiled" } else { "untiled" },
+                budget.map_or("default".to_string(), |m| m.to_string()),
+                r[4],
+                r[5],
+                r[6],
+                r[7],
+                r[8],
+                r[9]
+            ),
+            None => eprintln!("2048x2048 case failed"),
+        }
     }
 }
 

@@ -58,10 +58,23 @@ fn objective_slow(p: &Projector, layers: &[Vec<f64>], target: &[f64]) -> f64 {
 /// projector: slow, obviously correct.
 fn reference_solve(p: &Projector, target: &[f64], b: &[Bounds], iters: usize) -> Vec<Vec<f64>> {
     let nl = b.len();
-    let nv = p.geometry.num_views();
-    let mut a: Vec<Vec<f64>> = (0..nl)
+    let a: Vec<Vec<f64>> = (0..nl)
         .map(|k| target.iter().map(|&t| b[k].clamp(t / nl as f64)).collect())
         .collect();
+    reference_solve_held(p, target, b, iters, a, &vec![vec![false; target.len()]; nl])
+}
+
+/// The same, from `a`, with the pixels `held[k][p]` left as they are.
+fn reference_solve_held(
+    p: &Projector,
+    target: &[f64],
+    b: &[Bounds],
+    iters: usize,
+    mut a: Vec<Vec<f64>>,
+    held: &[Vec<bool>],
+) -> Vec<Vec<f64>> {
+    let nl = b.len();
+    let nv = p.geometry.num_views();
     // Lipschitz constant of the per-pixel gradient: 2 ||P||^2 / V <= 2 * nl.
     let step = 1.0 / (2.0 * nl as f64);
     for _ in 0..iters {
@@ -73,12 +86,105 @@ fn reference_solve(p: &Projector, target: &[f64], b: &[Bounds], iters: usize) ->
             .collect();
         let g = p.adjoint(&resid);
         for k in 0..nl {
-            for (x, gr) in a[k].iter_mut().zip(&g[k]) {
-                *x = b[k].clamp(*x - step * 2.0 / nv as f64 * gr);
+            for ((x, gr), &hd) in a[k].iter_mut().zip(&g[k]).zip(&held[k]) {
+                if !hd {
+                    *x = b[k].clamp(*x - step * 2.0 / nv as f64 * gr);
+                }
             }
         }
     }
     a
+}
+
+/// Held rear pixels (what a tile's Schwarz pass uses) stay put, and the
+/// rest reach the slow reference's constrained optimum.
+#[test]
+fn held_pixels_stay_and_the_rest_is_optimal() {
+    let d = display(
+        "paper-hdr-3",
+        DisplayOverrides {
+            views_per_axis: Some(3),
+            gap_mm: Some(1.0),
+            ..Default::default()
+        },
+    );
+    let (w, h) = (12, 9);
+    let g = Geometry::new(&d, w, h);
+    let b = bounds(&d);
+    let lo: f64 = b.iter().map(|x| x.lo).sum();
+    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let t = test_target(w, h, lo, hi, 3);
+    let op = NormalOperator::new(g.clone());
+    // Rear layers held in a ring two pixels wide, at values no optimum
+    // would choose.
+    let held_px: Vec<bool> = (0..w * h)
+        .map(|p| {
+            let (x, y) = (p % w, p / w);
+            x < 2 || y < 2 || x >= w - 2 || y >= h - 2
+        })
+        .collect();
+    let init: Vec<Vec<f64>> = (1..b.len())
+        .map(|k| {
+            (0..w * h)
+                .map(|p| b[k].lo + (b[k].hi - b[k].lo) * ((p * 7 + k) % 5) as f64 / 4.0)
+                .collect()
+        })
+        .collect();
+    let held = vec![held_px.clone(); b.len() - 1];
+    let params = SolverParams {
+        tolerance: 1e-9,
+        max_iterations: 200_000,
+        ..Default::default()
+    };
+    let (layers, info) = solver::tomographic::solve_with_fixed(
+        &op,
+        &t,
+        &b,
+        &params,
+        Some(init.clone()),
+        Some(&held),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(info.converged, "{info:?}");
+    for k in 1..b.len() {
+        for p in 0..w * h {
+            if held_px[p] {
+                assert_eq!(layers[k][p], init[k - 1][p]);
+            }
+        }
+    }
+    // The slow reference from the same start, front free everywhere.
+    let proj = Projector::new(g);
+    let mut start = vec![t.iter().map(|&v| b[0].clamp(v / 3.0)).collect::<Vec<f64>>()];
+    start.extend(init);
+    let mut held_all = vec![vec![false; w * h]];
+    held_all.extend(held);
+    let slow = reference_solve_held(&proj, &t, &b, 60000, start, &held_all);
+    let (jf, js) = (
+        objective_slow(&proj, &layers, &t),
+        objective_slow(&proj, &slow, &t),
+    );
+    assert!((jf - js).abs() <= 1e-6 * js, "held: fast {jf} slow {js}");
+    // Holding pixels away from their optimum costs.
+    let (_, free) =
+        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+    assert!(free.objective < jf * 0.99, "{} vs {jf}", free.objective);
+    // Held pixels need FISTA and a start.
+    let lb = SolverParams {
+        method: solver::Method::Lbfgs,
+        ..Default::default()
+    };
+    assert!(solver::tomographic::solve_with_fixed(
+        &op,
+        &t,
+        &b,
+        &lb,
+        Some(layers[1..].to_vec()),
+        Some(&vec![held_px.clone(); 2]),
+        &mut |_| {}
+    )
+    .is_err());
 }
 
 #[test]

@@ -12,7 +12,8 @@
 //! (`clamp(A* - mean over views of the rear layers)`), so that it
 //! compensates the rear layers everywhere, seams included.
 //!
-//! Tiles run one after another (each solve is parallel inside), in a fixed
+//! The Schwarz pass uses FISTA whatever `--method` says (it needs held
+//! pixels). Tiles run one after another (each solve is parallel inside), in a fixed
 //! order, so the result does not depend on the thread count. Only the
 //! solver's state for one tile is held at a time, besides the image-sized
 //! target and layers.
@@ -257,6 +258,11 @@ pub fn solve(
     // pixels wide enough that every view of every free pixel is modelled
     // exactly (2 max shifts + 2). Each solve can only lower J.
     let ring = 2 * op.geometry.max_shift_px().ceil() as usize + 2;
+    // Held pixels are a FISTA feature; the passes start near the optimum.
+    let pass_params = SolverParams {
+        method: super::Method::Fista,
+        ..*params
+    };
     for pass in 0..plan.passes {
         for t in &tiles {
             let [rx0, rx1, ry0, ry1] = t.region;
@@ -278,7 +284,7 @@ pub fn solve(
                 &top,
                 &sub,
                 &bounds,
-                params,
+                &pass_params,
                 Some(init),
                 Some(&held),
                 callback,
