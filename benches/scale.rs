@@ -67,18 +67,54 @@ fn peak_rss_mib() -> f64 {
         / 1024.0
 }
 
-/// Run one case in this process and print one result line.
-fn run_case(
+/// One child-process case, parsed from the arguments after `--case`:
+/// `W H LAYERS VIEWS TOL PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]`.
+struct Case {
     w: usize,
     h: usize,
     layers: usize,
     views: usize,
     tol: f64,
-    preset: &str,
+    preset: String,
     method: l3d_hdr::solver::Method,
     max_memory_mib: Option<u64>,
     max_iterations: Option<usize>,
-) {
+}
+
+impl Case {
+    fn parse(a: &[String]) -> Self {
+        let num = |i: usize| -> f64 { a[i].parse().expect("case number") };
+        Self {
+            w: num(0) as usize,
+            h: num(1) as usize,
+            layers: num(2) as usize,
+            views: num(3) as usize,
+            tol: num(4),
+            preset: a[5].clone(),
+            method: match a[6].as_str() {
+                "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
+                _ => l3d_hdr::solver::Method::Fista,
+            },
+            max_memory_mib: a.get(7).and_then(|m| m.parse().ok()).filter(|&m| m > 0),
+            max_iterations: a.get(8).and_then(|m| m.parse().ok()),
+        }
+    }
+}
+
+/// Run one case in this process and print one result line.
+fn run_case(c: &Case) {
+    let Case {
+        w,
+        h,
+        layers,
+        views,
+        tol,
+        ref preset,
+        method,
+        max_memory_mib,
+        max_iterations,
+    } = *c;
+    let preset = preset.as_str();
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.exr");
     synthetic_exr(&input, w, h);
@@ -130,27 +166,7 @@ fn child(exe: &Path, args: &[String]) -> Option<Vec<String>> {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--case") {
-        let v: Vec<f64> = args[i + 1..i + 6]
-            .iter()
-            .map(|a| a.parse().unwrap())
-            .collect();
-        let method = match args[i + 7].as_str() {
-            "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
-            _ => l3d_hdr::solver::Method::Fista,
-        };
-        run_case(
-            v[0] as usize,
-            v[1] as usize,
-            v[2] as usize,
-            v[3] as usize,
-            v[4],
-            &args[i + 6],
-            method,
-            args.get(i + 8)
-                .and_then(|m| m.parse().ok())
-                .filter(|&m| m > 0),
-            args.get(i + 9).and_then(|m| m.parse().ok()),
-        );
+        run_case(&Case::parse(&args[i + 1..]));
         return;
     }
     if args.iter().any(|a| a == "--certify") {
