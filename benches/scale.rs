@@ -241,14 +241,15 @@ fn main() {
     }
 }
 
-/// The certificate on a large problem: solve to the default tolerance,
-/// then run 10x as many iterations (tolerance 1e-12, so the limit stops
-/// it) and report how much lower the objective got.
+/// The certificate on large problems: solve to tolerances 1e-3, 1e-4 and
+/// 1e-5, then run 10x as many iterations as the 1e-5 solve took
+/// (tolerance 1e-12, so the limit stops it), and report each objective's
+/// relative excess over that longest run.
 fn certify(exe: &Path) {
-    println!("| size | layers | tolerance | iterations | objective | optimality | wall (s) |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| size | layers | tolerance | iterations | solve (s) | objective | optimality | excess over 10x longer |");
+    println!("|---|---|---|---|---|---|---|---|");
     for (w, l) in [(512usize, 3usize), (1024, 2)] {
-        let base = |tol: &str, it: Option<usize>| {
+        let run = |tol: &str, it: Option<usize>| {
             let mut a: Vec<String> = [
                 &w.to_string(),
                 &w.to_string(),
@@ -267,17 +268,27 @@ fn certify(exe: &Path) {
             }
             child(exe, &a).expect("certify case")
         };
-        let r1 = base("1e-5", None);
-        let it: usize = r1[6].parse().unwrap();
-        let r2 = base("1e-12", Some(10 * it));
-        for (tol, r) in [("1e-5", &r1), ("10x longer", &r2)] {
+        let rows: Vec<(String, Vec<String>)> = ["1e-3", "1e-4", "1e-5"]
+            .iter()
+            .map(|t| (t.to_string(), run(t, None)))
+            .collect();
+        let it: usize = rows[2].1[6].parse().unwrap();
+        let long = run("1e-12", Some(10 * it));
+        let j_ref: f64 = long[7].parse().unwrap();
+        for (tol, r) in rows
+            .iter()
+            .chain(std::iter::once(&("10x".to_string(), long.clone())))
+        {
+            let j: f64 = r[7].parse().unwrap();
             println!(
-                "| {w}x{w} | {l} | {tol} | {} | {} | {} | {} |",
-                r[6], r[7], r[8], r[4]
+                "| {w}x{w} | {l} | {tol} | {} | {} | {} | {} | {:.2e} |",
+                r[6],
+                r[5],
+                r[7],
+                r[8],
+                (j - j_ref) / j_ref
             );
         }
-        let (j1, j2): (f64, f64) = (r1[7].parse().unwrap(), r2[7].parse().unwrap());
-        println!("| | | | | relative decrease {:.2e} | | |", (j1 - j2) / j1);
     }
 }
 

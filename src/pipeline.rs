@@ -129,8 +129,10 @@ pub fn default_max_memory_mib() -> u64 {
 
 /// Bytes the job holds per pixel for `layers` planes besides the solver's
 /// state (input, targets, layers, front colour, outputs being written).
+/// Measured: a 2048x2048 frame with 3 layers under a 640 MiB budget, solved
+/// in tiles, peaked at 634 MiB with 112 here; 128 leaves a margin.
 pub fn pipeline_bytes_per_pixel(layers: usize) -> u64 {
-    (8 * layers + 88) as u64
+    (8 * layers + 104) as u64
 }
 
 /// Bytes the tomographic solver's state takes per solved pixel (iterates,

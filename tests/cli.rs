@@ -869,8 +869,8 @@ fn memory_budget_tiles_the_solve() {
     ];
     let full = decompose_ok(&sample, &d.path().join("full"), &common_args);
     assert!(full["solver"].get("tiles").is_none());
-    // 1024x512, 2 layers: 104 bytes per pixel outside the solver (52 MiB),
-    // 120 inside; 100 MiB leaves 48 MiB, a tile region of 647 px square.
+    // 1024x512, 2 layers: 120 bytes per pixel outside the solver (60 MiB),
+    // 120 inside; 100 MiB leaves 40 MiB, a tile region of 591 px square.
     let mut args = common_args.to_vec();
     args.extend(["--max-memory", "100"]);
     let tiled = decompose_ok(&sample, &d.path().join("tiled"), &args);
