@@ -501,6 +501,32 @@ fn solves_are_identical_with_one_and_two_threads() {
             assert_eq!(r.1.iterations, runs[0].1.iterations);
         }
     }
+    // Tiled (3x2 tiles and the Schwarz pass).
+    let (tw, th) = (150, 100);
+    let tt = test_target(tw, th, lo, hi, 13);
+    let top = NormalOperator::new(Geometry::new(&d, tw, th));
+    let plan = solver::tiled::TilePlan::new(64).unwrap();
+    let runs: Vec<_> = pools
+        .iter()
+        .map(|pool| {
+            pool.install(|| {
+                solver::tiled::solve(
+                    &d,
+                    &top,
+                    &tt,
+                    &SolverParams::default(),
+                    &plan,
+                    &mut |_, _| {},
+                    &mut |_| {},
+                )
+                .unwrap()
+            })
+        })
+        .collect();
+    assert_eq!(runs[0].2.count, 6);
+    for r in &runs[1..] {
+        assert_eq!(r.0, runs[0].0, "tiled: layers differ between thread counts");
+    }
     // An LED display: LED levels and layers.
     let d = DisplayFile::preset("led-lcd")
         .unwrap()
