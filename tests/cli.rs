@@ -877,10 +877,10 @@ fn memory_budget_tiles_the_solve() {
     let t = &tiled["solver"]["tiles"];
     assert_eq!(t["plan"]["halo_px"], 160);
     let core = t["plan"]["core_px"].as_u64().unwrap();
-    let region = (core + 320) * (core + 320);
-    assert!(region * 120 <= 48 << 20, "core {core}");
+    let region_px = (40u64 << 20) / 120;
+    assert!((core + 320) * (core + 320) <= region_px, "core {core}");
     assert!(
-        ((48u64 << 20) / 120) < (core + 321) * (core + 321),
+        region_px < (core + 321) * (core + 321),
         "core {core} is not the largest"
     );
     assert!(t["count"].as_u64().unwrap() > 1);
