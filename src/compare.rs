@@ -606,7 +606,7 @@ fn html_escape(s: &str) -> String {
 pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<CompareReport> {
     cfg.validate()?;
     let mut timings = BTreeMap::new();
-    let prep = pipeline::prepare(&cfg.job, progress, &mut timings)?;
+    let prep = pipeline::prepare(&cfg.job, false, progress, &mut timings)?;
     let display = &prep.display;
     let (w, h) = (prep.img.width, prep.img.height);
     write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;

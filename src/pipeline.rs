@@ -265,8 +265,12 @@ pub struct Prepared {
 
 /// Validate `cfg`, read the image, manage its colour and build the targets
 /// (stages "colour setup", "read", "colour", "target"). Writes nothing.
+/// `can_tile`: the caller solves stacked displays in tiles when the solver
+/// would not fit ([`tile_plan`]), so only the rest of the job must fit the
+/// budget; otherwise all of it must.
 pub fn prepare(
     cfg: &DecomposeConfig,
+    can_tile: bool,
     progress: &mut dyn FnMut(Progress),
     timings: &mut BTreeMap<String, f64>,
 ) -> Result<Prepared> {
@@ -301,12 +305,12 @@ pub fn prepare(
         part: cfg.part.clone(),
         sample_rule: cfg.sample_rule,
         max_bytes: Some(cfg.max_memory_mib << 20),
-        // Stacked tomographic solves can be tiled, so only the rest of
-        // the job must fit; LED solves cannot.
-        bytes_per_pixel: if display.led.is_some() {
-            bytes_per_pixel(display.num_planes())
-        } else {
+        // Stacked solves can be tiled, so then only the rest of the job
+        // must fit; LED solves cannot.
+        bytes_per_pixel: if can_tile && display.led.is_none() {
             pipeline_bytes_per_pixel(display.num_planes())
+        } else {
+            bytes_per_pixel(display.num_planes())
         },
     };
     let original = io::read_image(&cfg.input, &read_opts)?;
@@ -406,7 +410,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         channel_targets,
         channel_clipped_low: ch_lo,
         channel_clipped_high: ch_hi,
-    } = prepare(cfg, progress, &mut timings)?;
+    } = prepare(cfg, true, progress, &mut timings)?;
     let (w, h) = (img.width, img.height);
 
     let plan = tile_plan(cfg, &display, w, h)?;

@@ -172,7 +172,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                 overrides: ov.clone(),
                 ..cfg.job.clone()
             };
-            let prep = pipeline::prepare(&job, &mut |_: Progress| {}, &mut timings)?;
+            let prep = pipeline::prepare(&job, false, &mut |_: Progress| {}, &mut timings)?;
             let d = &prep.display;
             let (w, h) = (prep.img.width, prep.img.height);
             let g = Geometry::new(d, w, h);

@@ -20,6 +20,11 @@ fn bounds(d: &Display) -> Vec<Bounds> {
     Bounds::of_display(d)
 }
 
+/// The summed absorbance range `[sum lo, sum hi]` of a stack.
+fn range(b: &[Bounds]) -> (f64, f64) {
+    (b.iter().map(|x| x.lo).sum(), b.iter().map(|x| x.hi).sum())
+}
+
 /// A smooth target with sharp features, spanning beyond the display range.
 fn test_target(w: usize, h: usize, lo: f64, hi: f64, seed: u64) -> Vec<f64> {
     let s = seed as f64;
@@ -111,8 +116,7 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
     let (w, h) = (12, 9);
     let g = Geometry::new(&d, w, h);
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let t = test_target(w, h, lo, hi, 3);
     let op = NormalOperator::new(g.clone());
     // Rear layers held in a ring two pixels wide, at values no optimum
@@ -200,8 +204,7 @@ fn fast_solver_matches_slow_reference() {
     let (w, h) = (10, 8);
     let g = Geometry::new(&d, w, h);
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let t = test_target(w, h, lo, hi, 1);
     let op = NormalOperator::new(g.clone());
     let (layers, info) =
@@ -234,8 +237,7 @@ fn dump(d: &Display, w: usize, h: usize, target: Vec<f64>, objective: f64, path:
 /// Solve here, solve with scipy, compare objectives to 1e-4 relative.
 fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64) {
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let t = test_target(w, h, lo, hi, seed);
     let op = NormalOperator::new(Geometry::new(&d, w, h));
     let (_, info) =
@@ -339,8 +341,7 @@ fn front_chroma_is_the_per_channel_optimum() {
     let (w, h) = (16, 12);
     let g = Geometry::new(&d, w, h);
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let op = NormalOperator::new(g.clone());
     let t = test_target(w, h, lo, hi, 6);
     let (layers, _) =
@@ -390,8 +391,7 @@ proptest! {
             contrast: Some(contrast), ..Default::default()
         });
         let b = bounds(&d);
-        let lo: f64 = b.iter().map(|x| x.lo).sum();
-        let hi: f64 = b.iter().map(|x| x.hi).sum();
+        let (lo, hi) = range(&b);
         let t: Vec<f64> = test_target(w, h, lo, hi, seed).iter().map(|v| lo + (v - lo) * spread).collect();
         let op = NormalOperator::new(Geometry::new(&d, w, h));
         let params = SolverParams { max_iterations: 300, ..Default::default() };
@@ -422,8 +422,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         );
         let (w, h) = (32, 24);
         let b = bounds(&d);
-        let lo: f64 = b.iter().map(|x| x.lo).sum();
-        let hi: f64 = b.iter().map(|x| x.hi).sum();
+        let (lo, hi) = range(&b);
         let t = test_target(w, h, lo, hi, seed);
         let op = NormalOperator::new(Geometry::new(&d, w, h));
         let (_, info) =
@@ -480,8 +479,7 @@ fn solves_are_identical_with_one_and_two_threads() {
     let d = display("paper-hdr-3", DisplayOverrides::default());
     let (w, h) = (40, 28);
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let t = test_target(w, h, lo, hi, 11);
     let op = NormalOperator::new(Geometry::new(&d, w, h));
     for method in [solver::Method::Fista, solver::Method::Lbfgs] {
@@ -574,8 +572,7 @@ fn tiled_solve_matches_the_untiled_optimum() {
     );
     let (w, h) = (512, 384);
     let b = bounds(&d);
-    let lo: f64 = b.iter().map(|x| x.lo).sum();
-    let hi: f64 = b.iter().map(|x| x.hi).sum();
+    let (lo, hi) = range(&b);
     let t: Vec<f64> = test_target(w, h, lo, hi, 5)
         .into_iter()
         .map(|v| v.clamp(lo, hi))

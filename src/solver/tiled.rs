@@ -1,22 +1,31 @@
 //! Tiled solving for images whose solver state exceeds the memory budget.
 //!
-//! The image is cut into square cores; each tile solves the tomographic
-//! problem on its core plus a halo (clamped to the image), with the
-//! model's clamp-to-edge at the halo's outer edge, where that artificial
-//! border's influence has decayed by the time it reaches the core. The
-//! rear layers of neighbouring tiles are cross-faded over a band of
-//! `2 * blend_px` centred on the core boundary with linear weights that sum
-//! to one (a partition of unity: the product of one 1-D partition per
-//! axis). The front layer is then recomputed over the whole image as its
-//! exact per-pixel optimum given the assembled rear layers
-//! (`clamp(A* - mean over views of the rear layers)`), so that it
-//! compensates the rear layers everywhere, seams included.
+//! The image is cut into square cores, each solved with a halo around it
+//! (clamped to the image):
 //!
-//! The Schwarz pass uses FISTA whatever `--method` says (it needs held
-//! pixels). Tiles run one after another (each solve is parallel inside), in a fixed
-//! order, so the result does not depend on the thread count. Only the
-//! solver's state for one tile is held at a time, besides the image-sized
-//! target and layers.
+//! 1. Every tile is solved on its own, with the model's clamp-to-edge at
+//!    the halo's outer edge, and the rear layers of neighbouring tiles are
+//!    cross-faded over a band of `2 * blend_px` centred on each core
+//!    boundary, with linear weights that sum to one (a partition of unity:
+//!    the product of one 1-D partition per axis).
+//! 2. Schwarz passes (default one): each tile in turn re-solves the whole
+//!    image's objective over its region with everything around it held at
+//!    the current values, through a held ring of `2 * max shift + 2`
+//!    pixels, so that every view of every free pixel is modelled exactly
+//!    (block coordinate descent on `J`: each solve can only lower it). An
+//!    artificial border reaches far into a tile through pixels where the
+//!    front layer is clamped and cannot compensate the rear layers, so
+//!    step 1 alone leaves seams of a few 1e-3 nepers; the pass removes
+//!    them (README, "Tiled solves").
+//! 3. The front layer is recomputed over the whole image as its exact
+//!    per-pixel optimum given the assembled rear layers
+//!    (`clamp(A* - mean over views of the rear layers)`).
+//!
+//! The Schwarz passes use FISTA whatever `--method` says (they need held
+//! pixels). Tiles run one after another (each solve is parallel inside),
+//! in a fixed order, so the result does not depend on the thread count.
+//! Only the solver's state for one tile is held at a time, besides the
+//! image-sized target and layers.
 
 use super::{Bounds, IterationState, SolveInfo, SolverParams};
 use crate::display::Display;
