@@ -141,6 +141,7 @@ fn run_case(c: &Case) {
     let out = pipeline::decompose(&cfg, &mut |_| {}).unwrap();
     let wall = t.elapsed().as_secs_f64();
     let r = &out.report;
+    eprintln!("stages (s): {:?}", r.timings_s);
     // For LED displays the optimality is the larger of the layers' and
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
