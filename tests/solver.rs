@@ -101,10 +101,15 @@ fn reference_solve_held(
     a
 }
 
-/// Held rear pixels (what a tile's Schwarz pass uses) stay put, and the
-/// rest reach the slow reference's constrained optimum.
-#[test]
-fn held_pixels_stay_and_the_rest_is_optimal() {
+/// A 3-layer, 3x3-view, 1 mm stack small enough for the slow reference.
+struct SmallCone {
+    g: Geometry,
+    b: Vec<Bounds>,
+    t: Vec<f64>,
+    op: NormalOperator,
+}
+
+fn small_cone(w: usize, h: usize, seed: u64) -> SmallCone {
     let d = display(
         "paper-hdr-3",
         DisplayOverrides {
@@ -113,12 +118,20 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
             ..Default::default()
         },
     );
-    let (w, h) = (12, 9);
     let g = Geometry::new(&d, w, h);
     let b = bounds(&d);
     let (lo, hi) = range(&b);
-    let t = test_target(w, h, lo, hi, 3);
+    let t = test_target(w, h, lo, hi, seed);
     let op = NormalOperator::new(g.clone());
+    SmallCone { g, b, t, op }
+}
+
+/// Held rear pixels (what a tile's Schwarz pass uses) stay put, and the
+/// rest reach the slow reference's constrained optimum.
+#[test]
+fn held_pixels_stay_and_the_rest_is_optimal() {
+    let (w, h) = (12, 9);
+    let SmallCone { g, b, t, op } = small_cone(w, h, 3);
     // Rear layers held in a ring two pixels wide, at values no optimum
     // would choose.
     let held_px: Vec<bool> = (0..w * h)
@@ -193,20 +206,8 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
 
 #[test]
 fn fast_solver_matches_slow_reference() {
-    let d = display(
-        "paper-hdr-3",
-        DisplayOverrides {
-            views_per_axis: Some(3),
-            gap_mm: Some(1.0),
-            ..Default::default()
-        },
-    );
     let (w, h) = (10, 8);
-    let g = Geometry::new(&d, w, h);
-    let b = bounds(&d);
-    let (lo, hi) = range(&b);
-    let t = test_target(w, h, lo, hi, 1);
-    let op = NormalOperator::new(g.clone());
+    let SmallCone { g, b, t, op } = small_cone(w, h, 1);
     let (layers, info) =
         solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
     assert!(info.converged, "{info:?}");
