@@ -692,18 +692,23 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         sections
             .push_str("</div><h3>Views (tone-mapped) and |log10 error|</h3><div class=\"row\">");
         for (vname, tx, ty) in &views {
-            let rgb: Vec<f64> = crate::simulate::render_view_rgb(
+            let front_t: Vec<Vec<f32>> = run
+                .front_rgb
+                .iter()
+                .map(|c| c.iter().map(|v| (-v).exp() as f32).collect())
+                .collect();
+            let planes = crate::simulate::render_view_rgb(
                 display,
                 w,
                 h,
-                &run.front_rgb,
+                &front_t,
                 &run.solution.rear_planes(),
                 (*tx, *ty),
                 1.0,
-            )
-            .iter()
-            .map(|&v| v as f64)
-            .collect();
+            );
+            let rgb: Vec<f64> = (0..w * h)
+                .flat_map(|p| planes.iter().map(move |c| c[p] as f64))
+                .collect();
             let uri = preview(&rgb, 3, w, h, &|v| tm.map(v)).png_data_uri()?;
             // Luminance error of this view.
             let g1 = Geometry::from_angles(display, w, h, vec![*tx, *ty]);

@@ -417,6 +417,10 @@ struct DecomposeArgs {
     /// Write every view of the cone, not only the centre and corners.
     #[arg(long)]
     all_views: bool,
+    /// Write the views as 32-bit float EXRs (default: half floats, which
+    /// hold 11 significant bits and write about 5x faster).
+    #[arg(long)]
+    float_views: bool,
     /// Also write the solved problem as JSON (for reference solvers).
     #[arg(long, value_name = "FILE")]
     dump_problem: Option<PathBuf>,
@@ -469,6 +473,7 @@ impl DecomposeArgs {
     fn config(&self) -> DecomposeConfig {
         DecomposeConfig {
             all_views: self.all_views,
+            float_views: self.float_views,
             dump_problem: self.dump_problem.clone(),
             mode: self.mode,
             tile_px: self.tile,

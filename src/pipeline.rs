@@ -13,7 +13,7 @@ use crate::io::{self, write, ReadOptions, SampleRule};
 use crate::lut::{self, ResponseLut};
 use crate::model::Geometry;
 use crate::print::{self, PrintOptions};
-use crate::projector::{NormalOperator, Projector};
+use crate::projector::NormalOperator;
 use crate::report::{
     BacklightReport, InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION,
 };
@@ -71,6 +71,9 @@ pub struct DecomposeConfig {
     pub downsample: usize,
     /// Write every view of the cone, not only the centre and corners.
     pub all_views: bool,
+    /// Write the views as 32-bit float EXRs instead of half floats.
+    #[serde(default)]
+    pub float_views: bool,
     /// Also write the solved problem (geometry, bounds, target) as JSON for
     /// the independent reference solvers.
     pub dump_problem: Option<PathBuf>,
@@ -102,6 +105,7 @@ impl Default for DecomposeConfig {
             force: false,
             downsample: 1,
             all_views: false,
+            float_views: false,
             dump_problem: None,
             print: PrintOptions::default(),
             mode: solver::Mode::default(),
@@ -239,7 +243,8 @@ pub struct Outcome {
 }
 
 fn to_transmittance(a: &[f64]) -> Vec<f32> {
-    a.iter().map(|v| (-v).exp() as f32).collect()
+    use rayon::prelude::*;
+    a.par_iter().map(|v| (-v).exp() as f32).collect()
 }
 
 /// What every job that decomposes an image needs before its solve: the
@@ -389,6 +394,58 @@ pub fn prepare(
     })
 }
 
+/// A drive image's entry in the print layout: file name, width and height
+/// in mm.
+type LayoutEntry = (String, f64, f64);
+
+/// One output of `decompose`: the files it writes, and the work.
+struct OutputJob<'a> {
+    names: Vec<String>,
+    #[allow(clippy::type_complexity)]
+    work: Box<dyn FnOnce() -> Result<Option<LayoutEntry>> + Send + 'a>,
+}
+
+impl<'a> OutputJob<'a> {
+    fn new(
+        names: Vec<String>,
+        work: impl FnOnce() -> Result<Option<LayoutEntry>> + Send + 'a,
+    ) -> Self {
+        Self {
+            names,
+            work: Box::new(work),
+        }
+    }
+}
+
+/// Run `jobs` on the thread pool, calling `finished(files)` on this thread
+/// as each job ends. Returns each job's result, in job order. Every job
+/// runs even when another fails, so that no file is left half-written
+/// (each is written whole under a temporary name, then renamed).
+fn run_output_jobs(
+    jobs: Vec<OutputJob<'_>>,
+    finished: &mut dyn FnMut(usize),
+) -> Vec<Result<Option<LayoutEntry>>> {
+    use rayon::prelude::*;
+    let (tx, rx) = std::sync::mpsc::channel::<usize>();
+    std::thread::scope(|s| {
+        let worker = s.spawn(move || {
+            jobs.into_par_iter()
+                .map_with(tx, |tx, job| {
+                    let files = job.names.len();
+                    let r = (job.work)();
+                    // The receiver outlives every sender.
+                    let _ = tx.send(files);
+                    r
+                })
+                .collect::<Vec<_>>()
+        });
+        for files in rx {
+            finished(files);
+        }
+        worker.join().expect("an output job panicked")
+    })
+}
+
 /// Run `decompose`.
 pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
     let t_all = Instant::now();
@@ -464,8 +521,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
 
     progress(Progress::Stage("simulate"));
     let t = Instant::now();
-    let projector = Projector::new(geometry);
-    let metrics = simulate::cone_metrics(&projector, &solution.planes(), &tgt.absorbance, &display);
+    let metrics = simulate::cone_metrics(&geometry, &solution.planes(), &tgt.absorbance, &display);
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);
@@ -484,84 +540,138 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     progress(Progress::Stage("write"));
     let dir = &cfg.output_dir;
     let chroma_tag = (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities);
-    let total = 3 * layers.len()
-        + views.len()
-        + 2
-        + 2 * solution.led.is_some() as usize
-        + cfg.dump_problem.is_some() as usize;
-    let mut outputs = Vec::new();
-    let mut done = 0;
-    let mut wrote =
-        |name: String, outputs: &mut Vec<String>, progress: &mut dyn FnMut(Progress)| {
-            outputs.push(name);
-            done += 1;
-            progress(Progress::Writing { done, total });
-        };
-    let mut layout = Vec::new();
-    for (k, a) in layers.iter().enumerate() {
-        let np = w * h;
-        let y_t = to_transmittance(a);
-        // Transmittance as RGB (colour on the front layer, neutral behind).
-        let rgb_t: Vec<Vec<f32>> = if k == 0 {
-            front_rgb.iter().map(|c| to_transmittance(c)).collect()
-        } else {
-            vec![y_t.clone(); 3]
-        };
+    let view_precision = if cfg.float_views {
+        write::ExrPrecision::Float
+    } else {
+        write::ExrPrecision::Half
+    };
+    // Every output is a job; jobs run in parallel (each file is still
+    // written whole to a temporary name and renamed), and the report lists
+    // them in this fixed order whatever order they finish in.
+    // The front layer's colour transmittance serves its EXR and its drive
+    // images.
+    let front_t: Vec<Vec<f32>> = front_rgb.iter().map(|c| to_transmittance(c)).collect();
+    let front_t = &front_t;
+    let mut jobs: Vec<OutputJob> = Vec::new();
+    let (display_ref, rear_ref) = (&display, &rear_planes);
+    let print_opts = &cfg.print;
+    for (k, (a, lut)) in layers.iter().zip(luts).enumerate() {
         let name = format!("layer-{k}.exr");
-        let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
-            vec![
-                ("R", rgb_t[0].clone()),
-                ("G", rgb_t[1].clone()),
-                ("B", rgb_t[2].clone()),
-                ("Y", y_t.clone()),
-            ]
-        } else {
-            vec![("Y", y_t.clone())]
-        };
-        write::write_exr(&dir.join(&name), w, h, &channels, chroma_tag)?;
-        wrote(name, &mut outputs, progress);
-
-        // Drive values through the layer's response LUT.
-        let mut inter = vec![0f32; 3 * np];
-        for p in 0..np {
-            for c in 0..3 {
-                inter[3 * p + c] = rgb_t[c][p];
-            }
-        }
-        luts[k].to_drive(&mut inter)?;
-        let (nch, codes): (usize, Vec<u16>) = if k == 0 {
-            (3, inter.iter().map(|&v| lut::to_code16(v)).collect())
-        } else {
-            (
-                1,
-                inter
-                    .iter()
-                    .step_by(3)
-                    .map(|&v| lut::to_code16(v))
-                    .collect(),
-            )
-        };
-        let img = print::prepare(&codes, w, h, nch, display.pitch_mm, k, &cfg.print);
-        layout.push((
-            format!("layer-{k}.png"),
-            img.width as f64 * img.pitch_mm,
-            img.height as f64 * img.pitch_mm,
-        ));
-        type Writer = fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>;
-        for (ext, f) in [
-            ("tif", write::write_tiff16 as Writer),
-            ("png", write::write_png16),
-        ] {
-            let name = format!("layer-{k}.{ext}");
-            f(
+        jobs.push(OutputJob::new(vec![name.clone()], move || {
+            let y_t = to_transmittance(a);
+            let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
+                let mut c: Vec<(&str, Vec<f32>)> =
+                    ["R", "G", "B"].into_iter().zip(front_t.clone()).collect();
+                c.push(("Y", y_t));
+                c
+            } else {
+                vec![("Y", y_t)]
+            };
+            write::write_exr(
                 &dir.join(&name),
-                img.width,
-                img.height,
-                nch,
-                &img.codes,
-                img.pitch_mm,
+                w,
+                h,
+                channels,
+                write::ExrPrecision::Float,
+                chroma_tag,
             )?;
-            wrote(name, &mut outputs, progress);
+            Ok(None)
+        }));
+        // Drive values through the layer's response LUT, printed at size.
+        let names = vec![format!("layer-{k}.tif"), format!("layer-{k}.png")];
+        jobs.push(OutputJob::new(names.clone(), move || {
+            let nch = if k == 0 { 3 } else { 1 };
+            let mut inter = vec![0f32; 3 * w * h];
+            if k == 0 {
+                for (p, px) in inter.chunks_exact_mut(3).enumerate() {
+                    for (c, t) in front_t.iter().enumerate() {
+                        px[c] = t[p];
+                    }
+                }
+            } else {
+                for (px, &v) in inter.chunks_exact_mut(3).zip(a.iter()) {
+                    px.fill((-v).exp() as f32);
+                }
+            }
+            lut.to_drive(&mut inter)?;
+            let codes: Vec<u16> = inter
+                .chunks_exact(3)
+                .flat_map(|px| px[..nch].iter().map(|&v| lut::to_code16(v)))
+                .collect();
+            drop(inter);
+            let img = print::prepare(&codes, w, h, nch, display_ref.pitch_mm, k, print_opts);
+            drop(codes);
+            type Writer = fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>;
+            for (name, f) in names
+                .iter()
+                .zip([write::write_tiff16 as Writer, write::write_png16 as Writer])
+            {
+                f(
+                    &dir.join(name),
+                    img.width,
+                    img.height,
+                    nch,
+                    &img.codes,
+                    img.pitch_mm,
+                )?;
+            }
+            Ok(Some((
+                names[1].clone(),
+                img.width as f64 * img.pitch_mm,
+                img.height as f64 * img.pitch_mm,
+            )))
+        }));
+    }
+    let layer_jobs = jobs.len();
+    for (name, tx, ty) in &views {
+        let file = format!("{name}.exr");
+        let (tx, ty) = (*tx, *ty);
+        let scale = tgt.scale;
+        jobs.push(OutputJob::new(vec![file.clone()], move || {
+            let [r, g, b] =
+                simulate::render_view_rgb(display_ref, w, h, front_t, rear_ref, (tx, ty), scale);
+            write::write_exr(
+                &dir.join(&file),
+                w,
+                h,
+                vec![("R", r), ("G", g), ("B", b)],
+                view_precision,
+                chroma_tag,
+            )?;
+            Ok(None)
+        }));
+    }
+    if let (Some(sol), Some(led)) = (&solution.led, &display.led) {
+        jobs.push(OutputJob::new(
+            vec!["backlight.exr".into(), "leds.csv".into()],
+            move || {
+                write_led_outputs(dir, w, h, display_ref, led, sol, chroma_tag)?;
+                Ok(None)
+            },
+        ));
+    }
+    if let Some(p) = &cfg.dump_problem {
+        let absorbance = &tgt.absorbance;
+        let objective = info.objective;
+        jobs.push(OutputJob::new(vec![p.display().to_string()], move || {
+            let problem = ProblemDump::new(display_ref, w, h, absorbance.clone(), objective);
+            write::write_json(p, &problem)?;
+            Ok(None)
+        }));
+    }
+    // The print layout after the drive images (it needs their sizes), then
+    // the report.
+    let total = jobs.iter().map(|j| j.names.len()).sum::<usize>() + 2;
+    let mut names: Vec<Vec<String>> = jobs.iter().map(|j| j.names.clone()).collect();
+    let mut done = 0;
+    let results = run_output_jobs(jobs, &mut |n| {
+        done += n;
+        progress(Progress::Writing { done, total });
+    });
+    let mut layout = Vec::new();
+    for r in results {
+        if let Some(entry) = r? {
+            layout.push(entry);
         }
     }
     let svg = print::layout_svg(&layout, &display.name, cfg.print.mirror);
@@ -570,31 +680,14 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         f.write_all(svg.as_bytes())
             .map_err(|e| Error::io(dir.join("print-layout.svg"), e))
     })?;
-    wrote("print-layout.svg".into(), &mut outputs, progress);
-    for (name, tx, ty) in &views {
-        let rgb = simulate::render_view_rgb(
-            &display,
-            w,
-            h,
-            &front_rgb,
-            &rear_planes,
-            (*tx, *ty),
-            tgt.scale,
-        );
-        let mut chans: Vec<(&str, Vec<f32>)> =
-            vec![("R", Vec::new()), ("G", Vec::new()), ("B", Vec::new())];
-        for (c, ch) in chans.iter_mut().enumerate() {
-            ch.1 = rgb.iter().skip(c).step_by(3).copied().collect();
-        }
-        let file = format!("{name}.exr");
-        write::write_exr(&dir.join(&file), w, h, &chans, chroma_tag)?;
-        wrote(file, &mut outputs, progress);
-    }
+    progress(Progress::Writing {
+        done: total - 1,
+        total,
+    });
+    names.insert(layer_jobs, vec!["print-layout.svg".into()]);
+    let outputs: Vec<String> = names.into_iter().flatten().collect();
     let led_report = match (&solution.led, &display.led) {
         (Some(sol), Some(led)) => {
-            let (name, csv) = write_led_outputs(dir, w, h, &display, led, sol, chroma_tag)?;
-            wrote(name, &mut outputs, progress);
-            wrote(csv, &mut outputs, progress);
             let n = sol.levels.len();
             let fold =
                 |f: fn(f64, f64) -> f64, init: f64, v: &[f64]| v.iter().copied().fold(init, f);
@@ -613,11 +706,6 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         }
         _ => None,
     };
-    if let Some(p) = &cfg.dump_problem {
-        let problem = ProblemDump::new(&display, w, h, tgt.absorbance.clone(), info.objective);
-        write::write_json(p, &problem)?;
-        wrote(p.display().to_string(), &mut outputs, progress);
-    }
     stage("write", t, &mut timings);
 
     let report = Report {
@@ -700,7 +788,14 @@ pub fn write_led_outputs(
     let sites = led.positions_mm(w, h, display.pitch_mm);
     let name = "backlight.exr".to_string();
     let y: Vec<f32> = sol.field_cd_m2.iter().map(|&v| v as f32).collect();
-    write::write_exr(&dir.join(&name), w, h, &[("Y", y)], chroma_tag)?;
+    write::write_exr(
+        &dir.join(&name),
+        w,
+        h,
+        vec![("Y", y)],
+        write::ExrPrecision::Float,
+        chroma_tag,
+    )?;
     let drive_lut = ResponseLut::for_layer(led.spec.drive_lut.as_deref())?;
     let mut rgb: Vec<f32> = sol.levels.iter().flat_map(|&u| [u as f32; 3]).collect();
     drive_lut.to_drive(&mut rgb)?;

@@ -219,3 +219,125 @@ impl NormalOperator {
             .sum()
     }
 }
+
+/// One axis of one plane in one view, for [`RowSampler`]: the model's
+/// clamped taps, and the interior range where they are the constant pair
+/// `(i + offset, i + offset + 1)` with constant weights.
+#[derive(Debug, Clone)]
+struct AxisTaps {
+    interp: Interp1,
+    offset: isize,
+    w0: f64,
+    w1: f64,
+    /// Output indices `lo..hi` use the constant pair.
+    lo: usize,
+    hi: usize,
+}
+
+impl AxisTaps {
+    fn new(n: usize, shift_px: f64) -> Self {
+        let interp = Interp1::new(n, shift_px);
+        let x0 = (-shift_px).floor();
+        let offset = x0 as isize;
+        let w1 = -shift_px - x0;
+        // Interior: 0 <= i + offset and i + offset + 1 <= n - 1.
+        let lo = (-offset).clamp(0, n as isize) as usize;
+        let hi = (n as isize - 1 - offset).clamp(lo as isize, n as isize) as usize;
+        Self {
+            interp,
+            offset,
+            w0: 1.0 - w1,
+            w1,
+            lo,
+            hi,
+        }
+    }
+
+    /// `dst[i] += w0 src[c0(i)] + w1 src[c1(i)]` for every `i`.
+    fn add(&self, src: &[f64], dst: &mut [f64]) {
+        let tap = |i: usize| {
+            let (a, b, wa, wb) = self.interp.taps[i];
+            wa * src[a] + wb * src[b]
+        };
+        for (i, o) in dst[..self.lo].iter_mut().enumerate() {
+            *o += tap(i);
+        }
+        let start = (self.lo as isize + self.offset) as usize;
+        let len = self.hi - self.lo;
+        if len > 0 {
+            let (s0, s1) = (&src[start..start + len], &src[start + 1..start + 1 + len]);
+            for ((o, &a), &b) in dst[self.lo..self.hi].iter_mut().zip(s0).zip(s1) {
+                *o += self.w0 * a + self.w1 * b;
+            }
+        }
+        for (i, o) in dst.iter_mut().enumerate().skip(self.hi) {
+            *o += tap(i);
+        }
+    }
+}
+
+/// Fast, row-at-a-time sampling of the same model as
+/// [`Projector::forward_view`] (its bilinear, clamp-to-edge samples,
+/// summed in another order: equal to it to rounding). It combines each
+/// plane's two source rows once per view row, then interpolates along x
+/// with the constant interior weights, so a row of every view costs a few
+/// vectorisable passes and no image-sized buffer.
+#[derive(Debug, Clone)]
+pub struct RowSampler {
+    pub geometry: Geometry,
+    /// `x[k][a]`, `y[k][a]`: plane `k`, `a`-th angle of the axis.
+    x: Vec<Vec<AxisTaps>>,
+    y: Vec<Vec<Interp1>>,
+}
+
+impl RowSampler {
+    pub fn new(geometry: Geometry) -> Self {
+        let (w, h) = (geometry.width, geometry.height);
+        let x = geometry
+            .shifts_px
+            .iter()
+            .map(|s| s.iter().map(|&s| AxisTaps::new(w, s)).collect())
+            .collect();
+        let y = geometry
+            .shifts_px
+            .iter()
+            .map(|s| s.iter().map(|&s| Interp1::new(h, s)).collect())
+            .collect();
+        Self { geometry, x, y }
+    }
+
+    /// Combine the two source rows of plane `plane` that row `j` of view
+    /// row `vy` samples: `out = wy0 a[y0] + wy1 a[y1]`.
+    pub fn combine_rows(&self, plane: usize, vy: usize, j: usize, a: &[f64], out: &mut [f64]) {
+        let w = self.geometry.width;
+        let (y0, y1, wy0, wy1) = self.y[plane][vy].taps[j];
+        let (r0, r1) = (&a[y0 * w..][..w], &a[y1 * w..][..w]);
+        for ((o, &p), &q) in out.iter_mut().zip(r0).zip(r1) {
+            *o = wy0 * p + wy1 * q;
+        }
+    }
+
+    /// `dst += ` plane `plane`'s samples along x for view column `vx`, from
+    /// a row made by [`Self::combine_rows`].
+    pub fn add_row(&self, plane: usize, vx: usize, combined: &[f64], dst: &mut [f64]) {
+        self.x[plane][vx].add(combined, dst);
+    }
+
+    /// Row `j` of view `(vx, vy)` of `planes` (summed absorbance), into
+    /// `dst`; `scratch` is one row.
+    pub fn view_row(
+        &self,
+        planes: &[&[f64]],
+        vx: usize,
+        vy: usize,
+        j: usize,
+        scratch: &mut [f64],
+        dst: &mut [f64],
+    ) {
+        dst.iter_mut().for_each(|v| *v = 0.0);
+        for (k, a) in planes.iter().enumerate() {
+            self.combine_rows(k, vy, j, a, scratch);
+            self.add_row(k, vx, scratch, dst);
+        }
+    }
+}

@@ -5,7 +5,8 @@
 
 use crate::display::Display;
 use crate::model::Geometry;
-use crate::projector::Projector;
+use crate::projector::{Projector, RowSampler};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Error figures of one view.
@@ -41,42 +42,92 @@ fn psnr_db(mse_ln: f64, peak_log10: f64) -> f64 {
 }
 
 /// Error figures of luminance layers `layers` (absorbance, front first)
-/// against target absorbance `target`, over every view of `projector`.
+/// against target absorbance `target`, over every view of `geometry`.
+///
+/// Row by row ([`RowSampler`]): for each image row and view row, each
+/// plane's source rows are combined once and then sampled for every view
+/// column, and each row's squared and largest errors per view are kept, so
+/// no view image is ever held. Rows are summed in order, so the figures do
+/// not depend on the thread count. [`cone_metrics_reference`] is the plain
+/// definition it is tested against.
 pub fn cone_metrics(
-    projector: &Projector,
+    geometry: &Geometry,
     layers: &[&[f64]],
     target: &[f64],
     display: &Display,
 ) -> ConeMetrics {
-    let g = &projector.geometry;
-    let n = g.views_per_axis();
-    let refs = layers;
-    let peak = display.dynamic_range().log10();
-    let mut per_view = Vec::with_capacity(n * n);
-    let mut sum_sq = 0.0;
-    let mut max_abs: f64 = 0.0;
-    for v in 0..n * n {
-        let (vx, vy) = (v % n, v / n);
-        let sim = projector.forward_view(refs, vx, vy);
-        let mut sq = 0.0;
-        let mut mx: f64 = 0.0;
-        for (s, t) in sim.iter().zip(target) {
-            let e = s - t;
-            sq += e * e;
-            mx = mx.max(e.abs());
+    let sampler = RowSampler::new(geometry.clone());
+    let (w, h) = (geometry.width, geometry.height);
+    let n = geometry.views_per_axis();
+    // Per row: (squared error, largest |error|) of every view, v = vy n + vx.
+    let rows: Vec<Vec<(f64, f64)>> = (0..h)
+        .into_par_iter()
+        .map_init(
+            || (vec![vec![0.0; w]; layers.len()], vec![0.0; w]),
+            |(comb, sim), j| {
+                let t = &target[j * w..][..w];
+                let mut out = vec![(0.0, 0.0); n * n];
+                for vy in 0..n {
+                    for (k, a) in layers.iter().enumerate() {
+                        sampler.combine_rows(k, vy, j, a, &mut comb[k]);
+                    }
+                    for vx in 0..n {
+                        sim.iter_mut().for_each(|v| *v = 0.0);
+                        for (k, c) in comb.iter().enumerate() {
+                            sampler.add_row(k, vx, c, sim);
+                        }
+                        out[vy * n + vx] = row_errors(sim, t);
+                    }
+                }
+                out
+            },
+        )
+        .collect();
+    let mut sq = vec![0.0; n * n];
+    let mut mx = vec![0.0f64; n * n];
+    for row in &rows {
+        for (v, &(s, m)) in row.iter().enumerate() {
+            sq[v] += s;
+            mx[v] = mx[v].max(m);
         }
-        let mse = sq / target.len() as f64;
-        sum_sq += sq;
-        max_abs = max_abs.max(mx);
-        per_view.push(ViewMetrics {
-            view: (vx, vy),
-            angle_deg: (g.angles_deg[vx], g.angles_deg[vy]),
-            rms_log_error: mse.sqrt(),
-            max_abs_error_log10: mx / std::f64::consts::LN_10,
-            psnr_log10_db: psnr_db(mse, peak),
-        });
     }
-    let mse = sum_sq / (target.len() * n * n) as f64;
+    assemble(geometry, display, target.len(), &sq, &mx)
+}
+/// Squared error sum and largest |error| of one row.
+fn row_errors(sim: &[f64], target: &[f64]) -> (f64, f64) {
+    sim.iter()
+        .zip(target)
+        .fold((0.0, 0.0f64), |(sq, mx), (s, t)| {
+            let e = s - t;
+            (sq + e * e, mx.max(e.abs()))
+        })
+}
+
+/// The figures from each view's squared-error sum and largest |error|.
+fn assemble(
+    geometry: &Geometry,
+    display: &Display,
+    num_pixels: usize,
+    sq: &[f64],
+    mx: &[f64],
+) -> ConeMetrics {
+    let n = geometry.views_per_axis();
+    let peak = display.dynamic_range().log10();
+    let per_view = (0..n * n)
+        .map(|v| {
+            let (vx, vy) = (v % n, v / n);
+            let mse = sq[v] / num_pixels as f64;
+            ViewMetrics {
+                view: (vx, vy),
+                angle_deg: (geometry.angles_deg[vx], geometry.angles_deg[vy]),
+                rms_log_error: mse.sqrt(),
+                max_abs_error_log10: mx[v] / std::f64::consts::LN_10,
+                psnr_log10_db: psnr_db(mse, peak),
+            }
+        })
+        .collect();
+    let mse = sq.iter().sum::<f64>() / (num_pixels * n * n) as f64;
+    let max_abs = mx.iter().copied().fold(0.0, f64::max);
     ConeMetrics {
         mse_log: mse,
         rms_log_error: mse.sqrt(),
@@ -85,6 +136,26 @@ pub fn cone_metrics(
         psnr_peak_log10: peak,
         per_view,
     }
+}
+
+/// [`cone_metrics`] by its definition: every view rendered whole with
+/// [`Projector::forward_view`], then compared with the target. The slow
+/// reference of the tests.
+pub fn cone_metrics_reference(
+    geometry: &Geometry,
+    layers: &[&[f64]],
+    target: &[f64],
+    display: &Display,
+) -> ConeMetrics {
+    let projector = Projector::new(geometry.clone());
+    let n = geometry.views_per_axis();
+    let mut sq = vec![0.0; n * n];
+    let mut mx = vec![0.0; n * n];
+    for v in 0..n * n {
+        let sim = projector.forward_view(layers, v % n, v / n);
+        (sq[v], mx[v]) = row_errors(&sim, target);
+    }
+    assemble(geometry, display, target.len(), &sq, &mx)
 }
 
 /// The views written as images: the four corners of the grid and its
@@ -114,31 +185,55 @@ pub fn written_views(display: &Display) -> Vec<(String, f64, f64)> {
 }
 
 /// Render one view in RGB: `B exp(-(front_c + sum_k rear_k(sample)))`,
-/// divided by `scale` so that it is in the input's units. `front_rgb` holds
-/// the front layer's three channel absorbances, `rear` the neutral rear
-/// layers. Returns interleaved RGB.
+/// divided by `scale` so that it is in the input's units. `front_t` holds
+/// the front layer's three channel transmittances `exp(-front_c)` (the
+/// layer's output, so that each pixel needs one exponential, not three),
+/// `rear` the neutral rear layers' absorbances. Returns the R, G and B
+/// planes. Row by row and parallel ([`RowSampler`]); tests check it
+/// against [`Projector::forward_view`].
 pub fn render_view_rgb(
     display: &Display,
     width: usize,
     height: usize,
-    front_rgb: &[Vec<f64>],
+    front_t: &[Vec<f32>],
     rear: &[Vec<f64>],
     theta_deg: (f64, f64),
     scale: f64,
-) -> Vec<f32> {
+) -> [Vec<f32>; 3] {
+    // A two-angle geometry: view (0, 1) looks along (theta_x, theta_y).
     let g = Geometry::from_angles(display, width, height, vec![theta_deg.0, theta_deg.1]);
-    let proj = Projector::new(g);
-    let zero = vec![0.0; width * height];
-    let mut refs: Vec<&[f64]> = vec![&zero];
-    refs.extend(rear.iter().map(|r| r.as_slice()));
-    let rear_sum = proj.forward_view(&refs, 0, 1);
-    let b = display.backlight_cd_m2;
-    let mut out = vec![0f32; 3 * width * height];
-    for (p, rs) in rear_sum.iter().enumerate() {
-        for c in 0..3 {
-            out[3 * p + c] = (b * (-(front_rgb[c][p] + rs)).exp() / scale) as f32;
-        }
-    }
+    let sampler = RowSampler::new(g);
+    let gain = display.backlight_cd_m2 / scale;
+    let mut out = [
+        vec![0f32; width * height],
+        vec![0f32; width * height],
+        vec![0f32; width * height],
+    ];
+    let [r_out, g_out, b_out] = &mut out;
+    r_out
+        .par_chunks_mut(width)
+        .zip(g_out.par_chunks_mut(width))
+        .zip(b_out.par_chunks_mut(width))
+        .enumerate()
+        .for_each_init(
+            || (vec![0.0; width], vec![0.0; width]),
+            |(comb, sum), (j, ((r, g), bl))| {
+                sum.iter_mut().for_each(|v| *v = 0.0);
+                for (k, a) in rear.iter().enumerate() {
+                    // Plane k + 1 of the geometry (plane 0 is the front).
+                    sampler.combine_rows(k + 1, 1, j, a, comb);
+                    sampler.add_row(k + 1, 0, comb, sum);
+                }
+                sum.iter_mut().for_each(|v| *v = gain * (-*v).exp());
+                let row = j * width;
+                for (c, dst) in [r, g, bl].into_iter().enumerate() {
+                    let f = &front_t[c][row..row + width];
+                    for ((o, &fv), &rs) in dst.iter_mut().zip(f).zip(sum.iter()) {
+                        *o = (fv as f64 * rs) as f32;
+                    }
+                }
+            },
+        );
     out
 }
 

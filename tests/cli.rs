@@ -65,9 +65,34 @@ fn exr_channels(path: &Path) -> Vec<(String, Vec<f32>)> {
         .iter()
         .map(|c| match &c.sample_data {
             FlatSamples::F32(v) => (c.name.to_string(), v.clone()),
+            FlatSamples::F16(v) => (c.name.to_string(), v.iter().map(|h| h.to_f32()).collect()),
             _ => panic!("{}: float samples expected", c.name),
         })
         .collect()
+}
+
+/// Whether every channel of an EXR holds half floats (else all float).
+fn exr_is_half(path: &Path) -> bool {
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .unwrap();
+    let list = &img.layer_data.channel_data.list;
+    let half = list
+        .iter()
+        .filter(|c| matches!(c.sample_data, FlatSamples::F16(_)))
+        .count();
+    let float = list
+        .iter()
+        .filter(|c| matches!(c.sample_data, FlatSamples::F32(_)))
+        .count();
+    assert_eq!(half + float, list.len());
+    assert!(half == 0 || float == 0, "mixed sample types in {path:?}");
+    half > 0
 }
 
 fn exr_channel(path: &Path, name: &str) -> Vec<f32> {
@@ -165,7 +190,10 @@ fn bundled_dwab_sample_default_preset() {
     assert_eq!(r["metrics"]["per_view"].as_array().unwrap().len(), 49);
     for v in ["view-0-0", "view-6-0", "view-0-6", "view-6-6", "view-3-3"] {
         assert!(out.join(format!("{v}.exr")).is_file(), "{v}");
+        // Views are half floats by default; layers stay float.
+        assert!(exr_is_half(&out.join(format!("{v}.exr"))), "{v}");
     }
+    assert!(!exr_is_half(&out.join("layer-0.exr")));
     assert!(r["tool"]["opencolorio_version"]
         .as_str()
         .unwrap()
@@ -859,6 +887,7 @@ fn memory_budget_tiles_the_solve() {
     let sample = common::root().join("samples/studio.exr");
     // Tolerance 1e-7: at the default 1e-5 the untiled solve's own views
     // lie 6.1e-3 from its 1e-7 solution, more than tiling changes them.
+    // Float views: half floats would round the views by up to 2^-11.
     let common_args = [
         "--layers",
         "2",
@@ -866,9 +895,11 @@ fn memory_budget_tiles_the_solve() {
         "50",
         "--tolerance",
         "1e-7",
+        "--float-views",
     ];
     let full = decompose_ok(&sample, &d.path().join("full"), &common_args);
     assert!(full["solver"].get("tiles").is_none());
+    assert!(!exr_is_half(&d.path().join("full/view-3-3.exr")));
     // 1024x512, 2 layers: 120 bytes per pixel outside the solver (60 MiB),
     // 120 inside; 100 MiB leaves 40 MiB, a tile region of 591 px square.
     let mut args = common_args.to_vec();

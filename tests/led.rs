@@ -379,7 +379,15 @@ fn measured_psf_reproduces_the_profile_it_was_sampled_from() {
         })
         .collect();
     let chans = vec![("B", y.clone()), ("G", y.clone()), ("R", y)];
-    l3d_hdr::io::write::write_exr(&path, n, n, &chans, None).unwrap();
+    l3d_hdr::io::write::write_exr(
+        &path,
+        n,
+        n,
+        chans,
+        l3d_hdr::io::write::ExrPrecision::Float,
+        None,
+    )
+    .unwrap();
     let mut s = spec(
         Layout::Hex,
         PsfSpec::Measured {

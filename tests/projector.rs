@@ -170,3 +170,126 @@ fn parallel_projection_is_deterministic() {
     let b = two.install(|| op.normal(&refs));
     assert_eq!(a, b);
 }
+
+/// The fast row sampler (metrics and written views) against the plain
+/// projector, including shifts wider than the image (every tap clamped)
+/// and the unshifted single view.
+#[test]
+fn row_sampler_equals_the_projector() {
+    use l3d_hdr::projector::RowSampler;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (layers, gap, views, w, h) in [
+        (2, 0.5, 3, 17, 5),
+        (3, 0.31, 4, 6, 9),
+        (3, 5.0, 7, 6, 4),
+        (2, 1.0, 1, 5, 5),
+        (4, 2.0, 5, 33, 21),
+    ] {
+        let d = display(layers, gap, views);
+        let g = Geometry::new(&d, w, h);
+        let p = Projector::new(g.clone());
+        let s = RowSampler::new(g);
+        let planes: Vec<Vec<f64>> = (0..layers).map(|_| random(&mut rng, w * h)).collect();
+        let refs: Vec<&[f64]> = planes.iter().map(|v| v.as_slice()).collect();
+        let (mut scratch, mut row) = (vec![0.0; w], vec![0.0; w]);
+        for vy in 0..views {
+            for vx in 0..views {
+                let want = p.forward_view(&refs, vx, vy);
+                for j in 0..h {
+                    s.view_row(&refs, vx, vy, j, &mut scratch, &mut row);
+                    for i in 0..w {
+                        let e = (row[i] - want[j * w + i]).abs();
+                        assert!(
+                            e < 1e-12,
+                            "{layers} layers, view ({vx},{vy}), pixel ({i},{j}): {e}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The row-wise cone metrics against the whole-view definition.
+#[test]
+fn cone_metrics_match_the_reference() {
+    use l3d_hdr::simulate::{cone_metrics, cone_metrics_reference};
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for (layers, gap, views, w, h) in [(3, 0.8, 7, 40, 23), (2, 3.0, 4, 9, 31)] {
+        let d = display(layers, gap, views);
+        let g = Geometry::new(&d, w, h);
+        let planes: Vec<Vec<f64>> = (0..layers).map(|_| random(&mut rng, w * h)).collect();
+        let refs: Vec<&[f64]> = planes.iter().map(|v| v.as_slice()).collect();
+        let target = random(&mut rng, w * h);
+        let fast = cone_metrics(&g, &refs, &target, &d);
+        let slow = cone_metrics_reference(&g, &refs, &target, &d);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+        assert!(
+            close(fast.mse_log, slow.mse_log),
+            "{} vs {}",
+            fast.mse_log,
+            slow.mse_log
+        );
+        assert!(close(fast.max_abs_error_log10, slow.max_abs_error_log10));
+        assert_eq!(fast.per_view.len(), views * views);
+        for (a, b) in fast.per_view.iter().zip(&slow.per_view) {
+            assert_eq!(a.view, b.view);
+            assert!(close(a.rms_log_error, b.rms_log_error));
+            assert!(close(a.max_abs_error_log10, b.max_abs_error_log10));
+            assert!(close(a.psnr_log10_db, b.psnr_log10_db));
+        }
+        // The figures are of this target: another target changes them.
+        let other: Vec<f64> = target.iter().map(|t| t + 0.1).collect();
+        assert!(!close(
+            cone_metrics(&g, &refs, &other, &d).mse_log,
+            fast.mse_log
+        ));
+    }
+}
+
+/// A rendered RGB view is `B exp(-(front_c + rear sum)) / scale`, the rear
+/// sum from the plain projector at the view's angles.
+#[test]
+fn rendered_view_matches_the_projector() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let (w, h) = (23, 14);
+    let d = display(3, 1.3, 7);
+    let front: Vec<Vec<f64>> = (0..3)
+        .map(|_| {
+            random(&mut rng, w * h)
+                .iter()
+                .map(|v| 0.6 + 0.5 * v)
+                .collect()
+        })
+        .collect();
+    let front_t: Vec<Vec<f32>> = front
+        .iter()
+        .map(|c| c.iter().map(|v| (-v).exp() as f32).collect())
+        .collect();
+    let rear: Vec<Vec<f64>> = (0..2)
+        .map(|_| {
+            random(&mut rng, w * h)
+                .iter()
+                .map(|v| 0.6 + 0.5 * v)
+                .collect()
+        })
+        .collect();
+    let scale = 3.7;
+    for theta in [(4.3, -2.1), (0.0, 0.0), (-10.0, 10.0)] {
+        let rgb = l3d_hdr::simulate::render_view_rgb(&d, w, h, &front_t, &rear, theta, scale);
+        let g = Geometry::from_angles(&d, w, h, vec![theta.0, theta.1]);
+        let zero = vec![0.0; w * h];
+        let refs: Vec<&[f64]> = [zero.as_slice(), &rear[0], &rear[1]].to_vec();
+        let rs = Projector::new(g).forward_view(&refs, 0, 1);
+        for c in 0..3 {
+            for p in 0..w * h {
+                let want = d.backlight_cd_m2 * (-(front[c][p] + rs[p])).exp() / scale;
+                let got = rgb[c][p] as f64;
+                assert!(
+                    (got / want - 1.0).abs() < 1e-6,
+                    "{theta:?} c{c} p{p}: {got} vs {want}"
+                );
+            }
+        }
+    }
+}

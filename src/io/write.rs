@@ -65,27 +65,50 @@ pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
     }
 }
 
-/// A float EXR with the named channels (each `width * height` samples),
-/// PIZ-compressed scanlines (lossless). On a 3840x2160 RGB float frame PIZ
-/// wrote in 0.92 s and 71 MB, where ZIP16 took 2.18 s and 92 MB (this
-/// project's 2-core machine, 2026-12-14). `chromaticities` tags the
-/// primaries.
+/// Sample precision of an EXR output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExrPrecision {
+    /// 32-bit float: layers, which are the solution.
+    Float,
+    /// 16-bit half float (11 significant bits, relative step <= 2^-10):
+    /// simulated views, which are images to look at. PIZ compresses half
+    /// samples well and fast: a 3840x2160 RGB frame wrote in 0.18 s and
+    /// 19 MB, against 0.90 s and 71 MB as float (this project's 2-core
+    /// machine, 2026-12-14, `examples/exr_encodings.rs`).
+    Half,
+}
+
+/// An EXR with the named channels (each `width * height` samples),
+/// PIZ-compressed scanlines (lossless for the stored precision). On a
+/// 3840x2160 RGB float frame PIZ wrote in 0.92 s and 71 MB, where ZIP16
+/// took 2.18 s and 92 MB (this project's 2-core machine, 2026-12-14).
+/// `chromaticities` tags the primaries.
 pub fn write_exr(
     path: &Path,
     width: usize,
     height: usize,
-    channels: &[(&str, Vec<f32>)],
+    channels: Vec<(&str, Vec<f32>)>,
+    precision: ExrPrecision,
     chromaticities: Option<exr::meta::attribute::Chromaticities>,
 ) -> Result<()> {
     use exr::prelude::traits::*;
     use exr::prelude::{
         AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec,
     };
+    use rayon::prelude::*;
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
-        .iter()
+        .into_iter()
         .map(|(name, data)| {
             assert_eq!(data.len(), width * height);
-            AnyChannel::new(*name, FlatSamples::F32(data.clone()))
+            let samples = match precision {
+                ExrPrecision::Float => FlatSamples::F32(data),
+                ExrPrecision::Half => FlatSamples::F16(
+                    data.par_iter()
+                        .map(|&v| exr::prelude::f16::from_f32(v))
+                        .collect(),
+                ),
+            };
+            AnyChannel::new(name, samples)
         })
         .collect();
     let encoding = Encoding {
@@ -237,6 +260,36 @@ mod tests {
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
     }
 
+    /// Half outputs store each value rounded to the nearest half: within
+    /// half a step (2^-11 relative) of the float, and exactly that half.
+    #[test]
+    fn half_exr_holds_the_rounded_values() {
+        use exr::prelude::*;
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("h.exr");
+        let (w, h) = (41, 19);
+        let data: Vec<f32> = (0..w * h)
+            .map(|i| 1e-3 + 37.0 * ((i as f32) * 0.173).sin().abs())
+            .collect();
+        write_exr(
+            &p,
+            w,
+            h,
+            vec![("Y", data.clone())],
+            ExrPrecision::Half,
+            None,
+        )
+        .unwrap();
+        let img = read_all_flat_layers_from_file(&p).unwrap();
+        let ch = &img.layer_data[0].channel_data.list[0];
+        assert!(matches!(ch.sample_data, FlatSamples::F16(_)));
+        let got: Vec<f32> = ch.sample_data.values_as_f32().collect();
+        for (a, b) in got.iter().zip(&data) {
+            assert_eq!(*a, f16::from_f32(*b).to_f32());
+            assert!((a - b).abs() <= b * 2f32.powi(-11) * 1.0001, "{a} vs {b}");
+        }
+    }
+
     /// PIZ is lossless for 32-bit floats: every bit comes back, tiny,
     /// huge and negative values included.
     #[test]
@@ -255,7 +308,15 @@ mod tests {
             })
             .collect();
         let rev: Vec<f32> = data.iter().rev().copied().collect();
-        write_exr(&p, w, h, &[("Y", data.clone()), ("Z", rev.clone())], None).unwrap();
+        write_exr(
+            &p,
+            w,
+            h,
+            vec![("Y", data.clone()), ("Z", rev.clone())],
+            ExrPrecision::Float,
+            None,
+        )
+        .unwrap();
         let img = read_all_flat_layers_from_file(&p).unwrap();
         let chans = &img.layer_data[0].channel_data.list;
         for (ch, want) in chans.iter().zip([&data, &rev]) {
