@@ -15,6 +15,12 @@ pub struct Banded {
     half: usize,
     /// `diag[(d + half) * n + p] = M[p][p + d]` for `d in -half..=half`.
     diag: Vec<f64>,
+    /// Rows `interior.0..interior.1` have every diagonal inside the matrix
+    /// and the same weights, `interior_weights[d + half]`: there the
+    /// product is a constant stencil (shift invariance away from the
+    /// borders), applied without reading per-row weights.
+    interior: (usize, usize),
+    interior_weights: Vec<f64>,
 }
 
 impl Banded {
@@ -25,16 +31,45 @@ impl Banded {
             .map(|&(p, q, _)| p.abs_diff(q))
             .max()
             .unwrap_or(0);
+        let mut diag = vec![0.0; (2 * half + 1) * n];
+        for &(p, q, v) in triplets {
+            let d = q as isize - p as isize + half as isize;
+            diag[d as usize * n + p] += v;
+        }
+        Self::from_diagonals(n, half, diag)
+    }
+
+    fn from_diagonals(n: usize, half: usize, diag: Vec<f64>) -> Self {
         let mut m = Self {
             n,
             half,
-            diag: vec![0.0; (2 * half + 1) * n],
+            diag,
+            interior: (0, 0),
+            interior_weights: vec![0.0; 2 * half + 1],
         };
-        for &(p, q, v) in triplets {
-            let d = q as isize - p as isize + half as isize;
-            m.diag[d as usize * n + p] += v;
+        if n > 2 * half {
+            // The rows whose band lies inside the matrix, grown from the
+            // middle while the weights stay exactly the middle row's.
+            let mid = n / 2;
+            let row =
+                |p: usize| -> Vec<f64> { (0..=2 * half).map(|d| m.diag[d * n + p]).collect() };
+            let w = row(mid);
+            let (mut lo, mut hi) = (mid, mid + 1);
+            while lo > half && row(lo - 1) == w {
+                lo -= 1;
+            }
+            while hi < n - half && row(hi) == w {
+                hi += 1;
+            }
+            m.interior = (lo, hi);
+            m.interior_weights = w;
         }
         m
+    }
+
+    /// The constant-stencil rows (diagnostics and tests).
+    pub fn interior(&self) -> (usize, usize) {
+        self.interior
     }
 
     /// Size of the matrix.
@@ -60,22 +95,18 @@ impl Banded {
     /// The transpose.
     pub fn transpose(&self) -> Self {
         let h = self.half as isize;
-        let mut t = Self {
-            n: self.n,
-            half: self.half,
-            diag: vec![0.0; self.diag.len()],
-        };
+        let mut diag = vec![0.0; self.diag.len()];
         for d in -h..=h {
             for p in 0..self.n {
                 let q = p as isize + d;
                 if q >= 0 && (q as usize) < self.n {
                     // T[q][p] = M[p][q]; in T, row q, offset -d.
-                    t.diag[(-d + h) as usize * self.n + q as usize] =
+                    diag[(-d + h) as usize * self.n + q as usize] =
                         self.diag[(d + h) as usize * self.n + p];
                 }
             }
         }
-        t
+        Self::from_diagonals(self.n, self.half, diag)
     }
 
     /// Valid range of rows `p` for diagonal `d`: `0 <= p + d < n`.
@@ -86,8 +117,42 @@ impl Banded {
         lo..hi.max(lo)
     }
 
-    /// `dst += M v` for one vector.
+    /// `dst += M v` for one vector. Each output is its value plus the
+    /// band's terms in diagonal order (border rows: the diagonals inside
+    /// the matrix); the interior uses the constant stencil, which holds the
+    /// same weights, so every row gets the same bits as
+    /// [`Self::mul_add_vec_reference`].
     pub fn mul_add_vec(&self, v: &[f64], dst: &mut [f64]) {
+        let (lo, hi) = self.interior;
+        let border = |p: usize, o: &mut f64| {
+            for d in -(self.half as isize)..=self.half as isize {
+                let q = p as isize + d;
+                if q >= 0 && q < self.n as isize {
+                    *o += self.diag[(d + self.half as isize) as usize * self.n + p] * v[q as usize];
+                }
+            }
+        };
+        if lo >= hi {
+            for (p, o) in dst.iter_mut().enumerate() {
+                border(p, o);
+            }
+            return;
+        }
+        for (p, o) in dst[..lo].iter_mut().enumerate() {
+            border(p, o);
+        }
+        stencil_add(
+            &self.interior_weights,
+            &v[lo - self.half..hi + self.half],
+            &mut dst[lo..hi],
+        );
+        for (p, o) in dst.iter_mut().enumerate().skip(hi) {
+            border(p, o);
+        }
+    }
+
+    /// `dst += M v` by diagonals, the plain definition (tests).
+    pub fn mul_add_vec_reference(&self, v: &[f64], dst: &mut [f64]) {
         let h = self.half as isize;
         for d in -h..=h {
             let w = &self.diag[(d + h) as usize * self.n..][..self.n];
@@ -131,6 +196,102 @@ impl Banded {
     }
 }
 
+/// Outputs per step of the row kernels (registers of partial sums).
+const LANES: usize = 8;
+
+/// `dst[i] += sum_d c[d] src[i + d]` (`src.len() = dst.len() + c.len() - 1`),
+/// the terms added in `d` order. Eight outputs at a time are summed in
+/// registers; fixed stencil sizes are unrolled.
+fn stencil_add(c: &[f64], src: &[f64], dst: &mut [f64]) {
+    #[inline(always)]
+    fn fixed<const N: usize>(c: &[f64], src: &[f64], dst: &mut [f64]) {
+        let c: [f64; N] = c.try_into().expect("stencil size");
+        let len = dst.len();
+        let full = len / LANES * LANES;
+        for i in (0..full).step_by(LANES) {
+            let o: &mut [f64; LANES] = (&mut dst[i..i + LANES]).try_into().unwrap();
+            let mut s = *o;
+            for (d, &cd) in c.iter().enumerate() {
+                let v: &[f64; LANES] = src[i + d..i + d + LANES].try_into().unwrap();
+                for j in 0..LANES {
+                    s[j] += cd * v[j];
+                }
+            }
+            *o = s;
+        }
+        for i in full..len {
+            let mut s = dst[i];
+            for (d, &cd) in c.iter().enumerate() {
+                s += cd * src[i + d];
+            }
+            dst[i] = s;
+        }
+    }
+    debug_assert_eq!(src.len(), dst.len() + c.len() - 1);
+    match c.len() {
+        1 => fixed::<1>(c, src, dst),
+        3 => fixed::<3>(c, src, dst),
+        5 => fixed::<5>(c, src, dst),
+        7 => fixed::<7>(c, src, dst),
+        9 => fixed::<9>(c, src, dst),
+        11 => fixed::<11>(c, src, dst),
+        13 => fixed::<13>(c, src, dst),
+        15 => fixed::<15>(c, src, dst),
+        17 => fixed::<17>(c, src, dst),
+        _ => {
+            for (i, o) in dst.iter_mut().enumerate() {
+                let mut s = *o;
+                for (d, &cd) in c.iter().enumerate() {
+                    s += cd * src[i + d];
+                }
+                *o = s;
+            }
+        }
+    }
+}
+
+/// `dst[i] = 0 + sum_r w[r] rows[r][i]`, the rows added in order, eight
+/// outputs at a time in registers.
+fn combine_rows(w: &[f64], rows: &[&[f64]], dst: &mut [f64]) {
+    let len = dst.len();
+    let full = len / LANES * LANES;
+    for i in (0..full).step_by(LANES) {
+        let mut s = [0.0; LANES];
+        for (&wr, row) in w.iter().zip(rows) {
+            let v: &[f64; LANES] = row[i..i + LANES].try_into().unwrap();
+            for j in 0..LANES {
+                s[j] += wr * v[j];
+            }
+        }
+        dst[i..i + LANES].copy_from_slice(&s);
+    }
+    for i in full..len {
+        let mut s = 0.0;
+        for (&wr, row) in w.iter().zip(rows) {
+            s += wr * row[i];
+        }
+        dst[i] = s;
+    }
+}
+
+/// Gather `rows` into `tmp` (`started`: add them to what `tmp` holds, in
+/// order, as the plain sum would).
+fn flush(w: &[f64], rows: &[&[f64]], tmp: &mut [f64], started: bool) {
+    if started {
+        for (&wr, row) in w.iter().zip(rows) {
+            for (o, &v) in tmp.iter_mut().zip(row.iter()) {
+                *o += wr * v;
+            }
+        }
+    } else {
+        combine_rows(w, rows, tmp);
+    }
+}
+
+/// Most source rows one output row of a [`Separable`] gathers in one
+/// register pass; wider bands add the rest in further passes.
+const MAX_ROWS: usize = 16;
+
 /// A separable 2-D operator `Mx ⊗ My` on row-major `width x height` images:
 /// `Mx` acts along each row (over columns `i`), `My` along each column.
 #[derive(Debug, Clone, PartialEq)]
@@ -145,35 +306,63 @@ impl Separable {
     /// count.
     pub fn mul_add(&self, src: &[f64], dst: &mut [f64]) {
         let w = self.x.n;
-        let h = self.y.n;
-        debug_assert_eq!(src.len(), w * h);
+        debug_assert_eq!(src.len(), w * self.y.n);
         // Row by row, fused: the y combination of the source rows into a
         // row buffer, then the x band of that row into the output row (no
         // intermediate image goes through memory).
-        let my = &self.y;
-        let mx = &self.x;
-        let hy = my.half as isize;
         dst.par_chunks_mut(w).enumerate().for_each_init(
             || vec![0.0; w],
-            |tmp, (p, out)| {
-                tmp.iter_mut().for_each(|o| *o = 0.0);
-                for d in -hy..=hy {
-                    let q = p as isize + d;
-                    if q < 0 || q >= h as isize {
-                        continue;
-                    }
-                    let wgt = my.diag[(d + hy) as usize * h + p];
-                    if wgt == 0.0 {
-                        continue;
-                    }
-                    let row = &src[q as usize * w..][..w];
-                    for (o, &s) in tmp.iter_mut().zip(row) {
-                        *o += wgt * s;
-                    }
-                }
-                mx.mul_add_vec(tmp, out);
-            },
+            |tmp, (p, out)| self.mul_add_row(p, |q| &src[q * w..][..w], tmp, out),
         );
+    }
+
+    /// Row `p` of `(Mx ⊗ My) src` added to `out`, with `row(q)` giving
+    /// source row `q` and `tmp` one row of scratch: the y combination of
+    /// the source rows, then the x band. [`Self::mul_add`] is this for
+    /// every row, so fused kernels that call it get the same bits.
+    #[inline]
+    pub fn mul_add_row<'s>(
+        &self,
+        p: usize,
+        row: impl Fn(usize) -> &'s [f64],
+        tmp: &mut [f64],
+        out: &mut [f64],
+    ) {
+        let my = &self.y;
+        let h = my.n;
+        let hy = my.half as isize;
+        // tmp = 0 + sum_d wy_d src[p + d] over the rows inside the image
+        // with non-zero weight, in diagonal order.
+        let mut weights = [0.0; MAX_ROWS];
+        let mut rows: [&[f64]; MAX_ROWS] = [&[]; MAX_ROWS];
+        let mut count = 0;
+        let mut started = false;
+        for d in -hy..=hy {
+            let q = p as isize + d;
+            if q < 0 || q >= h as isize {
+                continue;
+            }
+            let wgt = my.diag[(d + hy) as usize * h + p];
+            if wgt == 0.0 {
+                continue;
+            }
+            if count == MAX_ROWS {
+                flush(&weights, &rows, tmp, started);
+                started = true;
+                count = 0;
+            }
+            weights[count] = wgt;
+            rows[count] = row(q as usize);
+            count += 1;
+        }
+        flush(&weights[..count], &rows[..count], tmp, started);
+        self.x.mul_add_vec(tmp, out);
+    }
+
+    /// The rows `p - half ..= p + half` (clipped to the image) that output
+    /// row `p` reads.
+    pub fn source_rows(&self, p: usize) -> std::ops::Range<usize> {
+        p.saturating_sub(self.y.half)..(p + self.y.half + 1).min(self.y.n)
     }
 
     /// `(Mx ⊗ My) src` into a new image.
@@ -250,6 +439,90 @@ mod tests {
                     }
                 }
                 assert!((out[j * 3 + i] - want).abs() < 1e-12);
+            }
+        }
+    }
+
+    /// A shift-invariant band with distinct border rows, like the
+    /// operators': `weights` in the interior, perturbed near the ends.
+    fn toeplitz_with_borders(n: usize, weights: &[f64]) -> Banded {
+        let half = weights.len() / 2;
+        let mut trip = vec![];
+        for p in 0..n {
+            for (j, &wt) in weights.iter().enumerate() {
+                let q = p as isize + j as isize - half as isize;
+                if q >= 0 && (q as usize) < n {
+                    let edge = if p < 2 * half || p + 2 * half >= n {
+                        0.1 * (p % 3) as f64
+                    } else {
+                        0.0
+                    };
+                    trip.push((p, q as usize, wt + edge));
+                }
+            }
+        }
+        Banded::from_triplets(n, &trip)
+    }
+
+    /// The constant-stencil product against the per-diagonal definition,
+    /// bit for bit, and the interior found where the rows agree.
+    #[test]
+    fn stencil_product_equals_the_diagonal_definition() {
+        for (n, half) in [(40, 1), (1000, 3), (37, 8), (9, 5), (3, 1), (200, 0)] {
+            let weights: Vec<f64> = (0..=2 * half).map(|j| 0.3 + 0.17 * j as f64).collect();
+            let m = toeplitz_with_borders(n, &weights);
+            let (lo, hi) = m.interior();
+            if n > 4 * half + 2 {
+                assert!(
+                    lo <= 2 * half && hi >= n - 2 * half && lo < hi,
+                    "{n} {half}: {lo}..{hi}"
+                );
+                assert_eq!(m.interior_weights, weights);
+            }
+            for p in lo..hi {
+                for d in 0..=2 * half {
+                    assert_eq!(m.get(p, p + d - half), m.interior_weights[d]);
+                }
+            }
+            let v: Vec<f64> = (0..n)
+                .map(|i| ((i * 31 % 17) as f64 - 8.0) * 0.37)
+                .collect();
+            let (mut fast, mut slow) = (vec![1.5; n], vec![1.5; n]);
+            m.mul_add_vec(&v, &mut fast);
+            m.mul_add_vec_reference(&v, &mut slow);
+            for (a, b) in fast.iter().zip(&slow) {
+                assert_eq!(a.to_bits(), b.to_bits(), "n {n} half {half}");
+            }
+        }
+    }
+
+    /// Separable products with bands wider than one register pass of rows
+    /// (`MAX_ROWS`) against the dense Kronecker product.
+    #[test]
+    fn wide_separable_matches_dense() {
+        let (w, h) = (29, 41);
+        let mx = toeplitz_with_borders(w, &[0.5, -0.25, 1.0, 0.75, 0.125]);
+        let wy: Vec<f64> = (0..23).map(|j| 1.0 / (1.0 + j as f64)).collect();
+        let my = toeplitz_with_borders(h, &wy);
+        assert!(my.half() * 2 + 1 > MAX_ROWS);
+        let s = Separable {
+            x: mx.clone(),
+            y: my.clone(),
+        };
+        let src: Vec<f64> = (0..w * h).map(|i| ((i * 7) % 13) as f64 - 6.0).collect();
+        let out = s.apply(&src);
+        for j in 0..h {
+            for i in 0..w {
+                let mut want = 0.0;
+                for jj in 0..h {
+                    for ii in 0..w {
+                        want += my.get(j, jj) * mx.get(i, ii) * src[jj * w + ii];
+                    }
+                }
+                assert!(
+                    (out[j * w + i] - want).abs() < 1e-9 * want.abs().max(1.0),
+                    "({i},{j})"
+                );
             }
         }
     }

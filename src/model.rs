@@ -135,12 +135,15 @@ impl Interp1 {
     /// Interpolation for a shift of `shift_px` on an axis of `n` pixels.
     pub fn new(n: usize, shift_px: f64) -> Self {
         let last = n as isize - 1;
+        // floor(i - s) = i + floor(-s) for integer i, and the fraction is
+        // the same for every i: computed once, so that every interior tap
+        // has exactly the same weights (the operators' constant stencils
+        // rely on it).
+        let base = (-shift_px).floor();
+        let f = -shift_px - base;
         let taps = (0..n)
             .map(|i| {
-                let x = i as f64 - shift_px;
-                let x0 = x.floor();
-                let f = x - x0;
-                let i0 = x0 as isize;
+                let i0 = i as isize + base as isize;
                 let c0 = i0.clamp(0, last) as usize;
                 let c1 = (i0 + 1).clamp(0, last) as usize;
                 (c0, c1, 1.0 - f, f)

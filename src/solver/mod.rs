@@ -5,6 +5,7 @@
 //! on the exact separable normal operator, with the front layer eliminated
 //! in closed form). The slow references live in the tests.
 
+pub mod fused;
 pub mod heuristic;
 mod lbfgs;
 pub mod led;

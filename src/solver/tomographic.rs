@@ -8,7 +8,9 @@
 //! the eliminated front layer. We minimise it with FISTA (Beck and
 //! Teboulle 2009) with gradient-based adaptive restart (O'Donoghue and
 //! Candès 2015), step `1/L` from an exact spectral bound of the rear block
-//! (`NormalOperator::rear_lipschitz_bound`).
+//! (`NormalOperator::rear_lipschitz_bound`). Each FISTA iteration is one
+//! fused sweep ([`super::fused`]); the [`Evaluator`] here, block by block,
+//! serves L-BFGS, the final certificate, and the fused sweep's test.
 //!
 //! Gradients are per pixel (the objective times the pixel count), so the
 //! optimality measure, the infinity norm of the projected gradient, is in
@@ -231,15 +233,18 @@ pub fn solve_with_fixed(
     for (xk, bk) in x.iter_mut().zip(rear_bounds) {
         xk.par_iter_mut().for_each(|v| *v = bk.clamp(*v));
     }
-    let mut ev = Evaluator::new(op, target, &b, bounds, c);
     let mut restarts = 0;
     let mut iterations = 0;
     let mut last_opt = f64::INFINITY;
+    // The L-BFGS path's evaluator is kept for the final measure; FISTA
+    // makes its own after the loop, so that the loop's and the final
+    // point's buffers are not held together.
+    let mut lbfgs_ev = None;
     if params.method == Method::Lbfgs {
         let np = target.len();
         let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
         let mut prob = Stacked {
-            ev,
+            ev: Evaluator::new(op, target, &b, bounds, c),
             bounds: rear_bounds.to_vec(),
             np,
             rear: x.clone(),
@@ -255,80 +260,49 @@ pub fn solve_with_fixed(
         for (k, xk) in x.iter_mut().enumerate() {
             xk.copy_from_slice(&flat[k * np..(k + 1) * np]);
         }
-        ev = prob.ev;
-    }
-    let mut y = x.clone();
-    let mut t = 1.0f64;
-
-    loop {
-        if params.method != Method::Fista {
-            break;
-        }
-        // Gradient at y (front layer eliminated).
-        let obj_y = ev.eval(&y);
-        // x_new = clamp(y - step * grad); measure = |y - x_new|_inf / step.
-        let mut x_new = y.clone();
-        let mut gm = 0.0f64;
-        for (k, xk) in x_new.iter_mut().enumerate().take(free) {
-            let grad = &ev.grad[k + 1];
-            let bk = rear_bounds[k];
-            let m = xk
-                .par_iter_mut()
-                .zip(grad.par_iter())
-                .enumerate()
-                .map(|(p, (v, &gr))| {
-                    if held(k, p) {
-                        return 0.0;
-                    }
-                    let nv = bk.clamp(*v - step * gr);
-                    let d = (*v - nv).abs();
-                    *v = nv;
-                    d
-                })
-                .reduce(|| 0.0, f64::max);
-            gm = gm.max(m / step);
-        }
-        iterations += 1;
-        last_opt = gm;
-        callback(&IterationState {
-            iteration: iterations,
-            max_iterations: params.max_iterations,
-            objective: obj_y,
-            optimality: gm,
-        });
-        if gm <= params.tolerance || iterations >= params.max_iterations {
-            x = x_new;
-            break;
-        }
-        // Adaptive restart: momentum points uphill.
-        let uphill: f64 = (0..free)
-            .map(|k| {
-                y[k].par_iter()
+        lbfgs_ev = Some(prob.ev);
+    } else {
+        // FISTA, one fused sweep per iteration ([`super::fused`]).
+        let mut fused = super::fused::FusedStep::new(op, target, &b, bounds, c);
+        let mut y = x.clone();
+        let mut x_new = x.clone();
+        let mut t = 1.0f64;
+        loop {
+            // x_new = clamp(y - step * grad(y)); measure = |y - x_new|_inf / step.
+            let out = fused.step(&y, &x, &mut x_new, step, fixed);
+            iterations += 1;
+            last_opt = out.measure;
+            callback(&IterationState {
+                iteration: iterations,
+                max_iterations: params.max_iterations,
+                objective: out.objective,
+                optimality: out.measure,
+            });
+            if out.measure <= params.tolerance || iterations >= params.max_iterations {
+                x = x_new;
+                break;
+            }
+            // Adaptive restart: momentum points uphill.
+            if out.uphill > 0.0 {
+                t = 1.0;
+                restarts += 1;
+            }
+            let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
+            let beta = (t - 1.0) / t_new;
+            for k in 0..free {
+                let bk = rear_bounds[k];
+                y[k].par_iter_mut()
                     .zip(x_new[k].par_iter())
                     .zip(x[k].par_iter())
-                    .map(|((yv, xn), xo)| (yv - xn) * (xn - xo))
-                    .sum::<f64>()
-            })
-            .sum();
-        if uphill > 0.0 {
-            t = 1.0;
-            restarts += 1;
+                    .for_each(|((yv, &xn), &xo)| *yv = bk.clamp(xn + beta * (xn - xo)));
+            }
+            std::mem::swap(&mut x, &mut x_new);
+            t = t_new;
         }
-        let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-        let beta = (t - 1.0) / t_new;
-        for k in 0..free {
-            y[k].par_iter_mut()
-                .zip(x_new[k].par_iter())
-                .zip(x[k].par_iter())
-                .for_each(|((yv, &xn), &xo)| *yv = xn + beta * (xn - xo));
-            let bk = rear_bounds[k];
-            y[k].par_iter_mut().for_each(|v| *v = bk.clamp(*v));
-        }
-        x = x_new;
-        t = t_new;
     }
 
     // Final point: exact objective and projected gradient over all layers.
+    let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(op, target, &b, bounds, c));
     let objective = ev.eval(&x);
     let front = ev.front.clone();
     let mut optimality = 0.0f64;

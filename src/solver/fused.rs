@@ -1,0 +1,366 @@
+//! The fused FISTA step: one sweep over the image per iteration.
+//!
+//! [`super::tomographic::Evaluator`] applies the normal operator block by
+//! block, each block a pass over whole images, then forms the gradient and
+//! the objective in more passes, and the FISTA update reads and writes the
+//! iterates several times more: about 600 bytes of memory traffic per
+//! pixel and iteration for 3 layers, which made the solver memory bound
+//! (about 14 GB/s at 43 ns per pixel on this project's 2-core machine).
+//!
+//! Here the image is cut into bands of [`BAND_ROWS`] rows. For each band,
+//! the eliminated front layer is formed row by row over the band and the
+//! rows around it that the rear blocks read (recomputed by neighbouring
+//! bands: the same operations, so the same bits), then each rear row's
+//! `H a`, gradient, objective term and projected-gradient step are formed
+//! while the rows are in cache. Every output value is computed by the same
+//! operations as in the [`super::tomographic::Evaluator`] (both go through
+//! [`crate::banded::Separable::mul_add_row`]), so the iterates are the
+//! same; only the objective's and the restart test's sums are taken in
+//! another (fixed) order: in eight lanes per row, then rows and bands in
+//! order, so that nothing depends on the thread count.
+//!
+//! Measured (1920x1080, `paper-hdr-3`, this project's 2-core machine,
+//! 2026-12-14): 42 ms per iteration, against 83 ms for the evaluator and
+//! separate update passes; together with the constant interior stencils
+//! of [`crate::banded`], which halved each block's cost.
+
+use super::Bounds;
+use crate::projector::NormalOperator;
+use rayon::prelude::*;
+
+/// Rows per band. The front rows recomputed around a band are
+/// `2 * half-bandwidth` (16 for `paper-hdr-3` at 0.149 mm pixels), so
+/// bands of 64 rows redo a quarter of the front's two blocks out of eight.
+pub const BAND_ROWS: usize = 64;
+
+/// What one fused step measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// `J` at the evaluated point.
+    pub objective: f64,
+    /// `max |y - x_new| / step` over the free pixels: the optimality
+    /// measure of the evaluated point.
+    pub measure: f64,
+    /// `sum (y - x_new) . (x_new - x_old)`: positive when the momentum
+    /// points uphill (adaptive restart).
+    pub uphill: f64,
+}
+
+/// The fused evaluation and projected-gradient step of the FISTA loop.
+pub struct FusedStep<'a> {
+    op: &'a NormalOperator,
+    target: &'a [f64],
+    /// `P^T A*` per layer.
+    b: &'a [Vec<f64>],
+    bounds: &'a [Bounds],
+    /// `V sum A*^2`.
+    c: f64,
+    /// The eliminated front layer at the last evaluated point.
+    pub front: Vec<f64>,
+}
+
+/// Per-band scratch rows.
+struct Scratch {
+    tmp: Vec<f64>,
+    acc: Vec<f64>,
+    /// The band's front rows, its halo included.
+    front: Vec<f64>,
+}
+
+impl<'a> FusedStep<'a> {
+    pub fn new(
+        op: &'a NormalOperator,
+        target: &'a [f64],
+        b: &'a [Vec<f64>],
+        bounds: &'a [Bounds],
+        c: f64,
+    ) -> Self {
+        Self {
+            op,
+            target,
+            b,
+            bounds,
+            c,
+            front: vec![0.0; target.len()],
+        }
+    }
+
+    /// At rear layers `y`: eliminate the front layer, evaluate `J` and the
+    /// gradient, and write `x_new = clamp(y - step * grad)` (held pixels:
+    /// `y`). `x_old` is the previous iterate, for the restart test.
+    pub fn step(
+        &mut self,
+        y: &[Vec<f64>],
+        x_old: &[Vec<f64>],
+        x_new: &mut [Vec<f64>],
+        step: f64,
+        held: Option<&[Vec<bool>]>,
+    ) -> StepOutcome {
+        let op = self.op;
+        let g = &op.geometry;
+        let (w, h) = (g.width, g.height);
+        let nl = g.num_layers();
+        let nv = g.num_views() as f64;
+        let free = nl - 1;
+        let (target, b, bounds) = (self.target, self.b, self.bounds);
+        let band_px = BAND_ROWS * w;
+        // Front rows that rear row p reads: within the union of H_k0's
+        // source rows.
+        let halo = (1..nl).map(|k| op.h[k][0].y.half()).max().unwrap_or(0);
+
+        // Each band's slices of the outputs.
+        let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(BAND_ROWS))
+            .map(|_| Vec::with_capacity(free))
+            .collect();
+        for xk in x_new.iter_mut() {
+            for (band, chunk) in new_bands.iter_mut().zip(xk.chunks_mut(band_px)) {
+                band.push(chunk);
+            }
+        }
+        let per_band: Vec<(f64, f64, f64)> = new_bands
+            .into_par_iter()
+            .zip(self.front.par_chunks_mut(band_px))
+            .enumerate()
+            .map_init(
+                || Scratch {
+                    tmp: vec![0.0; w],
+                    acc: vec![0.0; w],
+                    front: Vec::new(),
+                },
+                |s, (band, (mut new_rows, front_out))| {
+                    let j0 = band * BAND_ROWS;
+                    let j1 = (j0 + BAND_ROWS).min(h);
+                    let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
+                    s.front.resize((f1 - f0) * w, 0.0);
+                    let mut quad = 0.0;
+                    // The front rows of the band and its halo.
+                    for p in f0..f1 {
+                        let acc = &mut s.acc;
+                        acc.iter_mut().for_each(|v| *v = 0.0);
+                        for (l, a) in y.iter().enumerate() {
+                            op.h[0][l + 1].mul_add_row(p, |q| &a[q * w..][..w], &mut s.tmp, acc);
+                        }
+                        let fr = &mut s.front[(p - f0) * w..][..w];
+                        let t = &target[p * w..][..w];
+                        for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
+                            *f = bounds[0].clamp(tv - r / nv);
+                        }
+                        if (j0..j1).contains(&p) {
+                            // (H a)_0 = V a_0 + r; J's front term.
+                            let b0 = &b[0][p * w..][..w];
+                            quad += lane_sum(w, |i| fr[i] * (acc[i] + nv * fr[i] - 2.0 * b0[i]));
+                            front_out[(p - j0) * w..][..w].copy_from_slice(fr);
+                        }
+                    }
+                    // The rear rows: H a, gradient, J's terms, the step.
+                    let (mut measure, mut uphill) = (0.0f64, 0.0);
+                    let front_band = &s.front;
+                    for p in j0..j1 {
+                        for k in 1..nl {
+                            let acc = &mut s.acc;
+                            acc.iter_mut().for_each(|v| *v = 0.0);
+                            op.h[k][0].mul_add_row(
+                                p,
+                                |q| &front_band[(q - f0) * w..][..w],
+                                &mut s.tmp,
+                                acc,
+                            );
+                            for (l, a) in y.iter().enumerate() {
+                                op.h[k][l + 1].mul_add_row(
+                                    p,
+                                    |q| &a[q * w..][..w],
+                                    &mut s.tmp,
+                                    acc,
+                                );
+                            }
+                            let row = p * w..(p + 1) * w;
+                            let (bk, yk, xo) = (
+                                &b[k][row.clone()],
+                                &y[k - 1][row.clone()],
+                                &x_old[k - 1][row.clone()],
+                            );
+                            let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
+                            let hk = held.map(|hd| &hd[k - 1][row]);
+                            let r = rear_step(acc, bk, yk, xo, xn, hk, bounds[k], step, nv);
+                            quad += r.0;
+                            measure = measure.max(r.1);
+                            uphill += r.2;
+                        }
+                    }
+                    (quad, measure, uphill)
+                },
+            )
+            .collect();
+        let np = target.len() as f64;
+        let (mut quad, mut measure, mut uphill) = (0.0, 0.0f64, 0.0);
+        for (q, m, u) in per_band {
+            quad += q;
+            measure = measure.max(m);
+            uphill += u;
+        }
+        StepOutcome {
+            objective: ((quad + self.c) / (nv * np)).max(0.0),
+            measure: measure / step,
+            uphill,
+        }
+    }
+}
+
+/// Outputs per step of the per-pixel loops: fixed lanes of partial sums,
+/// so the sums vectorise and their order does not depend on anything but
+/// the row length.
+const LANES: usize = 8;
+
+/// `sum_i f(i)` over `0..n`, in [`LANES`] partial sums added in order.
+#[inline(always)]
+fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0; LANES];
+    let full = n / LANES * LANES;
+    for i in (0..full).step_by(LANES) {
+        for (j, a) in acc.iter_mut().enumerate() {
+            *a += f(i + j);
+        }
+    }
+    for (j, i) in (full..n).enumerate() {
+        acc[j] += f(i);
+    }
+    acc.iter().sum()
+}
+
+/// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
+/// `x_new = clamp(y - step 2/V (Ha - b))` (held pixels: `y`), and the
+/// row's `max |y - x_new|` and `sum (y - x_new)(x_new - x_old)`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rear_step(
+    ha: &[f64],
+    b: &[f64],
+    y: &[f64],
+    x_old: &[f64],
+    x_new: &mut [f64],
+    held: Option<&[bool]>,
+    bound: Bounds,
+    step: f64,
+    nv: f64,
+) -> (f64, f64, f64) {
+    match held {
+        None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, step, nv),
+        Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, step, nv),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rear_step_lanes<const HELD: bool>(
+    ha: &[f64],
+    b: &[f64],
+    y: &[f64],
+    x_old: &[f64],
+    x_new: &mut [f64],
+    held: &[bool],
+    bound: Bounds,
+    step: f64,
+    nv: f64,
+) -> (f64, f64, f64) {
+    let n = ha.len();
+    let (mut quad, mut meas, mut up) = ([0.0; LANES], [0.0f64; LANES], [0.0; LANES]);
+    let g = 2.0 / nv;
+    let full = n / LANES * LANES;
+    let mut i = 0;
+    while i < n {
+        let lanes = if i < full { LANES } else { n - full };
+        for j in 0..lanes {
+            let p = i + j;
+            let (h, bv, yv) = (ha[p], b[p], y[p]);
+            quad[j] += yv * (h - 2.0 * bv);
+            let free = bound.clamp(yv - step * (g * (h - bv)));
+            let nx = if HELD && held[p] { yv } else { free };
+            let d = yv - nx;
+            meas[j] = meas[j].max(d.abs());
+            up[j] += d * (nx - x_old[p]);
+            x_new[p] = nx;
+        }
+        i += lanes;
+    }
+    let q: f64 = quad.iter().sum();
+    let m = meas.iter().copied().fold(0.0, f64::max);
+    (q, m, up.iter().sum())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::display::{DisplayFile, DisplayOverrides};
+    use crate::model::Geometry;
+    use crate::solver::tomographic::Evaluator;
+
+    /// The fused step against the block-by-block evaluator: the same
+    /// front, the same steps bit for bit (held pixels kept), `J` and the
+    /// restart sum to rounding; over several bands, a partial last band
+    /// and an image shorter than the halo.
+    #[test]
+    fn fused_step_equals_the_evaluator() {
+        for (layers, w, h) in [(3, 37, 150), (2, 20, 64), (4, 9, 7)] {
+            let d = DisplayFile::preset("paper-hdr-3")
+                .unwrap()
+                .resolve(&DisplayOverrides {
+                    layers: Some(layers),
+                    gap_mm: Some(1.5),
+                    ..Default::default()
+                })
+                .unwrap();
+            let op = NormalOperator::new(Geometry::new(&d, w, h));
+            let bounds = Bounds::of_display(&d);
+            let np = w * h;
+            let wave = |p: usize, f: f64| ((p as f64) * f).sin();
+            let target: Vec<f64> = (0..np).map(|p| 1.5 + 1.4 * wave(p, 0.37)).collect();
+            let b = op.adjoint_of_constant(&target);
+            let nv = op.geometry.num_views() as f64;
+            let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+            let rear = |s: f64| -> Vec<Vec<f64>> {
+                (1..layers)
+                    .map(|k| {
+                        (0..np)
+                            .map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64)))
+                            .collect()
+                    })
+                    .collect()
+            };
+            let (y, x_old) = (rear(0.11), rear(0.53));
+            let held: Vec<Vec<bool>> = (1..layers)
+                .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
+                .collect();
+            let step = 0.21;
+            let mut ev = Evaluator::new(&op, &target, &b, &bounds, c);
+            let j = ev.eval(&y);
+            for hold in [None, Some(held.as_slice())] {
+                let mut fused = FusedStep::new(&op, &target, &b, &bounds, c);
+                let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
+                let out = fused.step(&y, &x_old, &mut x_new, step, hold);
+                assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
+                let (mut measure, mut uphill) = (0.0f64, 0.0);
+                for k in 0..layers - 1 {
+                    for p in 0..np {
+                        let want = if hold.is_some_and(|hd| hd[k][p]) {
+                            y[k][p]
+                        } else {
+                            bounds[k + 1].clamp(y[k][p] - step * ev.grad[k + 1][p])
+                        };
+                        assert_eq!(x_new[k][p].to_bits(), want.to_bits(), "layer {k} pixel {p}");
+                        if !hold.is_some_and(|hd| hd[k][p]) {
+                            measure = measure.max((y[k][p] - want).abs());
+                            uphill += (y[k][p] - want) * (want - x_old[k][p]);
+                        }
+                    }
+                }
+                assert!(
+                    (out.objective - j).abs() <= 1e-12 * j,
+                    "{} vs {j}",
+                    out.objective
+                );
+                assert_eq!(out.measure, measure / step);
+                assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
+            }
+        }
+    }
+}
