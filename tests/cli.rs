@@ -48,20 +48,25 @@ fn decompose_ok(input: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     r
 }
 
-/// The float channels of an EXR's first part, as `(name, samples)` in
-/// the file's (sorted) order.
-fn exr_channels(path: &Path) -> Vec<(String, Vec<f32>)> {
-    let img = read()
+/// The channels of an EXR's first part, in the file's (sorted) order.
+fn exr_first_part(path: &Path) -> SmallVec<[AnyChannel<FlatSamples>; 4]> {
+    read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
         .from_file(path)
-        .unwrap();
-    img.layer_data
+        .unwrap()
+        .layer_data
         .channel_data
         .list
+}
+
+/// The float channels of an EXR's first part, as `(name, samples)` in
+/// the file's (sorted) order.
+fn exr_channels(path: &Path) -> Vec<(String, Vec<f32>)> {
+    exr_first_part(path)
         .iter()
         .map(|c| match &c.sample_data {
             FlatSamples::F32(v) => (c.name.to_string(), v.clone()),
@@ -73,15 +78,7 @@ fn exr_channels(path: &Path) -> Vec<(String, Vec<f32>)> {
 
 /// Whether every channel of an EXR holds half floats (else all float).
 fn exr_is_half(path: &Path) -> bool {
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(path)
-        .unwrap();
-    let list = &img.layer_data.channel_data.list;
+    let list = exr_first_part(path);
     let half = list
         .iter()
         .filter(|c| matches!(c.sample_data, FlatSamples::F16(_)))

@@ -254,25 +254,22 @@ fn rendered_view_matches_the_projector() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let (w, h) = (23, 14);
     let d = display(3, 1.3, 7);
-    let front: Vec<Vec<f64>> = (0..3)
-        .map(|_| {
-            random(&mut rng, w * h)
-                .iter()
-                .map(|v| 0.6 + 0.5 * v)
-                .collect()
-        })
-        .collect();
+    // Absorbances in [0.1, 1.1].
+    let mut planes = |n: usize| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|_| {
+                random(&mut rng, w * h)
+                    .iter()
+                    .map(|v| 0.6 + 0.5 * v)
+                    .collect()
+            })
+            .collect()
+    };
+    let front = planes(3);
+    let rear = planes(2);
     let front_t: Vec<Vec<f32>> = front
         .iter()
         .map(|c| c.iter().map(|v| (-v).exp() as f32).collect())
-        .collect();
-    let rear: Vec<Vec<f64>> = (0..2)
-        .map(|_| {
-            random(&mut rng, w * h)
-                .iter()
-                .map(|v| 0.6 + 0.5 * v)
-                .collect()
-        })
         .collect();
     let scale = 3.7;
     for theta in [(4.3, -2.1), (0.0, 0.0), (-10.0, 10.0)] {
