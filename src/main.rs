@@ -418,7 +418,8 @@ struct DecomposeArgs {
     #[arg(long)]
     all_views: bool,
     /// Write the views as 32-bit float EXRs (default: half floats, which
-    /// hold 11 significant bits and write about 5x faster).
+    /// hold 11 significant bits and write about 5x faster, unless a value
+    /// falls outside half's normal range).
     #[arg(long)]
     float_views: bool,
     /// Also write the solved problem as JSON (for reference solvers).

@@ -71,7 +71,8 @@ pub struct DecomposeConfig {
     pub downsample: usize,
     /// Write every view of the cone, not only the centre and corners.
     pub all_views: bool,
-    /// Write the views as 32-bit float EXRs instead of half floats.
+    /// Write the views as 32-bit float EXRs instead of half floats (which
+    /// are used only when every value fits half's normal range).
     #[serde(default)]
     pub float_views: bool,
     /// Also write the solved problem (geometry, bounds, target) as JSON for
@@ -630,12 +631,17 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         jobs.push(OutputJob::new(vec![file.clone()], move || {
             let [r, g, b] =
                 simulate::render_view_rgb(display_ref, w, h, front_t, rear_ref, (tx, ty), scale);
+            // Half floats unless asked for floats or a value would not fit.
+            let precision = match view_precision {
+                write::ExrPrecision::Half => write::ExrPrecision::half_if_it_fits(&[&r, &g, &b]),
+                p => p,
+            };
             write::write_exr(
                 &dir.join(&file),
                 w,
                 h,
                 vec![("R", r), ("G", g), ("B", b)],
-                view_precision,
+                precision,
                 chroma_tag,
             )?;
             Ok(None)

@@ -472,6 +472,55 @@ fn drive_images_carry_the_pitch_and_views_match_the_input_scale() {
     assert!(checked > 100, "{checked}");
 }
 
+/// Views hold the input's units; where those exceed half's range (an
+/// input in absolute luminance with highlights past 65504), the views are
+/// written as floats and still match the input.
+#[test]
+fn views_beyond_half_range_are_written_as_floats() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("bright.exr");
+    let px = pattern(W, H);
+    let gain = 1e5f32;
+    let chans: Vec<(&str, Vec<f32>)> = ["R", "G", "B"]
+        .iter()
+        .enumerate()
+        .map(|(c, n)| (*n, px.iter().map(|q| q[c] * gain).collect()))
+        .collect();
+    l3d_hdr::io::write::write_exr(
+        &p,
+        W,
+        H,
+        chans,
+        l3d_hdr::io::write::ExrPrecision::Float,
+        None,
+    )
+    .unwrap();
+    let out = d.path().join("o");
+    let r = decompose_ok(&p, &out, &["--views", "3", "--gap", "0", "--peak-max"]);
+    let view = out.join("view-1-1.exr");
+    assert!(!exr_is_half(&view));
+    let rch = exr_channel(&view, "R");
+    assert!(rch.iter().any(|&v| v > 65504.0));
+    let range = r["target"]["dynamic_range"].as_f64().unwrap() as f32;
+    let peak = px
+        .iter()
+        .map(|q| 0.2126 * q[0] + 0.7152 * q[1] + 0.0722 * q[2])
+        .fold(0f32, f32::max);
+    let mut checked = 0;
+    for (i, q) in px.iter().enumerate() {
+        if q[0] > 1.05 * peak / range && q[0] < 0.95 * peak {
+            let want = q[0] * gain;
+            assert!(
+                (rch[i] - want).abs() <= 2e-3 * want,
+                "pixel {i}: {} vs {want}",
+                rch[i]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked}");
+}
+
 #[test]
 fn every_broken_input_fails_cleanly_and_writes_nothing() {
     let d = tempfile::tempdir().unwrap();

@@ -78,6 +78,27 @@ pub enum ExrPrecision {
     Half,
 }
 
+impl ExrPrecision {
+    /// `Half` when every sample lies in half's normal range
+    /// (`2^-14 ..= 65504`, or is exactly zero), so that none overflows or
+    /// loses bits as a subnormal; else `Float`. Inputs in absolute units
+    /// (cd/m^2 of a sunlit scene) give views beyond that range.
+    pub fn half_if_it_fits(planes: &[&[f32]]) -> Self {
+        use rayon::prelude::*;
+        const MIN_NORMAL: f32 = 6.103_515_6e-5; // 2^-14
+        const MAX: f32 = 65504.0;
+        let fits = planes.iter().all(|p| {
+            p.par_iter()
+                .all(|&v| v == 0.0 || (MIN_NORMAL..=MAX).contains(&v.abs()))
+        });
+        if fits {
+            Self::Half
+        } else {
+            Self::Float
+        }
+    }
+}
+
 /// An EXR with the named channels (each `width * height` samples),
 /// PIZ-compressed scanlines (lossless for the stored precision). On a
 /// 3840x2160 RGB float frame PIZ wrote in 0.92 s and 71 MB, where ZIP16
@@ -287,6 +308,24 @@ mod tests {
         for (a, b) in got.iter().zip(&data) {
             assert_eq!(*a, f16::from_f32(*b).to_f32());
             assert!((a - b).abs() <= b * 2f32.powi(-11) * 1.0001, "{a} vs {b}");
+        }
+    }
+
+    /// Half only where every sample fits half's normal range.
+    #[test]
+    fn half_only_when_the_values_fit() {
+        let ok = [1e-4f32, 0.0, 3.5, 65504.0];
+        assert_eq!(
+            ExrPrecision::half_if_it_fits(&[&ok, &ok]),
+            ExrPrecision::Half
+        );
+        for bad in [7e4f32, 1e-6, f32::INFINITY, f32::NAN] {
+            let v = [1.0f32, bad];
+            assert_eq!(
+                ExrPrecision::half_if_it_fits(&[&ok, &v]),
+                ExrPrecision::Float,
+                "{bad}"
+            );
         }
     }
 
