@@ -28,9 +28,10 @@ use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
 
-/// Rows per band. The front rows recomputed around a band are
-/// `2 * half-bandwidth` (16 for `paper-hdr-3` at 0.149 mm pixels), so
-/// bands of 64 rows redo a quarter of the front's two blocks out of eight.
+/// Rows per band. The front rows recomputed around a band are twice the
+/// largest half-bandwidth of the `H_k0` blocks along y (6 rows for
+/// `paper-hdr-3`, whose deepest layer shifts by up to 2.5 px), so bands of
+/// 64 rows redo about a tenth of the front's two blocks out of eight.
 pub const BAND_ROWS: usize = 64;
 
 /// What one fused step measured.
