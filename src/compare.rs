@@ -30,7 +30,7 @@ use crate::error::{Error, Result};
 use crate::io::write;
 use crate::model::Geometry;
 use crate::pipeline::{self, DecomposeConfig, Prepared, Progress};
-use crate::projector::{NormalOperator, Projector};
+use crate::projector::{NormalOperator, Projector, RowSampler};
 use crate::solver::{self, Decomposition, Mode};
 use base64::Engine;
 use rayon::prelude::*;
@@ -345,30 +345,29 @@ fn halo(
     })
 }
 
-/// Error sums of one view.
+/// Error sums of one view (or row of one), in order.
 fn view_acc(shown: &[f64], wanted: &[f64], threshold: f64) -> Acc {
-    shown
-        .par_iter()
-        .zip(wanted.par_iter())
-        .fold(Acc::default, |mut a, (&s, &t)| {
-            let e = (s / t).ln();
-            let e10 = (e / std::f64::consts::LN_10).abs();
-            a.n += 1;
-            a.sq_ln += e * e;
-            let dp = pu21_encode(s) - pu21_encode(t);
-            a.sq_pu += dp * dp;
-            a.over += (e10 > threshold) as usize;
-            a.max10 = a.max10.max(e10);
-            a
-        })
-        .reduce(Acc::default, |mut a, b| {
-            a.add(&b);
-            a
-        })
+    let mut a = Acc::default();
+    for (&s, &t) in shown.iter().zip(wanted) {
+        let e = (s / t).ln();
+        let e10 = (e / std::f64::consts::LN_10).abs();
+        a.n += 1;
+        a.sq_ln += e * e;
+        let dp = pu21_encode(s) - pu21_encode(t);
+        a.sq_pu += dp * dp;
+        a.over += (e10 > threshold) as usize;
+        a.max10 = a.max10.max(e10);
+    }
+    a
 }
 
 /// Error figures of `planes` (every plane of `display`, front first)
 /// against target absorbance `target` over the cone, and per view.
+///
+/// Row by row, like [`crate::simulate::cone_metrics`]: each image row of
+/// every view is sampled with [`RowSampler`] and its error sums kept; rows
+/// are added in order, so the figures do not depend on the thread count,
+/// and no view image is held.
 pub fn cone_stats(
     display: &Display,
     projector: &Projector,
@@ -376,29 +375,65 @@ pub fn cone_stats(
     target: &[f64],
     threshold_log10: f64,
 ) -> (ErrorStats, Vec<ViewStats>) {
+    let g = &projector.geometry;
+    let (w, h) = (g.width, g.height);
+    let n = g.views_per_axis();
+    let sampler = RowSampler::new(g.clone());
     let b = display.backlight_cd_m2;
-    let wanted: Vec<f64> = target.par_iter().map(|a| b * (-a).exp()).collect();
-    let n = display.views_per_axis;
-    let angles = &projector.geometry.angles_deg;
+    let rows: Vec<Vec<Acc>> = (0..h)
+        .into_par_iter()
+        .map_init(
+            || (vec![vec![0.0; w]; planes.len()], vec![0.0; w], vec![0.0; w]),
+            |(comb, shown, wanted), j| {
+                for (o, &a) in wanted.iter_mut().zip(&target[j * w..][..w]) {
+                    *o = b * (-a).exp();
+                }
+                let mut out = vec![Acc::default(); n * n];
+                for vy in 0..n {
+                    for (k, a) in planes.iter().enumerate() {
+                        sampler.combine_rows(k, vy, j, a, &mut comb[k]);
+                    }
+                    for vx in 0..n {
+                        shown.iter_mut().for_each(|v| *v = 0.0);
+                        for (k, c) in comb.iter().enumerate() {
+                            sampler.add_row(k, vx, c, shown);
+                        }
+                        shown.iter_mut().for_each(|v| *v = b * (-*v).exp());
+                        out[vy * n + vx] = view_acc(shown, wanted, threshold_log10);
+                    }
+                }
+                out
+            },
+        )
+        .collect();
+    let mut views = vec![Acc::default(); n * n];
+    for row in &rows {
+        for (v, a) in views.iter_mut().zip(row) {
+            v.add(a);
+        }
+    }
+    assemble_stats(display, g, &views)
+}
+
+/// The cone's and each view's figures from each view's sums.
+fn assemble_stats(display: &Display, g: &Geometry, views: &[Acc]) -> (ErrorStats, Vec<ViewStats>) {
+    let n = g.views_per_axis();
     let peak10 = display.dynamic_range().log10();
     let pu_peak = pu21_encode(display.peak_cd_m2());
     let mut cone = Acc::default();
-    let mut per_view = Vec::with_capacity(n * n);
-    for v in 0..n * n {
-        let (vx, vy) = (v % n, v / n);
-        let shown: Vec<f64> = projector
-            .forward_view(planes, vx, vy)
-            .par_iter()
-            .map(|a| b * (-a).exp())
-            .collect();
-        let acc = view_acc(&shown, &wanted, threshold_log10);
-        cone.add(&acc);
-        per_view.push(ViewStats {
-            view: (vx, vy),
-            angle_deg: (angles[vx], angles[vy]),
-            stats: acc.stats(peak10, pu_peak),
-        });
-    }
+    let per_view = views
+        .iter()
+        .enumerate()
+        .map(|(v, acc)| {
+            cone.add(acc);
+            let (vx, vy) = (v % n, v / n);
+            ViewStats {
+                view: (vx, vy),
+                angle_deg: (g.angles_deg[vx], g.angles_deg[vy]),
+                stats: acc.stats(peak10, pu_peak),
+            }
+        })
+        .collect();
     (cone.stats(peak10, pu_peak), per_view)
 }
 
@@ -904,6 +939,7 @@ window.addEventListener('load', function () {{
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::display::DisplayFile;
 
     #[test]
     fn pu21_matches_its_published_anchor_points() {
@@ -953,6 +989,55 @@ mod tests {
                     .fold(f64::INFINITY, f64::min);
                 assert_eq!(d[y * w + x], want, "at ({x},{y})");
             }
+        }
+    }
+
+    /// The row-wise cone figures against their definition: whole views
+    /// from the plain projector.
+    #[test]
+    fn cone_stats_match_whole_views() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&crate::display::DisplayOverrides {
+                gap_mm: Some(2.0),
+                ..Default::default()
+            })
+            .unwrap();
+        let (w, h) = (31, 22);
+        let p = Projector::new(Geometry::new(&d, w, h));
+        let wave = |k: usize, i: usize| 0.6 + 0.5 * ((i * (k + 3)) as f64 * 0.31).sin();
+        let planes: Vec<Vec<f64>> = (0..3)
+            .map(|k| (0..w * h).map(|i| wave(k, i)).collect())
+            .collect();
+        let refs: Vec<&[f64]> = planes.iter().map(|v| v.as_slice()).collect();
+        let target: Vec<f64> = (0..w * h).map(|i| 1.8 + wave(7, i)).collect();
+        let (cone, per_view) = cone_stats(&d, &p, &refs, &target, 0.05);
+        let b = d.backlight_cd_m2;
+        let wanted: Vec<f64> = target.iter().map(|a| b * (-a).exp()).collect();
+        let n = d.views_per_axis;
+        let mut views = Vec::new();
+        for v in 0..n * n {
+            let shown: Vec<f64> = p
+                .forward_view(&refs, v % n, v / n)
+                .iter()
+                .map(|a| b * (-a).exp())
+                .collect();
+            views.push(view_acc(&shown, &wanted, 0.05));
+        }
+        let (want_cone, want_views) = assemble_stats(&d, &p.geometry, &views);
+        let close = |a: &ErrorStats, b: &ErrorStats| {
+            let c = |x: f64, y: f64| (x - y).abs() <= 1e-10 * y.abs().max(1.0);
+            c(a.rms_log_error, b.rms_log_error)
+                && c(a.psnr_log10_db, b.psnr_log10_db)
+                && c(a.pu21_psnr_db, b.pu21_psnr_db)
+                && a.fraction_over_threshold == b.fraction_over_threshold
+                && c(a.max_abs_error_log10, b.max_abs_error_log10)
+        };
+        assert!(close(&cone, &want_cone), "{cone:?} vs {want_cone:?}");
+        assert!(cone.fraction_over_threshold > 0.0 && cone.fraction_over_threshold < 1.0);
+        for (a, b) in per_view.iter().zip(&want_views) {
+            assert_eq!(a.view, b.view);
+            assert!(close(&a.stats, &b.stats), "view {:?}", a.view);
         }
     }
 
