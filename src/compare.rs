@@ -389,19 +389,10 @@ pub fn cone_stats(
                     *o = b * (-a).exp();
                 }
                 let mut out = vec![Acc::default(); n * n];
-                for vy in 0..n {
-                    for (k, a) in planes.iter().enumerate() {
-                        sampler.combine_rows(k, vy, j, a, &mut comb[k]);
-                    }
-                    for vx in 0..n {
-                        shown.iter_mut().for_each(|v| *v = 0.0);
-                        for (k, c) in comb.iter().enumerate() {
-                            sampler.add_row(k, vx, c, shown);
-                        }
-                        shown.iter_mut().for_each(|v| *v = b * (-*v).exp());
-                        out[vy * n + vx] = view_acc(shown, wanted, threshold_log10);
-                    }
-                }
+                sampler.each_view_row(planes, j, comb, shown, |v, row| {
+                    row.iter_mut().for_each(|a| *a = b * (-*a).exp());
+                    out[v] = view_acc(row, wanted, threshold_log10);
+                });
                 out
             },
         )

@@ -323,6 +323,33 @@ impl RowSampler {
         self.x[plane][vx].add(combined, dst);
     }
 
+    /// Row `j` of every view of `planes` (summed absorbance), in view
+    /// order `v = vy n + vx`, each passed to `f(v, row)`: each plane's
+    /// source rows are combined once per view row, then sampled for every
+    /// view column. `comb` holds one row per plane, `row` one row.
+    pub fn each_view_row(
+        &self,
+        planes: &[&[f64]],
+        j: usize,
+        comb: &mut [Vec<f64>],
+        row: &mut [f64],
+        mut f: impl FnMut(usize, &mut [f64]),
+    ) {
+        let n = self.geometry.views_per_axis();
+        for vy in 0..n {
+            for (k, a) in planes.iter().enumerate() {
+                self.combine_rows(k, vy, j, a, &mut comb[k]);
+            }
+            for vx in 0..n {
+                row.iter_mut().for_each(|v| *v = 0.0);
+                for (k, c) in comb.iter().enumerate() {
+                    self.add_row(k, vx, c, row);
+                }
+                f(vy * n + vx, row);
+            }
+        }
+    }
+
     /// Row `j` of view `(vx, vy)` of `planes` (summed absorbance), into
     /// `dst`; `scratch` is one row.
     pub fn view_row(

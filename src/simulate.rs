@@ -67,18 +67,9 @@ pub fn cone_metrics(
             |(comb, sim), j| {
                 let t = &target[j * w..][..w];
                 let mut out = vec![(0.0, 0.0); n * n];
-                for vy in 0..n {
-                    for (k, a) in layers.iter().enumerate() {
-                        sampler.combine_rows(k, vy, j, a, &mut comb[k]);
-                    }
-                    for vx in 0..n {
-                        sim.iter_mut().for_each(|v| *v = 0.0);
-                        for (k, c) in comb.iter().enumerate() {
-                            sampler.add_row(k, vx, c, sim);
-                        }
-                        out[vy * n + vx] = row_errors(sim, t);
-                    }
-                }
+                sampler.each_view_row(layers, j, comb, sim, |v, row| {
+                    out[v] = row_errors(row, t);
+                });
                 out
             },
         )
