@@ -24,6 +24,7 @@
 //! separate update passes; together with the constant interior stencils
 //! of [`crate::banded`], which halved each block's cost.
 
+use super::tomographic::Problem;
 use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
@@ -69,20 +70,14 @@ struct Scratch {
 }
 
 impl<'a> FusedStep<'a> {
-    pub fn new(
-        op: &'a NormalOperator,
-        target: &'a [f64],
-        b: &'a [Vec<f64>],
-        bounds: &'a [Bounds],
-        c: f64,
-    ) -> Self {
+    pub(crate) fn new(problem: &'a Problem<'a>) -> Self {
         Self {
-            op,
-            target,
-            b,
-            bounds,
-            c,
-            front: vec![0.0; target.len()],
+            op: problem.op,
+            target: problem.target,
+            b: &problem.b,
+            bounds: problem.bounds,
+            c: problem.c,
+            front: vec![0.0; problem.target.len()],
         }
     }
 
@@ -315,9 +310,7 @@ mod tests {
             let np = w * h;
             let wave = |p: usize, f: f64| ((p as f64) * f).sin();
             let target: Vec<f64> = (0..np).map(|p| 1.5 + 1.4 * wave(p, 0.37)).collect();
-            let b = op.adjoint_of_constant(&target);
-            let nv = op.geometry.num_views() as f64;
-            let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+            let problem = Problem::new(&op, &target, &bounds);
             let rear = |s: f64| -> Vec<Vec<f64>> {
                 (1..layers)
                     .map(|k| {
@@ -332,10 +325,10 @@ mod tests {
                 .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
                 .collect();
             let step = 0.21;
-            let mut ev = Evaluator::new(&op, &target, &b, &bounds, c);
+            let mut ev = Evaluator::new(&problem);
             let j = ev.eval(&y);
             for hold in [None, Some(held.as_slice())] {
-                let mut fused = FusedStep::new(&op, &target, &b, &bounds, c);
+                let mut fused = FusedStep::new(&problem);
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
                 let out = fused.step(&y, &x_old, &mut x_new, step, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");

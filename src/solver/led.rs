@@ -43,7 +43,7 @@
 //!    over the cone ([`crate::chroma::front_channel`]).
 
 use super::lbfgs::lbfgs;
-use super::tomographic::{Evaluator, SolveInfo, SolverParams};
+use super::tomographic::{Evaluator, Problem, SolveInfo, SolverParams};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
 use crate::display::Display;
@@ -356,9 +356,7 @@ pub fn solve_tomographic(
     let nlcd = bounds.len();
     let pb = plane_bounds(&bounds);
     let np = target.len();
-    let nv = op.geometry.num_views() as f64;
-    let b = op.adjoint_of_constant(target);
-    let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+    let problem = Problem::new(op, target, &pb);
     let sigma = (np as f64 / field.num_leds() as f64).sqrt();
 
     // Start from the heuristic.
@@ -368,7 +366,7 @@ pub fn solve_tomographic(
     let mut obj = Joint {
         field,
         b_cd_m2: display.backlight_cd_m2,
-        ev: Evaluator::new(op, target, &b, &pb, c),
+        ev: Evaluator::new(&problem),
         bounds: bounds.clone(),
         set: LogLevels::of(field),
         np,
@@ -616,15 +614,13 @@ mod tests {
     fn led_gradient_matches_finite_differences() {
         let (d, field, op, target) = setup(None);
         let pb = plane_bounds(&Bounds::of_display(&d));
-        let b = op.adjoint_of_constant(&target);
-        let nv = op.geometry.num_views() as f64;
-        let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+        let problem = Problem::new(&op, &target, &pb);
         let np = target.len();
         let sigma = (np as f64 / field.num_leds() as f64).sqrt();
         let mut obj = Joint {
             field: &field,
             b_cd_m2: d.backlight_cd_m2,
-            ev: Evaluator::new(&op, &target, &b, &pb, c),
+            ev: Evaluator::new(&problem),
             bounds: Bounds::of_display(&d),
             set: LogLevels::of(&field),
             np,

@@ -195,8 +195,7 @@ pub fn solve_with_fixed(
     assert_eq!(target.len(), np, "target size");
     assert_eq!(bounds.len(), nl, "one bound per layer");
     let nv = g.num_views() as f64;
-    let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
-    let b = op.adjoint_of_constant(target);
+    let problem = Problem::new(op, target, bounds);
 
     let free = nl - 1;
     if nl == 1 {
@@ -244,7 +243,7 @@ pub fn solve_with_fixed(
         let np = target.len();
         let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
         let mut prob = Stacked {
-            ev: Evaluator::new(op, target, &b, bounds, c),
+            ev: Evaluator::new(&problem),
             bounds: rear_bounds.to_vec(),
             np,
             rear: x.clone(),
@@ -263,7 +262,7 @@ pub fn solve_with_fixed(
         lbfgs_ev = Some(prob.ev);
     } else {
         // FISTA, one fused sweep per iteration ([`super::fused`]).
-        let mut fused = super::fused::FusedStep::new(op, target, &b, bounds, c);
+        let mut fused = super::fused::FusedStep::new(&problem);
         let mut y = x.clone();
         let mut x_new = x.clone();
         let mut t = 1.0f64;
@@ -302,7 +301,7 @@ pub fn solve_with_fixed(
     }
 
     // Final point: exact objective and projected gradient over all layers.
-    let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(op, target, &b, bounds, c));
+    let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(&problem));
     let objective = ev.eval(&x);
     let front = ev.front.clone();
     let mut optimality = 0.0f64;
@@ -363,22 +362,40 @@ pub(crate) struct Evaluator<'a> {
     pub(crate) grad: Vec<Vec<f64>>,
 }
 
-impl<'a> Evaluator<'a> {
-    pub(crate) fn new(
-        op: &'a NormalOperator,
-        target: &'a [f64],
-        b: &'a [Vec<f64>],
-        bounds: &'a [Bounds],
-        c: f64,
-    ) -> Self {
-        let np = target.len();
-        let nl = op.geometry.num_layers();
+/// What every evaluation of one stacked problem shares: the operator, the
+/// target and the bounds, and what follows from them once, `b = P^T A*`
+/// (one image per plane) and `c = V sum A*^2`.
+pub(crate) struct Problem<'a> {
+    pub(crate) op: &'a NormalOperator,
+    pub(crate) target: &'a [f64],
+    pub(crate) bounds: &'a [Bounds],
+    pub(crate) b: Vec<Vec<f64>>,
+    pub(crate) c: f64,
+}
+
+impl<'a> Problem<'a> {
+    pub(crate) fn new(op: &'a NormalOperator, target: &'a [f64], bounds: &'a [Bounds]) -> Self {
+        let nv = op.geometry.num_views() as f64;
         Self {
             op,
             target,
-            b,
             bounds,
-            c,
+            b: op.adjoint_of_constant(target),
+            c: target.iter().map(|t| t * t).sum::<f64>() * nv,
+        }
+    }
+}
+
+impl<'a> Evaluator<'a> {
+    pub(crate) fn new(problem: &'a Problem<'a>) -> Self {
+        let np = problem.target.len();
+        let nl = problem.op.geometry.num_layers();
+        Self {
+            op: problem.op,
+            target: problem.target,
+            b: &problem.b,
+            bounds: problem.bounds,
+            c: problem.c,
             front: vec![0.0; np],
             ha: vec![vec![0.0; np]; nl],
             grad: vec![vec![0.0; np]; nl],
