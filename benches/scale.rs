@@ -68,13 +68,17 @@ fn peak_rss_mib() -> f64 {
 }
 
 /// One child-process case, parsed from the arguments after `--case`:
-/// `W H LAYERS VIEWS TOL PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]`.
+/// `W H LAYERS VIEWS RULE PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]`,
+/// where `RULE` is `default` (the solver's defaults), `gap:F` (gap
+/// tolerance F, the default gradient tolerance) or a number (the gradient
+/// tolerance alone, the gap rule off).
 struct Case {
     w: usize,
     h: usize,
     layers: usize,
     views: usize,
     tol: f64,
+    gap_tol: f64,
     preset: String,
     method: l3d_hdr::solver::Method,
     max_memory_mib: Option<u64>,
@@ -84,12 +88,21 @@ struct Case {
 impl Case {
     fn parse(a: &[String]) -> Self {
         let num = |i: usize| -> f64 { a[i].parse().expect("case number") };
+        let d = l3d_hdr::solver::SolverParams::default();
+        let (tol, gap_tol) = match a[4].as_str() {
+            "default" => (d.tolerance, d.gap_tolerance),
+            r => match r.strip_prefix("gap:") {
+                Some(g) => (d.tolerance, g.parse().expect("gap tolerance")),
+                None => (num(4), 0.0),
+            },
+        };
         Self {
             w: num(0) as usize,
             h: num(1) as usize,
             layers: num(2) as usize,
             views: num(3) as usize,
-            tol: num(4),
+            tol,
+            gap_tol,
             preset: a[5].clone(),
             method: match a[6].as_str() {
                 "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
@@ -109,6 +122,7 @@ fn run_case(c: &Case) {
         layers,
         views,
         tol,
+        gap_tol,
         ref preset,
         method,
         max_memory_mib,
@@ -130,6 +144,7 @@ fn run_case(c: &Case) {
         peak: l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 },
         solver: l3d_hdr::solver::SolverParams {
             tolerance: tol,
+            gap_tolerance: gap_tol,
             method,
             max_iterations: max_iterations.unwrap_or(20_000),
             ..Default::default()
@@ -146,12 +161,15 @@ fn run_case(c: &Case) {
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
         opt,
-        peak_rss_mib()
+        peak_rss_mib(),
+        r.solver
+            .relative_gap
+            .map_or("-".to_string(), |g| format!("{g:.2e}"))
     );
 }
 
@@ -204,16 +222,15 @@ fn main() {
         cases.push((1024, 1024, 1, 7, "led-lcd", "fista"));
         cases.push((512, 512, 2, 7, "led-lcd", "fista"));
     }
-    let tol = 1e-5;
-    println!("| display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | peak RSS (MiB) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | certified within | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (w, h, l, v, preset, method) in cases {
         let a = vec![
             w.to_string(),
             h.to_string(),
             l.to_string(),
             v.to_string(),
-            tol.to_string(),
+            "default".to_string(),
             preset.to_string(),
             method.to_string(),
         ];
@@ -225,8 +242,8 @@ fn main() {
         };
         match child(&exe, &a) {
             Some(r) => println!(
-                "| {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]
+                "| {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[10], r[9]
             ),
             None => {
                 eprintln!("case {w}x{h} {l} layers {v} views failed");
@@ -242,21 +259,22 @@ fn main() {
     }
 }
 
-/// The certificate on large problems: solve to tolerances 1e-3, 1e-4 and
-/// 1e-5, then run 10x as many iterations as the 1e-5 solve took
-/// (tolerance 1e-12, so the limit stops it), and report each objective's
-/// relative excess over that longest run.
+/// The certificate on large problems: solve with gap tolerances 1e-2,
+/// 1e-3 (the default) and 1e-4, and with the gradient tolerance 1e-5
+/// alone; then run 10x as many iterations as the longest of them took (no
+/// tolerance, so the limit stops it), and report each objective's
+/// certified bound beside its relative excess over that longest run.
 fn certify(exe: &Path) {
-    println!("| size | layers | tolerance | iterations | solve (s) | objective | optimality | excess over 10x longer |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| size | layers | rule | iterations | solve (s) | objective | optimality | certified within | excess over 10x longer |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for (w, l) in [(512usize, 3usize), (1024, 2)] {
-        let run = |tol: &str, it: Option<usize>| {
+        let run = |rule: &str, it: Option<usize>| {
             let mut a: Vec<String> = [
                 &w.to_string(),
                 &w.to_string(),
                 &l.to_string(),
                 "7",
-                tol,
+                rule,
                 "paper-hdr-3",
                 "fista",
                 "0",
@@ -269,24 +287,29 @@ fn certify(exe: &Path) {
             }
             child(exe, &a).expect("certify case")
         };
-        let rows: Vec<(String, Vec<String>)> = ["1e-3", "1e-4", "1e-5"]
+        let rows: Vec<(String, Vec<String>)> = ["gap:1e-2", "gap:1e-3", "gap:1e-4", "1e-5"]
             .iter()
             .map(|t| (t.to_string(), run(t, None)))
             .collect();
-        let it: usize = rows[2].1[6].parse().unwrap();
-        let long = run("1e-12", Some(10 * it));
-        let j_ref: f64 = long[7].parse().unwrap();
-        for (tol, r) in rows
+        let it = rows
             .iter()
-            .chain(std::iter::once(&("10x".to_string(), long.clone())))
+            .map(|r| r.1[6].parse::<usize>().unwrap())
+            .max()
+            .unwrap();
+        let long = run("1e-300", Some(10 * it));
+        let j_ref: f64 = long[7].parse().unwrap();
+        for (rule, r) in rows
+            .iter()
+            .chain(std::iter::once(&("10x longest".to_string(), long.clone())))
         {
             let j: f64 = r[7].parse().unwrap();
             println!(
-                "| {w}x{w} | {l} | {tol} | {} | {} | {} | {} | {:.2e} |",
+                "| {w}x{w} | {l} | {rule} | {} | {} | {} | {} | {} | {:.2e} |",
                 r[6],
                 r[5],
                 r[7],
                 r[8],
+                r[10],
                 (j - j_ref) / j_ref
             );
         }
@@ -330,8 +353,10 @@ fn tiles(exe: &Path) {
         })
         .collect();
     let op = NormalOperator::new(Geometry::new(&d, n, n));
+    // Layers, not only objectives, are compared: a tight gradient rule.
     let p = SolverParams {
         tolerance: 1e-7,
+        gap_tolerance: 0.0,
         max_iterations: 100_000,
         ..Default::default()
     };
@@ -377,7 +402,7 @@ fn tiles(exe: &Path) {
     println!("\n| run | budget (MiB) | wall (s) | solve (s) | iterations | objective | optimality | peak RSS (MiB) |");
     println!("|---|---|---|---|---|---|---|---|");
     for budget in [None, Some(640u64)] {
-        let mut a: Vec<String> = ["2048", "2048", "3", "7", "1e-5", "paper-hdr-3", "fista"]
+        let mut a: Vec<String> = ["2048", "2048", "3", "7", "default", "paper-hdr-3", "fista"]
             .iter()
             .map(|s| s.to_string())
             .collect();

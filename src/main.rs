@@ -333,9 +333,15 @@ struct SharedArgs {
     /// Input is in cd/m^2; this luminance maps to the display peak.
     #[arg(long, value_name = "CD_M2")]
     peak_nits: Option<f64>,
-    /// Solver tolerance on the projected-gradient norm (nepers).
+    /// Stop when the projected-gradient norm (nepers) is below this. Given
+    /// alone, it replaces the default gap rule (a tight solve: `--tolerance
+    /// 1e-9`); with `--gap-tolerance`, the first rule met stops.
     #[arg(long)]
     tolerance: Option<f64>,
+    /// Stop when the duality gap proves the objective within this fraction
+    /// of the optimum (default 1e-3, i.e. 0.1 %; 0 turns the rule off).
+    #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
+    gap_tolerance: Option<f64>,
     /// Solver iteration limit.
     #[arg(long)]
     max_iterations: Option<usize>,
@@ -375,6 +381,10 @@ impl SharedArgs {
         let mut solver = SolverParams::default();
         if let Some(t) = self.tolerance {
             solver.tolerance = t;
+            solver.gap_tolerance = 0.0;
+        }
+        if let Some(g) = self.gap_tolerance {
+            solver.gap_tolerance = g;
         }
         if let Some(m) = self.max_iterations {
             solver.max_iterations = m;
@@ -583,7 +593,14 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             }
             if st.iteration % 16 == 1 {
                 bar.set_position(st.iteration as u64);
-                bar.set_message(format!("optimality {:.2e}", st.optimality));
+                bar.set_message(match st.gap {
+                    Some(g) => format!(
+                        "optimality {:.2e}, within {:.1e}",
+                        st.optimality,
+                        l3d_hdr::solver::relative_gap(st.objective, g)
+                    ),
+                    None => format!("optimality {:.2e}", st.optimality),
+                });
             }
         }
         Progress::Writing { done, total } => {
@@ -637,6 +654,13 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
                 "NOT converged"
             }
         );
+        if let Some(rel) = r.solver.relative_gap {
+            println!(
+                "  certified  objective within {:.2e} of the optimum (duality gap {:.2e})",
+                rel,
+                r.solver.gap.unwrap_or(f64::NAN)
+            );
+        }
         println!(
             "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
             r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10

@@ -184,6 +184,14 @@ fn bundled_dwab_sample_default_preset() {
     assert!(r["input"]["invalid_samples"]["negative"].as_u64().unwrap() > 0);
     assert!(r["solver"]["converged"].as_bool().unwrap());
     assert!(r["objective"].as_f64().unwrap() > 0.0);
+    // The default stop: the duality gap certifies J within 0.1 %.
+    let (j, gap) = (
+        r["objective"].as_f64().unwrap(),
+        r["solver"]["gap"].as_f64().unwrap(),
+    );
+    assert_eq!(r["solver"]["gap_tolerance"], 1e-3);
+    assert!(gap > 0.0 && gap <= 1e-3 * (j - gap), "J {j} gap {gap}");
+    assert_eq!(r["solver"]["relative_gap"], gap / (j - gap));
     assert_eq!(r["metrics"]["per_view"].as_array().unwrap().len(), 49);
     for v in ["view-0-0", "view-6-0", "view-0-6", "view-6-6", "view-3-3"] {
         assert!(out.join(format!("{v}.exr")).is_file(), "{v}");
@@ -649,6 +657,14 @@ fn bad_parameters_and_display_files_fail_cleanly() {
         (
             vec![
                 sample.display().to_string(),
+                "--gap-tolerance".into(),
+                "-0.001".into(),
+            ],
+            "gap tolerance must be >= 0",
+        ),
+        (
+            vec![
+                sample.display().to_string(),
                 "--peak-percentile".into(),
                 "0".into(),
             ],
@@ -927,6 +943,43 @@ fn print_options_resample_mark_and_mirror_drive_images() {
 /// A memory budget below the untiled solve's needs switches to tiles sized
 /// to the budget, with the same result as the untiled solve (measured:
 /// 3.6e-5 nepers at most in the centre view).
+/// `--tolerance` alone replaces the gap rule; `--gap-tolerance` sets it
+/// (beside the default gradient rule).
+#[test]
+fn stopping_rules_from_the_command_line() {
+    let d = tempfile::tempdir().unwrap();
+    let sample = common::root().join("samples/studio.exr");
+    let base = ["--downsample", "4"];
+    let run = |name: &str, extra: &[&str]| {
+        let mut a = base.to_vec();
+        a.extend(extra);
+        decompose_ok(&sample, &d.path().join(name), &a)["solver"].clone()
+    };
+    let loose = run("loose", &["--gap-tolerance", "1e-1"]);
+    // Both rules given: the first met stops (here the gap).
+    let tight = run(
+        "tight",
+        &["--gap-tolerance", "1e-6", "--tolerance", "1e-12"],
+    );
+    let grad = run("grad", &["--tolerance", "1e-8"]);
+    assert_eq!(loose["gap_tolerance"], 0.1);
+    assert!(loose["relative_gap"].as_f64().unwrap() <= 0.1);
+    assert!(tight["relative_gap"].as_f64().unwrap() <= 1e-6);
+    let its = |s: &serde_json::Value| s["iterations"].as_u64().unwrap();
+    assert!(its(&loose) < its(&tight), "{loose} {tight}");
+    assert_eq!(grad["gap_tolerance"], 0.0);
+    assert!(grad["optimality"].as_f64().unwrap() <= 1e-8, "{grad}");
+    // Each certificate holds against the tightest solve.
+    let j_best = grad["objective"]
+        .as_f64()
+        .unwrap()
+        .min(tight["objective"].as_f64().unwrap());
+    for s in [&loose, &tight] {
+        let (j, gap) = (s["objective"].as_f64().unwrap(), s["gap"].as_f64().unwrap());
+        assert!(j - gap <= j_best * (1.0 + 1e-12), "{s}");
+    }
+}
+
 #[test]
 fn memory_budget_tiles_the_solve() {
     let d = tempfile::tempdir().unwrap();

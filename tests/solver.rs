@@ -150,6 +150,7 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
     let held = vec![held_px.clone(); b.len() - 1];
     let params = SolverParams {
         tolerance: 1e-9,
+        gap_tolerance: 0.0,
         max_iterations: 200_000,
         ..Default::default()
     };
@@ -208,13 +209,37 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
 fn fast_solver_matches_slow_reference() {
     let (w, h) = (10, 8);
     let SmallCone { g, b, t, op } = small_cone(w, h, 1);
-    let (layers, info) =
-        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
-    assert!(info.converged, "{info:?}");
     let p = Projector::new(g);
     let slow = reference_solve(&p, &t, &b, 30000);
-    let j_fast = objective_slow(&p, &layers, &t);
     let j_slow = objective_slow(&p, &slow, &t);
+    // The default solve stops on its certificate: J - gap is a lower bound
+    // on the optimum, and the bound proves J within the gap tolerance.
+    let defaults = SolverParams::default();
+    let (layers, info) = solver::solve(&op, &t, &b, &defaults, None, &mut |_| {}).unwrap();
+    assert!(info.converged, "{info:?}");
+    let gap = info.gap.unwrap();
+    let j = objective_slow(&p, &layers, &t);
+    assert!(
+        j - gap <= j_slow * (1.0 + 1e-12),
+        "J {j} gap {gap} slow {j_slow}"
+    );
+    assert!(
+        info.relative_gap.unwrap() <= defaults.gap_tolerance,
+        "{info:?}"
+    );
+    assert!(
+        j <= j_slow * (1.0 + defaults.gap_tolerance),
+        "J {j} slow {j_slow}"
+    );
+    // A tight solve (gradient rule alone) reaches the slow reference.
+    let tight = SolverParams {
+        tolerance: 1e-9,
+        gap_tolerance: 0.0,
+        ..Default::default()
+    };
+    let (layers, info) = solver::solve(&op, &t, &b, &tight, None, &mut |_| {}).unwrap();
+    assert!(info.converged, "{info:?}");
+    let j_fast = objective_slow(&p, &layers, &t);
     assert!(
         (j_fast - info.objective).abs() <= 1e-10 * j_fast.max(1e-12),
         "{j_fast} vs reported {}",
@@ -283,6 +308,14 @@ fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64)
         assert!(
             rel.abs() <= 1e-4,
             "{m}: ours {} vs reference {j_ref} (rel {rel:.3e})",
+            info.objective
+        );
+        // The certificate: J - gap bounds the optimum from below, and
+        // scipy's optimum is no lower than the true one.
+        let gap = info.gap.unwrap();
+        assert!(
+            info.objective - gap <= j_ref * (1.0 + 1e-9),
+            "{m}: ours {} minus gap {gap} above reference {j_ref}",
             info.objective
         );
         let rel_l = (info_lbfgs.objective - j_ref) / j_ref;
@@ -429,7 +462,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         let (_, info) =
             solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
         let heur = solver::heuristic::solve(&d, &t, w, h, &b);
-        let (j_heur, _) = solver::tomographic::evaluate(&op, &t, &b, &heur);
+        let (j_heur, _, _) = solver::tomographic::evaluate(&op, &t, &b, &heur);
         assert!(
             j_heur >= info.objective * (1.0 - 1e-9),
             "{preset}: heuristic {j_heur} < optimum {}",
@@ -447,7 +480,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         let inside: Vec<f64> = t.iter().map(|v| v.clamp(lo, hi)).collect();
         let op0 = NormalOperator::new(Geometry::new(&d0, w, h));
         let heur0 = solver::heuristic::solve(&d0, &inside, w, h, &b);
-        let (j0, _) = solver::tomographic::evaluate(&op0, &inside, &b, &heur0);
+        let (j0, _, _) = solver::tomographic::evaluate(&op0, &inside, &b, &heur0);
         let (_, info0) = solver::solve(
             &op0,
             &inside,
@@ -579,8 +612,10 @@ fn tiled_solve_matches_the_untiled_optimum() {
         .map(|v| v.clamp(lo, hi))
         .collect();
     let op = NormalOperator::new(Geometry::new(&d, w, h));
+    // Views, not only objectives, are compared: a tight gradient rule.
     let p = SolverParams {
         tolerance: 1e-7,
+        gap_tolerance: 0.0,
         ..Default::default()
     };
     let (full, info) = solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap();

@@ -46,6 +46,11 @@ pub struct StepOutcome {
     /// `sum (y - x_new) . (x_new - x_old)`: positive when the momentum
     /// points uphill (adaptive restart).
     pub uphill: f64,
+    /// The duality gap at the evaluated point over the free pixels
+    /// ([`Bounds::gap_term`] of the per-pixel gradient, over the pixel
+    /// count): an upper bound on `J - J*`. The eliminated front layer adds
+    /// nothing: it is optimal per pixel, so its terms are zero.
+    pub gap: f64,
 }
 
 /// The fused evaluation and projected-gradient step of the FISTA loop.
@@ -113,7 +118,7 @@ impl<'a> FusedStep<'a> {
                 band.push(chunk);
             }
         }
-        let per_band: Vec<(f64, f64, f64)> = new_bands
+        let per_band: Vec<[f64; 4]> = new_bands
             .into_par_iter()
             .zip(self.front.par_chunks_mut(band_px))
             .enumerate()
@@ -149,7 +154,7 @@ impl<'a> FusedStep<'a> {
                         }
                     }
                     // The rear rows: H a, gradient, J's terms, the step.
-                    let (mut measure, mut uphill) = (0.0f64, 0.0);
+                    let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                     let front_band = &s.front;
                     for p in j0..j1 {
                         for k in 1..nl {
@@ -178,26 +183,29 @@ impl<'a> FusedStep<'a> {
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
                             let r = rear_step(acc, bk, yk, xo, xn, hk, bounds[k], step, nv);
-                            quad += r.0;
-                            measure = measure.max(r.1);
-                            uphill += r.2;
+                            quad += r[0];
+                            measure = measure.max(r[1]);
+                            uphill += r[2];
+                            gap += r[3];
                         }
                     }
-                    (quad, measure, uphill)
+                    [quad, measure, uphill, gap]
                 },
             )
             .collect();
         let np = target.len() as f64;
-        let (mut quad, mut measure, mut uphill) = (0.0, 0.0f64, 0.0);
-        for (q, m, u) in per_band {
+        let (mut quad, mut measure, mut uphill, mut gap) = (0.0, 0.0f64, 0.0, 0.0);
+        for [q, m, u, gp] in per_band {
             quad += q;
             measure = measure.max(m);
             uphill += u;
+            gap += gp;
         }
         StepOutcome {
             objective: ((quad + self.c) / (nv * np)).max(0.0),
             measure: measure / step,
             uphill,
+            gap: gap / np,
         }
     }
 }
@@ -225,7 +233,8 @@ fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
 
 /// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
 /// `x_new = clamp(y - step 2/V (Ha - b))` (held pixels: `y`), and the
-/// row's `max |y - x_new|` and `sum (y - x_new)(x_new - x_old)`.
+/// row's `max |y - x_new|`, `sum (y - x_new)(x_new - x_old)` and gap
+/// terms (free pixels).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn rear_step(
@@ -238,7 +247,7 @@ fn rear_step(
     bound: Bounds,
     step: f64,
     nv: f64,
-) -> (f64, f64, f64) {
+) -> [f64; 4] {
     match held {
         None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, step, nv),
         Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, step, nv),
@@ -257,9 +266,10 @@ fn rear_step_lanes<const HELD: bool>(
     bound: Bounds,
     step: f64,
     nv: f64,
-) -> (f64, f64, f64) {
+) -> [f64; 4] {
     let n = ha.len();
     let (mut quad, mut meas, mut up) = ([0.0; LANES], [0.0f64; LANES], [0.0; LANES]);
+    let mut gap = [0.0; LANES];
     let g = 2.0 / nv;
     let full = n / LANES * LANES;
     let mut i = 0;
@@ -269,8 +279,12 @@ fn rear_step_lanes<const HELD: bool>(
             let p = i + j;
             let (h, bv, yv) = (ha[p], b[p], y[p]);
             quad[j] += yv * (h - 2.0 * bv);
-            let free = bound.clamp(yv - step * (g * (h - bv)));
+            let gr = g * (h - bv);
+            let free = bound.clamp(yv - step * gr);
             let nx = if HELD && held[p] { yv } else { free };
+            if !(HELD && held[p]) {
+                gap[j] += bound.gap_term(yv, gr);
+            }
             let d = yv - nx;
             meas[j] = meas[j].max(d.abs());
             up[j] += d * (nx - x_old[p]);
@@ -280,7 +294,7 @@ fn rear_step_lanes<const HELD: bool>(
     }
     let q: f64 = quad.iter().sum();
     let m = meas.iter().copied().fold(0.0, f64::max);
-    (q, m, up.iter().sum())
+    [q, m, up.iter().sum(), gap.iter().sum()]
 }
 
 #[cfg(test)]
@@ -332,7 +346,7 @@ mod tests {
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
                 let out = fused.step(&y, &x_old, &mut x_new, step, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
-                let (mut measure, mut uphill) = (0.0f64, 0.0);
+                let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                 for k in 0..layers - 1 {
                     for p in 0..np {
                         let want = if hold.is_some_and(|hd| hd[k][p]) {
@@ -344,6 +358,7 @@ mod tests {
                         if !hold.is_some_and(|hd| hd[k][p]) {
                             measure = measure.max((y[k][p] - want).abs());
                             uphill += (y[k][p] - want) * (want - x_old[k][p]);
+                            gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
                         }
                     }
                 }
@@ -354,6 +369,12 @@ mod tests {
                 );
                 assert_eq!(out.measure, measure / step);
                 assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
+                let gap = gap / np as f64;
+                assert!(
+                    gap > 0.0 && (out.gap - gap).abs() <= 1e-12 * gap,
+                    "{} vs {gap}",
+                    out.gap
+                );
             }
         }
     }

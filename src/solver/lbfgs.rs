@@ -16,6 +16,11 @@ pub(crate) trait Problem {
     fn measure(&self, x: &[f64], g: &[f64]) -> f64;
     /// Variables held at a bound by the gradient (left out of the step).
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool>;
+    /// Whether a certificate other than the measure (a duality gap) says
+    /// the point at `x` with gradient `g` and objective `j` is good enough.
+    fn certified(&self, _x: &[f64], _g: &[f64], _j: f64) -> bool {
+        false
+    }
 }
 
 pub(crate) struct Outcome {
@@ -35,7 +40,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// 10) on the variables not held at a bound, a projected backtracking
 /// (Armijo) line search, and a projected-gradient step whenever the
 /// quasi-Newton direction does not descend. Stops when the problem's
-/// stationarity measure is at most `tol`.
+/// stationarity measure is at most `tol` or [`Problem::certified`] holds.
 pub(crate) fn lbfgs(
     obj: &mut dyn Problem,
     x: &mut Vec<f64>,
@@ -45,12 +50,13 @@ pub(crate) fn lbfgs(
 ) -> Outcome {
     const MEMORY: usize = 10;
     obj.project(x);
-    let (mut f, mut g, _) = obj.eval(x);
+    let (mut f, mut g, j0) = obj.eval(x);
     let measure = |obj: &dyn Problem, x: &[f64], g: &[f64]| obj.measure(x, g);
     let mut m = measure(obj, x, &g);
     let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
     let mut it = 0;
-    while m > tol && it < max_iter {
+    let mut done = obj.certified(x, &g, j0);
+    while m > tol && !done && it < max_iter {
         it += 1;
         let held = obj.held(x, &g);
         let mut q: Vec<f64> = g
@@ -111,11 +117,13 @@ pub(crate) fn lbfgs(
         f = f_new;
         g = g_new;
         m = measure(obj, x, &g);
+        done = obj.certified(x, &g, j_new);
         callback(&IterationState {
             iteration: it,
             max_iterations: max_iter,
             objective: j_new,
             optimality: m,
+            gap: None,
         });
         if stalled {
             break;

@@ -448,6 +448,10 @@ pub fn solve_tomographic(
         optimality,
         converged,
         tolerance: params.tolerance,
+        gap: None,
+        relative_gap: None,
+        // The LED levels' problem stops on the measure alone.
+        gap_tolerance: 0.0,
         restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: Some(led_opt),

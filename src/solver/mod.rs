@@ -57,6 +57,37 @@ impl Bounds {
     pub fn clamp(&self, a: f64) -> f64 {
         a.max(self.lo).min(self.hi)
     }
+
+    /// One pixel's term of the Frank-Wolfe duality gap of a convex
+    /// function over this box, at `a` with gradient `g`:
+    /// `max over x in [lo, hi] of g (a - x) = (a - lo) g+ + (hi - a) g-`.
+    /// Summed over the pixels it bounds `J(a) - min J` from above
+    /// (convexity: `J(x) >= J(a) + g . (x - a)`); it is zero exactly at the
+    /// optimum (where `g = 0` off the bounds and points outwards on them),
+    /// and infinite where an unbounded side is downhill.
+    #[inline(always)]
+    pub fn gap_term(&self, a: f64, g: f64) -> f64 {
+        if g > 0.0 {
+            (a - self.lo) * g
+        } else if g < 0.0 {
+            (a - self.hi) * g
+        } else {
+            0.0
+        }
+    }
+}
+
+/// `gap / (J - gap)`: with `J* >= J - gap`, a certified bound on the
+/// relative excess `(J - J*) / J*` (infinite when `J - gap <= 0` and
+/// `gap > 0`, zero when the gap is).
+pub fn relative_gap(objective: f64, gap: f64) -> f64 {
+    if gap <= 0.0 {
+        0.0
+    } else if objective - gap <= 0.0 {
+        f64::INFINITY
+    } else {
+        gap / (objective - gap)
+    }
 }
 
 /// One iteration's state, passed to the progress callback.
@@ -68,6 +99,9 @@ pub struct IterationState {
     pub objective: f64,
     /// Gradient-mapping norm, the stopping measure (nepers).
     pub optimality: f64,
+    /// Duality gap at the current point, an upper bound on
+    /// `objective - optimum` (nepers^2), where the method computes one.
+    pub gap: Option<f64>,
 }
 
 /// A luminance decomposition in either mode, for stacked or LED displays.
@@ -177,13 +211,16 @@ fn heuristic_info(
     params: &SolverParams,
     start: std::time::Instant,
 ) -> SolveInfo {
-    let (objective, optimality) = tomographic::evaluate(op, target, bounds, planes);
+    let (objective, optimality, gap) = tomographic::evaluate(op, target, bounds, planes);
     SolveInfo {
         iterations: 0,
         objective,
         optimality,
         converged: false,
         tolerance: params.tolerance,
+        gap,
+        relative_gap: gap.map(|g| relative_gap(objective, g)),
+        gap_tolerance: params.gap_tolerance,
         restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,

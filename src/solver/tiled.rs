@@ -319,13 +319,16 @@ pub fn solve(
     let mut layers = Vec::with_capacity(nl);
     layers.push(front);
     layers.extend(rear);
-    let (objective, optimality) = super::tomographic::evaluate(op, target, &bounds, &layers);
+    let (objective, optimality, gap) = super::tomographic::evaluate(op, target, &bounds, &layers);
     let solve_info = SolveInfo {
         iterations: info.max_tile_iterations,
         objective,
         optimality,
         converged: info.all_tiles_converged,
         tolerance: params.tolerance,
+        gap,
+        relative_gap: gap.map(|g| super::relative_gap(objective, g)),
+        gap_tolerance: params.gap_tolerance,
         restarts: 0,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,

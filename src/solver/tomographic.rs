@@ -27,10 +27,17 @@ use std::time::Instant;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SolverParams {
     /// Stop when the projected-gradient infinity norm (per-pixel gradient,
-    /// nepers) falls below this. Default 1e-5: on the bundled sample
-    /// (1024x512, paper-hdr-3, median peak) the objective then lies within
-    /// 1.5e-6 relative of the 1e-7 solution, at a third of the iterations.
+    /// nepers) falls below this. Default 1e-5.
     pub tolerance: f64,
+    /// Stacked displays (FISTA): also stop as soon as the duality gap
+    /// certifies that `J` is within this fraction of the optimum,
+    /// `gap / (J - gap) <= gap_tolerance` ([`super::relative_gap`]), which
+    /// proves `(J - J*) / J* <= gap_tolerance`. 0 turns the rule off (then
+    /// only `tolerance` stops). Default 1e-3, the 0.1 % of the solver
+    /// issue; the true excess is far smaller (measured in the README's
+    /// certificate table).
+    #[serde(default = "default_gap_tolerance")]
+    pub gap_tolerance: f64,
     /// Iteration limit. Default 20000.
     pub max_iterations: usize,
     /// Fail with [`Error::NotConverged`] instead of returning the last
@@ -58,6 +65,7 @@ struct Stacked<'a> {
     ev: Evaluator<'a>,
     bounds: Vec<Bounds>,
     np: usize,
+    gap_tolerance: f64,
     rear: Vec<Vec<f64>>,
 }
 
@@ -98,12 +106,40 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
             })
             .collect()
     }
+    /// The duality gap over the rear layers (the eliminated front adds
+    /// nothing), summed in chunks in order.
+    fn certified(&self, x: &[f64], g: &[f64], j: f64) -> bool {
+        if self.gap_tolerance == 0.0 {
+            return false;
+        }
+        let np = self.np;
+        let gap: f64 = x
+            .par_chunks(4096)
+            .zip(g.par_chunks(4096))
+            .enumerate()
+            .map(|(c, (xc, gc))| {
+                xc.iter()
+                    .zip(gc)
+                    .enumerate()
+                    .map(|(i, (&v, &gr))| self.bounds[(c * 4096 + i) / np].gap_term(v, gr))
+                    .sum::<f64>()
+            })
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum();
+        super::relative_gap(j, gap / np as f64) <= self.gap_tolerance
+    }
+}
+
+fn default_gap_tolerance() -> f64 {
+    1e-3
 }
 
 impl Default for SolverParams {
     fn default() -> Self {
         Self {
             tolerance: 1e-5,
+            gap_tolerance: default_gap_tolerance(),
             max_iterations: 20000,
             require_convergence: false,
             method: Method::default(),
@@ -118,6 +154,12 @@ impl SolverParams {
             return Err(Error::param(format!(
                 "solver tolerance must be > 0, got {}",
                 self.tolerance
+            )));
+        }
+        if !(self.gap_tolerance.is_finite() && self.gap_tolerance >= 0.0) {
+            return Err(Error::param(format!(
+                "solver gap tolerance must be >= 0 (0: off), got {}",
+                self.gap_tolerance
             )));
         }
         if self.max_iterations == 0 {
@@ -136,9 +178,21 @@ pub struct SolveInfo {
     /// Infinity norm of the projected per-pixel gradient (nepers) at the
     /// returned layers: zero exactly at the optimum.
     pub optimality: f64,
-    /// Whether `optimality <= tolerance` was reached.
+    /// Whether `optimality <= tolerance` or `relative_gap <=
+    /// gap_tolerance` was reached.
     pub converged: bool,
     pub tolerance: f64,
+    /// Duality gap at the returned layers over every layer
+    /// ([`super::Bounds::gap_term`]): a certificate `J - J* <= gap`
+    /// (nepers^2). `None` for LED backlights, whose levels' problem is not
+    /// a box-constrained convex one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap: Option<f64>,
+    /// `gap / (J - gap)`, a certified bound on `(J - J*) / J*`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative_gap: Option<f64>,
+    #[serde(default)]
+    pub gap_tolerance: f64,
     pub restarts: usize,
     pub time_s: f64,
     /// LED backlights: the LED levels' stationarity measure
@@ -212,6 +266,9 @@ pub fn solve_with_fixed(
             optimality: 0.0,
             converged: true,
             tolerance: params.tolerance,
+            gap: Some(0.0),
+            relative_gap: Some(0.0),
+            gap_tolerance: params.gap_tolerance,
             restarts: 0,
             time_s: start.elapsed().as_secs_f64(),
             led_optimality: None,
@@ -235,6 +292,9 @@ pub fn solve_with_fixed(
     let mut restarts = 0;
     let mut iterations = 0;
     let mut last_opt = f64::INFINITY;
+    let mut last_rel_gap = f64::INFINITY;
+    // (J, gap) at the last evaluated point y.
+    let mut last_y = (f64::INFINITY, f64::INFINITY);
     // The L-BFGS path's evaluator is kept for the final measure; FISTA
     // makes its own after the loop, so that the loop's and the final
     // point's buffers are not held together.
@@ -246,6 +306,7 @@ pub fn solve_with_fixed(
             ev: Evaluator::new(&problem),
             bounds: rear_bounds.to_vec(),
             np,
+            gap_tolerance: params.gap_tolerance,
             rear: x.clone(),
         };
         let out = super::lbfgs::lbfgs(
@@ -271,13 +332,22 @@ pub fn solve_with_fixed(
             let out = fused.step(&y, &x, &mut x_new, step, fixed);
             iterations += 1;
             last_opt = out.measure;
+            last_rel_gap = super::relative_gap(out.objective, out.gap);
+            last_y = (out.objective, out.gap);
             callback(&IterationState {
                 iteration: iterations,
                 max_iterations: params.max_iterations,
                 objective: out.objective,
                 optimality: out.measure,
+                gap: Some(out.gap),
             });
-            if out.measure <= params.tolerance || iterations >= params.max_iterations {
+            // The point returned is x_new, one projected step past y: it is
+            // no worse than y (a step of 1/L) and the final certificate is
+            // measured there.
+            if out.measure <= params.tolerance
+                || last_rel_gap <= params.gap_tolerance
+                || iterations >= params.max_iterations
+            {
                 x = x_new;
                 break;
             }
@@ -305,24 +375,42 @@ pub fn solve_with_fixed(
     let objective = ev.eval(&x);
     let front = ev.front.clone();
     let mut optimality = 0.0f64;
+    let mut gap = 0.0;
     let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter().take(free)).collect();
     for (k, a) in all.iter().enumerate() {
         let bk = bounds[k];
-        let m = a
-            .par_iter()
-            .zip(ev.grad[k].par_iter())
+        // In chunks summed in order, so that the gap does not depend on
+        // the thread count.
+        let parts: Vec<(f64, f64)> = a
+            .par_chunks(4096)
+            .zip(ev.grad[k].par_chunks(4096))
             .enumerate()
-            .map(|(p, (&v, &gr))| {
-                if k > 0 && held(k - 1, p) {
-                    0.0
-                } else {
-                    (v - bk.clamp(v - gr)).abs()
+            .map(|(c, (ac, gc))| {
+                let (mut m, mut gp) = (0.0f64, 0.0);
+                for (i, (&v, &gr)) in ac.iter().zip(gc).enumerate() {
+                    if !(k > 0 && held(k - 1, c * 4096 + i)) {
+                        m = m.max((v - bk.clamp(v - gr)).abs());
+                        gp += bk.gap_term(v, gr);
+                    }
                 }
+                (m, gp)
             })
-            .reduce(|| 0.0, f64::max);
-        optimality = optimality.max(m);
+            .collect();
+        for (m, gp) in parts {
+            optimality = optimality.max(m);
+            gap += gp;
+        }
     }
-    let converged = optimality <= params.tolerance || last_opt <= params.tolerance;
+    // J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step past y): the
+    // smaller of the two certificates.
+    let gap = (gap / np as f64)
+        .min(objective - last_y.0 + last_y.1)
+        .max(0.0);
+    let relative_gap = super::relative_gap(objective, gap);
+    let converged = optimality <= params.tolerance
+        || last_opt <= params.tolerance
+        || relative_gap <= params.gap_tolerance
+        || last_rel_gap <= params.gap_tolerance;
     if params.require_convergence && !converged {
         return Err(Error::NotConverged {
             iterations,
@@ -339,6 +427,9 @@ pub fn solve_with_fixed(
         optimality,
         converged,
         tolerance: params.tolerance,
+        gap: Some(gap),
+        relative_gap: Some(relative_gap),
+        gap_tolerance: params.gap_tolerance,
         restarts,
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
@@ -463,22 +554,25 @@ impl<'a> Evaluator<'a> {
     }
 }
 
-/// Objective `J` and optimality measure (infinity norm of the projected
-/// per-pixel gradient) of any layers, e.g. a heuristic's. Planes with
-/// unbounded `bounds` (an LED backlight's, whose freedom is the LEDs')
-/// count in `J` but not in the measure.
+/// Objective `J`, optimality measure (infinity norm of the projected
+/// per-pixel gradient) and duality gap (`J - J* <= gap`, over every plane
+/// as given, the front included) of any layers, e.g. a heuristic's. Planes
+/// with unbounded `bounds` (an LED backlight's, whose freedom is the
+/// LEDs') count in `J` but not in the measure, and leave the gap `None`
+/// where they are not stationary.
 pub fn evaluate(
     op: &NormalOperator,
     target: &[f64],
     bounds: &[Bounds],
     layers: &[Vec<f64>],
-) -> (f64, f64) {
+) -> (f64, f64, Option<f64>) {
     let nv = op.geometry.num_views() as f64;
     let np = target.len() as f64;
     let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
     // One layer at a time, so that only two extra images are held.
     let mut quad = 0.0;
     let mut opt = 0.0f64;
+    let mut gap = 0.0;
     for k in 0..layers.len() {
         let mut ha = vec![0.0; target.len()];
         for (l, a) in layers.iter().enumerate() {
@@ -491,7 +585,10 @@ pub fn evaluate(
             if bounds[k].lo.is_finite() || bounds[k].hi.is_finite() {
                 opt = opt.max((a - bounds[k].clamp(a - g)).abs());
             }
+            gap += bounds[k].gap_term(a, g);
         }
     }
-    (((quad + c) / (nv * np)).max(0.0), opt)
+    let objective = ((quad + c) / (nv * np)).max(0.0);
+    let gap = gap / np;
+    (objective, opt, gap.is_finite().then_some(gap))
 }
