@@ -69,15 +69,15 @@ fn peak_rss_mib() -> f64 {
 
 /// One child-process case, parsed from the arguments after `--case`:
 /// `W H LAYERS VIEWS RULE PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]`,
-/// where `RULE` is `default` (the solver's defaults), `gap:F` (gap
-/// tolerance F, the default gradient tolerance) or a number (the gradient
-/// tolerance alone, the gap rule off).
+/// where `RULE` is `default` (the solver's defaults), `gap:F` (the gap rule
+/// alone, tolerance F), `gap:F:T` (gap tolerance F and gradient tolerance
+/// T, the first met stops) or a number (the gradient rule alone).
 struct Case {
     w: usize,
     h: usize,
     layers: usize,
     views: usize,
-    tol: f64,
+    tol: Option<f64>,
     gap_tol: f64,
     preset: String,
     method: l3d_hdr::solver::Method,
@@ -92,8 +92,11 @@ impl Case {
         let (tol, gap_tol) = match a[4].as_str() {
             "default" => (d.tolerance, d.gap_tolerance),
             r => match r.strip_prefix("gap:") {
-                Some(g) => (d.tolerance, g.parse().expect("gap tolerance")),
-                None => (num(4), 0.0),
+                Some(g) => match g.split_once(':') {
+                    Some((g, t)) => (Some(t.parse().expect("tolerance")), g.parse().expect("gap")),
+                    None => (d.tolerance, g.parse().expect("gap tolerance")),
+                },
+                None => (Some(num(4)), 0.0),
             },
         };
         Self {
@@ -355,7 +358,7 @@ fn tiles(exe: &Path) {
     let op = NormalOperator::new(Geometry::new(&d, n, n));
     // Layers, not only objectives, are compared: a tight gradient rule.
     let p = SolverParams {
-        tolerance: 1e-7,
+        tolerance: Some(1e-7),
         gap_tolerance: 0.0,
         max_iterations: 100_000,
         ..Default::default()

@@ -39,12 +39,8 @@ pub enum Error {
 
     /// The solver stopped before reaching its tolerance and the caller asked
     /// for a certified optimum.
-    #[error("solver did not converge after {iterations} iterations: optimality {optimality:.3e} > tolerance {tolerance:.3e}")]
-    NotConverged {
-        iterations: usize,
-        optimality: f64,
-        tolerance: f64,
-    },
+    #[error("solver did not converge after {iterations} iterations: {reason}")]
+    NotConverged { iterations: usize, reason: String },
 
     /// The output location is unusable (exists, not empty, ...).
     #[error("output {path}: {reason}")]

@@ -380,7 +380,7 @@ impl SharedArgs {
     fn solver(&self) -> SolverParams {
         let mut solver = SolverParams::default();
         if let Some(t) = self.tolerance {
-            solver.tolerance = t;
+            solver.tolerance = Some(t);
             solver.gap_tolerance = 0.0;
         }
         if let Some(g) = self.gap_tolerance {

@@ -61,8 +61,11 @@ impl Default for MtfConfig {
             frequency_indices: vec![1, 2, 3, 4, 6, 8, 12, 16, 20, 24, 32, 40, 48, 56, 64],
             viewing_distance_mm: 500.0,
             sweep_gap_mm: Vec::new(),
+            // Responses of the layers, not only objectives: a tight
+            // gradient rule.
             solver: SolverParams {
-                tolerance: 1e-6,
+                tolerance: Some(1e-6),
+                gap_tolerance: 0.0,
                 ..Default::default()
             },
         }

@@ -943,8 +943,8 @@ fn print_options_resample_mark_and_mirror_drive_images() {
 /// A memory budget below the untiled solve's needs switches to tiles sized
 /// to the budget, with the same result as the untiled solve (measured:
 /// 3.6e-5 nepers at most in the centre view).
-/// `--tolerance` alone replaces the gap rule; `--gap-tolerance` sets it
-/// (beside the default gradient rule).
+/// The gap rule by default; `--tolerance` alone replaces it with the
+/// gradient rule; both given, the first met stops.
 #[test]
 fn stopping_rules_from_the_command_line() {
     let d = tempfile::tempdir().unwrap();
@@ -956,19 +956,23 @@ fn stopping_rules_from_the_command_line() {
         decompose_ok(&sample, &d.path().join(name), &a)["solver"].clone()
     };
     let loose = run("loose", &["--gap-tolerance", "1e-1"]);
-    // Both rules given: the first met stops (here the gap).
-    let tight = run(
-        "tight",
-        &["--gap-tolerance", "1e-6", "--tolerance", "1e-12"],
-    );
+    let tight = run("tight", &["--gap-tolerance", "1e-6"]);
+    // Both rules given: the first met stops (here the gradient rule).
+    let both = run("both", &["--gap-tolerance", "1e-9", "--tolerance", "1e-3"]);
     let grad = run("grad", &["--tolerance", "1e-8"]);
     assert_eq!(loose["gap_tolerance"], 0.1);
     assert!(loose["relative_gap"].as_f64().unwrap() <= 0.1);
     assert!(tight["relative_gap"].as_f64().unwrap() <= 1e-6);
     let its = |s: &serde_json::Value| s["iterations"].as_u64().unwrap();
     assert!(its(&loose) < its(&tight), "{loose} {tight}");
+    // The gap rule alone: no gradient tolerance applies.
+    assert!(loose.get("tolerance").is_none() && tight.get("tolerance").is_none());
     assert_eq!(grad["gap_tolerance"], 0.0);
+    assert_eq!(grad["tolerance"], 1e-8);
     assert!(grad["optimality"].as_f64().unwrap() <= 1e-8, "{grad}");
+    assert!(both["optimality"].as_f64().unwrap() <= 1e-3, "{both}");
+    assert!(both["relative_gap"].as_f64().unwrap() > 1e-9, "{both}");
+    assert!(its(&both) < its(&tight), "{both} {tight}");
     // Each certificate holds against the tightest solve.
     let j_best = grad["objective"]
         .as_f64()

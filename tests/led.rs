@@ -238,7 +238,7 @@ fn both(
 ) -> (solver::Decomposition, solver::Decomposition) {
     let op = NormalOperator::new(Geometry::new(d, w, h));
     let params = SolverParams {
-        tolerance: 1e-5,
+        tolerance: Some(1e-5),
         max_iterations: 5000,
         ..Default::default()
     };

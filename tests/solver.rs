@@ -126,6 +126,21 @@ fn small_cone(w: usize, h: usize, seed: u64) -> SmallCone {
     SmallCone { g, b, t, op }
 }
 
+/// A target the display reproduces exactly (`J* = 0`) stops on the gap
+/// rule's absolute floor, not at the iteration limit.
+#[test]
+fn exactly_reproducible_target_stops_on_the_gap_floor() {
+    let (w, h) = (24, 16);
+    let SmallCone { b, op, .. } = small_cone(w, h, 2);
+    let mid: f64 = b.iter().map(|x| 0.5 * (x.lo + x.hi)).sum();
+    let t = vec![mid; w * h];
+    let (_, info) =
+        solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
+    assert!(info.converged, "{info:?}");
+    assert!(info.iterations < 1000, "{info:?}");
+    assert!(info.objective < 1e-12, "{info:?}");
+}
+
 /// Held rear pixels (what a tile's Schwarz pass uses) stay put, and the
 /// rest reach the slow reference's constrained optimum.
 #[test]
@@ -149,7 +164,7 @@ fn held_pixels_stay_and_the_rest_is_optimal() {
         .collect();
     let held = vec![held_px.clone(); b.len() - 1];
     let params = SolverParams {
-        tolerance: 1e-9,
+        tolerance: Some(1e-9),
         gap_tolerance: 0.0,
         max_iterations: 200_000,
         ..Default::default()
@@ -233,7 +248,7 @@ fn fast_solver_matches_slow_reference() {
     );
     // A tight solve (gradient rule alone) reaches the slow reference.
     let tight = SolverParams {
-        tolerance: 1e-9,
+        tolerance: Some(1e-9),
         gap_tolerance: 0.0,
         ..Default::default()
     };
@@ -614,7 +629,7 @@ fn tiled_solve_matches_the_untiled_optimum() {
     let op = NormalOperator::new(Geometry::new(&d, w, h));
     // Views, not only objectives, are compared: a tight gradient rule.
     let p = SolverParams {
-        tolerance: 1e-7,
+        tolerance: Some(1e-7),
         gap_tolerance: 0.0,
         ..Default::default()
     };

@@ -375,12 +375,13 @@ pub fn solve_tomographic(
         penalty: None,
     };
     let mut iterations = 0;
+    let tol = params.gradient_tolerance();
     let mut run = |obj: &mut Joint, x: &mut Vec<f64>, iterations: &mut usize| {
         let done = *iterations;
         let out = lbfgs(
             obj,
             x,
-            params.tolerance,
+            tol,
             params.max_iterations.saturating_sub(done).max(1),
             &mut |s: &IterationState| {
                 callback(&IterationState {
@@ -429,12 +430,14 @@ pub fn solve_tomographic(
         .map(|(&v, &gr)| (v - b0.clamp(v - gr)).abs())
         .reduce(|| 0.0, f64::max);
     let optimality = rear_opt.max(front_opt);
-    let converged = optimality <= params.tolerance && led_opt <= params.tolerance;
+    let converged = optimality <= tol && led_opt <= tol;
     if params.require_convergence && !converged {
         return Err(Error::NotConverged {
             iterations: out.iterations,
-            optimality: optimality.max(led_opt),
-            tolerance: params.tolerance,
+            reason: format!(
+                "optimality {:.3e} > tolerance {tol:.3e}",
+                optimality.max(led_opt)
+            ),
         });
     }
     let led = LedSolution::of_levels(field, display.backlight_cd_m2, obj.levels(&x));
@@ -447,7 +450,7 @@ pub fn solve_tomographic(
         objective,
         optimality,
         converged,
-        tolerance: params.tolerance,
+        tolerance: Some(tol),
         gap: None,
         relative_gap: None,
         // The LED levels' problem stops on the measure alone.

@@ -77,6 +77,20 @@ impl Bounds {
     }
 }
 
+/// The smallest optimum the gap rule scales with (nepers^2, an RMS error
+/// of 1e-5 nepers, far below anything visible): below it the rule is
+/// absolute, so that targets the display reproduces exactly (`J* = 0`,
+/// where `J - gap` may never turn positive) stop too.
+pub const GAP_FLOOR: f64 = 1e-10;
+
+/// The gap rule: `gap <= gap_tolerance * max(J - gap, GAP_FLOOR)`, which
+/// proves `(J - J*) / J* <= gap_tolerance` when `J* >= GAP_FLOOR` (and
+/// `J - J* <= gap_tolerance GAP_FLOOR` otherwise). Off when
+/// `gap_tolerance` is 0.
+pub fn gap_certifies(objective: f64, gap: f64, gap_tolerance: f64) -> bool {
+    gap_tolerance > 0.0 && gap <= gap_tolerance * (objective - gap).max(GAP_FLOOR)
+}
+
 /// `gap / (J - gap)`: with `J* >= J - gap`, a certified bound on the
 /// relative excess `(J - J*) / J*` (infinite when `J - gap <= 0` and
 /// `gap > 0`, zero when the gap is).
@@ -217,7 +231,7 @@ fn heuristic_info(
         objective,
         optimality,
         converged: false,
-        tolerance: params.tolerance,
+        tolerance: params.stacked_gradient_rule(),
         gap,
         relative_gap: gap.map(|g| relative_gap(objective, g)),
         gap_tolerance: params.gap_tolerance,
@@ -225,5 +239,41 @@ fn heuristic_info(
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
         tiles: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The gap term is the largest first-order decrease over the box, and
+    /// the gap rule is relative above the floor, absolute below it.
+    #[test]
+    fn gap_terms_and_rule() {
+        let b = Bounds { lo: -1.0, hi: 2.0 };
+        // Uphill gradient: the best move is down to lo.
+        assert_eq!(b.gap_term(0.5, 3.0), 1.5 * 3.0);
+        assert_eq!(b.gap_term(0.5, -2.0), 1.5 * 2.0);
+        assert_eq!(b.gap_term(-1.0, 3.0), 0.0);
+        assert_eq!(b.gap_term(2.0, -3.0), 0.0);
+        assert_eq!(b.gap_term(0.3, 0.0), 0.0);
+        let open = Bounds {
+            lo: f64::NEG_INFINITY,
+            hi: f64::INFINITY,
+        };
+        assert_eq!(open.gap_term(0.0, 1.0), f64::INFINITY);
+        assert!(gap_certifies(1.0, 9.9e-4, 1e-3));
+        assert!(
+            !gap_certifies(1.0, 1e-3, 1e-3),
+            "relative to J - gap, not J"
+        );
+        assert!(!gap_certifies(1.0, 2e-3, 1e-3));
+        assert!(!gap_certifies(1.0, 0.0, 0.0), "0 turns the rule off");
+        // J* = 0: J - gap never turns positive, the floor decides.
+        assert!(gap_certifies(1e-14, 1e-14, 1e-3));
+        assert!(!gap_certifies(1e-9, 1e-9, 1e-3));
+        assert_eq!(relative_gap(1.0, 0.5), 1.0);
+        assert_eq!(relative_gap(1.0, 1.0), f64::INFINITY);
+        assert_eq!(relative_gap(1.0, 0.0), 0.0);
     }
 }

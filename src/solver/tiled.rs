@@ -325,7 +325,7 @@ pub fn solve(
         objective,
         optimality,
         converged: info.all_tiles_converged,
-        tolerance: params.tolerance,
+        tolerance: params.stacked_gradient_rule(),
         gap,
         relative_gap: gap.map(|g| super::relative_gap(objective, g)),
         gap_tolerance: params.gap_tolerance,

@@ -15,6 +15,18 @@
 //! Gradients are per pixel (the objective times the pixel count), so the
 //! optimality measure, the infinity norm of the projected gradient, is in
 //! nepers and independent of image size.
+//!
+//! The stop is a certificate: the reduced objective is convex and
+//! differentiable (the eliminated front is unique per pixel), so at any
+//! feasible rear layers `y` with gradient `g`,
+//! `J(y) - J* <= max over the box of g . (y - x)`, the Frank-Wolfe duality
+//! gap ([`super::Bounds::gap_term`]); at the returned point it is summed
+//! over every layer, the front's terms being zero. FISTA stops when the
+//! gap proves `J` within `gap_tolerance` of the optimum. On the 512x512
+//! benchmark frame with 3 layers 99.9 % of the gap at that point comes from
+//! rear pixels inside their bounds under a free front pixel (the smooth,
+//! weakly determined directions), and the bound is about 25 times the true
+//! excess.
 
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
@@ -26,16 +38,19 @@ use std::time::Instant;
 /// Solver parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SolverParams {
-    /// Stop when the projected-gradient infinity norm (per-pixel gradient,
-    /// nepers) falls below this. Default 1e-5.
-    pub tolerance: f64,
-    /// Stacked displays (FISTA): also stop as soon as the duality gap
-    /// certifies that `J` is within this fraction of the optimum,
-    /// `gap / (J - gap) <= gap_tolerance` ([`super::relative_gap`]), which
-    /// proves `(J - J*) / J* <= gap_tolerance`. 0 turns the rule off (then
-    /// only `tolerance` stops). Default 1e-3, the 0.1 % of the solver
-    /// issue; the true excess is far smaller (measured in the README's
-    /// certificate table).
+    /// The gradient rule: stop when the projected-gradient infinity norm
+    /// (per-pixel gradient, nepers) falls below this. `None` (the
+    /// default): [`DEFAULT_TOLERANCE`] where the rule applies, which is for
+    /// LED backlights (their only rule) and for stacked displays only when
+    /// the gap rule is off ([`SolverParams::stacked_gradient_rule`]).
+    #[serde(default)]
+    pub tolerance: Option<f64>,
+    /// The gap rule, for stacked displays: stop as soon as the duality gap
+    /// proves `J` within this fraction of the optimum
+    /// ([`super::gap_certifies`]: `gap <= gap_tolerance (J - gap)`, so
+    /// `(J - J*) / J* <= gap_tolerance`). 0 turns the rule off. Default
+    /// 1e-3, the 0.1 % of the solver issue; the true excess is far smaller
+    /// (the README's certificate table).
     #[serde(default = "default_gap_tolerance")]
     pub gap_tolerance: f64,
     /// Iteration limit. Default 20000.
@@ -109,9 +124,6 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
     /// The duality gap over the rear layers (the eliminated front adds
     /// nothing), summed in chunks in order.
     fn certified(&self, x: &[f64], g: &[f64], j: f64) -> bool {
-        if self.gap_tolerance == 0.0 {
-            return false;
-        }
         let np = self.np;
         let gap: f64 = x
             .par_chunks(4096)
@@ -127,7 +139,7 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
             .collect::<Vec<f64>>()
             .iter()
             .sum();
-        super::relative_gap(j, gap / np as f64) <= self.gap_tolerance
+        super::gap_certifies(j, gap / np as f64, self.gap_tolerance)
     }
 }
 
@@ -135,10 +147,13 @@ fn default_gap_tolerance() -> f64 {
     1e-3
 }
 
+/// The gradient rule's tolerance where none is given (nepers).
+pub const DEFAULT_TOLERANCE: f64 = 1e-5;
+
 impl Default for SolverParams {
     fn default() -> Self {
         Self {
-            tolerance: 1e-5,
+            tolerance: None,
             gap_tolerance: default_gap_tolerance(),
             max_iterations: 20000,
             require_convergence: false,
@@ -148,13 +163,25 @@ impl Default for SolverParams {
 }
 
 impl SolverParams {
+    /// The gradient rule's tolerance, given or default.
+    pub fn gradient_tolerance(&self) -> f64 {
+        self.tolerance.unwrap_or(DEFAULT_TOLERANCE)
+    }
+
+    /// The gradient rule of a stacked display: when a tolerance is given,
+    /// or when the gap rule is off; else `None` (the gap rule alone).
+    pub fn stacked_gradient_rule(&self) -> Option<f64> {
+        (self.tolerance.is_some() || self.gap_tolerance == 0.0).then(|| self.gradient_tolerance())
+    }
+
     /// Check ranges.
     pub fn validate(&self) -> Result<()> {
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(Error::param(format!(
-                "solver tolerance must be > 0, got {}",
-                self.tolerance
-            )));
+        if let Some(t) = self.tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::param(format!(
+                    "solver tolerance must be > 0, got {t}"
+                )));
+            }
         }
         if !(self.gap_tolerance.is_finite() && self.gap_tolerance >= 0.0) {
             return Err(Error::param(format!(
@@ -178,10 +205,12 @@ pub struct SolveInfo {
     /// Infinity norm of the projected per-pixel gradient (nepers) at the
     /// returned layers: zero exactly at the optimum.
     pub optimality: f64,
-    /// Whether `optimality <= tolerance` or `relative_gap <=
-    /// gap_tolerance` was reached.
+    /// Whether a stopping rule was met: the gap rule, or the gradient rule
+    /// `optimality <= tolerance`.
     pub converged: bool,
-    pub tolerance: f64,
+    /// The gradient rule's tolerance, where it applied.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
     /// Duality gap at the returned layers over every layer
     /// ([`super::Bounds::gap_term`]): a certificate `J - J* <= gap`
     /// (nepers^2). `None` for LED backlights, whose levels' problem is not
@@ -265,7 +294,7 @@ pub fn solve_with_fixed(
             objective,
             optimality: 0.0,
             converged: true,
-            tolerance: params.tolerance,
+            tolerance: params.stacked_gradient_rule(),
             gap: Some(0.0),
             relative_gap: Some(0.0),
             gap_tolerance: params.gap_tolerance,
@@ -292,7 +321,8 @@ pub fn solve_with_fixed(
     let mut restarts = 0;
     let mut iterations = 0;
     let mut last_opt = f64::INFINITY;
-    let mut last_rel_gap = f64::INFINITY;
+    // The gradient rule, if any (0: only an exact optimum meets it).
+    let grad_tol = params.stacked_gradient_rule().unwrap_or(0.0);
     // (J, gap) at the last evaluated point y.
     let mut last_y = (f64::INFINITY, f64::INFINITY);
     // The L-BFGS path's evaluator is kept for the final measure; FISTA
@@ -312,7 +342,7 @@ pub fn solve_with_fixed(
         let out = super::lbfgs::lbfgs(
             &mut prob,
             &mut flat,
-            params.tolerance,
+            grad_tol,
             params.max_iterations,
             callback,
         );
@@ -332,7 +362,6 @@ pub fn solve_with_fixed(
             let out = fused.step(&y, &x, &mut x_new, step, fixed);
             iterations += 1;
             last_opt = out.measure;
-            last_rel_gap = super::relative_gap(out.objective, out.gap);
             last_y = (out.objective, out.gap);
             callback(&IterationState {
                 iteration: iterations,
@@ -344,8 +373,8 @@ pub fn solve_with_fixed(
             // The point returned is x_new, one projected step past y: it is
             // no worse than y (a step of 1/L) and the final certificate is
             // measured there.
-            if out.measure <= params.tolerance
-                || last_rel_gap <= params.gap_tolerance
+            if out.measure <= grad_tol
+                || super::gap_certifies(out.objective, out.gap, params.gap_tolerance)
                 || iterations >= params.max_iterations
             {
                 x = x_new;
@@ -407,15 +436,19 @@ pub fn solve_with_fixed(
         .min(objective - last_y.0 + last_y.1)
         .max(0.0);
     let relative_gap = super::relative_gap(objective, gap);
-    let converged = optimality <= params.tolerance
-        || last_opt <= params.tolerance
-        || relative_gap <= params.gap_tolerance
-        || last_rel_gap <= params.gap_tolerance;
+    // The final gap is no larger than y's, so y's certificate carries over.
+    let certified = super::gap_certifies(objective, gap, params.gap_tolerance);
+    let converged = optimality <= grad_tol || last_opt <= grad_tol || certified;
     if params.require_convergence && !converged {
         return Err(Error::NotConverged {
             iterations,
-            optimality,
-            tolerance: params.tolerance,
+            reason: match params.stacked_gradient_rule() {
+                Some(t) => format!("optimality {optimality:.3e} > tolerance {t:.3e}"),
+                None => format!(
+                    "the duality gap proves J only within {relative_gap:.3e} of the optimum, > gap tolerance {:.3e}",
+                    params.gap_tolerance
+                ),
+            },
         });
     }
     let mut layers = Vec::with_capacity(nl);
@@ -426,7 +459,7 @@ pub fn solve_with_fixed(
         objective,
         optimality,
         converged,
-        tolerance: params.tolerance,
+        tolerance: params.stacked_gradient_rule(),
         gap: Some(gap),
         relative_gap: Some(relative_gap),
         gap_tolerance: params.gap_tolerance,
