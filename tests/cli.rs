@@ -988,8 +988,8 @@ fn stopping_rules_from_the_command_line() {
 fn memory_budget_tiles_the_solve() {
     let d = tempfile::tempdir().unwrap();
     let sample = common::root().join("samples/studio.exr");
-    // Tolerance 1e-7: at the default 1e-5 the untiled solve's own views
-    // lie 6.1e-3 from its 1e-7 solution, more than tiling changes them.
+    // Gradient tolerance 1e-7: at 1e-5 the untiled solve's own views lie
+    // 6.1e-3 from its 1e-7 solution, more than tiling changes them.
     // Float views: half floats would round the views by up to 2^-11.
     let common_args = [
         "--layers",

@@ -323,8 +323,8 @@ pub fn solve_with_fixed(
     let mut last_opt = f64::INFINITY;
     // The gradient rule, if any (0: only an exact optimum meets it).
     let grad_tol = params.stacked_gradient_rule().unwrap_or(0.0);
-    // (J, gap) at the last evaluated point y.
-    let mut last_y = (f64::INFINITY, f64::INFINITY);
+    // (J, gap) at FISTA's last evaluated point y.
+    let mut last_y = None;
     // The L-BFGS path's evaluator is kept for the final measure; FISTA
     // makes its own after the loop, so that the loop's and the final
     // point's buffers are not held together.
@@ -362,7 +362,7 @@ pub fn solve_with_fixed(
             let out = fused.step(&y, &x, &mut x_new, step, fixed);
             iterations += 1;
             last_opt = out.measure;
-            last_y = (out.objective, out.gap);
+            last_y = Some((out.objective, out.gap));
             callback(&IterationState {
                 iteration: iterations,
                 max_iterations: params.max_iterations,
@@ -430,11 +430,13 @@ pub fn solve_with_fixed(
             gap += gp;
         }
     }
-    // J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step past y): the
-    // smaller of the two certificates.
-    let gap = (gap / np as f64)
-        .min(objective - last_y.0 + last_y.1)
-        .max(0.0);
+    // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
+    // past y): the smaller of the two certificates.
+    let mut gap = gap / np as f64;
+    if let Some((j_y, gap_y)) = last_y {
+        gap = gap.min(objective - j_y + gap_y);
+    }
+    let gap = gap.max(0.0);
     let relative_gap = super::relative_gap(objective, gap);
     // The final gap is no larger than y's, so y's certificate carries over.
     let certified = super::gap_certifies(objective, gap, params.gap_tolerance);
