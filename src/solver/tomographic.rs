@@ -105,11 +105,13 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
         }
     }
     fn measure(&self, x: &[f64], g: &[f64]) -> f64 {
-        x.par_iter()
-            .zip(g.par_iter())
-            .enumerate()
-            .map(|(i, (&v, &gr))| (v - self.bounds[i / self.np].clamp(v - gr)).abs())
-            .reduce(|| 0.0, f64::max)
+        let np = self.np;
+        (0..self.bounds.len())
+            .map(|k| {
+                let r = k * np..(k + 1) * np;
+                measure_and_gap(&x[r.clone()], &g[r], self.bounds[k], |_| false).0
+            })
+            .fold(0.0, f64::max)
     }
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         x.par_iter()
@@ -122,25 +124,48 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
             .collect()
     }
     /// The duality gap over the rear layers (the eliminated front adds
-    /// nothing), summed in chunks in order.
+    /// nothing).
     fn certified(&self, x: &[f64], g: &[f64], j: f64) -> bool {
         let np = self.np;
-        let gap: f64 = x
-            .par_chunks(4096)
-            .zip(g.par_chunks(4096))
-            .enumerate()
-            .map(|(c, (xc, gc))| {
-                xc.iter()
-                    .zip(gc)
-                    .enumerate()
-                    .map(|(i, (&v, &gr))| self.bounds[(c * 4096 + i) / np].gap_term(v, gr))
-                    .sum::<f64>()
+        let gap: f64 = (0..self.bounds.len())
+            .map(|k| {
+                let r = k * np..(k + 1) * np;
+                measure_and_gap(&x[r.clone()], &g[r], self.bounds[k], |_| false).1
             })
-            .collect::<Vec<f64>>()
-            .iter()
             .sum();
         super::gap_certifies(j, gap / np as f64, self.gap_tolerance)
     }
+}
+
+/// Over one plane `a` with per-pixel gradient `g`, leaving out pixels
+/// `skip(p)`: the projected-gradient infinity norm and the sum of the
+/// duality gap's terms ([`Bounds::gap_term`]), in chunks summed in order
+/// so that neither depends on the thread count.
+fn measure_and_gap(
+    a: &[f64],
+    g: &[f64],
+    b: Bounds,
+    skip: impl Fn(usize) -> bool + Sync,
+) -> (f64, f64) {
+    const CHUNK: usize = 4096;
+    let parts: Vec<(f64, f64)> = a
+        .par_chunks(CHUNK)
+        .zip(g.par_chunks(CHUNK))
+        .enumerate()
+        .map(|(c, (ac, gc))| {
+            let (mut m, mut gap) = (0.0f64, 0.0);
+            for (i, (&v, &gr)) in ac.iter().zip(gc).enumerate() {
+                if !skip(c * CHUNK + i) {
+                    m = m.max((v - b.clamp(v - gr)).abs());
+                    gap += b.gap_term(v, gr);
+                }
+            }
+            (m, gap)
+        })
+        .collect();
+    parts
+        .into_iter()
+        .fold((0.0f64, 0.0), |(m, gap), (pm, pg)| (m.max(pm), gap + pg))
 }
 
 fn default_gap_tolerance() -> f64 {
@@ -407,28 +432,9 @@ pub fn solve_with_fixed(
     let mut gap = 0.0;
     let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter().take(free)).collect();
     for (k, a) in all.iter().enumerate() {
-        let bk = bounds[k];
-        // In chunks summed in order, so that the gap does not depend on
-        // the thread count.
-        let parts: Vec<(f64, f64)> = a
-            .par_chunks(4096)
-            .zip(ev.grad[k].par_chunks(4096))
-            .enumerate()
-            .map(|(c, (ac, gc))| {
-                let (mut m, mut gp) = (0.0f64, 0.0);
-                for (i, (&v, &gr)) in ac.iter().zip(gc).enumerate() {
-                    if !(k > 0 && held(k - 1, c * 4096 + i)) {
-                        m = m.max((v - bk.clamp(v - gr)).abs());
-                        gp += bk.gap_term(v, gr);
-                    }
-                }
-                (m, gp)
-            })
-            .collect();
-        for (m, gp) in parts {
-            optimality = optimality.max(m);
-            gap += gp;
-        }
+        let (m, gp) = measure_and_gap(a, &ev.grad[k], bounds[k], |p| k > 0 && held(k - 1, p));
+        optimality = optimality.max(m);
+        gap += gp;
     }
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
     // past y): the smaller of the two certificates.
