@@ -281,8 +281,9 @@ fn rear_step_lanes<const HELD: bool>(
             quad[j] += yv * (h - 2.0 * bv);
             let gr = g * (h - bv);
             let free = bound.clamp(yv - step * gr);
-            let nx = if HELD && held[p] { yv } else { free };
-            if !(HELD && held[p]) {
+            let hold = HELD && held[p];
+            let nx = if hold { yv } else { free };
+            if !hold {
                 gap[j] += bound.gap_term(yv, gr);
             }
             let d = yv - nx;

@@ -12,14 +12,14 @@ pub(crate) trait Problem {
     fn eval(&mut self, x: &[f64]) -> (f64, Vec<f64>, f64);
     /// Euclidean projection onto the feasible set.
     fn project(&self, x: &mut [f64]);
-    /// Stationarity measure, zero exactly at a stationary point.
-    fn measure(&self, x: &[f64], g: &[f64]) -> f64;
+    /// Stationarity measure, zero exactly at a stationary point, and the
+    /// duality gap (`J - J* <= gap`) where the problem has one.
+    fn measure(&self, x: &[f64], g: &[f64]) -> (f64, Option<f64>);
     /// Variables held at a bound by the gradient (left out of the step).
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool>;
-    /// Whether a certificate other than the measure (a duality gap) says
-    /// the point at `x` with gradient `g` and objective `j` is good enough.
-    fn certified(&self, _x: &[f64], _g: &[f64], _j: f64) -> bool {
-        false
+    /// The gap rule's tolerance ([`super::gap_certifies`]); 0: no gap rule.
+    fn gap_tolerance(&self) -> f64 {
+        0.0
     }
 }
 
@@ -40,7 +40,8 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// 10) on the variables not held at a bound, a projected backtracking
 /// (Armijo) line search, and a projected-gradient step whenever the
 /// quasi-Newton direction does not descend. Stops when the problem's
-/// stationarity measure is at most `tol` or [`Problem::certified`] holds.
+/// stationarity measure is at most `tol` or the problem's gap proves its
+/// objective within [`Problem::gap_tolerance`] of the optimum.
 pub(crate) fn lbfgs(
     obj: &mut dyn Problem,
     x: &mut Vec<f64>,
@@ -51,11 +52,13 @@ pub(crate) fn lbfgs(
     const MEMORY: usize = 10;
     obj.project(x);
     let (mut f, mut g, j0) = obj.eval(x);
-    let measure = |obj: &dyn Problem, x: &[f64], g: &[f64]| obj.measure(x, g);
-    let mut m = measure(obj, x, &g);
+    let gap_tol = obj.gap_tolerance();
+    let certified =
+        |gap: Option<f64>, j: f64| gap.is_some_and(|gp| super::gap_certifies(j, gp, gap_tol));
+    let (mut m, gap0) = obj.measure(x, &g);
     let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
     let mut it = 0;
-    let mut done = obj.certified(x, &g, j0);
+    let mut done = certified(gap0, j0);
     while m > tol && !done && it < max_iter {
         it += 1;
         let held = obj.held(x, &g);
@@ -116,14 +119,15 @@ pub(crate) fn lbfgs(
         *x = x_new;
         f = f_new;
         g = g_new;
-        m = measure(obj, x, &g);
-        done = obj.certified(x, &g, j_new);
+        let gap;
+        (m, gap) = obj.measure(x, &g);
+        done = certified(gap, j_new);
         callback(&IterationState {
             iteration: it,
             max_iterations: max_iter,
             objective: j_new,
             optimality: m,
-            gap: None,
+            gap,
         });
         if stalled {
             break;

@@ -240,9 +240,9 @@ impl<'a> super::lbfgs::Problem for Joint<'a> {
     fn project(&self, x: &mut [f64]) {
         Joint::project(self, x)
     }
-    fn measure(&self, x: &[f64], g: &[f64]) -> f64 {
+    fn measure(&self, x: &[f64], g: &[f64]) -> (f64, Option<f64>) {
         let (a, b) = self.measures(x, g);
-        a.max(b)
+        (a.max(b), None)
     }
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         Joint::held(self, x, g)

@@ -104,14 +104,20 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
                 .for_each(|v| *v = b.clamp(*v));
         }
     }
-    fn measure(&self, x: &[f64], g: &[f64]) -> f64 {
+    /// The projected-gradient norm and the duality gap over the rear
+    /// layers (the eliminated front adds nothing), in one pass.
+    fn measure(&self, x: &[f64], g: &[f64]) -> (f64, Option<f64>) {
         let np = self.np;
-        (0..self.bounds.len())
+        let (m, gap) = (0..self.bounds.len())
             .map(|k| {
                 let r = k * np..(k + 1) * np;
-                measure_and_gap(&x[r.clone()], &g[r], self.bounds[k], |_| false).0
+                measure_and_gap(&x[r.clone()], &g[r], self.bounds[k], |_| false)
             })
-            .fold(0.0, f64::max)
+            .fold((0.0f64, 0.0), |(m, gap), (pm, pg)| (m.max(pm), gap + pg));
+        (m, Some(gap / np as f64))
+    }
+    fn gap_tolerance(&self) -> f64 {
+        self.gap_tolerance
     }
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         x.par_iter()
@@ -122,18 +128,6 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
                 (v <= b.lo + 1e-12 && gr > 0.0) || (v >= b.hi - 1e-12 && gr < 0.0)
             })
             .collect()
-    }
-    /// The duality gap over the rear layers (the eliminated front adds
-    /// nothing).
-    fn certified(&self, x: &[f64], g: &[f64], j: f64) -> bool {
-        let np = self.np;
-        let gap: f64 = (0..self.bounds.len())
-            .map(|k| {
-                let r = k * np..(k + 1) * np;
-                measure_and_gap(&x[r.clone()], &g[r], self.bounds[k], |_| false).1
-            })
-            .sum();
-        super::gap_certifies(j, gap / np as f64, self.gap_tolerance)
     }
 }
 
