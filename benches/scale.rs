@@ -7,6 +7,8 @@
 //!     cargo bench --bench scale -- --scipy      # also trf / L-BFGS-B side by side
 //!     cargo bench --bench scale -- --4k         # include 3840x2160
 //!     cargo bench --bench scale -- --tiles      # tiled solves: seams, memory
+//!     cargo bench --bench scale -- --huge [N] [MAXIT]  # an N x N print (16384)
+//!                                               # under the default budget
 //!
 //! Each case runs in a child process (this binary with `--case`), so that
 //! its peak RSS (`VmHWM`) is its own. Under `cargo test` (no `--bench`
@@ -53,6 +55,38 @@ fn synthetic_exr(path: &Path, w: usize, h: usize) {
     Image::from_layer(layer).write().to_file(path).unwrap();
 }
 
+/// The same frame as [`synthetic_exr`], streamed to a half-float,
+/// ZIP-compressed EXR pixel by pixel (no image-sized buffer: for inputs
+/// larger than the job that reads them may hold twice).
+fn synthetic_exr_streamed(path: &Path, w: usize, h: usize) {
+    use exr::prelude::*;
+    let (wf, hf) = (w as f32, h as f32);
+    let pixel = move |pos: Vec2<usize>| {
+        let (x, y) = (pos.0 as f32 / wf, pos.1 as f32 / hf);
+        let base = 0.02 + 0.4 * (0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos()).powi(2);
+        let tex = 0.05 * ((97.0 * x).sin() * (61.0 * y).sin());
+        let spot =
+            if ((x * 12.0).fract() - 0.5).abs() < 0.03 && ((y * 6.0).fract() - 0.5).abs() < 0.05 {
+                20.0
+            } else {
+                0.0
+            };
+        let v = (base + tex).max(0.001) + spot;
+        (
+            f16::from_f32(v * (0.9 + 0.2 * x)),
+            f16::from_f32(v),
+            f16::from_f32(v * (1.1 - 0.2 * y)),
+        )
+    };
+    let layer = Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        SpecificChannels::rgb(pixel),
+    );
+    Image::from_layer(layer).write().to_file(path).unwrap();
+}
+
 fn peak_rss_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -68,7 +102,9 @@ fn peak_rss_mib() -> f64 {
 }
 
 /// One child-process case, parsed from the arguments after `--case`:
-/// `W H LAYERS VIEWS RULE PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]`,
+/// `W H LAYERS VIEWS RULE PRESET METHOD [BUDGET_MIB|0] [MAX_ITERATIONS]
+/// [INPUT]` (INPUT: an existing EXR of that size instead of a synthetic
+/// one),
 /// where `RULE` is `default` (the solver's defaults), `gap:F` (the gap rule
 /// alone, tolerance F), `gap:F:T` (gap tolerance F and gradient tolerance
 /// T, the first met stops) or a number (the gradient rule alone).
@@ -83,6 +119,7 @@ struct Case {
     method: l3d_hdr::solver::Method,
     max_memory_mib: Option<u64>,
     max_iterations: Option<usize>,
+    input: Option<PathBuf>,
 }
 
 impl Case {
@@ -113,6 +150,7 @@ impl Case {
             },
             max_memory_mib: a.get(7).and_then(|m| m.parse().ok()).filter(|&m| m > 0),
             max_iterations: a.get(8).and_then(|m| m.parse().ok()),
+            input: a.get(9).map(PathBuf::from),
         }
     }
 }
@@ -130,11 +168,18 @@ fn run_case(c: &Case) {
         method,
         max_memory_mib,
         max_iterations,
+        ref input,
     } = *c;
     let preset = preset.as_str();
     let dir = tempfile::tempdir().unwrap();
-    let input = dir.path().join("in.exr");
-    synthetic_exr(&input, w, h);
+    let input = match input {
+        Some(p) => p.clone(),
+        None => {
+            let p = dir.path().join("in.exr");
+            synthetic_exr(&p, w, h);
+            p
+        }
+    };
     let cfg = DecomposeConfig {
         input,
         output_dir: dir.path().join("out"),
@@ -164,7 +209,7 @@ fn run_case(c: &Case) {
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
@@ -172,7 +217,9 @@ fn run_case(c: &Case) {
         peak_rss_mib(),
         r.solver
             .relative_gap
-            .map_or("-".to_string(), |g| format!("{g:.2e}"))
+            .map_or("-".to_string(), |g| format!("{g:.2e}")),
+        r.solver.tiles.as_ref().map_or(1, |t| t.count),
+        cfg.max_memory_mib
     );
 }
 
@@ -197,6 +244,20 @@ fn main() {
     }
     if args.iter().any(|a| a == "--tiles") {
         tiles(&PathBuf::from(&args[0]));
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--make-input") {
+        let n = |k: usize| args[i + k].parse::<usize>().expect("size");
+        synthetic_exr_streamed(Path::new(&args[i + 1]), n(2), n(3));
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--huge") {
+        let num = |k: usize, d: usize| {
+            args.get(i + k)
+                .and_then(|v| v.parse::<usize>().ok())
+                .unwrap_or(d)
+        };
+        huge(&PathBuf::from(&args[0]), num(1, 16384), num(2, 20));
         return;
     }
     let exe = PathBuf::from(&args[0]);
@@ -368,8 +429,16 @@ fn tiles(exe: &Path) {
     let t_full = s.elapsed().as_secs_f64();
     let plan = tiled::TilePlan::new(683).unwrap();
     let s = Instant::now();
-    let (tl, tinfo, ti) =
-        tiled::solve(&d, &op, &t, &p, &plan, &mut |_, _| {}, &mut |_| {}).unwrap();
+    let tiled::TiledSolution {
+        layers: tl32,
+        info: tinfo,
+        tiles: ti,
+        ..
+    } = tiled::solve(&d, &op, &t, &p, &plan, &mut |_, _| {}, &mut |_| {}).unwrap();
+    let tl: Vec<Vec<f64>> = tl32
+        .iter()
+        .map(|l| l.iter().map(|&v| v as f64).collect())
+        .collect();
     let t_tiled = s.elapsed().as_secs_f64();
     let proj = Projector::new(Geometry::new(&d, n, n));
     let fr: Vec<&[f64]> = full.iter().map(|l| l.as_slice()).collect();
@@ -426,6 +495,53 @@ fn tiles(exe: &Path) {
             ),
             None => eprintln!("2048x2048 case failed"),
         }
+    }
+}
+
+/// A huge print end to end under the default memory budget (half the RAM):
+/// an `n x n` synthetic frame, 3 layers, `paper-hdr-3`, at most `max_it`
+/// iterations per tile (a converged 16384^2 solve takes hours on two cores;
+/// this measures memory, the tiling and the output path).
+fn huge(exe: &Path, n: usize, max_it: usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("huge.exr");
+    let t = Instant::now();
+    let made = Command::new(exe)
+        .arg("--make-input")
+        .arg(&input)
+        .arg(n.to_string())
+        .arg(n.to_string())
+        .status()
+        .expect("input generation");
+    assert!(made.success(), "input generation failed");
+    let mib = std::fs::metadata(&input)
+        .map(|m| m.len() >> 20)
+        .unwrap_or(0);
+    eprintln!(
+        "{n}x{n} input: {mib} MiB, written in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    let a: Vec<String> = [
+        n.to_string(),
+        n.to_string(),
+        "3".into(),
+        "7".into(),
+        "default".into(),
+        "paper-hdr-3".into(),
+        "fista".into(),
+        "0".into(),
+        max_it.to_string(),
+        input.display().to_string(),
+    ]
+    .to_vec();
+    println!("\n| size | budget (MiB) | tiles | wall (s) | solve (s) | iterations (slowest tile) | objective | certified within | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    match child(exe, &a) {
+        Some(r) => println!(
+            "| {n}x{n} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r[12], r[11], r[4], r[5], r[6], r[7], r[10], r[9]
+        ),
+        None => eprintln!("{n}x{n} case failed"),
     }
 }
 

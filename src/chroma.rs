@@ -4,8 +4,10 @@
 //! every view, so each channel's optimum is per pixel: the mean over views
 //! of that channel's residual absorbance, clamped to the front bounds.
 
-use crate::projector::NormalOperator;
+use crate::display::Display;
+use crate::projector::{NormalOperator, Sample};
 use crate::solver::Bounds;
+use rayon::prelude::*;
 
 /// Front-layer absorbance for one channel's target absorbance `target_c`,
 /// given the rear layers' mean view `rear_mean` (see
@@ -30,4 +32,29 @@ pub fn front_layers(
         .iter()
         .map(|t| front_channel(t, &m, front))
         .collect()
+}
+
+/// The front layer's colour transmittances in place: `rgb`, the
+/// working-space image (interleaved RGB), becomes `exp(-front_c)` for each
+/// channel, `front_c = clamp(A*_c - rear_mean)` with `A*_c` the channel's
+/// target absorbance at the luminance target's `scale`
+/// ([`crate::target::absorbance_of`]). The same values as
+/// [`front_layers`] (then `exp`), without holding the channel targets: what
+/// large jobs need.
+pub fn front_transmittance_in_place<M: Sample>(
+    rgb: &mut [f32],
+    rear_mean: &[M],
+    scale: f64,
+    display: &Display,
+    front: Bounds,
+) {
+    assert_eq!(rgb.len(), 3 * rear_mean.len());
+    rgb.par_chunks_mut(3)
+        .zip(rear_mean.par_iter())
+        .for_each(|(px, &m)| {
+            for v in px.iter_mut() {
+                let (a, _) = crate::target::absorbance_of_sample(*v as f64, scale, display);
+                *v = (-front.clamp(a - m.into())).exp() as f32;
+            }
+        });
 }

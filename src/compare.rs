@@ -450,7 +450,7 @@ fn run_mode(
     let bounds = solver::Bounds::of_display(display);
     let front_rgb = crate::chroma::front_layers(
         op,
-        &prep.channel_targets,
+        &(0..3).map(|c| prep.channel_target(c)).collect::<Vec<_>>(),
         &solution.rear_planes(),
         bounds[0],
     );
@@ -718,17 +718,15 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         sections
             .push_str("</div><h3>Views (tone-mapped) and |log10 error|</h3><div class=\"row\">");
         for (vname, tx, ty) in &views {
-            let front_t: Vec<Vec<f32>> = run
-                .front_rgb
-                .iter()
-                .map(|c| c.iter().map(|v| (-v).exp() as f32).collect())
+            let front_t: Vec<f32> = (0..w * h)
+                .flat_map(|p| run.front_rgb.iter().map(move |c| (-c[p]).exp() as f32))
                 .collect();
             let planes = crate::simulate::render_view_rgb(
                 display,
                 w,
                 h,
                 &front_t,
-                &run.solution.rear_planes(),
+                &run.solution.planes()[1..],
                 (*tx, *ty),
                 1.0,
             );

@@ -13,7 +13,7 @@ use crate::io::{self, write, ReadOptions, SampleRule};
 use crate::lut::{self, ResponseLut};
 use crate::model::Geometry;
 use crate::print::{self, PrintOptions};
-use crate::projector::NormalOperator;
+use crate::projector::{NormalOperator, Sample};
 use crate::report::{
     BacklightReport, InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION,
 };
@@ -132,12 +132,29 @@ pub fn default_max_memory_mib() -> u64 {
     total_kib / 1024 / 2
 }
 
-/// Bytes the job holds per pixel for `layers` planes besides the solver's
-/// state (input, targets, layers, front colour, outputs being written).
-/// Measured: a 2048x2048 frame with 3 layers under a 640 MiB budget, solved
-/// in tiles, peaked at 634 MiB with 112 here; 128 leaves a margin.
+/// Bytes an untiled job holds per pixel for `layers` planes besides the
+/// solver's state (input, target, layers, front colour, outputs being
+/// written). Measured: a 2048x2048 frame with 3 layers peaked at 634 MiB
+/// with 112 here (before tiled jobs got their own, leaner accounting); 128
+/// leaves a margin.
 pub fn pipeline_bytes_per_pixel(layers: usize) -> u64 {
     (8 * layers + 104) as u64
+}
+
+/// Bytes a tiled job holds per pixel during its solve, besides one tile's
+/// solver state: the working-space image (12, `f32` RGB), the target (8)
+/// and the rear layers (4 each, `f32`), with 8 of margin.
+pub fn tiled_solve_bytes_per_pixel(layers: usize) -> u64 {
+    (4 * layers + 24) as u64
+}
+
+/// A tiled job's peak per pixel outside its solve: reading (the file's
+/// channels and the image), then after the solve the image turned front
+/// colour (12), the layers (4 each), and the largest output being written
+/// (the front layer's four `f32` channels, 16; the target is dropped
+/// first), with 4 of margin.
+pub fn tiled_job_bytes_per_pixel(layers: usize) -> u64 {
+    (4 * layers + 32) as u64
 }
 
 /// Bytes the tomographic solver's state takes per solved pixel (iterates,
@@ -192,17 +209,25 @@ pub fn tile_plan(
     if np * bytes_per_pixel(planes) <= budget {
         return Ok(None);
     }
-    let left = budget.saturating_sub(np * pipeline_bytes_per_pixel(planes));
+    let too_large = |needed: u64| Error::TooLarge {
+        what: format!("a {w}x{h} image, even solved in the smallest tiles,"),
+        needed_mib: needed >> 20,
+        limit_mib: cfg.max_memory_mib,
+    };
+    let outside = np * tiled_job_bytes_per_pixel(planes);
+    if outside > budget {
+        return Err(too_large(outside));
+    }
+    let left = budget.saturating_sub(np * tiled_solve_bytes_per_pixel(planes));
     solver::tiled::TilePlan::for_region_pixels(left / solver_bytes_per_pixel(planes))
         .map(Some)
-        .ok_or_else(|| Error::TooLarge {
-            what: format!("a {w}x{h} image, even solved in the smallest tiles,"),
-            needed_mib: (np * pipeline_bytes_per_pixel(planes)
-                + (4 * solver::tiled::DEFAULT_BLEND_PX + 2 * solver::tiled::DEFAULT_HALO_PX).pow(2)
-                    as u64
-                    * solver_bytes_per_pixel(planes))
-                >> 20,
-            limit_mib: cfg.max_memory_mib,
+        .ok_or_else(|| {
+            too_large(
+                np * tiled_solve_bytes_per_pixel(planes)
+                    + (4 * solver::tiled::DEFAULT_BLEND_PX + 2 * solver::tiled::DEFAULT_HALO_PX)
+                        .pow(2) as u64
+                        * solver_bytes_per_pixel(planes),
+            )
         })
 }
 
@@ -243,11 +268,6 @@ pub struct Outcome {
     pub output_dir: PathBuf,
 }
 
-fn to_transmittance(a: &[f64]) -> Vec<f32> {
-    use rayon::prelude::*;
-    a.par_iter().map(|v| (-v).exp() as f32).collect()
-}
-
 /// What every job that decomposes an image needs before its solve: the
 /// display, the colour setup, the working-space image and the targets.
 pub struct Prepared {
@@ -263,8 +283,6 @@ pub struct Prepared {
     /// The input's size before downsampling.
     pub input_size: (usize, usize),
     pub tgt: target::Target,
-    /// Each channel's target absorbance.
-    pub channel_targets: Vec<Vec<f64>>,
     pub channel_clipped_low: [f64; 3],
     pub channel_clipped_high: [f64; 3],
 }
@@ -314,7 +332,7 @@ pub fn prepare(
         // Stacked solves can be tiled, so then only the rest of the job
         // must fit; LED solves cannot.
         bytes_per_pixel: if can_tile && display.led.is_none() {
-            pipeline_bytes_per_pixel(display.num_planes())
+            tiled_job_bytes_per_pixel(display.num_planes())
         } else {
             bytes_per_pixel(display.num_planes())
         },
@@ -331,8 +349,7 @@ pub fn prepare(
         );
     }
     let (in_w, in_h) = (original.width, original.height);
-    let mut img = original.downsample(cfg.downsample);
-    drop(original);
+    let mut img = original.into_downsampled(cfg.downsample);
     stage("read", t, timings);
 
     progress(Progress::Stage("colour"));
@@ -360,21 +377,16 @@ pub fn prepare(
     let t = Instant::now();
     let (w, h) = (img.width, img.height);
     let tgt = target::build(&y, w, h, &display, cfg.peak)?;
-    let mut channel_targets = Vec::with_capacity(3);
+    // Each channel's target is computed where it is used (chroma), from
+    // the image: here only its clipping is counted, so that no extra
+    // image-sized planes are held.
     let mut ch_lo = [0.0; 3];
     let mut ch_hi = [0.0; 3];
     for c in 0..3 {
-        let vals: Vec<f64> = img
-            .rgb
-            .iter()
-            .skip(c)
-            .step_by(3)
-            .map(|&v| v as f64)
-            .collect();
-        let (a, lo, hi) = target::absorbance_of(&vals, tgt.scale, &display);
+        let (lo, hi) =
+            target::clipped_counts(img.rgb.iter().skip(c).step_by(3), tgt.scale, &display);
         ch_lo[c] = lo as f64 / (w * h) as f64;
         ch_hi[c] = hi as f64 / (w * h) as f64;
-        channel_targets.push(a);
     }
     drop(y);
     stage("target", t, timings);
@@ -389,10 +401,25 @@ pub fn prepare(
         img,
         input_size: (in_w, in_h),
         tgt,
-        channel_targets,
         channel_clipped_low: ch_lo,
         channel_clipped_high: ch_hi,
     })
+}
+
+impl Prepared {
+    /// Channel `c`'s target absorbance (`A*` of R, G or B with the
+    /// luminance target's scale), computed from the image.
+    pub fn channel_target(&self, c: usize) -> Vec<f64> {
+        let vals: Vec<f64> = self
+            .img
+            .rgb
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .map(|&v| v as f64)
+            .collect();
+        target::absorbance_of(&vals, self.tgt.scale, &self.display).0
+    }
 }
 
 /// A drive image's entry in the print layout: file name, width and height
@@ -424,27 +451,192 @@ impl<'a> OutputJob<'a> {
 /// (each is written whole under a temporary name, then renamed).
 fn run_output_jobs(
     jobs: Vec<OutputJob<'_>>,
+    one_at_a_time: bool,
     finished: &mut dyn FnMut(usize),
 ) -> Vec<Result<Option<LayoutEntry>>> {
     use rayon::prelude::*;
     let (tx, rx) = std::sync::mpsc::channel::<usize>();
+    let run = |tx: &mut std::sync::mpsc::Sender<usize>, job: OutputJob<'_>| {
+        let files = job.names.len();
+        let r = (job.work)();
+        // The receiver outlives every sender.
+        let _ = tx.send(files);
+        r
+    };
     std::thread::scope(|s| {
         let worker = s.spawn(move || {
-            jobs.into_par_iter()
-                .map_with(tx, |tx, job| {
-                    let files = job.names.len();
-                    let r = (job.work)();
-                    // The receiver outlives every sender.
-                    let _ = tx.send(files);
-                    r
-                })
-                .collect::<Vec<_>>()
+            if one_at_a_time {
+                // Each job is still parallel inside.
+                let mut tx = tx;
+                jobs.into_iter()
+                    .map(|job| run(&mut tx, job))
+                    .collect::<Vec<_>>()
+            } else {
+                jobs.into_par_iter().map_with(tx, run).collect::<Vec<_>>()
+            }
         });
         for files in rx {
             finished(files);
         }
         worker.join().expect("an output job panicked")
     })
+}
+
+/// A solve's result: the whole image's (the solver's `f64` layers), or a
+/// tiled one's (`f32` layers, the rear mean).
+enum Solved {
+    Whole(solver::Decomposition),
+    Tiled(solver::tiled::TiledSolution),
+}
+
+/// What every output job of `decompose` reads.
+struct OutputContext<'a> {
+    dir: &'a Path,
+    w: usize,
+    h: usize,
+    display: &'a Display,
+    print: &'a PrintOptions,
+    chroma_tag: Option<exr::meta::attribute::Chromaticities>,
+    view_precision: write::ExrPrecision,
+    /// Input units per cd/m^2 (the target's scale).
+    scale: f64,
+    /// The front layer's colour transmittance, interleaved RGB.
+    front_t: &'a [f32],
+    /// Written views: name and angles (degrees).
+    views: &'a [(String, f64, f64)],
+}
+
+impl<'a> OutputContext<'a> {
+    /// The jobs that write every layer (EXR, then the drive images through
+    /// its LUT) and every view, in report order. `planes` are the model's
+    /// planes (the `layers` layers, then any backlight plane).
+    fn jobs<T: Sample>(
+        &self,
+        planes: &[&'a [T]],
+        layers: usize,
+        luts: Vec<ResponseLut>,
+    ) -> Vec<OutputJob<'a>> {
+        use rayon::prelude::*;
+        let Self {
+            dir,
+            w,
+            h,
+            display,
+            print,
+            chroma_tag,
+            view_precision,
+            scale,
+            front_t,
+            views,
+        } = *self;
+        let np = w * h;
+        let mut jobs: Vec<OutputJob> = Vec::new();
+        for (k, (&a, lut)) in planes[..layers].iter().zip(luts).enumerate() {
+            let name = format!("layer-{k}.exr");
+            jobs.push(OutputJob::new(vec![name.clone()], move || {
+                let y_t: Vec<f32> = a.par_iter().map(|&v| (-v.into()).exp() as f32).collect();
+                let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
+                    let mut c: Vec<(&str, Vec<f32>)> = ["R", "G", "B"]
+                        .into_iter()
+                        .enumerate()
+                        .map(|(c, n)| (n, front_t.iter().skip(c).step_by(3).copied().collect()))
+                        .collect();
+                    c.push(("Y", y_t));
+                    c
+                } else {
+                    vec![("Y", y_t)]
+                };
+                write::write_exr(
+                    &dir.join(&name),
+                    w,
+                    h,
+                    channels,
+                    write::ExrPrecision::Float,
+                    chroma_tag,
+                )?;
+                Ok(None)
+            }));
+            // Drive values through the layer's response LUT, printed at
+            // size; converted a block of rows at a time (the LUT works on
+            // interleaved RGB).
+            let names = vec![format!("layer-{k}.tif"), format!("layer-{k}.png")];
+            jobs.push(OutputJob::new(names.clone(), move || {
+                let nch = if k == 0 { 3 } else { 1 };
+                let mut codes = vec![0u16; nch * np];
+                const BLOCK: usize = 1 << 14;
+                // (The LUT's processor is not shared between threads.)
+                codes.chunks_mut(nch * BLOCK).enumerate().try_for_each(
+                    |(bi, out)| -> Result<()> {
+                        let p0 = bi * BLOCK;
+                        let n = out.len() / nch;
+                        let mut inter = if k == 0 {
+                            front_t[3 * p0..3 * (p0 + n)].to_vec()
+                        } else {
+                            a[p0..p0 + n]
+                                .iter()
+                                .flat_map(|&v| [(-v.into()).exp() as f32; 3])
+                                .collect()
+                        };
+                        lut.to_drive(&mut inter)?;
+                        for (o, px) in out.chunks_exact_mut(nch).zip(inter.chunks_exact(3)) {
+                            for (c, v) in o.iter_mut().zip(px) {
+                                *c = lut::to_code16(*v);
+                            }
+                        }
+                        Ok(())
+                    },
+                )?;
+                let img = print::prepare(&codes, w, h, nch, display.pitch_mm, k, print);
+                drop(codes);
+                type Writer = fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>;
+                for (name, f) in names
+                    .iter()
+                    .zip([write::write_tiff16 as Writer, write::write_png16 as Writer])
+                {
+                    f(
+                        &dir.join(name),
+                        img.width,
+                        img.height,
+                        nch,
+                        &img.codes,
+                        img.pitch_mm,
+                    )?;
+                }
+                Ok(Some((
+                    names[1].clone(),
+                    img.width as f64 * img.pitch_mm,
+                    img.height as f64 * img.pitch_mm,
+                )))
+            }));
+        }
+        let rear: Vec<&'a [T]> = planes[1..].to_vec();
+        for (name, tx, ty) in views {
+            let file = format!("{name}.exr");
+            let (tx, ty) = (*tx, *ty);
+            let rear = rear.clone();
+            jobs.push(OutputJob::new(vec![file.clone()], move || {
+                let [r, g, b] =
+                    simulate::render_view_rgb(display, w, h, front_t, &rear, (tx, ty), scale);
+                // Half floats unless asked for floats or a value would not fit.
+                let precision = match view_precision {
+                    write::ExrPrecision::Half => {
+                        write::ExrPrecision::half_if_it_fits(&[&r, &g, &b])
+                    }
+                    p => p,
+                };
+                write::write_exr(
+                    &dir.join(&file),
+                    w,
+                    h,
+                    vec![("R", r), ("G", g), ("B", b)],
+                    precision,
+                    chroma_tag,
+                )?;
+                Ok(None)
+            }));
+        }
+        jobs
+    }
 }
 
 /// Run `decompose`.
@@ -465,13 +657,20 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         img,
         input_size: (in_w, in_h),
         tgt,
-        channel_targets,
         channel_clipped_low: ch_lo,
         channel_clipped_high: ch_hi,
     } = prepare(cfg, true, progress, &mut timings)?;
     let (w, h) = (img.width, img.height);
+    let io::InputImage {
+        rgb: mut front_t,
+        info: input_info,
+        ..
+    } = img;
 
     let plan = tile_plan(cfg, &display, w, h)?;
+    // A tiled job is bound by memory: its outputs are written one at a
+    // time, and the target is dropped before them.
+    let memory_bound = plan.is_some();
 
     // Everything is validated: now the output folder may be touched.
     write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
@@ -479,50 +678,67 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     progress(Progress::Stage("solve"));
     let t = Instant::now();
     let geometry = Geometry::new(&display, w, h);
-    let op = NormalOperator::new(geometry.clone());
     let bounds = Bounds::of_display(&display);
-    let solution = match plan {
-        Some(plan) => {
-            let (layers, info, _) = solver::tiled::solve(
-                &display,
-                &op,
-                &tgt.absorbance,
-                &cfg.solver,
-                &plan,
-                &mut |done, total| progress(Progress::Tiles { done, total }),
-                &mut |_| {},
-            )?;
-            solver::Decomposition {
-                layers,
-                led: None,
-                info,
-                method: solver::tiled::METHOD,
-            }
-        }
-        _ => solver::decompose_luminance(
+    let mut solved = match plan {
+        Some(plan) => Solved::Tiled(solver::tiled::solve(
             &display,
-            &op,
+            &NormalOperator::new(geometry.clone()),
+            &tgt.absorbance,
+            &cfg.solver,
+            &plan,
+            &mut |done, total| progress(Progress::Tiles { done, total }),
+            &mut |_| {},
+        )?),
+        _ => Solved::Whole(solver::decompose_luminance(
+            &display,
+            &NormalOperator::new(geometry.clone()),
             &tgt.absorbance,
             cfg.mode,
             &cfg.solver,
             &mut |s| progress(Progress::Solver(*s)),
-        )?,
+        )?),
     };
-    let info = solution.info.clone();
-    let layers = &solution.layers;
-    let rear_planes = solution.rear_planes();
+    let (info, method) = match &solved {
+        Solved::Tiled(s) => (s.info.clone(), solver::tiled::METHOD),
+        Solved::Whole(s) => (s.info.clone(), s.method),
+    };
     stage("solve", t, &mut timings);
 
+    // The image becomes the front layer's colour transmittance, in place.
     progress(Progress::Stage("chroma"));
     let t = Instant::now();
-    let front_rgb = chroma::front_layers(&op, &channel_targets, &rear_planes, bounds[0]);
-    drop(op);
-    drop(channel_targets);
+    match &mut solved {
+        Solved::Tiled(s) => {
+            chroma::front_transmittance_in_place(
+                &mut front_t,
+                &s.rear_mean,
+                tgt.scale,
+                &display,
+                bounds[0],
+            );
+            s.rear_mean = Vec::new();
+        }
+        Solved::Whole(s) => chroma::front_transmittance_in_place(
+            &mut front_t,
+            &NormalOperator::new(geometry.clone()).rear_view_mean(&s.rear_planes()),
+            tgt.scale,
+            &display,
+            bounds[0],
+        ),
+    }
     stage("chroma", t, &mut timings);
 
     progress(Progress::Stage("simulate"));
     let t = Instant::now();
-    let metrics = simulate::cone_metrics(&geometry, &solution.planes(), &tgt.absorbance, &display);
+    let metrics = match &solved {
+        Solved::Tiled(s) => {
+            let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();
+            simulate::cone_metrics(&geometry, &planes, &tgt.absorbance, &display)
+        }
+        Solved::Whole(s) => {
+            simulate::cone_metrics(&geometry, &s.planes(), &tgt.absorbance, &display)
+        }
+    };
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);
@@ -540,128 +756,56 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let t = Instant::now();
     progress(Progress::Stage("write"));
     let dir = &cfg.output_dir;
-    let chroma_tag = (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities);
-    let view_precision = if cfg.float_views {
-        write::ExrPrecision::Float
-    } else {
-        write::ExrPrecision::Half
+    let dump = cfg.dump_problem.as_ref().map(|p| {
+        (
+            p.clone(),
+            ProblemDump::new(&display, w, h, tgt.absorbance.clone(), info.objective),
+        )
+    });
+    // Only the scalars of the target are needed from here on.
+    let tgt = target::Target {
+        absorbance: Vec::new(),
+        ..tgt
     };
-    // Every output is a job; jobs run in parallel (each file is still
-    // written whole to a temporary name and renamed), and the report lists
-    // them in this fixed order whatever order they finish in.
-    // The front layer's colour transmittance serves its EXR and its drive
-    // images.
-    let front_t: Vec<Vec<f32>> = front_rgb.iter().map(|c| to_transmittance(c)).collect();
-    let front_t = &front_t;
-    let mut jobs: Vec<OutputJob> = Vec::new();
-    let (display_ref, rear_ref) = (&display, &rear_planes);
-    let print_opts = &cfg.print;
-    for (k, (a, lut)) in layers.iter().zip(luts).enumerate() {
-        let name = format!("layer-{k}.exr");
-        jobs.push(OutputJob::new(vec![name.clone()], move || {
-            let y_t = to_transmittance(a);
-            let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
-                let mut c: Vec<(&str, Vec<f32>)> =
-                    ["R", "G", "B"].into_iter().zip(front_t.clone()).collect();
-                c.push(("Y", y_t));
-                c
-            } else {
-                vec![("Y", y_t)]
-            };
-            write::write_exr(
-                &dir.join(&name),
-                w,
-                h,
-                channels,
-                write::ExrPrecision::Float,
-                chroma_tag,
-            )?;
-            Ok(None)
-        }));
-        // Drive values through the layer's response LUT, printed at size.
-        let names = vec![format!("layer-{k}.tif"), format!("layer-{k}.png")];
-        jobs.push(OutputJob::new(names.clone(), move || {
-            let nch = if k == 0 { 3 } else { 1 };
-            let mut inter = vec![0f32; 3 * w * h];
-            if k == 0 {
-                for (p, px) in inter.chunks_exact_mut(3).enumerate() {
-                    for (c, t) in front_t.iter().enumerate() {
-                        px[c] = t[p];
-                    }
-                }
-            } else {
-                for (px, &v) in inter.chunks_exact_mut(3).zip(a.iter()) {
-                    px.fill((-v).exp() as f32);
-                }
-            }
-            lut.to_drive(&mut inter)?;
-            let codes: Vec<u16> = inter
-                .chunks_exact(3)
-                .flat_map(|px| px[..nch].iter().map(|&v| lut::to_code16(v)))
-                .collect();
-            drop(inter);
-            let img = print::prepare(&codes, w, h, nch, display_ref.pitch_mm, k, print_opts);
-            drop(codes);
-            type Writer = fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>;
-            for (name, f) in names
-                .iter()
-                .zip([write::write_tiff16 as Writer, write::write_png16 as Writer])
-            {
-                f(
-                    &dir.join(name),
-                    img.width,
-                    img.height,
-                    nch,
-                    &img.codes,
-                    img.pitch_mm,
-                )?;
-            }
-            Ok(Some((
-                names[1].clone(),
-                img.width as f64 * img.pitch_mm,
-                img.height as f64 * img.pitch_mm,
-            )))
-        }));
+    let out = OutputContext {
+        dir,
+        w,
+        h,
+        display: &display,
+        print: &cfg.print,
+        chroma_tag: (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities),
+        view_precision: if cfg.float_views {
+            write::ExrPrecision::Float
+        } else {
+            write::ExrPrecision::Half
+        },
+        scale: tgt.scale,
+        front_t: &front_t,
+        views: &views,
+    };
+    let mut jobs = match &solved {
+        Solved::Tiled(s) => {
+            let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();
+            out.jobs(&planes, display.layers.len(), luts)
+        }
+        Solved::Whole(s) => out.jobs(&s.planes(), display.layers.len(), luts),
+    };
+    let layer_jobs = 2 * display.layers.len();
+    if let Solved::Whole(solver::Decomposition { led: Some(sol), .. }) = &solved {
+        if let Some(led) = &display.led {
+            let (display_ref, chroma_tag) = (&display, out.chroma_tag);
+            jobs.push(OutputJob::new(
+                vec!["backlight.exr".into(), "leds.csv".into()],
+                move || {
+                    write_led_outputs(dir, w, h, display_ref, led, sol, chroma_tag)?;
+                    Ok(None)
+                },
+            ));
+        }
     }
-    let layer_jobs = jobs.len();
-    for (name, tx, ty) in &views {
-        let file = format!("{name}.exr");
-        let (tx, ty) = (*tx, *ty);
-        let scale = tgt.scale;
-        jobs.push(OutputJob::new(vec![file.clone()], move || {
-            let [r, g, b] =
-                simulate::render_view_rgb(display_ref, w, h, front_t, rear_ref, (tx, ty), scale);
-            // Half floats unless asked for floats or a value would not fit.
-            let precision = match view_precision {
-                write::ExrPrecision::Half => write::ExrPrecision::half_if_it_fits(&[&r, &g, &b]),
-                p => p,
-            };
-            write::write_exr(
-                &dir.join(&file),
-                w,
-                h,
-                vec![("R", r), ("G", g), ("B", b)],
-                precision,
-                chroma_tag,
-            )?;
-            Ok(None)
-        }));
-    }
-    if let (Some(sol), Some(led)) = (&solution.led, &display.led) {
-        jobs.push(OutputJob::new(
-            vec!["backlight.exr".into(), "leds.csv".into()],
-            move || {
-                write_led_outputs(dir, w, h, display_ref, led, sol, chroma_tag)?;
-                Ok(None)
-            },
-        ));
-    }
-    if let Some(p) = &cfg.dump_problem {
-        let absorbance = &tgt.absorbance;
-        let objective = info.objective;
+    if let Some((p, problem)) = &dump {
         jobs.push(OutputJob::new(vec![p.display().to_string()], move || {
-            let problem = ProblemDump::new(display_ref, w, h, absorbance.clone(), objective);
-            write::write_json(p, &problem)?;
+            write::write_json(p, problem)?;
             Ok(None)
         }));
     }
@@ -670,7 +814,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let total = jobs.iter().map(|j| j.names.len()).sum::<usize>() + 2;
     let mut names: Vec<Vec<String>> = jobs.iter().map(|j| j.names.clone()).collect();
     let mut done = 0;
-    let results = run_output_jobs(jobs, &mut |n| {
+    let results = run_output_jobs(jobs, memory_bound, &mut |n| {
         done += n;
         progress(Progress::Writing { done, total });
     });
@@ -692,7 +836,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     });
     names.insert(layer_jobs, vec!["print-layout.svg".into()]);
     let outputs: Vec<String> = names.into_iter().flatten().collect();
-    let led_report = match (&solution.led, &display.led) {
+    let led_solution = match &solved {
+        Solved::Whole(s) => s.led.as_ref(),
+        Solved::Tiled(_) => None,
+    };
+    let led_report = match (led_solution, &display.led) {
         (Some(sol), Some(led)) => {
             let n = sol.levels.len();
             let fold =
@@ -730,7 +878,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             downsample: cfg.downsample,
             solved_width: w,
             solved_height: h,
-            info: img.info.clone(),
+            info: input_info,
         },
         colour: ColourSummary {
             ocio_version: colour::ocio_version(),
@@ -752,7 +900,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             channel_clipped_low_fraction: ch_lo,
             channel_clipped_high_fraction: ch_hi,
         },
-        solver_method: solution.method.into(),
+        solver_method: method.into(),
         backlight: led_report,
         objective: info.objective,
         optimality: info.optimality,

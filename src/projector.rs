@@ -13,6 +13,14 @@ use crate::banded::{Banded, Separable};
 use crate::model::{Geometry, Interp1};
 use rayon::prelude::*;
 
+/// A stored plane's sample type: the solver's `f64`, or the `f32` that
+/// memory-bound jobs keep their assembled layers in ("Tiled solves").
+/// Every reader widens to `f64`, so an `f64` plane gives the same bits as
+/// before.
+pub trait Sample: Copy + Into<f64> + Send + Sync + 'static {}
+impl Sample for f64 {}
+impl Sample for f32 {}
+
 /// Matrix-free forward projector and adjoint.
 #[derive(Debug, Clone)]
 pub struct Projector {
@@ -308,12 +316,19 @@ impl RowSampler {
 
     /// Combine the two source rows of plane `plane` that row `j` of view
     /// row `vy` samples: `out = wy0 a[y0] + wy1 a[y1]`.
-    pub fn combine_rows(&self, plane: usize, vy: usize, j: usize, a: &[f64], out: &mut [f64]) {
+    pub fn combine_rows<T: Sample>(
+        &self,
+        plane: usize,
+        vy: usize,
+        j: usize,
+        a: &[T],
+        out: &mut [f64],
+    ) {
         let w = self.geometry.width;
         let (y0, y1, wy0, wy1) = self.y[plane][vy].taps[j];
         let (r0, r1) = (&a[y0 * w..][..w], &a[y1 * w..][..w]);
         for ((o, &p), &q) in out.iter_mut().zip(r0).zip(r1) {
-            *o = wy0 * p + wy1 * q;
+            *o = wy0 * p.into() + wy1 * q.into();
         }
     }
 
@@ -327,9 +342,9 @@ impl RowSampler {
     /// order `v = vy n + vx`, each passed to `f(v, row)`: each plane's
     /// source rows are combined once per view row, then sampled for every
     /// view column. `comb` holds one row per plane, `row` one row.
-    pub fn each_view_row(
+    pub fn each_view_row<T: Sample>(
         &self,
-        planes: &[&[f64]],
+        planes: &[&[T]],
         j: usize,
         comb: &mut [Vec<f64>],
         row: &mut [f64],
@@ -352,9 +367,9 @@ impl RowSampler {
 
     /// Row `j` of view `(vx, vy)` of `planes` (summed absorbance), into
     /// `dst`; `scratch` is one row.
-    pub fn view_row(
+    pub fn view_row<T: Sample>(
         &self,
-        planes: &[&[f64]],
+        planes: &[&[T]],
         vx: usize,
         vy: usize,
         j: usize,

@@ -5,7 +5,7 @@
 
 use crate::display::Display;
 use crate::model::Geometry;
-use crate::projector::{Projector, RowSampler};
+use crate::projector::{Projector, RowSampler, Sample};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -50,9 +50,9 @@ fn psnr_db(mse_ln: f64, peak_log10: f64) -> f64 {
 /// no view image is ever held. Rows are summed in order, so the figures do
 /// not depend on the thread count. [`cone_metrics_reference`] is the plain
 /// definition it is tested against.
-pub fn cone_metrics(
+pub fn cone_metrics<T: Sample>(
     geometry: &Geometry,
-    layers: &[&[f64]],
+    layers: &[&[T]],
     target: &[f64],
     display: &Display,
 ) -> ConeMetrics {
@@ -177,20 +177,21 @@ pub fn written_views(display: &Display) -> Vec<(String, f64, f64)> {
 
 /// Render one view in RGB: `B exp(-(front_c + sum_k rear_k(sample)))`,
 /// divided by `scale` so that it is in the input's units. `front_t` holds
-/// the front layer's three channel transmittances `exp(-front_c)` (the
-/// layer's output, so that each pixel needs one exponential, not three),
-/// `rear` the neutral rear layers' absorbances. Returns the R, G and B
-/// planes. Row by row and parallel ([`RowSampler`]); tests check it
-/// against [`Projector::forward_view`].
-pub fn render_view_rgb(
+/// the front layer's three channel transmittances `exp(-front_c)`,
+/// interleaved RGB (the layer's output, so that each pixel needs one
+/// exponential, not three), `rear` the neutral rear layers' absorbances.
+/// Returns the R, G and B planes. Row by row and parallel
+/// ([`RowSampler`]); tests check it against [`Projector::forward_view`].
+pub fn render_view_rgb<T: Sample>(
     display: &Display,
     width: usize,
     height: usize,
-    front_t: &[Vec<f32>],
-    rear: &[Vec<f64>],
+    front_t: &[f32],
+    rear: &[&[T]],
     theta_deg: (f64, f64),
     scale: f64,
 ) -> [Vec<f32>; 3] {
+    assert_eq!(front_t.len(), 3 * width * height);
     // A two-angle geometry: view (0, 1) looks along (theta_x, theta_y).
     let g = Geometry::from_angles(display, width, height, vec![theta_deg.0, theta_deg.1]);
     let sampler = RowSampler::new(g);
@@ -216,11 +217,14 @@ pub fn render_view_rgb(
                     sampler.add_row(k + 1, 0, comb, sum);
                 }
                 sum.iter_mut().for_each(|v| *v = gain * (-*v).exp());
-                let row = j * width;
+                let f = &front_t[3 * j * width..][..3 * width];
                 for (c, dst) in [r, g, bl].into_iter().enumerate() {
-                    let f = &front_t[c][row..row + width];
-                    for ((o, &fv), &rs) in dst.iter_mut().zip(f).zip(sum.iter()) {
-                        *o = (fv as f64 * rs) as f32;
+                    for ((o, fv), &rs) in dst
+                        .iter_mut()
+                        .zip(f.iter().skip(c).step_by(3))
+                        .zip(sum.iter())
+                    {
+                        *o = (*fv as f64 * rs) as f32;
                     }
                 }
             },

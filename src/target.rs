@@ -47,8 +47,12 @@ impl PeakRule {
 /// The `p`-th percentile (0..=100) of `values`, linearly interpolated
 /// between ranks (rank `p/100 * (n-1)`, as numpy's default).
 pub fn percentile(values: &[f64], p: f64) -> f64 {
-    assert!(!values.is_empty());
-    let mut v = values.to_vec();
+    percentile_in_place(&mut values.to_vec(), p)
+}
+
+/// [`percentile`] on values it may reorder (no copy).
+pub fn percentile_in_place(v: &mut [f64], p: f64) -> f64 {
+    assert!(!v.is_empty());
     let rank = p / 100.0 * (v.len() - 1) as f64;
     let lo = rank.floor() as usize;
     let hi = rank.ceil() as usize;
@@ -87,13 +91,14 @@ pub fn build(
 ) -> Result<Target> {
     rule.validate()?;
     assert_eq!(y.len(), width * height);
-    let clean: Vec<f64> = y
-        .iter()
-        .map(|&v| if v.is_finite() && v > 0.0 { v } else { 0.0 })
-        .collect();
+    // Non-finite and negative samples count as 0 (absorbance_of cleans
+    // them the same way); only the percentile needs a copy (it reorders).
+    let clean = |v: f64| if v.is_finite() && v > 0.0 { v } else { 0.0 };
     let reference_peak = match rule {
-        PeakRule::Percentile { percentile: p } => percentile(&clean, p),
-        PeakRule::Max => clean.iter().copied().fold(0.0, f64::max),
+        PeakRule::Percentile { percentile: p } => {
+            percentile_in_place(&mut y.iter().map(|&v| clean(v)).collect::<Vec<_>>(), p)
+        }
+        PeakRule::Max => y.iter().map(|&v| clean(v)).fold(0.0, f64::max),
         PeakRule::Nits { peak_cd_m2 } => peak_cd_m2,
     };
     if reference_peak.is_nan() || reference_peak <= 0.0 {
@@ -102,8 +107,8 @@ pub fn build(
         )));
     }
     let scale = display.peak_cd_m2() / reference_peak;
-    let (absorbance, lo, hi) = absorbance_of(&clean, scale, display);
-    let n = clean.len() as f64;
+    let (absorbance, lo, hi) = absorbance_of(y, scale, display);
+    let n = y.len() as f64;
     Ok(Target {
         width,
         height,
@@ -115,33 +120,57 @@ pub fn build(
     })
 }
 
+/// The counts of `values` that `scale` puts strictly below the display's
+/// black and above its peak ([`absorbance_of`] clips them), without the
+/// absorbances.
+pub fn clipped_counts<'a>(
+    values: impl Iterator<Item = &'a f32>,
+    scale: f64,
+    display: &Display,
+) -> (usize, usize) {
+    let (black, peak) = (display.black_cd_m2(), display.peak_cd_m2());
+    values.fold((0, 0), |(lo, hi), &v| {
+        let v = v as f64;
+        let l = scale * if v.is_finite() && v > 0.0 { v } else { 0.0 };
+        (lo + (l < black) as usize, hi + (l > peak) as usize)
+    })
+}
+
 /// `A* = -ln(clip(scale * v) / B)` for any channel, with the counts of
 /// samples clipped at black and at peak (strictly outside the range).
 pub fn absorbance_of(values: &[f64], scale: f64, display: &Display) -> (Vec<f64>, usize, usize) {
+    let (mut lo, mut hi) = (0, 0);
+    let a = values
+        .iter()
+        .map(|&v| {
+            let (a, clip) = absorbance_of_sample(v, scale, display);
+            lo += (clip < 0) as usize;
+            hi += (clip > 0) as usize;
+            a
+        })
+        .collect();
+    (a, lo, hi)
+}
+
+/// One sample's `A* = -ln(clip(scale * v) / B)` ([`absorbance_of`]), with
+/// -1 when it clipped at black, +1 at peak, 0 otherwise.
+#[inline]
+pub fn absorbance_of_sample(v: f64, scale: f64, display: &Display) -> (f64, i8) {
     let (black, peak, b) = (
         display.black_cd_m2(),
         display.peak_cd_m2(),
         display.backlight_cd_m2,
     );
-    let (mut lo, mut hi) = (0, 0);
-    let a = values
-        .iter()
-        .map(|&v| {
-            let v = if v.is_finite() && v > 0.0 { v } else { 0.0 };
-            let l = scale * v;
-            let l = if l < black {
-                lo += 1;
-                black
-            } else if l > peak {
-                hi += 1;
-                peak
-            } else {
-                l
-            };
-            -(l / b).ln()
-        })
-        .collect();
-    (a, lo, hi)
+    let v = if v.is_finite() && v > 0.0 { v } else { 0.0 };
+    let l = scale * v;
+    let (l, clip) = if l < black {
+        (black, -1)
+    } else if l > peak {
+        (peak, 1)
+    } else {
+        (l, 0)
+    };
+    (-(l / b).ln(), clip)
 }
 
 #[cfg(test)]

@@ -1003,15 +1003,17 @@ fn memory_budget_tiles_the_solve() {
     let full = decompose_ok(&sample, &d.path().join("full"), &common_args);
     assert!(full["solver"].get("tiles").is_none());
     assert!(!exr_is_half(&d.path().join("full/view-3-3.exr")));
-    // 1024x512, 2 layers: 120 bytes per pixel outside the solver (60 MiB),
-    // 120 inside; 100 MiB leaves 40 MiB, a tile region of 591 px square.
+    // 1024x512, 2 layers: a tiled job holds 32 bytes per pixel besides the
+    // tile's solver during its solve (f32 layers: 16 MiB), 40 outside it
+    // (20 MiB), and a tile's solver 120 per pixel; 100 MiB leaves 84 MiB,
+    // a tile region of 856 px square.
     let mut args = common_args.to_vec();
     args.extend(["--max-memory", "100"]);
     let tiled = decompose_ok(&sample, &d.path().join("tiled"), &args);
     let t = &tiled["solver"]["tiles"];
     assert_eq!(t["plan"]["halo_px"], 160);
     let core = t["plan"]["core_px"].as_u64().unwrap();
-    let region_px = (40u64 << 20) / 120;
+    let region_px = (84u64 << 20) / 120;
     assert!((core + 320) * (core + 320) <= region_px, "core {core}");
     assert!(
         region_px < (core + 321) * (core + 321),

@@ -267,13 +267,25 @@ fn rendered_view_matches_the_projector() {
     };
     let front = planes(3);
     let rear = planes(2);
-    let front_t: Vec<Vec<f32>> = front
-        .iter()
-        .map(|c| c.iter().map(|v| (-v).exp() as f32).collect())
+    // Interleaved RGB, as the pipeline holds it.
+    let front_t: Vec<f32> = (0..w * h)
+        .flat_map(|p| front.iter().map(move |c| (-c[p]).exp() as f32))
         .collect();
     let scale = 3.7;
     for theta in [(4.3, -2.1), (0.0, 0.0), (-10.0, 10.0)] {
-        let rgb = l3d_hdr::simulate::render_view_rgb(&d, w, h, &front_t, &rear, theta, scale);
+        let rear_refs: Vec<&[f64]> = rear.iter().map(|r| r.as_slice()).collect();
+        let rgb = l3d_hdr::simulate::render_view_rgb(&d, w, h, &front_t, &rear_refs, theta, scale);
+        // The f32 planes of tiled jobs give the same views to their rounding.
+        let rear32: Vec<Vec<f32>> = rear
+            .iter()
+            .map(|r| r.iter().map(|&v| v as f32).collect())
+            .collect();
+        let rear32_refs: Vec<&[f32]> = rear32.iter().map(|r| r.as_slice()).collect();
+        let rgb32 =
+            l3d_hdr::simulate::render_view_rgb(&d, w, h, &front_t, &rear32_refs, theta, scale);
+        for (a, b) in rgb.iter().flatten().zip(rgb32.iter().flatten()) {
+            assert!((a / b - 1.0).abs() < 1e-6, "{a} vs {b}");
+        }
         let g = Geometry::from_angles(&d, w, h, vec![theta.0, theta.1]);
         let zero = vec![0.0; w * h];
         let refs: Vec<&[f64]> = [zero.as_slice(), &rear[0], &rear[1]].to_vec();

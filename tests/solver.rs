@@ -557,7 +557,7 @@ fn solves_are_identical_with_one_and_two_threads() {
         .iter()
         .map(|pool| {
             pool.install(|| {
-                solver::tiled::solve(
+                let s = solver::tiled::solve(
                     &d,
                     &top,
                     &tt,
@@ -566,7 +566,8 @@ fn solves_are_identical_with_one_and_two_threads() {
                     &mut |_, _| {},
                     &mut |_| {},
                 )
-                .unwrap()
+                .unwrap();
+                (s.layers, s.info, s.tiles)
             })
         })
         .collect();
@@ -651,7 +652,12 @@ fn tiled_solve_matches_the_untiled_optimum() {
     let plan = TilePlan::new(160).unwrap();
     assert_eq!(plan.halo_px, tiled::DEFAULT_HALO_PX);
     let mut ticks = vec![];
-    let (tl, tinfo, ti) = tiled::solve(
+    let tiled::TiledSolution {
+        layers: tl32,
+        rear_mean,
+        info: tinfo,
+        tiles: ti,
+    } = tiled::solve(
         &d,
         &op,
         &t,
@@ -661,6 +667,12 @@ fn tiled_solve_matches_the_untiled_optimum() {
         &mut |_| {},
     )
     .unwrap();
+    let widen = |l: &[Vec<f32>]| -> Vec<Vec<f64>> {
+        l.iter()
+            .map(|p| p.iter().map(|&v| v as f64).collect())
+            .collect()
+    };
+    let tl = widen(&tl32);
     assert_eq!(ti.count, 4 * 3);
     assert_eq!(ticks.first(), Some(&(0, 24)));
     assert_eq!(ticks.last(), Some(&(24, 24)));
@@ -675,11 +687,34 @@ fn tiled_solve_matches_the_untiled_optimum() {
     // Not below the optimum by more than the untiled solve's own
     // tolerance allows, and not measurably above it.
     assert!((-1e-6..1e-6).contains(&rel), "objective {rel:.3e} relative");
-    // The front is the exact per-pixel optimum given the rear layers.
+    // The front is the exact per-pixel optimum given the stored rear
+    // layers, stored as f32 (within one f32 step, Bounds::store_f32), and
+    // the rear mean theirs, rounded (half a step).
     let mean = op.rear_view_mean(&tl[1..]);
     for p in 0..w * h {
-        assert!((tl[0][p] - b[0].clamp(t[p] - mean[p])).abs() < 1e-12);
+        let front = b[0].clamp(t[p] - mean[p]);
+        assert_eq!(tl32[0][p], b[0].store_f32(front));
+        assert!((rear_mean[p] as f64 - mean[p]).abs() <= mean[p].abs() * f32::EPSILON as f64 / 2.0);
     }
+    // The strip-wise certificate equals the whole-image evaluation of the
+    // same layers (the front in f64).
+    let mut exact = tl.clone();
+    exact[0] = (0..w * h).map(|p| b[0].clamp(t[p] - mean[p])).collect();
+    let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &exact);
+    // J = (sum a (Ha - 2b) + V sum A*^2) / (V N) cancels terms about 1e4
+    // times J at this optimum, so the strips' summation order moves it by
+    // about 1e-11 relative.
+    assert!(
+        (tinfo.objective / j - 1.0).abs() < 1e-9,
+        "{} vs {j}",
+        tinfo.objective
+    );
+    assert!((tinfo.optimality - opt).abs() <= 1e-12 * opt.max(1e-12));
+    let (tg, g) = (tinfo.gap.unwrap(), gap.unwrap());
+    assert!(
+        (tg - g).abs() <= 1e-10 * g.abs().max(1e-15),
+        "gap {tg} vs {g}"
+    );
     // Without the Schwarz pass, and with a halo of 4 px, the seams show,
     // and the measure sees them.
     let thin = TilePlan {
@@ -688,8 +723,70 @@ fn tiled_solve_matches_the_untiled_optimum() {
         passes: 0,
         ..plan
     };
-    let (tl4, _, _) = tiled::solve(&d, &op, &t, &p, &thin, &mut |_, _| {}, &mut |_| {}).unwrap();
-    let diff4 = max_view_diff(&tl4);
+    let tl4 = tiled::solve(&d, &op, &t, &p, &thin, &mut |_, _| {}, &mut |_| {}).unwrap();
+    let diff4 = max_view_diff(&widen(&tl4.layers));
     eprintln!("thin halo: max view difference {diff4:.3e}");
     assert!(diff4 > 1e-2, "thin halo: {diff4:.3e}");
+}
+
+/// The strip-wise front and certificate of stored (f32) layers equal the
+/// whole-image definitions for any strip height, rings included (3 layers,
+/// strips thinner and thicker than the ring, one strip for the whole).
+#[test]
+fn strip_certificate_matches_the_whole_image() {
+    use l3d_hdr::solver::strips;
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    let (w, h) = (61, 97);
+    let b = bounds(&d);
+    let (lo, hi) = range(&b);
+    let t = test_target(w, h, lo, hi, 21);
+    // Rear layers anywhere in their bounds, some at them, stored as f32.
+    let rear32: Vec<Vec<f32>> = (1..b.len())
+        .map(|k| {
+            test_target(w, h, b[k].lo - 0.3, b[k].hi + 0.3, 30 + k as u64)
+                .iter()
+                .map(|&v| b[k].clamp(v) as f32)
+                .collect()
+        })
+        .collect();
+    let rear: Vec<Vec<f64>> = rear32
+        .iter()
+        .map(|r| r.iter().map(|&v| v as f64).collect())
+        .collect();
+    let op = NormalOperator::new(Geometry::new(&d, w, h));
+    let mean = op.rear_view_mean(&rear);
+    let mut layers = vec![(0..w * h)
+        .map(|p| b[0].clamp(t[p] - mean[p]))
+        .collect::<Vec<f64>>()];
+    layers.extend(rear.iter().cloned());
+    let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+    let gap = gap.unwrap();
+    assert!(gap > 0.0 && opt > 0.0, "a point away from the optimum");
+    let refs: Vec<&[f32]> = rear32.iter().map(|r| r.as_slice()).collect();
+    let ring = strips::ring_rows(&op.geometry);
+    for rows in [1, 5, ring, 2 * ring + 3, h] {
+        let s = strips::front_and_certificate(&d, w, h, &t, &refs, &b, rows);
+        assert!(
+            (s.objective / j - 1.0).abs() < 1e-12,
+            "{rows} rows: J {} vs {j}",
+            s.objective
+        );
+        assert!(
+            (s.optimality - opt).abs() <= 1e-12 * opt,
+            "{rows} rows: optimality"
+        );
+        let sg = s.gap.unwrap();
+        assert!(
+            (sg / gap - 1.0).abs() < 1e-10,
+            "{rows} rows: gap {sg} vs {gap}"
+        );
+        for p in 0..w * h {
+            assert_eq!(
+                s.front[p],
+                b[0].store_f32(layers[0][p]),
+                "{rows} rows: front at {p}"
+            );
+            assert_eq!(s.rear_mean[p], mean[p] as f32, "{rows} rows: mean at {p}");
+        }
+    }
 }

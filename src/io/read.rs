@@ -92,6 +92,15 @@ impl InputImage {
     /// Box-filter downsampling by an integer `factor` (the last partial
     /// block of a row or column is averaged over what it holds). Used to
     /// make problems small enough for the reference solvers.
+    /// [`Self::downsample`] without a copy when `factor <= 1`.
+    pub fn into_downsampled(self, factor: usize) -> InputImage {
+        if factor <= 1 {
+            self
+        } else {
+            self.downsample(factor)
+        }
+    }
+
     pub fn downsample(&self, factor: usize) -> InputImage {
         if factor <= 1 {
             return self.clone();

@@ -9,6 +9,7 @@ pub mod fused;
 pub mod heuristic;
 mod lbfgs;
 pub mod led;
+pub mod strips;
 pub mod tiled;
 pub mod tomographic;
 
@@ -56,6 +57,21 @@ impl Bounds {
     #[inline]
     pub fn clamp(&self, a: f64) -> f64 {
         a.max(self.lo).min(self.hi)
+    }
+
+    /// `a` clamped and stored as `f32`: the nearest `f32`, moved one step
+    /// inwards where rounding put it outside the box (so that stored
+    /// layers stay feasible).
+    #[inline]
+    pub fn store_f32(&self, a: f64) -> f32 {
+        let r = self.clamp(a) as f32;
+        if (r as f64) < self.lo {
+            r.next_up()
+        } else if (r as f64) > self.hi {
+            r.next_down()
+        } else {
+            r
+        }
     }
 
     /// One pixel's term of the Frank-Wolfe duality gap of a convex

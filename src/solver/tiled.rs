@@ -19,19 +19,24 @@
 //!    them (README, "Tiled solves").
 //! 3. The front layer is recomputed over the whole image as its exact
 //!    per-pixel optimum given the assembled rear layers
-//!    (`clamp(A* - mean over views of the rear layers)`).
+//!    (`clamp(A* - mean over views of the rear layers)`), and the
+//!    certificate (`J`, optimality, gap) is measured on the result, both in
+//!    strips of rows ([`super::strips`]).
 //!
 //! The Schwarz passes use FISTA whatever `--method` says (they need held
 //! pixels). Tiles run one after another (each solve is parallel inside),
 //! in a fixed order, so the result does not depend on the thread count.
-//! Only the solver's state for one tile is held at a time, besides the
-//! image-sized target and layers.
+//! Only the solver's state for one tile (or one strip) is held at a time,
+//! besides the image-sized target and layers; the assembled layers are
+//! stored as `f32` (4 bytes a pixel, not 8: what lets a 16384x16384 print
+//! fit half of a 24 GiB machine), 6e-8 relative, far below what any output
+//! or the certificate resolves. Each tile solves in `f64` from them.
 
 use super::{Bounds, IterationState, SolveInfo, SolverParams};
 use crate::display::Display;
 use crate::error::{Error, Result};
 use crate::model::Geometry;
-use crate::projector::NormalOperator;
+use crate::projector::{NormalOperator, Sample};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -171,12 +176,25 @@ pub fn blend_weight(x: usize, c0: usize, c1: usize, n: usize, b: usize) -> f64 {
     left * right
 }
 
-/// Cut rows `[y0, y1)` x columns `[x0, x1)` out of a `w`-wide image.
-fn crop(img: &[f64], w: usize, r: [usize; 4]) -> Vec<f64> {
+/// Cut rows `[y0, y1)` x columns `[x0, x1)` out of a `w`-wide image, as
+/// `f64`.
+fn crop<T: Sample>(img: &[T], w: usize, r: [usize; 4]) -> Vec<f64> {
     let [x0, x1, y0, y1] = r;
     (y0..y1)
-        .flat_map(|y| img[y * w + x0..y * w + x1].iter().copied())
+        .flat_map(|y| img[y * w + x0..y * w + x1].iter().map(|&v| v.into()))
         .collect()
+}
+
+/// A tiled solve's result.
+#[derive(Debug, Clone)]
+pub struct TiledSolution {
+    /// Layer absorbances, front first, stored as `f32` (module docs).
+    pub layers: Vec<Vec<f32>>,
+    /// The rear layers' mean view through each front pixel
+    /// ([`NormalOperator::rear_view_mean`]), for the front's colour.
+    pub rear_mean: Vec<f32>,
+    pub info: SolveInfo,
+    pub tiles: TiledInfo,
 }
 
 /// Solve the tomographic problem of a stacked display tile by tile.
@@ -191,7 +209,7 @@ pub fn solve(
     plan: &TilePlan,
     tile_done: &mut dyn FnMut(usize, usize),
     callback: &mut dyn FnMut(&IterationState),
-) -> Result<(Vec<Vec<f64>>, SolveInfo, TiledInfo)> {
+) -> Result<TiledSolution> {
     plan.validate()?;
     if display.led.is_some() {
         return Err(Error::param(
@@ -203,7 +221,7 @@ pub fn solve(
     let bounds = Bounds::of_display(display);
     let nl = bounds.len();
     let tiles = plan.tiles(w, h);
-    let mut rear = vec![vec![0.0; w * h]; nl - 1];
+    let mut rear = vec![vec![0f32; w * h]; nl - 1];
     let mut info = TiledInfo {
         plan: *plan,
         count: tiles.len(),
@@ -251,7 +269,7 @@ pub fn solve(
                     }
                     let s = &src[(y - ry0) * tw..][..tw];
                     for (j, (o, &v)) in row[rx0..rx1].iter_mut().zip(s).enumerate() {
-                        *o += wy * wx[j] * v;
+                        *o = (*o as f64 + wy * wx[j] * v) as f32;
                     }
                 });
         }
@@ -260,7 +278,7 @@ pub fn solve(
     }
     // Rounding can put a blended value a hair outside a bound.
     for (r, bk) in rear.iter_mut().zip(&bounds[1..]) {
-        r.par_iter_mut().for_each(|v| *v = bk.clamp(*v));
+        r.par_iter_mut().for_each(|v| *v = bk.store_f32(*v as f64));
     }
     // Schwarz passes: each tile re-solves the whole image's objective over
     // its region with everything around it held, through a ring of held
@@ -302,24 +320,29 @@ pub fn solve(
             for (k, r) in rear.iter_mut().enumerate() {
                 let src = &layers[k + 1];
                 for y in ry0..ry1 {
-                    r[y * w + rx0..y * w + rx1].copy_from_slice(&src[(y - ry0) * tw..][..tw]);
+                    for (o, &v) in r[y * w + rx0..y * w + rx1]
+                        .iter_mut()
+                        .zip(&src[(y - ry0) * tw..][..tw])
+                    {
+                        *o = bounds[k + 1].store_f32(v);
+                    }
                 }
             }
             done += 1;
             tile_done(done, total);
         }
     }
-    let mean = op.rear_view_mean(&rear);
-    let front: Vec<f64> = target
-        .par_iter()
-        .zip(mean.par_iter())
-        .map(|(&t, &m)| bounds[0].clamp(t - m))
-        .collect();
-    drop(mean);
+    // The front, the rear mean and the certificate in strips of rows, so
+    // that no f64 image is held: strips as large as the largest tile.
+    let rear_refs: Vec<&[f32]> = rear.iter().map(|r| r.as_slice()).collect();
+    let strip_rows = (info.largest_region_px / w).max(1);
+    let strips = super::strips::front_and_certificate(
+        display, w, h, target, &rear_refs, &bounds, strip_rows,
+    );
+    let (objective, optimality, gap) = (strips.objective, strips.optimality, strips.gap);
     let mut layers = Vec::with_capacity(nl);
-    layers.push(front);
+    layers.push(strips.front);
     layers.extend(rear);
-    let (objective, optimality, gap) = super::tomographic::evaluate(op, target, &bounds, &layers);
     let solve_info = SolveInfo {
         iterations: info.max_tile_iterations,
         objective,
@@ -334,7 +357,12 @@ pub fn solve(
         led_optimality: None,
         tiles: Some(info.clone()),
     };
-    Ok((layers, solve_info, info))
+    Ok(TiledSolution {
+        layers,
+        rear_mean: strips.rear_mean,
+        info: solve_info,
+        tiles: info,
+    })
 }
 
 #[cfg(test)]
