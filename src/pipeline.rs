@@ -516,7 +516,6 @@ impl<'a> OutputContext<'a> {
         layers: usize,
         luts: Vec<ResponseLut>,
     ) -> Vec<OutputJob<'a>> {
-        use rayon::prelude::*;
         let Self {
             dir,
             w,
@@ -534,26 +533,34 @@ impl<'a> OutputContext<'a> {
         for (k, (&a, lut)) in planes[..layers].iter().zip(luts).enumerate() {
             let name = format!("layer-{k}.exr");
             jobs.push(OutputJob::new(vec![name.clone()], move || {
-                let y_t: Vec<f32> = a.par_iter().map(|&v| (-v.into()).exp() as f32).collect();
-                let channels: Vec<(&str, Vec<f32>)> = if k == 0 {
-                    let mut c: Vec<(&str, Vec<f32>)> = ["R", "G", "B"]
-                        .into_iter()
-                        .enumerate()
-                        .map(|(c, n)| (n, front_t.iter().skip(c).step_by(3).copied().collect()))
-                        .collect();
-                    c.push(("Y", y_t));
-                    c
+                // Pulled per pixel by the writer: no image-sized copy.
+                let y_t = |p: usize| (-a[p].into()).exp() as f32;
+                if k == 0 {
+                    write::write_exr_pixels(
+                        &dir.join(&name),
+                        w,
+                        h,
+                        ["R", "G", "B", "Y"],
+                        |p| {
+                            [
+                                front_t[3 * p],
+                                front_t[3 * p + 1],
+                                front_t[3 * p + 2],
+                                y_t(p),
+                            ]
+                        },
+                        chroma_tag,
+                    )?;
                 } else {
-                    vec![("Y", y_t)]
-                };
-                write::write_exr(
-                    &dir.join(&name),
-                    w,
-                    h,
-                    channels,
-                    write::ExrPrecision::Float,
-                    chroma_tag,
-                )?;
+                    write::write_exr_pixels(
+                        &dir.join(&name),
+                        w,
+                        h,
+                        ["Y"],
+                        |p| [y_t(p)],
+                        chroma_tag,
+                    )?;
+                }
                 Ok(None)
             }));
             // Drive values through the layer's response LUT, printed at
@@ -763,10 +770,8 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         )
     });
     // Only the scalars of the target are needed from here on.
-    let tgt = target::Target {
-        absorbance: Vec::new(),
-        ..tgt
-    };
+    let mut tgt = tgt;
+    tgt.absorbance = Vec::new();
     let out = OutputContext {
         dir,
         w,

@@ -153,6 +153,63 @@ pub fn write_exr(
     })
 }
 
+/// A float EXR whose channels `names` (sorted as the file stores them or
+/// not) come from `pixel(index)` as one value each, pulled a block at a
+/// time while writing: no image-sized copy (a large print's front layer is
+/// 4 x 4 bytes a pixel). PIZ scanlines, as [`write_exr`].
+pub fn write_exr_pixels<const N: usize>(
+    path: &Path,
+    width: usize,
+    height: usize,
+    names: [&str; N],
+    pixel: impl Fn(usize) -> [f32; N] + Sync,
+    chromaticities: Option<exr::meta::attribute::Chromaticities>,
+) -> Result<()> {
+    use exr::prelude::traits::*;
+    use exr::prelude::{Encoding, Image, Layer, LayerAttributes, SpecificChannels, Vec2};
+    let encoding = Encoding {
+        compression: exr::compression::Compression::PIZ,
+        blocks: exr::image::Blocks::ScanLines,
+        line_order: exr::meta::attribute::LineOrder::Increasing,
+    };
+    let at = |p: Vec2<usize>| pixel(p.1 * width + p.0);
+    let err = |e: exr::error::Error| Error::Output {
+        path: path.to_path_buf(),
+        reason: format!("cannot write OpenEXR: {e}"),
+    };
+    macro_rules! write_with {
+        ($channels:expr) => {{
+            let layer = Layer::new(
+                (width, height),
+                LayerAttributes::default(),
+                encoding,
+                $channels,
+            );
+            let mut image = Image::from_layer(layer);
+            image.attributes.chromaticities = chromaticities;
+            atomic_write(path, |w| image.write().to_buffered(w).map_err(err))
+        }};
+    }
+    match names.as_slice() {
+        [y] => write_with!(SpecificChannels::build()
+            .with_channel(*y)
+            .with_pixel_fn(|p| {
+                let v = at(p);
+                (v[0],)
+            })),
+        [a, b, c, d] => write_with!(SpecificChannels::build()
+            .with_channel(*a)
+            .with_channel(*b)
+            .with_channel(*c)
+            .with_channel(*d)
+            .with_pixel_fn(|p| {
+                let v = at(p);
+                (v[0], v[1], v[2], v[3])
+            })),
+        _ => unreachable!("1 or 4 channels"),
+    }
+}
+
 /// Rec.709 / sRGB primaries with a D65 white, for tagging outputs.
 pub fn rec709_chromaticities() -> exr::meta::attribute::Chromaticities {
     use exr::math::Vec2;
@@ -237,8 +294,17 @@ pub fn write_png16(
             unit: png::Unit::Meter,
         }));
         let mut writer = enc.write_header().map_err(err)?;
-        let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
-        writer.write_image_data(&bytes).map_err(err)?;
+        // Streamed a row at a time: `write_image_data` would hold the
+        // big-endian copy and the whole compressed image (for a 16384^2
+        // RGB print, 1.5 GiB each).
+        let mut stream = writer.stream_writer().map_err(err)?;
+        let mut row = Vec::with_capacity(2 * width * channels);
+        for line in data.chunks(width * channels) {
+            row.clear();
+            row.extend(line.iter().flat_map(|v| v.to_be_bytes()));
+            std::io::Write::write_all(&mut stream, &row).map_err(|e| Error::io(path, e))?;
+        }
+        stream.finish().map_err(err)?;
         writer.finish().map_err(err)
     })
 }
