@@ -20,27 +20,33 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-/// A synthetic HDR frame: smooth gradients, texture, and small bright
-/// sources (the statistics that make real captures hard).
+/// The synthetic frame's RGB at `(x, y)` in `[0, 1)^2`: smooth gradients,
+/// texture, and small bright sources (the statistics that make real
+/// captures hard).
+fn synthetic_pixel(x: f32, y: f32) -> [f32; 3] {
+    let base = 0.02 + 0.4 * (0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos()).powi(2);
+    let tex = 0.05 * ((97.0 * x).sin() * (61.0 * y).sin());
+    let spot = if ((x * 12.0).fract() - 0.5).abs() < 0.03 && ((y * 6.0).fract() - 0.5).abs() < 0.05
+    {
+        20.0
+    } else {
+        0.0
+    };
+    let v = (base + tex).max(0.001) + spot;
+    [v * (0.9 + 0.2 * x), v, v * (1.1 - 0.2 * y)]
+}
+
+/// A synthetic HDR frame ([`synthetic_pixel`]).
 fn synthetic_exr(path: &Path, w: usize, h: usize) {
     use exr::prelude::*;
     let mut r = Vec::with_capacity(w * h);
     let mut g = Vec::with_capacity(w * h);
     let mut b = Vec::with_capacity(w * h);
     for p in 0..w * h {
-        let (x, y) = ((p % w) as f32 / w as f32, (p / w) as f32 / h as f32);
-        let base = 0.02 + 0.4 * (0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos()).powi(2);
-        let tex = 0.05 * ((97.0 * x).sin() * (61.0 * y).sin());
-        let spot =
-            if ((x * 12.0).fract() - 0.5).abs() < 0.03 && ((y * 6.0).fract() - 0.5).abs() < 0.05 {
-                20.0
-            } else {
-                0.0
-            };
-        let v = (base + tex).max(0.001) + spot;
-        r.push(v * (0.9 + 0.2 * x));
-        g.push(v);
-        b.push(v * (1.1 - 0.2 * y));
+        let [pr, pg, pb] = synthetic_pixel((p % w) as f32 / w as f32, (p / w) as f32 / h as f32);
+        r.push(pr);
+        g.push(pg);
+        b.push(pb);
     }
     let layer = Layer::new(
         (w, h),
@@ -62,21 +68,8 @@ fn synthetic_exr_streamed(path: &Path, w: usize, h: usize) {
     use exr::prelude::*;
     let (wf, hf) = (w as f32, h as f32);
     let pixel = move |pos: Vec2<usize>| {
-        let (x, y) = (pos.0 as f32 / wf, pos.1 as f32 / hf);
-        let base = 0.02 + 0.4 * (0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos()).powi(2);
-        let tex = 0.05 * ((97.0 * x).sin() * (61.0 * y).sin());
-        let spot =
-            if ((x * 12.0).fract() - 0.5).abs() < 0.03 && ((y * 6.0).fract() - 0.5).abs() < 0.05 {
-                20.0
-            } else {
-                0.0
-            };
-        let v = (base + tex).max(0.001) + spot;
-        (
-            f16::from_f32(v * (0.9 + 0.2 * x)),
-            f16::from_f32(v),
-            f16::from_f32(v * (1.1 - 0.2 * y)),
-        )
+        let [r, g, b] = synthetic_pixel(pos.0 as f32 / wf, pos.1 as f32 / hf);
+        (f16::from_f32(r), f16::from_f32(g), f16::from_f32(b))
     };
     let layer = Layer::new(
         (w, h),

@@ -686,10 +686,12 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let t = Instant::now();
     let geometry = Geometry::new(&display, w, h);
     let bounds = Bounds::of_display(&display);
+    // Banded per axis: small whatever the image size.
+    let op = NormalOperator::new(geometry.clone());
     let mut solved = match plan {
         Some(plan) => Solved::Tiled(solver::tiled::solve(
             &display,
-            &NormalOperator::new(geometry.clone()),
+            &op,
             &tgt.absorbance,
             &cfg.solver,
             &plan,
@@ -698,7 +700,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         )?),
         _ => Solved::Whole(solver::decompose_luminance(
             &display,
-            &NormalOperator::new(geometry.clone()),
+            &op,
             &tgt.absorbance,
             cfg.mode,
             &cfg.solver,
@@ -727,7 +729,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         }
         Solved::Whole(s) => chroma::front_transmittance_in_place(
             &mut front_t,
-            &NormalOperator::new(geometry.clone()).rear_view_mean(&s.rear_planes()),
+            &op.rear_view_mean(&s.rear_planes()),
             tgt.scale,
             &display,
             bounds[0],
