@@ -114,7 +114,7 @@ pub fn write_exr(
 ) -> Result<()> {
     use exr::prelude::traits::*;
     use exr::prelude::{
-        AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec,
+        AnyChannel, AnyChannels, FlatSamples, Image, Layer, LayerAttributes, SmallVec,
     };
     use rayon::prelude::*;
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
@@ -132,11 +132,7 @@ pub fn write_exr(
             AnyChannel::new(name, samples)
         })
         .collect();
-    let encoding = Encoding {
-        compression: exr::compression::Compression::PIZ,
-        blocks: exr::image::Blocks::ScanLines,
-        line_order: exr::meta::attribute::LineOrder::Increasing,
-    };
+    let encoding = piz_scanlines();
     let layer = Layer::new(
         (width, height),
         LayerAttributes::default(),
@@ -166,12 +162,8 @@ pub fn write_exr_pixels<const N: usize>(
     chromaticities: Option<exr::meta::attribute::Chromaticities>,
 ) -> Result<()> {
     use exr::prelude::traits::*;
-    use exr::prelude::{Encoding, Image, Layer, LayerAttributes, SpecificChannels, Vec2};
-    let encoding = Encoding {
-        compression: exr::compression::Compression::PIZ,
-        blocks: exr::image::Blocks::ScanLines,
-        line_order: exr::meta::attribute::LineOrder::Increasing,
-    };
+    use exr::prelude::{Image, Layer, LayerAttributes, SpecificChannels, Vec2};
+    let encoding = piz_scanlines();
     let at = |p: Vec2<usize>| pixel(p.1 * width + p.0);
     let err = |e: exr::error::Error| Error::Output {
         path: path.to_path_buf(),
@@ -207,6 +199,16 @@ pub fn write_exr_pixels<const N: usize>(
                 (v[0], v[1], v[2], v[3])
             })),
         _ => unreachable!("1 or 4 channels"),
+    }
+}
+
+/// The encoding of every EXR this tool writes: PIZ-compressed scanlines
+/// in increasing order ([`write_exr`] gives the measurement).
+fn piz_scanlines() -> exr::prelude::Encoding {
+    exr::prelude::Encoding {
+        compression: exr::compression::Compression::PIZ,
+        blocks: exr::image::Blocks::ScanLines,
+        line_order: exr::meta::attribute::LineOrder::Increasing,
     }
 }
 

@@ -60,7 +60,7 @@ pub fn front_and_certificate<T: Sample>(
     let nl = bounds.len();
     let mut front = vec![0f32; w * h];
     let mut rear_mean = vec![0f32; w * h];
-    let (mut quad, mut c, mut opt, mut gap) = (0.0, 0.0, 0.0f64, 0.0);
+    let mut sums = super::tomographic::EvaluationSums::default();
     let mut nv = 1.0;
     let strip_rows = strip_rows.max(1);
     let mut y0 = 0;
@@ -94,37 +94,29 @@ pub fn front_and_certificate<T: Sample>(
             *o = v as f32;
         }
         drop(m);
-        c += t[core.clone()].iter().map(|v| v * v).sum::<f64>() * nv;
+        sums.add_target(&t[core.clone()], nv);
         for k in 0..nl {
             let mut ha = vec![0.0; t.len()];
             for (l, a) in layers.iter().enumerate() {
                 op.h[k][l].mul_add(a, &mut ha);
             }
             let b = op.fsum_t[k].apply(t);
-            let bounded = bounds[k].lo.is_finite() || bounds[k].hi.is_finite();
-            for ((&a, &hv), &bv) in layers[k][core.clone()]
-                .iter()
-                .zip(&ha[core.clone()])
-                .zip(&b[core.clone()])
-            {
-                quad += a * (hv - 2.0 * bv);
-                let g = 2.0 / nv * (hv - bv);
-                if bounded {
-                    opt = opt.max((a - bounds[k].clamp(a - g)).abs());
-                }
-                gap += bounds[k].gap_term(a, g);
-            }
+            sums.add_layer(
+                &layers[k][core.clone()],
+                &ha[core.clone()],
+                &b[core.clone()],
+                bounds[k],
+                nv,
+            );
         }
         y0 = y1;
     }
-    let np = (w * h) as f64;
-    let objective = ((quad + c) / (nv * np)).max(0.0);
-    let gap = gap / np;
+    let (objective, optimality, gap) = sums.finish(nv, (w * h) as f64);
     StripResult {
         front,
         rear_mean,
         objective,
-        optimality: opt,
-        gap: gap.is_finite().then_some(gap),
+        optimality,
+        gap,
     }
 }

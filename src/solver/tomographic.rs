@@ -602,28 +602,54 @@ pub fn evaluate(
     layers: &[Vec<f64>],
 ) -> (f64, f64, Option<f64>) {
     let nv = op.geometry.num_views() as f64;
-    let np = target.len() as f64;
-    let c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+    let mut sums = EvaluationSums::default();
+    sums.add_target(target, nv);
     // One layer at a time, so that only two extra images are held.
-    let mut quad = 0.0;
-    let mut opt = 0.0f64;
-    let mut gap = 0.0;
     for k in 0..layers.len() {
         let mut ha = vec![0.0; target.len()];
         for (l, a) in layers.iter().enumerate() {
             op.h[k][l].mul_add(a, &mut ha);
         }
         let b = op.fsum_t[k].apply(target);
-        for ((&a, &h), &bv) in layers[k].iter().zip(&ha).zip(&b) {
-            quad += a * (h - 2.0 * bv);
+        sums.add_layer(&layers[k], &ha, &b, bounds[k], nv);
+    }
+    sums.finish(nv, target.len() as f64)
+}
+
+/// [`evaluate`]'s sums over pixels, taken in order: what the whole-image
+/// evaluation and the strip-wise one ([`super::strips`]) share.
+#[derive(Debug, Default)]
+pub(super) struct EvaluationSums {
+    quad: f64,
+    c: f64,
+    opt: f64,
+    gap: f64,
+}
+
+impl EvaluationSums {
+    /// `V sum A*^2` over the pixels `target`.
+    pub(super) fn add_target(&mut self, target: &[f64], nv: f64) {
+        self.c += target.iter().map(|t| t * t).sum::<f64>() * nv;
+    }
+
+    /// Pixels of layer `k` with bounds `bk`: its values `a`, `(H a)_k` and
+    /// `b_k = sum_v S_kv^T A*` there.
+    pub(super) fn add_layer(&mut self, a: &[f64], ha: &[f64], b: &[f64], bk: Bounds, nv: f64) {
+        let bounded = bk.lo.is_finite() || bk.hi.is_finite();
+        for ((&a, &h), &bv) in a.iter().zip(ha).zip(b) {
+            self.quad += a * (h - 2.0 * bv);
             let g = 2.0 / nv * (h - bv);
-            if bounds[k].lo.is_finite() || bounds[k].hi.is_finite() {
-                opt = opt.max((a - bounds[k].clamp(a - g)).abs());
+            if bounded {
+                self.opt = self.opt.max((a - bk.clamp(a - g)).abs());
             }
-            gap += bounds[k].gap_term(a, g);
+            self.gap += bk.gap_term(a, g);
         }
     }
-    let objective = ((quad + c) / (nv * np)).max(0.0);
-    let gap = gap / np;
-    (objective, opt, gap.is_finite().then_some(gap))
+
+    /// `(J, optimality, gap)` of an image of `np` pixels.
+    pub(super) fn finish(&self, nv: f64, np: f64) -> (f64, f64, Option<f64>) {
+        let objective = ((self.quad + self.c) / (nv * np)).max(0.0);
+        let gap = self.gap / np;
+        (objective, self.opt, gap.is_finite().then_some(gap))
+    }
 }
