@@ -790,3 +790,99 @@ fn strip_certificate_matches_the_whole_image() {
         }
     }
 }
+
+/// The solver's reported certificate is that of the layers it returns: J
+/// and the optimality measure equal the block-by-block evaluation of those
+/// layers (FISTA measures its final point in one more fused sweep; L-BFGS
+/// with the evaluator), and its gap is no larger than theirs (it may be
+/// the smaller bound carried from the last evaluated point), early in the
+/// run and at the default stop, with pixels held and without.
+#[test]
+fn reported_certificate_is_that_of_the_returned_layers() {
+    let SmallCone { b, t, op, .. } = small_cone(61, 47, 4);
+    let np = t.len();
+    for (method, limit) in [
+        (solver::Method::Fista, 3),
+        (solver::Method::Fista, 20_000),
+        (solver::Method::Lbfgs, 4),
+    ] {
+        let params = SolverParams {
+            method,
+            max_iterations: limit,
+            ..Default::default()
+        };
+        let (layers, info) =
+            solver::tomographic::solve(&op, &t, &b, &params, None, &mut |_| {}).unwrap();
+        let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+        let gap = gap.unwrap();
+        let what = format!("{method:?}, at most {limit} iterations");
+        assert!(info.iterations <= limit, "{what}");
+        // J's formula cancels terms far larger than J, so two summation
+        // orders differ in the last digits.
+        assert!(
+            (info.objective / j - 1.0).abs() < 1e-10,
+            "{what}: {} vs {j}",
+            info.objective
+        );
+        // The evaluator also measures the front, whose gradient is zero
+        // to rounding where it is free.
+        assert!(
+            (info.optimality - opt).abs() <= 1e-12,
+            "{what}: {} vs {opt}",
+            info.optimality
+        );
+        let reported = info.gap.unwrap();
+        assert!(
+            reported >= 0.0 && reported <= gap * (1.0 + 1e-9) + 1e-18,
+            "{what}: {reported} vs {gap}"
+        );
+        if limit == 3 {
+            // Far from the optimum the gap is large: the comparison has
+            // something to compare.
+            assert!(gap > 1e-3 * j, "{what}: gap {gap} J {j}");
+        }
+    }
+    // Held pixels (a tile's surroundings) are left out of both measures.
+    let start: Vec<Vec<f64>> = (1..b.len())
+        .map(|k| t.iter().map(|&v| b[k].clamp(v / 3.0)).collect())
+        .collect();
+    let held: Vec<Vec<bool>> = (1..b.len())
+        .map(|k| (0..np).map(|p| (p + k) % 4 == 0).collect())
+        .collect();
+    let params = SolverParams {
+        max_iterations: 5,
+        ..Default::default()
+    };
+    let (layers, info) = solver::tomographic::solve_with_fixed(
+        &op,
+        &t,
+        &b,
+        &params,
+        Some(start),
+        Some(&held),
+        &mut |_| {},
+    )
+    .unwrap();
+    let (j, _, _) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+    assert!((info.objective / j - 1.0).abs() < 1e-10);
+    // The free pixels' measure, by hand from the evaluator's gradient.
+    let nv = op.geometry.num_views() as f64;
+    let mut opt = 0.0f64;
+    for k in 1..b.len() {
+        let mut ha = vec![0.0; np];
+        for (l, a) in layers.iter().enumerate() {
+            op.h[k][l].mul_add(a, &mut ha);
+        }
+        let bk = op.fsum_t[k].apply(&t);
+        for p in (0..np).filter(|&p| !held[k - 1][p]) {
+            let g = 2.0 / nv * (ha[p] - bk[p]);
+            let a = layers[k][p];
+            opt = opt.max((a - b[k].clamp(a - g)).abs());
+        }
+    }
+    assert!(
+        opt > 0.0 && (info.optimality - opt).abs() <= 1e-12,
+        "{} vs {opt}",
+        info.optimality
+    );
+}

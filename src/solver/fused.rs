@@ -40,9 +40,13 @@ pub const BAND_ROWS: usize = 64;
 pub struct StepOutcome {
     /// `J` at the evaluated point.
     pub objective: f64,
-    /// `max |y - x_new| / step` over the free pixels: the optimality
-    /// measure of the evaluated point.
+    /// `max |y - x_new| / step` over the free pixels: the gradient mapping
+    /// norm of the step, the gradient rule's measure.
     pub measure: f64,
+    /// `max |y - clamp(y - grad)|` over the free pixels: the report's
+    /// optimality measure (the unit-step projected gradient) of the
+    /// evaluated point. The eliminated front layer adds nothing.
+    pub optimality: f64,
     /// `sum (y - x_new) . (x_new - x_old)`: positive when the momentum
     /// points uphill (adaptive restart).
     pub uphill: f64,
@@ -118,7 +122,7 @@ impl<'a> FusedStep<'a> {
                 band.push(chunk);
             }
         }
-        let per_band: Vec<[f64; 4]> = new_bands
+        let per_band: Vec<[f64; 5]> = new_bands
             .into_par_iter()
             .zip(self.front.par_chunks_mut(band_px))
             .enumerate()
@@ -155,6 +159,7 @@ impl<'a> FusedStep<'a> {
                     }
                     // The rear rows: H a, gradient, J's terms, the step.
                     let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
+                    let mut optimality = 0.0f64;
                     let front_band = &s.front;
                     for p in j0..j1 {
                         for k in 1..nl {
@@ -187,23 +192,27 @@ impl<'a> FusedStep<'a> {
                             measure = measure.max(r[1]);
                             uphill += r[2];
                             gap += r[3];
+                            optimality = optimality.max(r[4]);
                         }
                     }
-                    [quad, measure, uphill, gap]
+                    [quad, measure, uphill, gap, optimality]
                 },
             )
             .collect();
         let np = target.len() as f64;
         let (mut quad, mut measure, mut uphill, mut gap) = (0.0, 0.0f64, 0.0, 0.0);
-        for [q, m, u, gp] in per_band {
+        let mut optimality = 0.0f64;
+        for [q, m, u, gp, o] in per_band {
             quad += q;
             measure = measure.max(m);
+            optimality = optimality.max(o);
             uphill += u;
             gap += gp;
         }
         StepOutcome {
             objective: ((quad + self.c) / (nv * np)).max(0.0),
             measure: measure / step,
+            optimality,
             uphill,
             gap: gap / np,
         }
@@ -233,8 +242,8 @@ fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
 
 /// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
 /// `x_new = clamp(y - step 2/V (Ha - b))` (held pixels: `y`), and the
-/// row's `max |y - x_new|`, `sum (y - x_new)(x_new - x_old)` and gap
-/// terms (free pixels).
+/// row's `max |y - x_new|`, `sum (y - x_new)(x_new - x_old)`, gap terms
+/// and `max |y - clamp(y - grad)|` (free pixels).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn rear_step(
@@ -247,7 +256,7 @@ fn rear_step(
     bound: Bounds,
     step: f64,
     nv: f64,
-) -> [f64; 4] {
+) -> [f64; 5] {
     match held {
         None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, step, nv),
         Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, step, nv),
@@ -266,9 +275,10 @@ fn rear_step_lanes<const HELD: bool>(
     bound: Bounds,
     step: f64,
     nv: f64,
-) -> [f64; 4] {
+) -> [f64; 5] {
     let n = ha.len();
     let (mut quad, mut meas, mut up) = ([0.0; LANES], [0.0f64; LANES], [0.0; LANES]);
+    let mut opt = [0.0f64; LANES];
     let mut gap = [0.0; LANES];
     let g = 2.0 / nv;
     let full = n / LANES * LANES;
@@ -285,6 +295,7 @@ fn rear_step_lanes<const HELD: bool>(
             let nx = if hold { yv } else { free };
             if !hold {
                 gap[j] += bound.gap_term(yv, gr);
+                opt[j] = opt[j].max((yv - bound.clamp(yv - gr)).abs());
             }
             let d = yv - nx;
             meas[j] = meas[j].max(d.abs());
@@ -295,7 +306,8 @@ fn rear_step_lanes<const HELD: bool>(
     }
     let q: f64 = quad.iter().sum();
     let m = meas.iter().copied().fold(0.0, f64::max);
-    [q, m, up.iter().sum(), gap.iter().sum()]
+    let o = opt.iter().copied().fold(0.0, f64::max);
+    [q, m, up.iter().sum(), gap.iter().sum(), o]
 }
 
 #[cfg(test)]
@@ -348,6 +360,7 @@ mod tests {
                 let out = fused.step(&y, &x_old, &mut x_new, step, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                 let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
+                let mut optimality = 0.0f64;
                 for k in 0..layers - 1 {
                     for p in 0..np {
                         let want = if hold.is_some_and(|hd| hd[k][p]) {
@@ -360,6 +373,9 @@ mod tests {
                             measure = measure.max((y[k][p] - want).abs());
                             uphill += (y[k][p] - want) * (want - x_old[k][p]);
                             gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
+                            let g = ev.grad[k + 1][p];
+                            optimality =
+                                optimality.max((y[k][p] - bounds[k + 1].clamp(y[k][p] - g)).abs());
                         }
                     }
                 }
@@ -369,6 +385,7 @@ mod tests {
                     out.objective
                 );
                 assert_eq!(out.measure, measure / step);
+                assert_eq!(out.optimality, optimality);
                 assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
                 let gap = gap / np as f64;
                 assert!(

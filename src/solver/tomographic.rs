@@ -348,6 +348,8 @@ pub fn solve_with_fixed(
     // makes its own after the loop, so that the loop's and the final
     // point's buffers are not held together.
     let mut lbfgs_ev = None;
+    // FISTA's certificate at its final point: (J, optimality, gap, front).
+    let mut fista_final = None;
     if params.method == Method::Lbfgs {
         let np = target.len();
         let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
@@ -416,23 +418,39 @@ pub fn solve_with_fixed(
             std::mem::swap(&mut x, &mut x_new);
             t = t_new;
         }
+        // The final point's certificate from one more fused sweep at x
+        // (its step, written into y's buffer, is not taken): the same
+        // front, J, optimality measure and gap as the block-by-block
+        // evaluator's (tested), without its seven image-sized planes and
+        // passes. The eliminated front layer adds nothing to either
+        // measure: it is optimal per pixel.
+        let out = fused.step(&x, &x, &mut y, step, fixed);
+        fista_final = Some((out.objective, out.optimality, out.gap, fused.front));
     }
 
     // Final point: exact objective and projected gradient over all layers.
-    let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(&problem));
-    let objective = ev.eval(&x);
-    let front = ev.front.clone();
-    let mut optimality = 0.0f64;
-    let mut gap = 0.0;
-    let all: Vec<&Vec<f64>> = std::iter::once(&front).chain(x.iter().take(free)).collect();
-    for (k, a) in all.iter().enumerate() {
-        let (m, gp) = measure_and_gap(a, &ev.grad[k], bounds[k], |p| k > 0 && held(k - 1, p));
-        optimality = optimality.max(m);
-        gap += gp;
-    }
+    let (objective, optimality, gap, front) = match fista_final {
+        Some(f) => f,
+        None => {
+            let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(&problem));
+            let objective = ev.eval(&x);
+            let mut optimality = 0.0f64;
+            let mut gap = 0.0;
+            let all: Vec<&Vec<f64>> = std::iter::once(&ev.front)
+                .chain(x.iter().take(free))
+                .collect();
+            for (k, a) in all.iter().enumerate() {
+                let (m, gp) =
+                    measure_and_gap(a, &ev.grad[k], bounds[k], |p| k > 0 && held(k - 1, p));
+                optimality = optimality.max(m);
+                gap += gp;
+            }
+            (objective, optimality, gap / np as f64, ev.front)
+        }
+    };
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
     // past y): the smaller of the two certificates.
-    let mut gap = gap / np as f64;
+    let mut gap = gap;
     if let Some((j_y, gap_y)) = last_y {
         gap = gap.min(objective - j_y + gap_y);
     }
