@@ -117,6 +117,19 @@ impl Banded {
         lo..hi.max(lo)
     }
 
+    /// The sum of each row, `M 1`, its diagonals added in order.
+    pub fn row_sums(&self) -> Vec<f64> {
+        let h = self.half as isize;
+        (0..self.n)
+            .map(|p| {
+                (-h..=h)
+                    .filter(|&d| self.rows_for(d).contains(&p))
+                    .map(|d| self.diag[(d + h) as usize * self.n + p])
+                    .sum()
+            })
+            .collect()
+    }
+
     /// `dst += M v` for one vector. Each output is its value plus the
     /// band's terms in diagonal order (border rows: the diagonals inside
     /// the matrix); the interior uses the constant stencil, which holds the

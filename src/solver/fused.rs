@@ -24,6 +24,25 @@
 //! separate update passes; together with the constant interior stencils
 //! of [`crate::banded`], which halved each block's cost.
 
+//!
+//! The step is a diagonal metric ([`Metric`]): each rear pixel moves by
+//! its own step `1 / c_p`, with `c_p` its row sum of the rear block of the
+//! Hessian, `2/V sum_{l>=1} (H_kl 1)_p` (times 1.01). The block has no
+//! negative entries, so by the Schur test (`D^(1/2) A D^(1/2)` has the
+//! positive eigenvector `D^(-1/2) 1` with eigenvalue 1) the scaled
+//! Hessian's spectrum lies in `[0, 1]`: FISTA's convergence bound holds in
+//! that metric, and the projection onto the box stays a clamp. The reduced
+//! problem's Hessian is no larger than the rear block (eliminating the
+//! front subtracts a positive semi-definite term), so the bound holds for
+//! it too. Away from the borders every block row sums to `V`, so the step
+//! is `1 / (2 (L - 1))` there; the scalar step it replaced came from a
+//! bound on the largest eigenvalue, which the clamp-to-edge borders of the
+//! deepest layers raise (3 layers: 122 against an interior row sum of 98).
+//! Measured on 512x512 frames to the default gap (2026-12-16, this
+//! project's 2-core machine): 2 layers 222 -> 222 iterations, 3 layers
+//! 672 -> 596, 4 layers 1383 -> 959, 5 layers 1236 -> 759; the bundled
+//! interior sample (1024x512, 3 layers) 419 -> 368.
+
 use super::tomographic::Problem;
 use super::Bounds;
 use crate::projector::NormalOperator;
@@ -40,15 +59,16 @@ pub const BAND_ROWS: usize = 64;
 pub struct StepOutcome {
     /// `J` at the evaluated point.
     pub objective: f64,
-    /// `max |y - x_new| / step` over the free pixels: the gradient mapping
-    /// norm of the step, the gradient rule's measure.
+    /// `max |y - x_new| / step_p` over the free pixels: the gradient
+    /// mapping norm of the step, the gradient rule's measure.
     pub measure: f64,
     /// `max |y - clamp(y - grad)|` over the free pixels: the report's
     /// optimality measure (the unit-step projected gradient) of the
     /// evaluated point. The eliminated front layer adds nothing.
     pub optimality: f64,
-    /// `sum (y - x_new) . (x_new - x_old)`: positive when the momentum
-    /// points uphill (adaptive restart).
+    /// `sum (y - x_new) / step_p . (x_new - x_old)` (the gradient mapping
+    /// against the momentum): positive when the momentum points uphill
+    /// (adaptive restart).
     pub uphill: f64,
     /// The duality gap at the evaluated point over the free pixels
     /// ([`Bounds::gap_term`] of the per-pixel gradient, over the pixel
@@ -68,6 +88,73 @@ pub struct FusedStep<'a> {
     c: f64,
     /// The eliminated front layer at the last evaluated point.
     pub front: Vec<f64>,
+    /// The per-pixel steps.
+    pub(crate) metric: Metric,
+}
+
+/// The diagonal metric of the FISTA step: for rear layer `k` (`0` is the
+/// first rear layer) and pixel `p`, the curvature bound
+/// `c_p = 1.01 * 2/V * sum_{l>=1} (H_kl 1)_p` and the step `1 / c_p`
+/// (see the module documentation). The blocks are separable, so
+/// `(H_kl 1)_(i, j) = (Mx_kl 1)_i (My_kl 1)_j`; rows `j` whose y factors
+/// are equal share one row of values (all the interior rows do), so the
+/// metric costs a few rows, not an image.
+#[derive(Debug, Clone)]
+pub(crate) struct Metric {
+    /// Per rear layer: its distinct rows of `(step, curvature)`.
+    rows: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// Per rear layer and image row: the index into `rows`.
+    row_of: Vec<Vec<usize>>,
+}
+
+impl Metric {
+    pub(crate) fn new(op: &NormalOperator) -> Self {
+        let g = &op.geometry;
+        let (w, h) = (g.width, g.height);
+        let nl = g.num_layers();
+        let scale = 1.01 * 2.0 / g.num_views() as f64;
+        let mut rows = Vec::new();
+        let mut row_of = Vec::new();
+        for k in 1..nl {
+            let rx: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].x.row_sums()).collect();
+            let ry: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].y.row_sums()).collect();
+            let mut layer_rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+            let mut keys: Vec<Vec<u64>> = Vec::new();
+            let mut of = Vec::with_capacity(h);
+            for j in 0..h {
+                let key: Vec<u64> = ry.iter().map(|r| r[j].to_bits()).collect();
+                let idx = match keys.iter().position(|k| *k == key) {
+                    Some(i) => i,
+                    None => {
+                        let curv: Vec<f64> = (0..w)
+                            .map(|i| {
+                                scale * rx.iter().zip(&ry).map(|(x, y)| x[i] * y[j]).sum::<f64>()
+                            })
+                            .collect();
+                        // A pixel no view samples has no gradient: it stays.
+                        let step = curv
+                            .iter()
+                            .map(|&c| if c > 0.0 { 1.0 / c } else { 0.0 })
+                            .collect();
+                        layer_rows.push((step, curv));
+                        keys.push(key);
+                        layer_rows.len() - 1
+                    }
+                };
+                of.push(idx);
+            }
+            rows.push(layer_rows);
+            row_of.push(of);
+        }
+        Self { rows, row_of }
+    }
+
+    /// Rear layer `k`'s steps and curvature bounds along image row `j`.
+    #[inline]
+    pub(crate) fn row(&self, k: usize, j: usize) -> (&[f64], &[f64]) {
+        let (s, c) = &self.rows[k][self.row_of[k][j]];
+        (s, c)
+    }
 }
 
 /// Per-band scratch rows.
@@ -87,18 +174,19 @@ impl<'a> FusedStep<'a> {
             bounds: problem.bounds,
             c: problem.c,
             front: vec![0.0; problem.target.len()],
+            metric: Metric::new(problem.op),
         }
     }
 
     /// At rear layers `y`: eliminate the front layer, evaluate `J` and the
-    /// gradient, and write `x_new = clamp(y - step * grad)` (held pixels:
-    /// `y`). `x_old` is the previous iterate, for the restart test.
+    /// gradient, and write `x_new = clamp(y - step_p * grad)` with the
+    /// [`Metric`]'s per-pixel steps (held pixels: `y`). `x_old` is the
+    /// previous iterate, for the restart test.
     pub fn step(
         &mut self,
         y: &[Vec<f64>],
         x_old: &[Vec<f64>],
         x_new: &mut [Vec<f64>],
-        step: f64,
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
         let op = self.op;
@@ -108,6 +196,7 @@ impl<'a> FusedStep<'a> {
         let nv = g.num_views() as f64;
         let free = nl - 1;
         let (target, b, bounds) = (self.target, self.b, self.bounds);
+        let metric = &self.metric;
         let band_px = BAND_ROWS * w;
         // Front rows that rear row p reads: within the union of H_k0's
         // source rows.
@@ -187,7 +276,8 @@ impl<'a> FusedStep<'a> {
                             );
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
-                            let r = rear_step(acc, bk, yk, xo, xn, hk, bounds[k], step, nv);
+                            let st = metric.row(k - 1, p);
+                            let r = rear_step(acc, bk, yk, xo, xn, hk, bounds[k], st, nv);
                             quad += r[0];
                             measure = measure.max(r[1]);
                             uphill += r[2];
@@ -211,7 +301,7 @@ impl<'a> FusedStep<'a> {
         }
         StepOutcome {
             objective: ((quad + self.c) / (nv * np)).max(0.0),
-            measure: measure / step,
+            measure,
             optimality,
             uphill,
             gap: gap / np,
@@ -241,9 +331,10 @@ fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
 }
 
 /// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
-/// `x_new = clamp(y - step 2/V (Ha - b))` (held pixels: `y`), and the
-/// row's `max |y - x_new|`, `sum (y - x_new)(x_new - x_old)`, gap terms
-/// and `max |y - clamp(y - grad)|` (free pixels).
+/// `x_new = clamp(y - step_p 2/V (Ha - b))` (held pixels: `y`), and the
+/// row's `max |y - x_new| / step_p`, `sum (y - x_new) / step_p (x_new -
+/// x_old)`, gap terms and `max |y - clamp(y - grad)|` (free pixels).
+/// `metric` is the row's steps and their inverses ([`Metric::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn rear_step(
@@ -254,12 +345,12 @@ fn rear_step(
     x_new: &mut [f64],
     held: Option<&[bool]>,
     bound: Bounds,
-    step: f64,
+    metric: (&[f64], &[f64]),
     nv: f64,
 ) -> [f64; 5] {
     match held {
-        None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, step, nv),
-        Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, step, nv),
+        None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, metric, nv),
+        Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, metric, nv),
     }
 }
 
@@ -273,7 +364,7 @@ fn rear_step_lanes<const HELD: bool>(
     x_new: &mut [f64],
     held: &[bool],
     bound: Bounds,
-    step: f64,
+    (step, curv): (&[f64], &[f64]),
     nv: f64,
 ) -> [f64; 5] {
     let n = ha.len();
@@ -290,7 +381,7 @@ fn rear_step_lanes<const HELD: bool>(
             let (h, bv, yv) = (ha[p], b[p], y[p]);
             quad[j] += yv * (h - 2.0 * bv);
             let gr = g * (h - bv);
-            let free = bound.clamp(yv - step * gr);
+            let free = bound.clamp(yv - step[p] * gr);
             let hold = HELD && held[p];
             let nx = if hold { yv } else { free };
             if !hold {
@@ -298,8 +389,8 @@ fn rear_step_lanes<const HELD: bool>(
                 opt[j] = opt[j].max((yv - bound.clamp(yv - gr)).abs());
             }
             let d = yv - nx;
-            meas[j] = meas[j].max(d.abs());
-            up[j] += d * (nx - x_old[p]);
+            meas[j] = meas[j].max(d.abs() * curv[p]);
+            up[j] += d * curv[p] * (nx - x_old[p]);
             x_new[p] = nx;
         }
         i += lanes;
@@ -351,18 +442,19 @@ mod tests {
             let held: Vec<Vec<bool>> = (1..layers)
                 .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
                 .collect();
-            let step = 0.21;
             let mut ev = Evaluator::new(&problem);
             let j = ev.eval(&y);
             for hold in [None, Some(held.as_slice())] {
                 let mut fused = FusedStep::new(&problem);
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
-                let out = fused.step(&y, &x_old, &mut x_new, step, hold);
+                let out = fused.step(&y, &x_old, &mut x_new, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                 let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                 let mut optimality = 0.0f64;
                 for k in 0..layers - 1 {
                     for p in 0..np {
+                        let (steps, curv) = fused.metric.row(k, p / w);
+                        let (step, c) = (steps[p % w], curv[p % w]);
                         let want = if hold.is_some_and(|hd| hd[k][p]) {
                             y[k][p]
                         } else {
@@ -370,8 +462,8 @@ mod tests {
                         };
                         assert_eq!(x_new[k][p].to_bits(), want.to_bits(), "layer {k} pixel {p}");
                         if !hold.is_some_and(|hd| hd[k][p]) {
-                            measure = measure.max((y[k][p] - want).abs());
-                            uphill += (y[k][p] - want) * (want - x_old[k][p]);
+                            measure = measure.max((y[k][p] - want).abs() * c);
+                            uphill += (y[k][p] - want) * c * (want - x_old[k][p]);
                             gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
                             let g = ev.grad[k + 1][p];
                             optimality =
@@ -384,7 +476,7 @@ mod tests {
                     "{} vs {j}",
                     out.objective
                 );
-                assert_eq!(out.measure, measure / step);
+                assert_eq!(out.measure, measure);
                 assert_eq!(out.optimality, optimality);
                 assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
                 let gap = gap / np as f64;
@@ -392,6 +484,99 @@ mod tests {
                     gap > 0.0 && (out.gap - gap).abs() <= 1e-12 * gap,
                     "{} vs {gap}",
                     out.gap
+                );
+            }
+        }
+    }
+
+    /// The metric's curvature bounds are the row sums of the rear block
+    /// (against `H 1` computed image by image), and they bound the
+    /// spectrum: the scaled block `D^(1/2) 2/V H_rr D^(1/2)` has its
+    /// largest eigenvalue (by power iteration) at `1 / 1.01`, with the
+    /// clamp-to-edge borders of every layer in the image. Its interior
+    /// steps are larger than the scalar step from the spectral bound.
+    #[test]
+    fn metric_is_the_rear_row_sums_and_bounds_the_spectrum() {
+        for layers in [2, 3, 5] {
+            let d = DisplayFile::preset("paper-hdr-3")
+                .unwrap()
+                .resolve(&DisplayOverrides {
+                    layers: Some(layers),
+                    ..Default::default()
+                })
+                .unwrap();
+            let (w, h) = (40, 31);
+            let op = NormalOperator::new(Geometry::new(&d, w, h));
+            let np = w * h;
+            let nv = op.geometry.num_views() as f64;
+            let metric = Metric::new(&op);
+            let ones = vec![1.0; np];
+            let mut scale = Vec::new();
+            for k in 1..layers {
+                let mut sum = vec![0.0; np];
+                for l in 1..layers {
+                    op.h[k][l].mul_add(&ones, &mut sum);
+                }
+                for p in 0..np {
+                    let (step, curv) = metric.row(k - 1, p / w);
+                    let want = 1.01 * 2.0 / nv * sum[p];
+                    assert!((curv[p % w] / want - 1.0).abs() < 1e-12, "{layers} layers");
+                    assert_eq!(step[p % w], 1.0 / curv[p % w]);
+                }
+                scale.push(
+                    (0..np)
+                        .map(|p| metric.row(k - 1, p / w).0[p % w].sqrt())
+                        .collect::<Vec<f64>>(),
+                );
+            }
+            // Power iteration on D^(1/2) 2/V H_rr D^(1/2).
+            let mut v: Vec<Vec<f64>> = (1..layers)
+                .map(|k| {
+                    (0..np)
+                        .map(|p| 1.0 + ((p * 31 + k * 7) % 17) as f64 / 17.0)
+                        .collect()
+                })
+                .collect();
+            let mut lambda = 0.0;
+            for _ in 0..2000 {
+                let norm = v.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+                v.iter_mut().flatten().for_each(|x| *x /= norm);
+                let scaled: Vec<Vec<f64>> = v
+                    .iter()
+                    .zip(&scale)
+                    .map(|(a, s)| a.iter().zip(s).map(|(x, s)| x * s).collect())
+                    .collect();
+                let mut out = vec![vec![0.0; np]; layers - 1];
+                for k in 1..layers {
+                    for l in 1..layers {
+                        op.h[k][l].mul_add(&scaled[l - 1], &mut out[k - 1]);
+                    }
+                }
+                for (o, s) in out.iter_mut().zip(&scale) {
+                    for (x, s) in o.iter_mut().zip(s) {
+                        *x *= s * 2.0 / nv;
+                    }
+                }
+                lambda = v
+                    .iter()
+                    .flatten()
+                    .zip(out.iter().flatten())
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>();
+                v = out;
+            }
+            assert!(
+                lambda <= 1.0 / 1.01 * (1.0 + 1e-9),
+                "{layers} layers: {lambda}"
+            );
+            assert!(lambda >= 0.99 / 1.01, "{layers} layers: {lambda}");
+            let scalar = 1.0 / (2.0 / nv * op.rear_lipschitz_bound() * 1.01);
+            let interior = metric.row(0, h / 2).0[w / 2];
+            assert!((interior * 1.01 * 2.0 * (layers - 1) as f64 - 1.0).abs() < 1e-12);
+            if layers > 2 {
+                assert!(
+                    interior > 1.1 * scalar,
+                    "{layers} layers: {interior} vs {scalar}"
                 );
             }
         }

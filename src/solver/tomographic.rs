@@ -7,10 +7,12 @@
 //! quadratic over a box), whose gradient is `2/V (H a - b)` evaluated at
 //! the eliminated front layer. We minimise it with FISTA (Beck and
 //! Teboulle 2009) with gradient-based adaptive restart (O'Donoghue and
-//! Candès 2015), step `1/L` from an exact spectral bound of the rear block
-//! (`NormalOperator::rear_lipschitz_bound`). Each FISTA iteration is one
-//! fused sweep ([`super::fused`]); the [`Evaluator`] here, block by block,
-//! serves L-BFGS, the final certificate, and the fused sweep's test.
+//! Candès 2015), in a diagonal metric: each rear pixel's step is the
+//! inverse of its row sum of the rear block of the Hessian, which bounds
+//! the spectrum by the Schur test ([`super::fused::Metric`]). Each FISTA
+//! iteration is one fused sweep ([`super::fused`]), and so is the final
+//! certificate; the [`Evaluator`] here, block by block, serves L-BFGS and
+//! the fused sweep's test.
 //!
 //! Gradients are per pixel (the objective times the pixel count), so the
 //! optimality measure, the infinity norm of the projected gradient, is in
@@ -68,7 +70,8 @@ pub struct SolverParams {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// FISTA with adaptive restart, step from the exact Lipschitz bound.
+    /// FISTA with adaptive restart, per-pixel steps from the rear block's
+    /// row sums.
     #[default]
     Fista,
     /// Projected L-BFGS (memory 10) with an Armijo line search.
@@ -296,7 +299,6 @@ pub fn solve_with_fixed(
     let np = g.num_pixels();
     assert_eq!(target.len(), np, "target size");
     assert_eq!(bounds.len(), nl, "one bound per layer");
-    let nv = g.num_views() as f64;
     let problem = Problem::new(op, target, bounds);
 
     let free = nl - 1;
@@ -326,7 +328,6 @@ pub fn solve_with_fixed(
     }
 
     let rear_bounds = &bounds[1..];
-    let step = 1.0 / (2.0 / nv * op.rear_lipschitz_bound() * 1.01);
 
     let mut x: Vec<Vec<f64>> = match init_rear {
         Some(r) => r,
@@ -380,7 +381,7 @@ pub fn solve_with_fixed(
         let mut t = 1.0f64;
         loop {
             // x_new = clamp(y - step * grad(y)); measure = |y - x_new|_inf / step.
-            let out = fused.step(&y, &x, &mut x_new, step, fixed);
+            let out = fused.step(&y, &x, &mut x_new, fixed);
             iterations += 1;
             last_opt = out.measure;
             last_y = Some((out.objective, out.gap));
@@ -424,7 +425,7 @@ pub fn solve_with_fixed(
         // evaluator's (tested), without its seven image-sized planes and
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
-        let out = fused.step(&x, &x, &mut y, step, fixed);
+        let out = fused.step(&x, &x, &mut y, fixed);
         fista_final = Some((out.objective, out.optimality, out.gap, fused.front));
     }
 
