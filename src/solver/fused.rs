@@ -181,8 +181,30 @@ impl<'a> FusedStep<'a> {
     /// At rear layers `y`: eliminate the front layer, evaluate `J` and the
     /// gradient, and write `x_new = clamp(y - step_p * grad)` with the
     /// [`Metric`]'s per-pixel steps (held pixels: `y`). `x_old` is the
-    /// previous iterate, for the restart test.
+    /// previous iterate, for the restart test. The outcome's `optimality`
+    /// is left at 0 (see [`Self::certificate`]).
     pub fn step(
+        &mut self,
+        y: &[Vec<f64>],
+        x_old: &[Vec<f64>],
+        x_new: &mut [Vec<f64>],
+        held: Option<&[Vec<bool>]>,
+    ) -> StepOutcome {
+        self.sweep::<false>(y, x_old, x_new, held)
+    }
+
+    /// [`Self::step`] at `x` (its step written into `scratch`), with the
+    /// report's optimality measure too: the certificate of `x`.
+    pub fn certificate(
+        &mut self,
+        x: &[Vec<f64>],
+        scratch: &mut [Vec<f64>],
+        held: Option<&[Vec<bool>]>,
+    ) -> StepOutcome {
+        self.sweep::<true>(x, x, scratch, held)
+    }
+
+    fn sweep<const CERT: bool>(
         &mut self,
         y: &[Vec<f64>],
         x_old: &[Vec<f64>],
@@ -277,7 +299,7 @@ impl<'a> FusedStep<'a> {
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
                             let st = metric.row(k - 1, p);
-                            let r = rear_step(acc, bk, yk, xo, xn, hk, bounds[k], st, nv);
+                            let r = rear_step::<CERT>(acc, bk, yk, xo, xn, hk, bounds[k], st, nv);
                             quad += r[0];
                             measure = measure.max(r[1]);
                             uphill += r[2];
@@ -337,7 +359,7 @@ fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
 /// `metric` is the row's steps and their inverses ([`Metric::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step(
+fn rear_step<const CERT: bool>(
     ha: &[f64],
     b: &[f64],
     y: &[f64],
@@ -349,14 +371,14 @@ fn rear_step(
     nv: f64,
 ) -> [f64; 5] {
     match held {
-        None => rear_step_lanes::<false>(ha, b, y, x_old, x_new, &[], bound, metric, nv),
-        Some(hd) => rear_step_lanes::<true>(ha, b, y, x_old, x_new, hd, bound, metric, nv),
+        None => rear_step_lanes::<false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv),
+        Some(hd) => rear_step_lanes::<true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv),
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step_lanes<const HELD: bool>(
+fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     ha: &[f64],
     b: &[f64],
     y: &[f64],
@@ -368,6 +390,10 @@ fn rear_step_lanes<const HELD: bool>(
     nv: f64,
 ) -> [f64; 5] {
     let n = ha.len();
+    // One length for every row, so that the indexing below needs no checks.
+    let (b, y, x_old, x_new) = (&b[..n], &y[..n], &x_old[..n], &mut x_new[..n]);
+    let (step, curv) = (&step[..n], &curv[..n]);
+    let held = if HELD { &held[..n] } else { held };
     let (mut quad, mut meas, mut up) = ([0.0; LANES], [0.0f64; LANES], [0.0; LANES]);
     let mut opt = [0.0f64; LANES];
     let mut gap = [0.0; LANES];
@@ -386,7 +412,9 @@ fn rear_step_lanes<const HELD: bool>(
             let nx = if hold { yv } else { free };
             if !hold {
                 gap[j] += bound.gap_term(yv, gr);
-                opt[j] = opt[j].max((yv - bound.clamp(yv - gr)).abs());
+                if CERT {
+                    opt[j] = opt[j].max((yv - bound.clamp(yv - gr)).abs());
+                }
             }
             let d = yv - nx;
             meas[j] = meas[j].max(d.abs() * curv[p]);
@@ -477,7 +505,14 @@ mod tests {
                     out.objective
                 );
                 assert_eq!(out.measure, measure);
-                assert_eq!(out.optimality, optimality);
+                // The certificate is the same sweep at y, with the
+                // unit-step optimality measure added.
+                assert_eq!(out.optimality, 0.0);
+                let mut scratch = vec![vec![f64::NAN; np]; layers - 1];
+                let cert = FusedStep::new(&problem).certificate(&y, &mut scratch, hold);
+                assert_eq!(cert.optimality, optimality);
+                assert!(optimality > 0.0);
+                assert_eq!((cert.objective, cert.gap), (out.objective, out.gap));
                 assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
                 let gap = gap / np as f64;
                 assert!(

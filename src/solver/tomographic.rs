@@ -425,7 +425,7 @@ pub fn solve_with_fixed(
         // evaluator's (tested), without its seven image-sized planes and
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
-        let out = fused.step(&x, &x, &mut y, fixed);
+        let out = fused.certificate(&x, &mut y, fixed);
         fista_final = Some((out.objective, out.optimality, out.gap, fused.front));
     }
 
