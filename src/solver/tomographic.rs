@@ -345,13 +345,9 @@ pub fn solve_with_fixed(
     let grad_tol = params.stacked_gradient_rule().unwrap_or(0.0);
     // (J, gap) at FISTA's last evaluated point y.
     let mut last_y = None;
-    // The L-BFGS path's evaluator is kept for the final measure; FISTA
-    // makes its own after the loop, so that the loop's and the final
-    // point's buffers are not held together.
-    let mut lbfgs_ev = None;
-    // FISTA's certificate at its final point: (J, optimality, gap, front).
-    let mut fista_final = None;
-    if params.method == Method::Lbfgs {
+    // Each method ends with the certificate of its final point x:
+    // (J, optimality measure, gap over the pixel count, the front layer).
+    let (objective, optimality, gap, front) = if params.method == Method::Lbfgs {
         let np = target.len();
         let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
         let mut prob = Stacked {
@@ -372,7 +368,21 @@ pub fn solve_with_fixed(
         for (k, xk) in x.iter_mut().enumerate() {
             xk.copy_from_slice(&flat[k * np..(k + 1) * np]);
         }
-        lbfgs_ev = Some(prob.ev);
+        // Exact objective and projected gradient over all layers, from
+        // the evaluator L-BFGS kept.
+        let mut ev = prob.ev;
+        let objective = ev.eval(&x);
+        let mut optimality = 0.0f64;
+        let mut gap = 0.0;
+        let all: Vec<&Vec<f64>> = std::iter::once(&ev.front)
+            .chain(x.iter().take(free))
+            .collect();
+        for (k, a) in all.iter().enumerate() {
+            let (m, gp) = measure_and_gap(a, &ev.grad[k], bounds[k], |p| k > 0 && held(k - 1, p));
+            optimality = optimality.max(m);
+            gap += gp;
+        }
+        (objective, optimality, gap / np as f64, ev.front)
     } else {
         // FISTA, one fused sweep per iteration ([`super::fused`]).
         let mut fused = super::fused::FusedStep::new(&problem);
@@ -380,7 +390,8 @@ pub fn solve_with_fixed(
         let mut x_new = x.clone();
         let mut t = 1.0f64;
         loop {
-            // x_new = clamp(y - step * grad(y)); measure = |y - x_new|_inf / step.
+            // x_new = clamp(y - step_p * grad(y)) with the metric's
+            // per-pixel steps; measure = max |y - x_new| / step_p.
             let out = fused.step(&y, &x, &mut x_new, fixed);
             iterations += 1;
             last_opt = out.measure;
@@ -426,36 +437,15 @@ pub fn solve_with_fixed(
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
         let out = fused.certificate(&x, &mut y, fixed);
-        fista_final = Some((out.objective, out.optimality, out.gap, fused.front));
-    }
-
-    // Final point: exact objective and projected gradient over all layers.
-    let (objective, optimality, gap, front) = match fista_final {
-        Some(f) => f,
-        None => {
-            let mut ev = lbfgs_ev.unwrap_or_else(|| Evaluator::new(&problem));
-            let objective = ev.eval(&x);
-            let mut optimality = 0.0f64;
-            let mut gap = 0.0;
-            let all: Vec<&Vec<f64>> = std::iter::once(&ev.front)
-                .chain(x.iter().take(free))
-                .collect();
-            for (k, a) in all.iter().enumerate() {
-                let (m, gp) =
-                    measure_and_gap(a, &ev.grad[k], bounds[k], |p| k > 0 && held(k - 1, p));
-                optimality = optimality.max(m);
-                gap += gp;
-            }
-            (objective, optimality, gap / np as f64, ev.front)
-        }
+        (out.objective, out.optimality, out.gap, fused.front)
     };
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
     // past y): the smaller of the two certificates.
-    let mut gap = gap;
-    if let Some((j_y, gap_y)) = last_y {
-        gap = gap.min(objective - j_y + gap_y);
+    let gap = match last_y {
+        Some((j_y, gap_y)) => gap.min(objective - j_y + gap_y),
+        None => gap,
     }
-    let gap = gap.max(0.0);
+    .max(0.0);
     let relative_gap = super::relative_gap(objective, gap);
     // The final gap is no larger than y's, so y's certificate carries over.
     let certified = super::gap_certifies(objective, gap, params.gap_tolerance);
