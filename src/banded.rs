@@ -8,6 +8,18 @@
 
 use rayon::prelude::*;
 
+/// An image of `n` zeros whose pages are first touched by writes, in
+/// parallel: what every buffer that is then accumulated into (`+=`) should
+/// start from. `vec![0.0; n]` maps an untouched zero allocation; a first
+/// read maps the shared zero page and the following write then takes a
+/// copy-on-write fault that flushes the other threads' TLBs (an IPI per
+/// page): on a 4K frame that was a sixth of a run's CPU time.
+pub fn zeroed(n: usize) -> Vec<f64> {
+    let mut v = Vec::with_capacity(n);
+    v.par_extend(rayon::iter::repeat_n(0.0, n));
+    v
+}
+
 /// An `n x n` banded matrix with half-bandwidth `half`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Banded {
@@ -380,7 +392,7 @@ impl Separable {
 
     /// `(Mx ⊗ My) src` into a new image.
     pub fn apply(&self, src: &[f64]) -> Vec<f64> {
-        let mut dst = vec![0.0; src.len()];
+        let mut dst = zeroed(src.len());
         self.mul_add(src, &mut dst);
         dst
     }
@@ -397,6 +409,23 @@ impl Separable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zeroed_is_n_zeros_and_apply_matches_accumulating_onto_zeros() {
+        for n in [0, 1, 4097, 100_003] {
+            let z = zeroed(n);
+            assert_eq!(z.len(), n);
+            assert!(z.iter().all(|&v| v == 0.0 && v.is_sign_positive()));
+        }
+        let m = Separable {
+            x: toeplitz_with_borders(40, &[0.25, 0.5, 1.0, -0.5, 0.125]),
+            y: toeplitz_with_borders(30, &[0.5, 1.0, 0.25]),
+        };
+        let src: Vec<f64> = (0..1200).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut want = vec![0.0; 1200];
+        m.mul_add(&src, &mut want);
+        assert_eq!(m.apply(&src), want);
+    }
 
     fn dense(m: &Banded) -> Vec<Vec<f64>> {
         (0..m.n())

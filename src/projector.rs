@@ -190,7 +190,7 @@ impl NormalOperator {
         let np = self.geometry.num_pixels();
         (0..layers.len())
             .map(|k| {
-                let mut out = vec![0.0; np];
+                let mut out = crate::banded::zeroed(np);
                 for (l, a) in layers.iter().enumerate() {
                     self.h[k][l].mul_add(a, &mut out);
                 }
@@ -205,7 +205,7 @@ impl NormalOperator {
     pub fn rear_view_mean(&self, rear: &[Vec<f64>]) -> Vec<f64> {
         let np = self.geometry.num_pixels();
         let nv = self.geometry.num_views() as f64;
-        let mut out = vec![0.0; np];
+        let mut out = crate::banded::zeroed(np);
         for (l, a) in rear.iter().enumerate() {
             self.h[0][l + 1].mul_add(a, &mut out);
         }

@@ -96,7 +96,7 @@ pub fn front_and_certificate<T: Sample>(
         drop(m);
         sums.add_target(&t[core.clone()], nv);
         for k in 0..nl {
-            let mut ha = vec![0.0; t.len()];
+            let mut ha = crate::banded::zeroed(t.len());
             for (l, a) in layers.iter().enumerate() {
                 op.h[k][l].mul_add(a, &mut ha);
             }

@@ -615,7 +615,7 @@ pub fn evaluate(
     sums.add_target(target, nv);
     // One layer at a time, so that only two extra images are held.
     for k in 0..layers.len() {
-        let mut ha = vec![0.0; target.len()];
+        let mut ha = crate::banded::zeroed(target.len());
         for (l, a) in layers.iter().enumerate() {
             op.h[k][l].mul_add(a, &mut ha);
         }
