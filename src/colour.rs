@@ -242,7 +242,8 @@ impl Colour {
 
 /// Luminance `Y = w . RGB` of interleaved RGB.
 pub fn luminance(rgb: &[f32], weights: [f64; 3]) -> Vec<f64> {
-    rgb.chunks_exact(3)
+    use rayon::prelude::*;
+    rgb.par_chunks_exact(3)
         .map(|p| weights[0] * p[0] as f64 + weights[1] * p[1] as f64 + weights[2] * p[2] as f64)
         .collect()
 }

@@ -382,9 +382,9 @@ pub fn prepare(
     // image-sized planes are held.
     let mut ch_lo = [0.0; 3];
     let mut ch_hi = [0.0; 3];
+    let counts = target::clipped_counts(&img.rgb, tgt.scale, &display);
     for c in 0..3 {
-        let (lo, hi) =
-            target::clipped_counts(img.rgb.iter().skip(c).step_by(3), tgt.scale, &display);
+        let (lo, hi) = counts[c];
         ch_lo[c] = lo as f64 / (w * h) as f64;
         ch_hi[c] = hi as f64 / (w * h) as f64;
     }

@@ -120,35 +120,54 @@ pub fn build(
     })
 }
 
-/// The counts of `values` that `scale` puts strictly below the display's
-/// black and above its peak ([`absorbance_of`] clips them), without the
-/// absorbances.
-pub fn clipped_counts<'a>(
-    values: impl Iterator<Item = &'a f32>,
-    scale: f64,
-    display: &Display,
-) -> (usize, usize) {
+/// Per channel of the interleaved RGB image `rgb`, the counts of samples
+/// that `scale` puts strictly below the display's black and above its
+/// peak ([`absorbance_of`] clips them), without the absorbances.
+pub fn clipped_counts(rgb: &[f32], scale: f64, display: &Display) -> [(usize, usize); 3] {
+    use rayon::prelude::*;
     let (black, peak) = (display.black_cd_m2(), display.peak_cd_m2());
-    values.fold((0, 0), |(lo, hi), &v| {
-        let v = v as f64;
-        let l = scale * if v.is_finite() && v > 0.0 { v } else { 0.0 };
-        (lo + (l < black) as usize, hi + (l > peak) as usize)
-    })
+    let add = |a: [(usize, usize); 3], b: [(usize, usize); 3]| {
+        [0, 1, 2].map(|c| (a[c].0 + b[c].0, a[c].1 + b[c].1))
+    };
+    // Per block of pixels, all three channels in one pass; the counts are
+    // integers, so the split does not matter.
+    rgb.par_chunks(3 << 14)
+        .map(|px| {
+            let mut n = [(0, 0); 3];
+            for p in px.chunks_exact(3) {
+                for (c, &v) in p.iter().enumerate() {
+                    let v = v as f64;
+                    let l = scale * if v.is_finite() && v > 0.0 { v } else { 0.0 };
+                    n[c].0 += (l < black) as usize;
+                    n[c].1 += (l > peak) as usize;
+                }
+            }
+            n
+        })
+        .reduce(|| [(0, 0); 3], add)
 }
 
 /// `A* = -ln(clip(scale * v) / B)` for any channel, with the counts of
 /// samples clipped at black and at peak (strictly outside the range).
 pub fn absorbance_of(values: &[f64], scale: f64, display: &Display) -> (Vec<f64>, usize, usize) {
-    let (mut lo, mut hi) = (0, 0);
-    let a = values
-        .iter()
-        .map(|&v| {
-            let (a, clip) = absorbance_of_sample(v, scale, display);
-            lo += (clip < 0) as usize;
-            hi += (clip > 0) as usize;
-            a
+    use rayon::prelude::*;
+    // Per pixel, in parallel; the counts are integers, so their sum does
+    // not depend on the split.
+    let mut a = crate::banded::zeroed(values.len());
+    let (lo, hi) = a
+        .par_chunks_mut(1 << 14)
+        .zip(values.par_chunks(1 << 14))
+        .map(|(out, vals)| {
+            let (mut lo, mut hi) = (0, 0);
+            for (o, &v) in out.iter_mut().zip(vals) {
+                let (av, clip) = absorbance_of_sample(v, scale, display);
+                lo += (clip < 0) as usize;
+                hi += (clip > 0) as usize;
+                *o = av;
+            }
+            (lo, hi)
         })
-        .collect();
+        .reduce(|| (0, 0), |x, y| (x.0 + y.0, x.1 + y.1));
     (a, lo, hi)
 }
 
@@ -185,6 +204,40 @@ mod tests {
         assert_eq!(percentile(&v, 50.0), 3.0);
         // rank 0.999 * 4 = 3.996 -> 4 + 0.996 * (5 - 4)
         assert!((percentile(&v, 99.9) - 4.996).abs() < 1e-12);
+    }
+
+    /// The parallel per-pixel passes against plain loops over the samples,
+    /// across several blocks and a partial one.
+    #[test]
+    fn absorbances_and_clip_counts_match_plain_loops() {
+        let d = crate::display::DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let np = 2 * (1 << 14) + 123;
+        let rgb: Vec<f32> = (0..3 * np)
+            .map(|i| match i % 11 {
+                0 => -1.0,
+                1 => f32::NAN,
+                _ => 1e-3 * ((i * 37) % 4001) as f32,
+            })
+            .collect();
+        let scale = d.peak_cd_m2() / 2.0;
+        let counts = clipped_counts(&rgb, scale, &d);
+        for (c, &got) in counts.iter().enumerate() {
+            let vals: Vec<f64> = rgb.iter().skip(c).step_by(3).map(|&v| v as f64).collect();
+            let (a, lo, hi) = absorbance_of(&vals, scale, &d);
+            let mut want = (0, 0);
+            for (&v, &av) in vals.iter().zip(&a) {
+                let (w, clip) = absorbance_of_sample(v, scale, &d);
+                assert_eq!(av.to_bits(), w.to_bits());
+                want.0 += (clip < 0) as usize;
+                want.1 += (clip > 0) as usize;
+            }
+            assert_eq!((lo, hi), want, "channel {c}");
+            assert_eq!(got, want, "channel {c}");
+            assert!(want.0 > 0 && want.1 > 0, "both clips occur");
+        }
     }
 
     #[test]

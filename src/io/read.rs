@@ -186,20 +186,31 @@ pub fn read_image(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
 
 /// Count NaN, infinite and negative samples and set them to 0.
 pub fn apply_sample_rule(samples: &mut [f32]) -> InvalidSamples {
-    let mut c = InvalidSamples::default();
-    for s in samples.iter_mut() {
-        if s.is_nan() {
-            c.nan += 1;
-            *s = 0.0;
-        } else if s.is_infinite() {
-            c.infinite += 1;
-            *s = 0.0;
-        } else if *s < 0.0 {
-            c.negative += 1;
-            *s = 0.0;
-        }
-    }
-    c
+    use rayon::prelude::*;
+    // In parallel; the counts are integers, so the split does not matter.
+    samples
+        .par_chunks_mut(1 << 15)
+        .map(|chunk| {
+            let mut c = InvalidSamples::default();
+            for s in chunk.iter_mut() {
+                if s.is_nan() {
+                    c.nan += 1;
+                    *s = 0.0;
+                } else if s.is_infinite() {
+                    c.infinite += 1;
+                    *s = 0.0;
+                } else if *s < 0.0 {
+                    c.negative += 1;
+                    *s = 0.0;
+                }
+            }
+            c
+        })
+        .reduce(InvalidSamples::default, |a, b| InvalidSamples {
+            nan: a.nan + b.nan,
+            infinite: a.infinite + b.infinite,
+            negative: a.negative + b.negative,
+        })
 }
 
 fn check_size(path: &Path, w: usize, h: usize, opts: &ReadOptions) -> Result<()> {
@@ -618,6 +629,23 @@ mod tests {
             }
         );
         assert_eq!(v, [1.0, 0.0, 0.0, 0.0, 0.0, 0.5]);
+        // Over many parallel blocks: the counts of a plain loop.
+        let n = 3 * (1 << 15) + 11;
+        let mut v: Vec<f32> = (0..n)
+            .map(|i| match i % 7 {
+                0 => f32::NAN,
+                3 if i % 5 == 0 => f32::INFINITY,
+                4 => -0.25,
+                _ => i as f32,
+            })
+            .collect();
+        let want = InvalidSamples {
+            nan: v.iter().filter(|x| x.is_nan()).count() as u64,
+            infinite: v.iter().filter(|x| x.is_infinite()).count() as u64,
+            negative: v.iter().filter(|&&x| x < 0.0).count() as u64,
+        };
+        assert_eq!(apply_sample_rule(&mut v), want);
+        assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0));
     }
 
     #[test]

@@ -87,9 +87,17 @@ impl ExrPrecision {
         use rayon::prelude::*;
         const MIN_NORMAL: f32 = 6.103_515_6e-5; // 2^-14
         const MAX: f32 = 65504.0;
+        // Counted branch-free over blocks (vectorises), not searched.
         let fits = planes.iter().all(|p| {
-            p.par_iter()
-                .all(|&v| v == 0.0 || (MIN_NORMAL..=MAX).contains(&v.abs()))
+            p.par_chunks(1 << 14).all(|c| {
+                c.iter()
+                    .map(|&v| {
+                        let a = v.abs();
+                        (!(v == 0.0 || (MIN_NORMAL..=MAX).contains(&a))) as u32
+                    })
+                    .sum::<u32>()
+                    == 0
+            })
         });
         if fits {
             Self::Half
@@ -123,11 +131,16 @@ pub fn write_exr(
             assert_eq!(data.len(), width * height);
             let samples = match precision {
                 ExrPrecision::Float => FlatSamples::F32(data),
-                ExrPrecision::Half => FlatSamples::F16(
-                    data.par_iter()
-                        .map(|&v| exr::prelude::f16::from_f32(v))
-                        .collect(),
-                ),
+                ExrPrecision::Half => {
+                    // Slice conversion (F16C where the CPU has it), in
+                    // parallel blocks.
+                    use half::slice::HalfFloatSliceExt;
+                    let mut out = vec![exr::prelude::f16::ZERO; data.len()];
+                    out.par_chunks_mut(1 << 14)
+                        .zip(data.par_chunks(1 << 14))
+                        .for_each(|(o, d)| o.convert_from_f32_slice(d));
+                    FlatSamples::F16(out)
+                }
             };
             AnyChannel::new(name, samples)
         })
