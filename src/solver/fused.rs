@@ -23,6 +23,15 @@
 //! 2026-12-14): 42 ms per iteration, against 83 ms for the evaluator and
 //! separate update passes; together with the constant interior stencils
 //! of [`crate::banded`], which halved each block's cost.
+//!
+//! The FISTA momentum, `y = clamp(x + beta (x - x_prev))`, is formed in
+//! the sweep too: each band computes the rows of `y` it reads (its halo's
+//! rows again in the neighbouring bands, the same operations, so the same
+//! bits) instead of a separate pass that read two iterates and wrote `y`
+//! (13 % of an iteration at 1920x1080). Measured 2026-12-16 against the
+//! separate pass in the same session: 512x512, 3 layers, to the default
+//! gap, the same 596 iterations and `J` (3.534407255e-3), solve 4.57 ->
+//! 4.13 s; 1920x1080, 100 iterations, 6.10-7.20 -> 5.48-6.76 s.
 
 //!
 //! The step is a diagonal metric ([`Metric`]): each rear pixel moves by
@@ -163,6 +172,9 @@ struct Scratch {
     acc: Vec<f64>,
     /// The band's front rows, its halo included.
     front: Vec<f64>,
+    /// Per rear layer, the rows of the extrapolated point `y` that the
+    /// band reads (its front halo's sources included).
+    y: Vec<Vec<f64>>,
 }
 
 impl<'a> FusedStep<'a> {
@@ -178,36 +190,43 @@ impl<'a> FusedStep<'a> {
         }
     }
 
-    /// At rear layers `y`: eliminate the front layer, evaluate `J` and the
-    /// gradient, and write `x_new = clamp(y - step_p * grad)` with the
-    /// [`Metric`]'s per-pixel steps (held pixels: `y`). `x_old` is the
-    /// previous iterate, for the restart test. The outcome's `optimality`
-    /// is left at 0 (see [`Self::certificate`]).
+    /// At the extrapolated point `y = clamp(x + beta (x - x_prev))` (each
+    /// rear layer clamped to its bounds; `beta = 0` evaluates at `x`,
+    /// which is in the box): eliminate the front layer, evaluate `J` and
+    /// the gradient, and write `x_new = clamp(y - step_p * grad)` with the
+    /// [`Metric`]'s per-pixel steps (held pixels: `y`). `x` is also the
+    /// previous iterate of the restart test. `y` is formed band by band
+    /// where it is read (the FISTA momentum fused into the sweep, no
+    /// image of it). The outcome's `optimality` is left at 0 (see
+    /// [`Self::certificate`]).
     pub fn step(
         &mut self,
-        y: &[Vec<f64>],
-        x_old: &[Vec<f64>],
+        x: &[Vec<f64>],
+        x_prev: &[Vec<f64>],
+        beta: f64,
         x_new: &mut [Vec<f64>],
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
-        self.sweep::<false>(y, x_old, x_new, held)
+        self.sweep::<false>(x, x_prev, beta, x_new, held)
     }
 
-    /// [`Self::step`] at `x` (its step written into `scratch`), with the
-    /// report's optimality measure too: the certificate of `x`.
+    /// [`Self::step`] at `x` itself (`beta = 0`; its step written into
+    /// `scratch`), with the report's optimality measure too: the
+    /// certificate of `x`.
     pub fn certificate(
         &mut self,
         x: &[Vec<f64>],
         scratch: &mut [Vec<f64>],
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
-        self.sweep::<true>(x, x, scratch, held)
+        self.sweep::<true>(x, x, 0.0, scratch, held)
     }
 
     fn sweep<const CERT: bool>(
         &mut self,
-        y: &[Vec<f64>],
-        x_old: &[Vec<f64>],
+        x: &[Vec<f64>],
+        x_prev: &[Vec<f64>],
+        beta: f64,
         x_new: &mut [Vec<f64>],
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
@@ -223,6 +242,13 @@ impl<'a> FusedStep<'a> {
         // Front rows that rear row p reads: within the union of H_k0's
         // source rows.
         let halo = (1..nl).map(|k| op.h[k][0].y.half()).max().unwrap_or(0);
+        // Rows of y that the band reads: the front rows' sources (H_0l)
+        // and the rear rows' (H_kl).
+        let y_halo = (1..nl)
+            .map(|l| halo + op.h[0][l].y.half())
+            .chain((1..nl).flat_map(|k| (1..nl).map(move |l| op.h[k][l].y.half())))
+            .max()
+            .unwrap_or(0);
 
         // Each band's slices of the outputs.
         let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(BAND_ROWS))
@@ -242,19 +268,36 @@ impl<'a> FusedStep<'a> {
                     tmp: vec![0.0; w],
                     acc: vec![0.0; w],
                     front: Vec::new(),
+                    y: vec![Vec::new(); free],
                 },
                 |s, (band, (mut new_rows, front_out))| {
                     let j0 = band * BAND_ROWS;
                     let j1 = (j0 + BAND_ROWS).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
+                    // y over the rows the band reads, the same operations
+                    // per pixel in every band that forms it.
+                    let (y0, y1) = (j0.saturating_sub(y_halo), (j1 + y_halo).min(h));
+                    for (l, yb) in s.y.iter_mut().enumerate() {
+                        let rows = y0 * w..y1 * w;
+                        let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
+                        let bl = bounds[l + 1];
+                        yb.clear();
+                        yb.extend(
+                            xl.iter()
+                                .zip(pl)
+                                .map(|(&xv, &pv)| bl.clamp(xv + beta * (xv - pv))),
+                        );
+                    }
+                    let y_band = &s.y;
+                    let y_row = |l: usize, q: usize| &y_band[l][(q - y0) * w..][..w];
                     s.front.resize((f1 - f0) * w, 0.0);
                     let mut quad = 0.0;
                     // The front rows of the band and its halo.
                     for p in f0..f1 {
                         let acc = &mut s.acc;
                         acc.iter_mut().for_each(|v| *v = 0.0);
-                        for (l, a) in y.iter().enumerate() {
-                            op.h[0][l + 1].mul_add_row(p, |q| &a[q * w..][..w], &mut s.tmp, acc);
+                        for l in 0..free {
+                            op.h[0][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
                         }
                         let fr = &mut s.front[(p - f0) * w..][..w];
                         let t = &target[p * w..][..w];
@@ -282,20 +325,12 @@ impl<'a> FusedStep<'a> {
                                 &mut s.tmp,
                                 acc,
                             );
-                            for (l, a) in y.iter().enumerate() {
-                                op.h[k][l + 1].mul_add_row(
-                                    p,
-                                    |q| &a[q * w..][..w],
-                                    &mut s.tmp,
-                                    acc,
-                                );
+                            for l in 0..free {
+                                op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
                             }
                             let row = p * w..(p + 1) * w;
-                            let (bk, yk, xo) = (
-                                &b[k][row.clone()],
-                                &y[k - 1][row.clone()],
-                                &x_old[k - 1][row.clone()],
-                            );
+                            let (bk, yk, xo) =
+                                (&b[k][row.clone()], y_row(k - 1, p), &x[k - 1][row.clone()]);
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
                             let st = metric.row(k - 1, p);
@@ -436,10 +471,12 @@ mod tests {
     use crate::model::Geometry;
     use crate::solver::tomographic::Evaluator;
 
-    /// The fused step against the block-by-block evaluator: the same
-    /// front, the same steps bit for bit (held pixels kept), `J` and the
-    /// restart sum to rounding; over several bands, a partial last band
-    /// and an image shorter than the halo.
+    /// The fused step against the block-by-block evaluator at the
+    /// extrapolated point `y = clamp(x + beta (x - x_prev))` formed here
+    /// image-wide: the same front, the same steps bit for bit (held pixels
+    /// kept), `J` and the restart sum to rounding; over several bands, a
+    /// partial last band and an image shorter than the halo, with the
+    /// extrapolation clamped on some pixels.
     #[test]
     fn fused_step_equals_the_evaluator() {
         for (layers, w, h) in [(3, 37, 150), (2, 20, 64), (4, 9, 7)] {
@@ -466,7 +503,25 @@ mod tests {
                     })
                     .collect()
             };
-            let (y, x_old) = (rear(0.11), rear(0.53));
+            let (x_old, x_prev) = (rear(0.11), rear(0.53));
+            let beta = 0.8;
+            let y: Vec<Vec<f64>> = (0..layers - 1)
+                .map(|k| {
+                    (0..np)
+                        .map(|p| {
+                            let (xv, pv) = (x_old[k][p], x_prev[k][p]);
+                            bounds[k + 1].clamp(xv + beta * (xv - pv))
+                        })
+                        .collect()
+                })
+                .collect();
+            assert!(
+                (0..layers - 1).any(|k| (0..np).any(|p| {
+                    let (xv, pv) = (x_old[k][p], x_prev[k][p]);
+                    y[k][p] != xv + beta * (xv - pv)
+                })),
+                "some extrapolations are clamped"
+            );
             let held: Vec<Vec<bool>> = (1..layers)
                 .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
                 .collect();
@@ -475,7 +530,7 @@ mod tests {
             for hold in [None, Some(held.as_slice())] {
                 let mut fused = FusedStep::new(&problem);
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
-                let out = fused.step(&y, &x_old, &mut x_new, hold);
+                let out = fused.step(&x_old, &x_prev, beta, &mut x_new, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                 let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                 let mut optimality = 0.0f64;

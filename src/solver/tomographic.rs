@@ -386,13 +386,16 @@ pub fn solve_with_fixed(
     } else {
         // FISTA, one fused sweep per iteration ([`super::fused`]).
         let mut fused = super::fused::FusedStep::new(&problem);
-        let mut y = x.clone();
+        // The previous iterate (the first step is at x: beta = 0).
+        let mut x_prev = x.clone();
         let mut x_new = x.clone();
         let mut t = 1.0f64;
+        let mut beta = 0.0;
         loop {
+            // At y = clamp(x + beta (x - x_prev)), formed inside the sweep:
             // x_new = clamp(y - step_p * grad(y)) with the metric's
             // per-pixel steps; measure = max |y - x_new| / step_p.
-            let out = fused.step(&y, &x, &mut x_new, fixed);
+            let out = fused.step(&x, &x_prev, beta, &mut x_new, fixed);
             iterations += 1;
             last_opt = out.measure;
             last_y = Some((out.objective, out.gap));
@@ -419,19 +422,15 @@ pub fn solve_with_fixed(
                 restarts += 1;
             }
             let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-            let beta = (t - 1.0) / t_new;
-            for k in 0..free {
-                let bk = rear_bounds[k];
-                y[k].par_iter_mut()
-                    .zip(x_new[k].par_iter())
-                    .zip(x[k].par_iter())
-                    .for_each(|((yv, &xn), &xo)| *yv = bk.clamp(xn + beta * (xn - xo)));
-            }
+            beta = (t - 1.0) / t_new;
+            // x_prev <- x <- x_new; the oldest buffer takes the next step.
+            std::mem::swap(&mut x_prev, &mut x);
             std::mem::swap(&mut x, &mut x_new);
             t = t_new;
         }
+        let mut y = x_prev;
         // The final point's certificate from one more fused sweep at x
-        // (its step, written into y's buffer, is not taken): the same
+        // (its step, written into a spare buffer, is not taken): the same
         // front, J, optimality measure and gap as the block-by-block
         // evaluator's (tested), without its seven image-sized planes and
         // passes. The eliminated front layer adds nothing to either
