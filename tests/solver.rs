@@ -886,3 +886,60 @@ fn reported_certificate_is_that_of_the_returned_layers() {
         info.optimality
     );
 }
+
+/// A step gain beyond the momentum's stable range (1.95 > 4/3) makes
+/// FISTA oscillate on a two-layer stack, whose metric is tight where the
+/// front layer clamps: without the stall rule this solve ends after 5000
+/// iterations 29 % above the optimum. The rule drops the gain to 1 and the
+/// solve ends certified at the default gain's optimum.
+#[test]
+fn an_unstable_step_gain_recovers_through_the_stall_rule() {
+    let d = display(
+        "paper-hdr-3",
+        DisplayOverrides {
+            layers: Some(2),
+            ..Default::default()
+        },
+    );
+    let (w, h) = (512, 512);
+    let g = Geometry::new(&d, w, h);
+    let b = bounds(&d);
+    // The benchmark's synthetic frame (benches/scale.rs), its luminance
+    // at the 99th-percentile peak: dark regions clamp the front layer.
+    let y: Vec<f64> = (0..w * h)
+        .map(|p| {
+            let (x, yy) = ((p % w) as f64 / w as f64, (p / w) as f64 / h as f64);
+            let base = 0.02 + 0.4 * (0.5 + 0.5 * (9.0 * x).sin() * (7.0 * yy).cos()).powi(2);
+            let tex = 0.05 * ((97.0 * x).sin() * (61.0 * yy).sin());
+            let spot =
+                ((x * 12.0).fract() - 0.5).abs() < 0.03 && ((yy * 6.0).fract() - 0.5).abs() < 0.05;
+            (base + tex).max(0.001) + if spot { 20.0 } else { 0.0 }
+        })
+        .collect();
+    let t = l3d_hdr::target::build(
+        &y,
+        w,
+        h,
+        &d,
+        l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 },
+    )
+    .unwrap()
+    .absorbance;
+    let op = NormalOperator::new(g);
+    let run = |gain: f64| {
+        let params = SolverParams {
+            step_gain: gain,
+            max_iterations: 5000,
+            ..Default::default()
+        };
+        solver::solve(&op, &t, &b, &params, None, &mut |_| {})
+            .unwrap()
+            .1
+    };
+    let good = run(solver::tomographic::DEFAULT_STEP_GAIN);
+    let wild = run(1.95);
+    assert!(good.converged && wild.converged, "{good:?} {wild:?}");
+    assert!(wild.iterations > good.iterations, "{wild:?}");
+    let tol = SolverParams::default().gap_tolerance;
+    assert!((wild.objective - good.objective).abs() <= 2.0 * tol * good.objective);
+}

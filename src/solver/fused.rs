@@ -51,6 +51,11 @@
 //! project's 2-core machine): 2 layers 222 -> 222 iterations, 3 layers
 //! 672 -> 596, 4 layers 1383 -> 959, 5 layers 1236 -> 759; the bundled
 //! interior sample (1024x512, 3 layers) 419 -> 368.
+//!
+//! The solver multiplies these steps by a gain
+//! ([`super::tomographic::SolverParams::step_gain`], default 1.3, inside
+//! the momentum recurrence's stable range), with a stall rule that falls
+//! back to the metric's own step.
 
 use super::tomographic::Problem;
 use super::Bounds;
@@ -68,8 +73,8 @@ pub const BAND_ROWS: usize = 64;
 pub struct StepOutcome {
     /// `J` at the evaluated point.
     pub objective: f64,
-    /// `max |y - x_new| / step_p` over the free pixels: the gradient
-    /// mapping norm of the step, the gradient rule's measure.
+    /// `max |y - x_new| / (gain step_p)` over the free pixels: the
+    /// gradient mapping norm of the step, the gradient rule's measure.
     pub measure: f64,
     /// `max |y - clamp(y - grad)|` over the free pixels: the report's
     /// optimality measure (the unit-step projected gradient) of the
@@ -99,6 +104,9 @@ pub struct FusedStep<'a> {
     pub front: Vec<f64>,
     /// The per-pixel steps.
     pub(crate) metric: Metric,
+    /// Multiplies every step (1: the metric's; see
+    /// [`super::tomographic::SolverParams::step_gain`]).
+    pub(crate) step_gain: f64,
 }
 
 /// The diagonal metric of the FISTA step: for rear layer `k` (`0` is the
@@ -187,6 +195,7 @@ impl<'a> FusedStep<'a> {
             c: problem.c,
             front: vec![0.0; problem.target.len()],
             metric: Metric::new(problem.op),
+            step_gain: 1.0,
         }
     }
 
@@ -238,6 +247,7 @@ impl<'a> FusedStep<'a> {
         let free = nl - 1;
         let (target, b, bounds) = (self.target, self.b, self.bounds);
         let metric = &self.metric;
+        let step_gain = self.step_gain;
         let band_px = BAND_ROWS * w;
         // Front rows that rear row p reads: within the union of H_k0's
         // source rows.
@@ -334,7 +344,9 @@ impl<'a> FusedStep<'a> {
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
                             let st = metric.row(k - 1, p);
-                            let r = rear_step::<CERT>(acc, bk, yk, xo, xn, hk, bounds[k], st, nv);
+                            let r = rear_step::<CERT>(
+                                acc, bk, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                            );
                             quad += r[0];
                             measure = measure.max(r[1]);
                             uphill += r[2];
@@ -358,9 +370,11 @@ impl<'a> FusedStep<'a> {
         }
         StepOutcome {
             objective: ((quad + self.c) / (nv * np)).max(0.0),
-            measure,
+            // The row kernel measures in the metric's step: the gain's
+            // share divided out once here.
+            measure: measure / step_gain,
             optimality,
-            uphill,
+            uphill: uphill / step_gain,
             gap: gap / np,
         }
     }
@@ -404,10 +418,15 @@ fn rear_step<const CERT: bool>(
     bound: Bounds,
     metric: (&[f64], &[f64]),
     nv: f64,
+    gain: f64,
 ) -> [f64; 5] {
     match held {
-        None => rear_step_lanes::<false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv),
-        Some(hd) => rear_step_lanes::<true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv),
+        None => {
+            rear_step_lanes::<false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv, gain)
+        }
+        Some(hd) => {
+            rear_step_lanes::<true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv, gain)
+        }
     }
 }
 
@@ -423,6 +442,7 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     bound: Bounds,
     (step, curv): (&[f64], &[f64]),
     nv: f64,
+    gain: f64,
 ) -> [f64; 5] {
     let n = ha.len();
     // One length for every row, so that the indexing below needs no checks.
@@ -442,7 +462,7 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
             let (h, bv, yv) = (ha[p], b[p], y[p]);
             quad[j] += yv * (h - 2.0 * bv);
             let gr = g * (h - bv);
-            let free = bound.clamp(yv - step[p] * gr);
+            let free = bound.clamp(yv - gain * step[p] * gr);
             let hold = HELD && held[p];
             let nx = if hold { yv } else { free };
             if !hold {
@@ -527,8 +547,10 @@ mod tests {
                 .collect();
             let mut ev = Evaluator::new(&problem);
             let j = ev.eval(&y);
-            for hold in [None, Some(held.as_slice())] {
+            let hd = Some(held.as_slice());
+            for (hold, gain) in [(None, 1.0), (hd, 1.0), (hd, 1.3)] {
                 let mut fused = FusedStep::new(&problem);
+                fused.step_gain = gain;
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
                 let out = fused.step(&x_old, &x_prev, beta, &mut x_new, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
@@ -541,7 +563,7 @@ mod tests {
                         let want = if hold.is_some_and(|hd| hd[k][p]) {
                             y[k][p]
                         } else {
-                            bounds[k + 1].clamp(y[k][p] - step * ev.grad[k + 1][p])
+                            bounds[k + 1].clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
                         };
                         assert_eq!(x_new[k][p].to_bits(), want.to_bits(), "layer {k} pixel {p}");
                         if !hold.is_some_and(|hd| hd[k][p]) {
@@ -559,6 +581,8 @@ mod tests {
                     "{} vs {j}",
                     out.objective
                 );
+                // The gradient mapping of the step taken: the gain divided out.
+                let (measure, uphill) = (measure / gain, uphill / gain);
                 assert_eq!(out.measure, measure);
                 // The certificate is the same sweep at y, with the
                 // unit-step optimality measure added.

@@ -64,6 +64,33 @@ pub struct SolverParams {
     /// The first-order method for stacked displays.
     #[serde(default)]
     pub method: Method,
+    /// FISTA's step as a multiple of the diagonal metric's (which alone
+    /// gives FISTA's `O(1/k^2)` bound). Default [`DEFAULT_STEP_GAIN`]:
+    /// below 4/3, where the momentum recurrence
+    /// `x+ = (1 - s l) (x + beta (x - x-))` is stable for every
+    /// curvature `l <= 1` of the metric and every `beta` in `[0, 1]`
+    /// (`1 - s l > -1 / (1 + 2 beta)`). Outside that proof the stop is
+    /// still the duality gap, and a stall (no lower `J` in
+    /// [`STALL_ITERATIONS`]) drops the gain to 1. `(0, 2)`.
+    #[serde(default = "default_step_gain")]
+    pub step_gain: f64,
+}
+
+/// The default [`SolverParams::step_gain`]. Measured against 1 on
+/// 512x512 frames to the default gap (2026-12-16, this project's 2-core
+/// machine): 2 layers 222 -> 192 iterations, 3 layers 596 -> 516, 4
+/// layers 959 -> 817, 5 layers 759 -> 643; the bundled samples (1024x512)
+/// interior, 3 layers, 545 -> 465 and studio, 2 layers, 338 -> 296. At
+/// 1.6 three to five layers took 471, 722 and 565, but 2 layers stalled
+/// at J 12 % above the optimum (the stall rule then recovers).
+pub const DEFAULT_STEP_GAIN: f64 = 1.3;
+
+/// Iterations without a lower `J` after which FISTA drops its step gain
+/// to 1 ([`SolverParams::step_gain`]).
+pub const STALL_ITERATIONS: usize = 50;
+
+fn default_step_gain() -> f64 {
+    DEFAULT_STEP_GAIN
 }
 
 /// The method [`solve`] uses on the rear layers.
@@ -180,6 +207,7 @@ impl Default for SolverParams {
             max_iterations: 20000,
             require_convergence: false,
             method: Method::default(),
+            step_gain: DEFAULT_STEP_GAIN,
         }
     }
 }
@@ -213,6 +241,12 @@ impl SolverParams {
         }
         if self.max_iterations == 0 {
             return Err(Error::param("solver iterations must be >= 1, got 0"));
+        }
+        if !(self.step_gain > 0.0 && self.step_gain < 2.0) {
+            return Err(Error::param(format!(
+                "solver step gain must lie in (0, 2), got {}",
+                self.step_gain
+            )));
         }
         Ok(())
     }
@@ -391,6 +425,9 @@ pub fn solve_with_fixed(
         let mut x_new = x.clone();
         let mut t = 1.0f64;
         let mut beta = 0.0;
+        fused.step_gain = params.step_gain;
+        // The lowest J(y) so far and when it fell (the stall rule).
+        let (mut best_j, mut best_at) = (f64::INFINITY, 0);
         loop {
             // At y = clamp(x + beta (x - x_prev)), formed inside the sweep:
             // x_new = clamp(y - step_p * grad(y)) with the metric's
@@ -416,10 +453,24 @@ pub fn solve_with_fixed(
                 x = x_new;
                 break;
             }
+            if out.objective < best_j {
+                (best_j, best_at) = (out.objective, iterations);
+            }
             // Adaptive restart: momentum points uphill.
             if out.uphill > 0.0 {
                 t = 1.0;
                 restarts += 1;
+            }
+            // A stall under a step gain above 1: back to the metric's step.
+            if fused.step_gain > 1.0 && iterations - best_at >= STALL_ITERATIONS {
+                log::debug!(
+                    "FISTA: no lower J in {STALL_ITERATIONS} iterations at step gain {}; gain 1 from iteration {iterations}",
+                    fused.step_gain
+                );
+                fused.step_gain = 1.0;
+                t = 1.0;
+                restarts += 1;
+                best_at = iterations;
             }
             let t_new = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
             beta = (t - 1.0) / t_new;
