@@ -80,9 +80,9 @@ pub struct StepOutcome {
     /// optimality measure (the unit-step projected gradient) of the
     /// evaluated point. The eliminated front layer adds nothing.
     pub optimality: f64,
-    /// `sum (y - x_new) / step_p . (x_new - x_old)` (the gradient mapping
-    /// against the momentum): positive when the momentum points uphill
-    /// (adaptive restart).
+    /// `sum (y - x_new) / (gain step_p) . (x_new - x_old)` (the gradient
+    /// mapping against the momentum): positive when the momentum points
+    /// uphill (adaptive restart).
     pub uphill: f64,
     /// The duality gap at the evaluated point over the free pixels
     /// ([`Bounds::gap_term`] of the per-pixel gradient, over the pixel
@@ -402,9 +402,10 @@ fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
 }
 
 /// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
-/// `x_new = clamp(y - step_p 2/V (Ha - b))` (held pixels: `y`), and the
-/// row's `max |y - x_new| / step_p`, `sum (y - x_new) / step_p (x_new -
-/// x_old)`, gap terms and `max |y - clamp(y - grad)|` (free pixels).
+/// `x_new = clamp(y - gain step_p 2/V (Ha - b))` (held pixels: `y`), and
+/// the row's `max |y - x_new| / step_p` and
+/// `sum (y - x_new) / step_p (x_new - x_old)` (the caller divides both by
+/// the gain), gap terms and `max |y - clamp(y - grad)|` (free pixels).
 /// `metric` is the row's steps and their inverses ([`Metric::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]

@@ -430,8 +430,8 @@ pub fn solve_with_fixed(
         let (mut best_j, mut best_at) = (f64::INFINITY, 0);
         loop {
             // At y = clamp(x + beta (x - x_prev)), formed inside the sweep:
-            // x_new = clamp(y - step_p * grad(y)) with the metric's
-            // per-pixel steps; measure = max |y - x_new| / step_p.
+            // x_new = clamp(y - gain step_p grad(y)) with the metric's
+            // per-pixel steps; measure = max |y - x_new| / (gain step_p).
             let out = fused.step(&x, &x_prev, beta, &mut x_new, fixed);
             iterations += 1;
             last_opt = out.measure;
@@ -444,7 +444,8 @@ pub fn solve_with_fixed(
                 gap: Some(out.gap),
             });
             // The point returned is x_new, one projected step past y: it is
-            // no worse than y (a step of 1/L) and the final certificate is
+            // no worse than y (a projected step shorter than 2/L in the
+            // metric: gain < 2) and the final certificate is
             // measured there.
             if out.measure <= grad_tol
                 || super::gap_certifies(out.objective, out.gap, params.gap_tolerance)
@@ -479,14 +480,14 @@ pub fn solve_with_fixed(
             std::mem::swap(&mut x, &mut x_new);
             t = t_new;
         }
-        let mut y = x_prev;
+        let mut scratch = x_prev;
         // The final point's certificate from one more fused sweep at x
         // (its step, written into a spare buffer, is not taken): the same
         // front, J, optimality measure and gap as the block-by-block
         // evaluator's (tested), without its seven image-sized planes and
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
-        let out = fused.certificate(&x, &mut y, fixed);
+        let out = fused.certificate(&x, &mut scratch, fixed);
         (out.objective, out.optimality, out.gap, fused.front)
     };
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
