@@ -91,14 +91,14 @@ pub fn build(
 ) -> Result<Target> {
     rule.validate()?;
     assert_eq!(y.len(), width * height);
-    // Non-finite and negative samples count as 0 (absorbance_of cleans
-    // them the same way); only the percentile needs a copy (it reorders).
-    let clean = |v: f64| if v.is_finite() && v > 0.0 { v } else { 0.0 };
+    // Non-finite and negative samples count as 0 ([`clean_sample`], as in
+    // absorbance_of); only the percentile needs a copy (it reorders).
     let reference_peak = match rule {
-        PeakRule::Percentile { percentile: p } => {
-            percentile_in_place(&mut y.iter().map(|&v| clean(v)).collect::<Vec<_>>(), p)
-        }
-        PeakRule::Max => y.iter().map(|&v| clean(v)).fold(0.0, f64::max),
+        PeakRule::Percentile { percentile: p } => percentile_in_place(
+            &mut y.iter().map(|&v| clean_sample(v)).collect::<Vec<_>>(),
+            p,
+        ),
+        PeakRule::Max => y.iter().map(|&v| clean_sample(v)).fold(0.0, f64::max),
         PeakRule::Nits { peak_cd_m2 } => peak_cd_m2,
     };
     if reference_peak.is_nan() || reference_peak <= 0.0 {
@@ -136,10 +136,9 @@ pub fn clipped_counts(rgb: &[f32], scale: f64, display: &Display) -> [(usize, us
             let mut n = [(0, 0); 3];
             for p in px.chunks_exact(3) {
                 for (c, &v) in p.iter().enumerate() {
-                    let v = v as f64;
-                    let l = scale * if v.is_finite() && v > 0.0 { v } else { 0.0 };
-                    n[c].0 += (l < black) as usize;
-                    n[c].1 += (l > peak) as usize;
+                    let clip = clip_sign(scale * clean_sample(v as f64), black, peak);
+                    n[c].0 += (clip < 0) as usize;
+                    n[c].1 += (clip > 0) as usize;
                 }
             }
             n
@@ -153,7 +152,8 @@ pub fn absorbance_of(values: &[f64], scale: f64, display: &Display) -> (Vec<f64>
     use rayon::prelude::*;
     // Per pixel, in parallel; the counts are integers, so their sum does
     // not depend on the split.
-    let mut a = crate::banded::zeroed(values.len());
+    // Written before it is read: a plain (untouched) allocation.
+    let mut a = vec![0.0; values.len()];
     let (lo, hi) = a
         .par_chunks_mut(1 << 14)
         .zip(values.par_chunks(1 << 14))
@@ -180,16 +180,36 @@ pub fn absorbance_of_sample(v: f64, scale: f64, display: &Display) -> (f64, i8) 
         display.peak_cd_m2(),
         display.backlight_cd_m2,
     );
-    let v = if v.is_finite() && v > 0.0 { v } else { 0.0 };
-    let l = scale * v;
-    let (l, clip) = if l < black {
-        (black, -1)
-    } else if l > peak {
-        (peak, 1)
-    } else {
-        (l, 0)
+    let l = scale * clean_sample(v);
+    let (l, clip) = match clip_sign(l, black, peak) {
+        -1 => (black, -1),
+        1 => (peak, 1),
+        _ => (l, 0),
     };
     (-(l / b).ln(), clip)
+}
+
+/// A sample as the target counts it: non-finite and negative samples are 0.
+#[inline]
+fn clean_sample(v: f64) -> f64 {
+    if v.is_finite() && v > 0.0 {
+        v
+    } else {
+        0.0
+    }
+}
+
+/// -1 for luminance `l` strictly below `black`, +1 strictly above `peak`,
+/// else 0: the clip of [`absorbance_of_sample`] and [`clipped_counts`].
+#[inline]
+fn clip_sign(l: f64, black: f64, peak: f64) -> i8 {
+    if l < black {
+        -1
+    } else if l > peak {
+        1
+    } else {
+        0
+    }
 }
 
 #[cfg(test)]
