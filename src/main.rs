@@ -432,6 +432,11 @@ struct DecomposeArgs {
     /// falls outside half's normal range).
     #[arg(long)]
     float_views: bool,
+    /// Compression of every EXR written (all lossless). Default: none for
+    /// the 32-bit float layers (PIZ packs them only 1.6x, at half the
+    /// write time of a 4K frame), PIZ for the half-float views (3.1x).
+    #[arg(long, value_enum, value_name = "C")]
+    exr_compression: Option<l3d_hdr::io::write::ExrCompression>,
     /// Also write the solved problem as JSON (for reference solvers).
     #[arg(long, value_name = "FILE")]
     dump_problem: Option<PathBuf>,
@@ -485,6 +490,7 @@ impl DecomposeArgs {
         DecomposeConfig {
             all_views: self.all_views,
             float_views: self.float_views,
+            exr_compression: self.exr_compression,
             dump_problem: self.dump_problem.clone(),
             mode: self.mode,
             tile_px: self.tile,

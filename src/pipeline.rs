@@ -75,6 +75,11 @@ pub struct DecomposeConfig {
     /// are used only when every value fits half's normal range).
     #[serde(default)]
     pub float_views: bool,
+    /// Compression of every EXR written; `None`: none for float samples
+    /// (the layers), PIZ for half (the views), by
+    /// [`write::ExrCompression::default_for`].
+    #[serde(default)]
+    pub exr_compression: Option<write::ExrCompression>,
     /// Also write the solved problem (geometry, bounds, target) as JSON for
     /// the independent reference solvers.
     pub dump_problem: Option<PathBuf>,
@@ -107,6 +112,7 @@ impl Default for DecomposeConfig {
             downsample: 1,
             all_views: false,
             float_views: false,
+            exr_compression: None,
             dump_problem: None,
             print: PrintOptions::default(),
             mode: solver::Mode::default(),
@@ -458,7 +464,13 @@ fn run_output_jobs(
     let (tx, rx) = std::sync::mpsc::channel::<usize>();
     let run = |tx: &mut std::sync::mpsc::Sender<usize>, job: OutputJob<'_>| {
         let files = job.names.len();
+        let t = Instant::now();
         let r = (job.work)();
+        log::debug!(
+            "wrote {} in {:.3} s",
+            job.names.join(", "),
+            t.elapsed().as_secs_f64()
+        );
         // The receiver outlives every sender.
         let _ = tx.send(files);
         r
@@ -498,6 +510,8 @@ struct OutputContext<'a> {
     print: &'a PrintOptions,
     chroma_tag: Option<exr::meta::attribute::Chromaticities>,
     view_precision: write::ExrPrecision,
+    /// The compression asked for, if any (else by precision).
+    compression: Option<write::ExrCompression>,
     /// Input units per cd/m^2 (the target's scale).
     scale: f64,
     /// The front layer's colour transmittance, interleaved RGB.
@@ -524,10 +538,15 @@ impl<'a> OutputContext<'a> {
             print,
             chroma_tag,
             view_precision,
+            compression,
             scale,
             front_t,
             views,
         } = *self;
+        let compression_for = move |p: write::ExrPrecision| {
+            compression.unwrap_or(write::ExrCompression::default_for(p))
+        };
+        let layer_compression = compression_for(write::ExrPrecision::Float);
         let np = w * h;
         let mut jobs: Vec<OutputJob> = Vec::new();
         for (k, (&a, lut)) in planes[..layers].iter().zip(luts).enumerate() {
@@ -549,6 +568,7 @@ impl<'a> OutputContext<'a> {
                                 y_t(p),
                             ]
                         },
+                        layer_compression,
                         chroma_tag,
                     )?;
                 } else {
@@ -558,6 +578,7 @@ impl<'a> OutputContext<'a> {
                         h,
                         ["Y"],
                         |p| [y_t(p)],
+                        layer_compression,
                         chroma_tag,
                     )?;
                 }
@@ -637,6 +658,7 @@ impl<'a> OutputContext<'a> {
                     h,
                     vec![("R", r), ("G", g), ("B", b)],
                     precision,
+                    compression_for(precision),
                     chroma_tag,
                 )?;
                 Ok(None)
@@ -786,6 +808,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         } else {
             write::ExrPrecision::Half
         },
+        compression: cfg.exr_compression,
         scale: tgt.scale,
         front_t: &front_t,
         views: &views,
@@ -800,11 +823,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let layer_jobs = 2 * display.layers.len();
     if let Solved::Whole(solver::Decomposition { led: Some(sol), .. }) = &solved {
         if let Some(led) = &display.led {
-            let (display_ref, chroma_tag) = (&display, out.chroma_tag);
+            let out = &out;
             jobs.push(OutputJob::new(
                 vec!["backlight.exr".into(), "leds.csv".into()],
                 move || {
-                    write_led_outputs(dir, w, h, display_ref, led, sol, chroma_tag)?;
+                    out.write_led_outputs(led, sol)?;
                     Ok(None)
                 },
             ));
@@ -936,52 +959,58 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
 /// cd/m^2, channel Y) and `leds.csv` (one row per LED: position, level,
 /// drive value through the drive LUT, 16-bit code, power). Returns the two
 /// names.
-pub fn write_led_outputs(
-    dir: &Path,
-    w: usize,
-    h: usize,
-    display: &Display,
-    led: &crate::backlight::Led,
-    sol: &solver::led::LedSolution,
-    chroma_tag: Option<exr::meta::attribute::Chromaticities>,
-) -> Result<(String, String)> {
-    // The grid alone: the solve already built and checked the field.
-    let sites = led.positions_mm(w, h, display.pitch_mm);
-    let name = "backlight.exr".to_string();
-    let y: Vec<f32> = sol.field_cd_m2.iter().map(|&v| v as f32).collect();
-    write::write_exr(
-        &dir.join(&name),
-        w,
-        h,
-        vec![("Y", y)],
-        write::ExrPrecision::Float,
-        chroma_tag,
-    )?;
-    let drive_lut = ResponseLut::for_layer(led.spec.drive_lut.as_deref())?;
-    let mut rgb: Vec<f32> = sol.levels.iter().flat_map(|&u| [u as f32; 3]).collect();
-    drive_lut.to_drive(&mut rgb)?;
-    let csv_name = "leds.csv".to_string();
-    let path = dir.join(&csv_name);
-    write::atomic_write(&path, |f| {
-        use std::io::Write;
-        let mut text = String::from("led,row,x_mm,y_mm,level,drive,code16,power_w\n");
-        for (i, (s, &u)) in sites.iter().zip(&sol.levels).enumerate() {
-            let d = rgb[3 * i];
-            text.push_str(&format!(
-                "{i},{},{:.4},{:.4},{:.6},{:.6},{},{:.6}\n",
-                s.row,
-                s.x_mm,
-                s.y_mm,
-                u,
-                d,
-                lut::to_code16(d),
-                u * led.spec.led_power_w
+impl OutputContext<'_> {
+    fn write_led_outputs(
+        &self,
+        led: &crate::backlight::Led,
+        sol: &solver::led::LedSolution,
+    ) -> Result<(String, String)> {
+        let (dir, w, h, display, chroma_tag) =
+            (self.dir, self.w, self.h, self.display, self.chroma_tag);
+        let compression = self
+            .compression
+            .unwrap_or(write::ExrCompression::default_for(
+                write::ExrPrecision::Float,
             ));
-        }
-        f.write_all(text.as_bytes())
-            .map_err(|e| Error::io(&path, e))
-    })?;
-    Ok((name, csv_name))
+        // The grid alone: the solve already built and checked the field.
+        let sites = led.positions_mm(w, h, display.pitch_mm);
+        let name = "backlight.exr".to_string();
+        let y: Vec<f32> = sol.field_cd_m2.iter().map(|&v| v as f32).collect();
+        write::write_exr(
+            &dir.join(&name),
+            w,
+            h,
+            vec![("Y", y)],
+            write::ExrPrecision::Float,
+            compression,
+            chroma_tag,
+        )?;
+        let drive_lut = ResponseLut::for_layer(led.spec.drive_lut.as_deref())?;
+        let mut rgb: Vec<f32> = sol.levels.iter().flat_map(|&u| [u as f32; 3]).collect();
+        drive_lut.to_drive(&mut rgb)?;
+        let csv_name = "leds.csv".to_string();
+        let path = dir.join(&csv_name);
+        write::atomic_write(&path, |f| {
+            use std::io::Write;
+            let mut text = String::from("led,row,x_mm,y_mm,level,drive,code16,power_w\n");
+            for (i, (s, &u)) in sites.iter().zip(&sol.levels).enumerate() {
+                let d = rgb[3 * i];
+                text.push_str(&format!(
+                    "{i},{},{:.4},{:.4},{:.6},{:.6},{},{:.6}\n",
+                    s.row,
+                    s.x_mm,
+                    s.y_mm,
+                    u,
+                    d,
+                    lut::to_code16(d),
+                    u * led.spec.led_power_w
+                ));
+            }
+            f.write_all(text.as_bytes())
+                .map_err(|e| Error::io(&path, e))
+        })?;
+        Ok((name, csv_name))
+    }
 }
 
 /// The solved problem, for the independent reference solvers in

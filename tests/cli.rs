@@ -92,6 +92,14 @@ fn exr_is_half(path: &Path) -> bool {
     half > 0
 }
 
+/// The compression an EXR's first part is stored with.
+fn exr_compression(path: &Path) -> Compression {
+    exr::meta::MetaData::read_from_file(path, false)
+        .unwrap()
+        .headers[0]
+        .compression
+}
+
 fn exr_channel(path: &Path, name: &str) -> Vec<f32> {
     exr_channels(path)
         .into_iter()
@@ -199,6 +207,12 @@ fn bundled_dwab_sample_default_preset() {
         assert!(exr_is_half(&out.join(format!("{v}.exr"))), "{v}");
     }
     assert!(!exr_is_half(&out.join("layer-0.exr")));
+    // Float layers are written uncompressed, half views with PIZ.
+    for k in 0..3 {
+        let p = out.join(format!("layer-{k}.exr"));
+        assert_eq!(exr_compression(&p), Compression::Uncompressed, "{p:?}");
+    }
+    assert_eq!(exr_compression(&out.join("view-3-3.exr")), Compression::PIZ);
     assert!(r["tool"]["opencolorio_version"]
         .as_str()
         .unwrap()
@@ -500,6 +514,7 @@ fn views_beyond_half_range_are_written_as_floats() {
         H,
         chans,
         l3d_hdr::io::write::ExrPrecision::Float,
+        l3d_hdr::io::write::ExrCompression::Piz,
         None,
     )
     .unwrap();
@@ -1036,4 +1051,51 @@ fn memory_budget_tiles_the_solve() {
         .map(|(x, y)| ((*y as f64) / (*x as f64)).ln().abs())
         .fold(0.0f64, f64::max);
     assert!(worst <= 1e-3, "centre view differs by {worst} nepers");
+}
+
+/// `--exr-compression` applies to every EXR written, and, being lossless,
+/// leaves every sample as the default encodings store it.
+#[test]
+fn exr_compression_applies_to_every_exr() {
+    let d = tempfile::tempdir().unwrap();
+    let input = d.path().join("in.exr");
+    write_exr_rgb(&input, W, H, Compression::ZIP16, false, false, false);
+    let base = d.path().join("default");
+    decompose_ok(&input, &base, FAST);
+    for (arg, want) in [("zip", Compression::ZIP16), ("rle", Compression::RLE)] {
+        let out = d.path().join(arg);
+        let r = decompose_ok(&input, &out, &["--views", "3", "--exr-compression", arg]);
+        let exrs: Vec<String> = r["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap().to_string())
+            .filter(|f| f.ends_with(".exr"))
+            .collect();
+        assert!(exrs.len() >= 3 + 5, "{exrs:?}");
+        for f in &exrs {
+            assert_eq!(exr_compression(&out.join(f)), want, "{f}");
+            let (a, b) = (exr_channels(&base.join(f)), exr_channels(&out.join(f)));
+            assert_eq!(a.len(), b.len(), "{f}");
+            for ((na, va), (nb, vb)) in a.iter().zip(&b) {
+                assert_eq!(na, nb);
+                assert!(
+                    va.iter().zip(vb).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{f} {na}"
+                );
+            }
+        }
+    }
+    // An unknown compression is refused before anything is written.
+    let bad = d.path().join("bad");
+    bin()
+        .args(["decompose"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&bad)
+        .args(["--exr-compression", "dwaa"])
+        .assert()
+        .failure()
+        .code(2);
+    assert!(!bad.exists());
 }

@@ -385,6 +385,7 @@ fn measured_psf_reproduces_the_profile_it_was_sampled_from() {
         n,
         chans,
         l3d_hdr::io::write::ExrPrecision::Float,
+        l3d_hdr::io::write::ExrCompression::Piz,
         None,
     )
     .unwrap();

@@ -7,6 +7,7 @@
 //! `pHYs` in pixels per metre) so that they print at the right size.
 
 use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -107,8 +108,60 @@ impl ExrPrecision {
     }
 }
 
-/// An EXR with the named channels (each `width * height` samples),
-/// PIZ-compressed scanlines (lossless for the stored precision). On a
+/// The lossless compression of an EXR output.
+///
+/// The default ([`ExrCompression::default_for`]) follows the samples:
+/// 32-bit float layers are written uncompressed, half-float views with
+/// PIZ. Measured on a 3840x2160 `decompose` (3 layers, one solver
+/// iteration, this project's 2-core machine, 2026-12-16): PIZ on every
+/// file wrote the outputs in 4.9-5.4 s and 333 MB; float layers
+/// uncompressed, views PIZ in 2.3-2.5 s and 400 MB; everything
+/// uncompressed in 1.7-2.0 s and 561 MB. PIZ packs the float layers only
+/// 1.6x (their mantissas are noise to its wavelet and Huffman stages, which
+/// then cost 2.5 s of wall time), the half views 3.1x at about 0.08 s each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ExrCompression {
+    /// Uncompressed.
+    None,
+    /// Run-length.
+    Rle,
+    /// zlib, one scanline per block.
+    Zips,
+    /// zlib, 16 scanlines per block.
+    Zip,
+    /// Wavelet and Huffman, 32 scanlines per block.
+    Piz,
+}
+
+impl ExrCompression {
+    /// What `decompose` writes when no compression is asked for: none for
+    /// float samples, PIZ for half.
+    pub fn default_for(precision: ExrPrecision) -> Self {
+        match precision {
+            ExrPrecision::Float => Self::None,
+            ExrPrecision::Half => Self::Piz,
+        }
+    }
+
+    fn encoding(self) -> exr::prelude::Encoding {
+        use exr::compression::Compression as C;
+        exr::prelude::Encoding {
+            compression: match self {
+                Self::None => C::Uncompressed,
+                Self::Rle => C::RLE,
+                Self::Zips => C::ZIP1,
+                Self::Zip => C::ZIP16,
+                Self::Piz => C::PIZ,
+            },
+            blocks: exr::image::Blocks::ScanLines,
+            line_order: exr::meta::attribute::LineOrder::Increasing,
+        }
+    }
+}
+
+/// An EXR with the named channels (each `width * height` samples), in
+/// scanlines under `compression` (lossless for the stored precision). On a
 /// 3840x2160 RGB float frame PIZ wrote in 0.92 s and 71 MB, where ZIP16
 /// took 2.18 s and 92 MB (this project's 2-core machine, 2026-12-14).
 /// `chromaticities` tags the primaries.
@@ -118,6 +171,7 @@ pub fn write_exr(
     height: usize,
     channels: Vec<(&str, Vec<f32>)>,
     precision: ExrPrecision,
+    compression: ExrCompression,
     chromaticities: Option<exr::meta::attribute::Chromaticities>,
 ) -> Result<()> {
     use exr::prelude::traits::*;
@@ -145,7 +199,7 @@ pub fn write_exr(
             AnyChannel::new(name, samples)
         })
         .collect();
-    let encoding = piz_scanlines();
+    let encoding = compression.encoding();
     let layer = Layer::new(
         (width, height),
         LayerAttributes::default(),
@@ -165,18 +219,19 @@ pub fn write_exr(
 /// A float EXR whose channels `names` (sorted as the file stores them or
 /// not) come from `pixel(index)` as one value each, pulled a block at a
 /// time while writing: no image-sized copy (a large print's front layer is
-/// 4 x 4 bytes a pixel). PIZ scanlines, as [`write_exr`].
+/// 4 x 4 bytes a pixel). Scanlines under `compression`, as [`write_exr`].
 pub fn write_exr_pixels<const N: usize>(
     path: &Path,
     width: usize,
     height: usize,
     names: [&str; N],
     pixel: impl Fn(usize) -> [f32; N] + Sync,
+    compression: ExrCompression,
     chromaticities: Option<exr::meta::attribute::Chromaticities>,
 ) -> Result<()> {
     use exr::prelude::traits::*;
     use exr::prelude::{Image, Layer, LayerAttributes, SpecificChannels, Vec2};
-    let encoding = piz_scanlines();
+    let encoding = compression.encoding();
     let at = |p: Vec2<usize>| pixel(p.1 * width + p.0);
     let err = |e: exr::error::Error| Error::Output {
         path: path.to_path_buf(),
@@ -212,16 +267,6 @@ pub fn write_exr_pixels<const N: usize>(
                 (v[0], v[1], v[2], v[3])
             })),
         _ => unreachable!("1 or 4 channels"),
-    }
-}
-
-/// The encoding of every EXR this tool writes: PIZ-compressed scanlines
-/// in increasing order ([`write_exr`] gives the measurement).
-fn piz_scanlines() -> exr::prelude::Encoding {
-    exr::prelude::Encoding {
-        compression: exr::compression::Compression::PIZ,
-        blocks: exr::image::Blocks::ScanLines,
-        line_order: exr::meta::attribute::LineOrder::Increasing,
     }
 }
 
@@ -379,6 +424,7 @@ mod tests {
             h,
             vec![("Y", data.clone())],
             ExrPrecision::Half,
+            ExrCompression::default_for(ExrPrecision::Half),
             None,
         )
         .unwrap();
@@ -410,13 +456,14 @@ mod tests {
         }
     }
 
-    /// PIZ is lossless for 32-bit floats: every bit comes back, tiny,
-    /// huge and negative values included.
+    /// Every compression offered is lossless for 32-bit floats: every
+    /// bit comes back, tiny, huge and negative values included, and the
+    /// file says which compression it holds.
     #[test]
     fn exr_round_trip_is_bit_exact() {
+        use clap::ValueEnum;
         use exr::prelude::*;
         let d = tempfile::tempdir().unwrap();
-        let p = d.path().join("a.exr");
         let (w, h) = (37, 23);
         let data: Vec<f32> = (0..w * h)
             .map(|i| match i % 5 {
@@ -428,22 +475,31 @@ mod tests {
             })
             .collect();
         let rev: Vec<f32> = data.iter().rev().copied().collect();
-        write_exr(
-            &p,
-            w,
-            h,
-            vec![("Y", data.clone()), ("Z", rev.clone())],
-            ExrPrecision::Float,
-            None,
-        )
-        .unwrap();
-        let img = read_all_flat_layers_from_file(&p).unwrap();
-        let chans = &img.layer_data[0].channel_data.list;
-        for (ch, want) in chans.iter().zip([&data, &rev]) {
-            let got: Vec<f32> = ch.sample_data.values_as_f32().collect();
-            assert_eq!(got.len(), want.len());
-            for (a, b) in got.iter().zip(want.iter()) {
-                assert_eq!(a.to_bits(), b.to_bits());
+        for &c in ExrCompression::value_variants() {
+            let p = d.path().join(format!("{c:?}.exr"));
+            write_exr(
+                &p,
+                w,
+                h,
+                vec![("Y", data.clone()), ("Z", rev.clone())],
+                ExrPrecision::Float,
+                c,
+                None,
+            )
+            .unwrap();
+            let img = read_all_flat_layers_from_file(&p).unwrap();
+            assert_eq!(
+                img.layer_data[0].encoding.compression,
+                c.encoding().compression,
+                "{c:?}"
+            );
+            let chans = &img.layer_data[0].channel_data.list;
+            for (ch, want) in chans.iter().zip([&data, &rev]) {
+                let got: Vec<f32> = ch.sample_data.values_as_f32().collect();
+                assert_eq!(got.len(), want.len());
+                for (a, b) in got.iter().zip(want.iter()) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{c:?}");
+                }
             }
         }
     }
