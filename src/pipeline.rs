@@ -77,7 +77,7 @@ pub struct DecomposeConfig {
     pub float_views: bool,
     /// Compression of every EXR written; `None`: none for float samples
     /// (the layers), PIZ for half (the views), by
-    /// [`write::ExrCompression::default_for`].
+    /// [`write::ExrCompression::chosen`].
     #[serde(default)]
     pub exr_compression: Option<write::ExrCompression>,
     /// Also write the solved problem (geometry, bounds, target) as JSON for
@@ -543,10 +543,8 @@ impl<'a> OutputContext<'a> {
             front_t,
             views,
         } = *self;
-        let compression_for = move |p: write::ExrPrecision| {
-            compression.unwrap_or(write::ExrCompression::default_for(p))
-        };
-        let layer_compression = compression_for(write::ExrPrecision::Float);
+        let layer_compression =
+            write::ExrCompression::chosen(compression, write::ExrPrecision::Float);
         let np = w * h;
         let mut jobs: Vec<OutputJob> = Vec::new();
         for (k, (&a, lut)) in planes[..layers].iter().zip(luts).enumerate() {
@@ -658,7 +656,7 @@ impl<'a> OutputContext<'a> {
                     h,
                     vec![("R", r), ("G", g), ("B", b)],
                     precision,
-                    compression_for(precision),
+                    write::ExrCompression::chosen(compression, precision),
                     chroma_tag,
                 )?;
                 Ok(None)
@@ -955,11 +953,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     })
 }
 
-/// Write `backlight.exr` (the backlight's luminance at every pixel centre,
-/// cd/m^2, channel Y) and `leds.csv` (one row per LED: position, level,
-/// drive value through the drive LUT, 16-bit code, power). Returns the two
-/// names.
 impl OutputContext<'_> {
+    /// Write `backlight.exr` (the backlight's luminance at every pixel
+    /// centre, cd/m^2, channel Y) and `leds.csv` (one row per LED:
+    /// position, level, drive value through the drive LUT, 16-bit code,
+    /// power). Returns the two names.
     fn write_led_outputs(
         &self,
         led: &crate::backlight::Led,
@@ -967,11 +965,8 @@ impl OutputContext<'_> {
     ) -> Result<(String, String)> {
         let (dir, w, h, display, chroma_tag) =
             (self.dir, self.w, self.h, self.display, self.chroma_tag);
-        let compression = self
-            .compression
-            .unwrap_or(write::ExrCompression::default_for(
-                write::ExrPrecision::Float,
-            ));
+        let compression =
+            write::ExrCompression::chosen(self.compression, write::ExrPrecision::Float);
         // The grid alone: the solve already built and checked the field.
         let sites = led.positions_mm(w, h, display.pitch_mm);
         let name = "backlight.exr".to_string();

@@ -110,7 +110,7 @@ impl ExrPrecision {
 
 /// The lossless compression of an EXR output.
 ///
-/// The default ([`ExrCompression::default_for`]) follows the samples:
+/// The default ([`ExrCompression::chosen`]) follows the samples:
 /// 32-bit float layers are written uncompressed, half-float views with
 /// PIZ. Measured on a 3840x2160 `decompose` (3 layers, one solver
 /// iteration, this project's 2-core machine, 2026-12-16): PIZ on every
@@ -118,7 +118,7 @@ impl ExrPrecision {
 /// uncompressed, views PIZ in 2.3-2.5 s and 400 MB; everything
 /// uncompressed in 1.7-2.0 s and 561 MB. PIZ packs the float layers only
 /// 1.6x (their mantissas are noise to its wavelet and Huffman stages, which
-/// then cost 2.5 s of wall time), the half views 3.1x at about 0.08 s each.
+/// then cost 2.5 s of wall time), the half views 3.1x at about 0.1 s each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ExrCompression {
@@ -135,13 +135,13 @@ pub enum ExrCompression {
 }
 
 impl ExrCompression {
-    /// What `decompose` writes when no compression is asked for: none for
-    /// float samples, PIZ for half.
-    pub fn default_for(precision: ExrPrecision) -> Self {
-        match precision {
+    /// The compression `asked` for, or when none is, what suits
+    /// `precision`: none for float samples, PIZ for half.
+    pub fn chosen(asked: Option<Self>, precision: ExrPrecision) -> Self {
+        asked.unwrap_or(match precision {
             ExrPrecision::Float => Self::None,
             ExrPrecision::Half => Self::Piz,
-        }
+        })
     }
 
     fn encoding(self) -> exr::prelude::Encoding {
@@ -424,7 +424,7 @@ mod tests {
             h,
             vec![("Y", data.clone())],
             ExrPrecision::Half,
-            ExrCompression::default_for(ExrPrecision::Half),
+            ExrCompression::chosen(None, ExrPrecision::Half),
             None,
         )
         .unwrap();
