@@ -29,6 +29,15 @@
 //! rear pixels inside their bounds under a free front pixel (the smooth,
 //! weakly determined directions), and the bound is about 25 times the true
 //! excess.
+//!
+//! Those directions are one combination of the rear layers (measured with
+//! `benches/slow_modes.py`, README "What the proving iterations resolve"):
+//! with two rear layers at depths `d1 < d2`, the error left after 150
+//! iterations has `e1 = -(d2/d1) e2` (correlation -0.9994). That
+//! combination cancels every view's first-order parallax, and a free front
+//! pixel absorbs its mean, so its curvature grows as the fourth power of
+//! spatial frequency; the diagonal metric cannot reach it, and coarse
+//! corrections, free-set Newton and FFT-preconditioned CG did not either.
 
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};

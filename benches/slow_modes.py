@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Which error is left when the solver is still proving (issue "Solver at scale").
+
+On a `decompose --dump-problem` dump (small: it builds the explicit matrix of
+tests/reference/solver_reference.py), run the eliminated-front FISTA of
+src/solver/tomographic.rs in numpy (diagonal metric of row sums, step gain
+1.3, gradient restart; written from that module's documentation) for K
+iterations and for LONG iterations, and describe the error e = x_K - x_LONG
+of the rear layers:
+
+  - the true excess (J_K - J*)/J* against the duality gap's bound;
+  - for two rear layers at depths d1 < d2: the correlation of e_1 and e_2
+    and their norm ratio, against -1 and d2/d1 (the combination
+    d1 e_1 + d2 e_2 = 0 cancels the first-order parallax of every view, and
+    its mean is absorbed by a free front pixel, so only the views' second
+    order sees it);
+  - the share of e's energy below 1/32 and 1/8 cycles per pixel;
+  - the share of the gap from rear pixels under a free front pixel.
+
+usage: slow_modes.py PROBLEM.json [--iterations K] [--long LONG]
+"""
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "reference"))
+from solver_reference import build_matrix  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("problem")
+    ap.add_argument("--iterations", type=int, default=150)
+    ap.add_argument("--long", type=int, default=3000)
+    args = ap.parse_args()
+    p = json.load(open(args.problem))
+    w, h = p["width"], p["height"]
+    n = w * h
+    views = p["views_per_axis"] ** 2
+    layers = len(p["depths_mm"])
+    rear_layers = layers - 1
+    if rear_layers < 1:
+        sys.exit("needs a display with two or more layers")
+    mat = build_matrix(p).tocsc()
+    rows = mat.shape[0]
+    pr = mat[:, n:].tocsr()
+    prt = pr.T.tocsr()
+    t = np.asarray(p["target_absorbance"], float)
+    lo0, hi0 = p["bounds"][0]
+    lo = np.repeat([b[0] for b in p["bounds"][1:]], n)
+    hi = np.repeat([b[1] for b in p["bounds"][1:]], n)
+
+    def evaluate(r):
+        s = (pr @ r).reshape(views, n)
+        a0 = np.clip(t - s.mean(0), lo0, hi0)
+        e = (a0[None, :] + s - t[None, :]).ravel()
+        return e @ e / rows, 2.0 / rows * (prt @ e), a0
+
+    def gap_terms(r, g):
+        return g * (r - np.where(g > 0, lo, hi))
+
+    metric = np.asarray(abs((prt @ pr) * (2.0 / rows)).sum(1)).ravel() * 1.01
+
+    def fista(iterations, gain=1.3):
+        x = np.clip(np.zeros(rear_layers * n), lo, hi)
+        y, tk = x.copy(), 1.0
+        for _ in range(iterations):
+            _, g, _ = evaluate(y)
+            xn = np.clip(y - gain * g / metric, lo, hi)
+            if g @ (xn - x) > 0:
+                y, tk = x.copy(), 1.0
+                continue
+            tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
+            y = np.clip(xn + (tk - 1) / tn * (xn - x), lo, hi)
+            x, tk = xn, tn
+        return x
+
+    x_star = fista(args.long)
+    j_star, _, _ = evaluate(x_star)
+    x = fista(args.iterations)
+    j, g, a0 = evaluate(x)
+    terms = gap_terms(x, g)
+    free_front = (a0 > lo0) & (a0 < hi0)
+    e = (x - x_star).reshape(rear_layers, h, w)
+    out = {
+        "size": f"{w}x{h}",
+        "layers": layers,
+        "iterations": args.iterations,
+        "long": args.long,
+        "excess": (j - j_star) / j_star,
+        "gap_bound": terms.sum() / (j - terms.sum()),
+        "gap_share_under_free_front": float(terms[np.tile(free_front, rear_layers)].sum() / terms.sum()),
+    }
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.fftfreq(w)[None, :]
+    radius = np.hypot(fx, fy)
+    power = sum(np.abs(np.fft.fft2(e[k])) ** 2 for k in range(rear_layers))
+    out["energy_below_1/32"] = float(power[radius < 1 / 32].sum() / power.sum())
+    out["energy_below_1/8"] = float(power[radius < 1 / 8].sum() / power.sum())
+    if rear_layers == 2:
+        d1, d2 = p["depths_mm"][1], p["depths_mm"][2]
+        out["corr_e1_e2"] = float(np.corrcoef(e[0].ravel(), e[1].ravel())[0, 1])
+        out["norm_ratio_e1_e2"] = float(np.linalg.norm(e[0]) / np.linalg.norm(e[1]))
+        out["depth_ratio_d2_d1"] = d2 / d1
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
