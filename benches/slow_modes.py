@@ -15,7 +15,11 @@ of the rear layers:
     its mean is absorbed by a free front pixel, so only the views' second
     order sees it);
   - the share of e's energy below 1/32 and 1/8 cycles per pixel;
-  - the share of the gap from rear pixels under a free front pixel.
+  - the share of the gap from rear pixels under a free front pixel;
+  - the interior symbol of the Hessian where the front is free (the
+    response to a centred impulse in each rear layer, Fourier transformed):
+    its eigenvalues at 1, 2, 4, 8 and 16 cycles per frame along x, and the
+    weak eigenvector's layer ratio.
 
 usage: slow_modes.py PROBLEM.json [--iterations K] [--long LONG]
 """
@@ -101,6 +105,27 @@ def main():
     power = sum(np.abs(np.fft.fft2(e[k])) ** 2 for k in range(rear_layers))
     out["energy_below_1/32"] = float(power[radius < 1 / 32].sum() / power.sum())
     out["energy_below_1/8"] = float(power[radius < 1 / 8].sum() / power.sum())
+    # Free-front Hessian 2/rows P_R^T (I - mean over views) P_R, column
+    # by column at the centre pixel of each rear layer.
+    centre = (h // 2) * w + w // 2
+    kernels = np.zeros((rear_layers, rear_layers, h, w))
+    for col in range(rear_layers):
+        d = np.zeros(rear_layers * n)
+        d[col * n + centre] = 1.0
+        s = (pr @ d).reshape(views, n)
+        s = (s - s.mean(0)).ravel()
+        hd = 2.0 / rows * (prt @ s)
+        for row in range(rear_layers):
+            plane = hd[row * n:(row + 1) * n].reshape(h, w)
+            kernels[row, col] = np.roll(plane, (-(h // 2), -(w // 2)), (0, 1))
+    symbol = np.transpose(np.real(np.fft.fft2(kernels)), (2, 3, 0, 1))
+    out["symbol_along_x"] = []
+    for cycles in [1, 2, 4, 8, 16]:
+        lam, vec = np.linalg.eigh(0.5 * (symbol[0, cycles] + symbol[0, cycles].T))
+        row = {"cycles_per_frame": cycles, "eigenvalues": [float(v) for v in lam]}
+        if rear_layers == 2:
+            row["weak_ratio_e1_e2"] = float(vec[0, 0] / vec[1, 0])
+        out["symbol_along_x"].append(row)
     if rear_layers == 2:
         d1, d2 = p["depths_mm"][1], p["depths_mm"][2]
         out["corr_e1_e2"] = float(np.corrcoef(e[0].ravel(), e[1].ravel())[0, 1])

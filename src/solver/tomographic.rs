@@ -36,7 +36,8 @@
 //! iterations has `e1 = -(d2/d1) e2` (correlation -0.9994). That
 //! combination cancels every view's first-order parallax, and a free front
 //! pixel absorbs its mean, so its curvature grows as the fourth power of
-//! spatial frequency; the diagonal metric cannot reach it, and coarse
+//! spatial frequency (16x per octave in the interior symbol, against 4x
+//! for the other combination); the diagonal metric cannot reach it, and coarse
 //! corrections, free-set Newton and FFT-preconditioned CG did not either.
 
 use super::{Bounds, IterationState};
