@@ -1,0 +1,71 @@
+//! The README's account of the solver's proving iterations
+//! (benches/slow_modes.py, "What the proving iterations resolve"), on the
+//! bundled interior sample at 64x32 with the default 3-layer preset: the
+//! error left early is the rear combination `e1 = -(d2/d1) e2`, and in the
+//! free-front Hessian's interior symbol that combination's eigenvalue grows
+//! 16x per octave (fourth order) where the other grows 4x.
+
+mod common;
+
+use assert_cmd::Command;
+use std::path::Path;
+
+#[test]
+fn early_error_is_the_parallax_cancelling_rear_combination() {
+    let d = tempfile::tempdir().unwrap();
+    let prob = d.path().join("problem.json");
+    let o = Command::cargo_bin("l3d-hdr")
+        .unwrap()
+        .arg("decompose")
+        .arg(common::root().join("samples/interior.exr"))
+        .arg("-o")
+        .arg(d.path().join("out"))
+        .args(["-q", "--downsample", "16", "--peak-percentile", "99"])
+        .arg("--dump-problem")
+        .arg(&prob)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = common::python_at(
+        "benches/slow_modes.py",
+        &[
+            &prob,
+            Path::new("--iterations"),
+            Path::new("20"),
+            Path::new("--long"),
+            Path::new("1500"),
+        ],
+    );
+    eprintln!("{text}");
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let f = |k: &str| r[k].as_f64().unwrap();
+    let depth_ratio = f("depth_ratio_d2_d1");
+    assert!((depth_ratio - 2.0).abs() < 1e-9, "{depth_ratio}");
+    // Early on the gap is far above the true excess.
+    assert!(
+        f("excess") > 0.0 && f("gap_bound") > 10.0 * f("excess"),
+        "{text}"
+    );
+    // The error is the combination that cancels first-order parallax.
+    assert!(f("corr_e1_e2") < -0.98, "{text}");
+    let ratio = f("norm_ratio_e1_e2") / depth_ratio;
+    assert!((ratio - 1.0).abs() < 0.1, "{text}");
+    // Its curvature: 16x per octave at the lowest frequencies, against 4x
+    // for the other eigenvalue.
+    let sym = r["symbol_along_x"].as_array().unwrap();
+    let eig = |i: usize, k: usize| sym[i]["eigenvalues"][k].as_f64().unwrap();
+    let (weak, strong) = (eig(1, 0) / eig(0, 0), eig(1, 1) / eig(0, 1));
+    assert!(
+        (weak / 16.0 - 1.0).abs() < 0.1,
+        "weak eigenvalue per octave {weak}"
+    );
+    assert!(
+        (strong / 4.0 - 1.0).abs() < 0.1,
+        "strong eigenvalue per octave {strong}"
+    );
+    let v = sym[0]["weak_ratio_e1_e2"].as_f64().unwrap();
+    assert!(
+        (v / -depth_ratio - 1.0).abs() < 0.01,
+        "weak eigenvector ratio {v}"
+    );
+}
