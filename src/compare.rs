@@ -10,7 +10,7 @@
 //!
 //! The metrics, for luminance `L` shown and `L*` wanted (cd/m^2, on the
 //! display's absolute scale):
-//! - RMS log error in nepers and PSNR of log10 luminance, as MODEL.md
+//! - RMS log error in nepers and PSNR of log10 luminance, as docs/model.md
 //!   defines them ([`crate::simulate`]);
 //! - PU21-PSNR: PSNR of the PU21 encoding (Mantiuk and Azimi 2021,
 //!   "banding + glare" parameters) of `L` against that of `L*`, with the
@@ -215,6 +215,10 @@ pub struct CompareReport {
     pub display_black_cd_m2: f64,
     pub clipped_low_fraction: f64,
     pub clipped_high_fraction: f64,
+    /// The clipping error of the scale (nepers^2 per pixel with `Y > 0`).
+    pub clipping_error_np2: f64,
+    /// Fraction of pixels with `Y = 0`.
+    pub zero_fraction: f64,
     /// PU21 encoding of the display peak: the PU21-PSNR peak.
     pub pu21_peak: f64,
     pub modes: Vec<ModeResult>,
@@ -864,7 +868,7 @@ window.addEventListener('load', function () {{
 }});
 </script></head><body>
 <h1>Optimum against heuristic: {title}</h1>
-<p>Display <b>{dname}</b>: {layers} layer(s){led}, {n}&times;{n} views over {fov}&deg;, range {range:.0}:1 ({black:.4} to {peak:.1} cd/m&sup2;). Image {w}&times;{h}; clipped {lo:.3} % at black, {hi:.3} % at peak.</p>
+<p>Display <b>{dname}</b>: {layers} layer(s){led}, {n}&times;{n} views over {fov}&deg;, range {range:.0}:1 ({black:.4} to {peak:.1} cd/m&sup2;). Image {w}&times;{h}; exposure {rule}: scale {scale:.4e}, clipped {lo:.3} % at black, {hi:.3} % at peak, clipping error {clip_err:.3e} nepers&sup2; per pixel ({zero:.3} % of pixels zero).</p>
 {summary}
 <h2>Target (tone-mapped for viewing)</h2>
 <figure><img alt="target" src="{target_uri}"><figcaption>target, clipped to the display range</figcaption></figure>
@@ -888,6 +892,16 @@ window.addEventListener('load', function () {{
         range = display.dynamic_range(),
         black = black,
         peak = peak,
+        rule = match cfg.job.peak {
+            crate::target::PeakRule::Auto => "auto (least clipping error)".to_string(),
+            crate::target::PeakRule::Percentile { percentile } => {
+                format!("{percentile}th percentile to peak")
+            }
+            crate::target::PeakRule::Max => "maximum to peak".to_string(),
+            crate::target::PeakRule::Nits { peak_cd_m2 } => format!("{peak_cd_m2} cd/m&sup2; to peak"),
+        },
+        clip_err = prep.tgt.clipping_error,
+        zero = 100.0 * prep.tgt.zero_fraction,
         lo = 100.0 * prep.tgt.clipped_low_fraction,
         hi = 100.0 * prep.tgt.clipped_high_fraction,
         fac = 10f64.powf(emax),
@@ -907,6 +921,8 @@ window.addEventListener('load', function () {{
         display_black_cd_m2: black,
         clipped_low_fraction: prep.tgt.clipped_low_fraction,
         clipped_high_fraction: prep.tgt.clipped_high_fraction,
+        clipping_error_np2: prep.tgt.clipping_error,
+        zero_fraction: prep.tgt.zero_fraction,
         pu21_peak: pu21_encode(peak),
         psnr_log10_gain_db: heu.cone.psnr_log10_db - opt.cone.psnr_log10_db,
         pu21_psnr_gain_db: heu.cone.pu21_psnr_db - opt.cone.pu21_psnr_db,

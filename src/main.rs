@@ -158,6 +158,14 @@ fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     Ok(())
 }
 
+/// `--exposure`: how the global scale is chosen when no `--peak-*` option
+/// is given.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Exposure {
+    /// The scale with the least clipping error (docs/model.md, "Target").
+    Auto,
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum MtfMode {
     Tomographic,
@@ -324,7 +332,12 @@ struct SharedArgs {
     /// Linear working and output colourspace.
     #[arg(long)]
     working_colourspace: Option<String>,
-    /// Reference peak: this percentile of the luminance (default 99.9).
+    /// Exposure: `auto` (the default) chooses the scale with the least
+    /// clipping error in the log domain; the `--peak-*` options choose a
+    /// reference peak instead.
+    #[arg(long, value_enum, default_value = "auto", conflicts_with_all = ["peak_percentile", "peak_max", "peak_nits"])]
+    exposure: Exposure,
+    /// Reference peak: this percentile of the luminance.
     #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
     peak_percentile: Option<f64>,
     /// Reference peak: the maximum luminance.
@@ -373,7 +386,9 @@ impl SharedArgs {
         } else if let Some(p) = self.peak_percentile {
             PeakRule::Percentile { percentile: p }
         } else {
-            PeakRule::default()
+            match self.exposure {
+                Exposure::Auto => PeakRule::Auto,
+            }
         }
     }
 
@@ -646,6 +661,18 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             r.input.solved_height,
             100.0 * r.target.clipped_low_fraction,
             100.0 * r.target.clipped_high_fraction
+        );
+        println!(
+            "  exposure   {} scale {:.4e}, clipping error {:.3e} nepers^2 per pixel, {:.3}% of pixels zero",
+            match r.target.peak_rule {
+                PeakRule::Auto => "auto (least clipping error):".to_string(),
+                PeakRule::Percentile { percentile } => format!("{percentile}th percentile to peak:"),
+                PeakRule::Max => "maximum to peak:".to_string(),
+                PeakRule::Nits { peak_cd_m2 } => format!("{peak_cd_m2} cd/m^2 to peak:"),
+            },
+            r.target.scale,
+            r.target.clipping_error_np2,
+            100.0 * r.target.zero_fraction
         );
         println!(
             "  solver     {} iterations, objective {:.6e}, optimality {:.2e} ({})",

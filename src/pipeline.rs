@@ -367,7 +367,7 @@ pub fn prepare(
     )?;
     colour.convert(&mut img.rgb, &input_space, &working)?;
     // OCIO may produce small negatives for out-of-gamut colours; those
-    // count as 0 like any other negative (MODEL.md, "Target").
+    // count as 0 like any other negative (docs/model.md, "Target").
     let gamut_neg = io::read::apply_sample_rule(&mut img.rgb);
     if gamut_neg.total() > 0 {
         log::info!(
@@ -925,6 +925,8 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             dynamic_range: display.dynamic_range(),
             clipped_low_fraction: tgt.clipped_low_fraction,
             clipped_high_fraction: tgt.clipped_high_fraction,
+            clipping_error_np2: tgt.clipping_error,
+            zero_fraction: tgt.zero_fraction,
             channel_clipped_low_fraction: ch_lo,
             channel_clipped_high_fraction: ch_hi,
         },
@@ -1010,7 +1012,7 @@ impl OutputContext<'_> {
 
 /// The solved problem, for the independent reference solvers in
 /// `tests/reference/` (they rebuild the projection from these numbers and
-/// MODEL.md alone).
+/// docs/model.md alone).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProblemDump {
     pub width: usize,

@@ -48,6 +48,14 @@ pub struct TargetSummary {
     /// Fraction of luminance pixels clipped at black / at peak.
     pub clipped_low_fraction: f64,
     pub clipped_high_fraction: f64,
+    /// The clipping error of the chosen scale (nepers^2 per pixel with
+    /// `Y > 0`): the part of the log error no layers can recover, beside
+    /// the objective.
+    #[serde(default)]
+    pub clipping_error_np2: f64,
+    /// Fraction of pixels with `Y = 0`, black at any scale.
+    #[serde(default)]
+    pub zero_fraction: f64,
     /// Per channel (R, G, B) clipped fractions.
     pub channel_clipped_low_fraction: [f64; 3],
     pub channel_clipped_high_fraction: [f64; 3],
@@ -70,7 +78,7 @@ pub struct Report {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub backlight: Option<BacklightReport>,
     pub solver: SolveInfo,
-    /// `J` at the solution (nepers^2), MODEL.md "Objective".
+    /// `J` at the solution (nepers^2), docs/model.md "Objective".
     pub objective: f64,
     /// Infinity norm of the projected gradient (nepers).
     pub optimality: f64,

@@ -1,4 +1,4 @@
-//! The target (MODEL.md, "Target"): the input luminance scaled so that its
+//! The target (docs/model.md, "Target"): the input luminance scaled so that its
 //! reference peak maps to the display peak, clipped to the display range,
 //! and turned into absorbance `A* = -ln(L*/B)`.
 
@@ -6,10 +6,15 @@ use crate::display::Display;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// How the reference peak of the input is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// How the global scale of the input is chosen.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "rule", rename_all = "lowercase")]
 pub enum PeakRule {
+    /// The scale that minimises the clipping error: the mean over pixels
+    /// with `Y > 0` of the squared distance of `ln(scale Y)` from the
+    /// display's log range (see [`auto_log_scale`]). The default.
+    #[default]
+    Auto,
     /// The given percentile of `Y` over all pixels (default 99.9),
     /// linearly interpolated between ranks.
     Percentile { percentile: f64 },
@@ -20,10 +25,112 @@ pub enum PeakRule {
     Nits { peak_cd_m2: f64 },
 }
 
-impl Default for PeakRule {
-    fn default() -> Self {
-        PeakRule::Percentile { percentile: 99.9 }
+/// The exposure rule's optimum: for the positive log luminances `ln_y`
+/// (any order) and the display's log range `[ln_black, ln_peak]`, the log
+/// scale `s` that minimises `E(s) = sum_i d(ln_y_i + s)^2`, where `d` is
+/// the distance from the range, with `E(s) / n` (nepers^2 per pixel).
+///
+/// `E` is convex and piecewise quadratic in `s`; its derivative
+/// `E'(s) / 2 = (n_hi + n_lo) s + S_hi + S_lo - n_hi ln_peak - n_lo ln_black`
+/// (counts and sums of the values above and below the range at `s`) is
+/// non-decreasing, so bisection on the sorted values finds the piece where
+/// it changes sign, and that piece's root is exact. Where the image's log
+/// range fits the display's, every scale of a plateau clips nothing; the
+/// rule then maps the maximum to the peak (the brightest of them). `None`
+/// when no value is given.
+pub fn auto_log_scale(ln_y: &mut [f64], ln_black: f64, ln_peak: f64) -> Option<(f64, f64)> {
+    use rayon::prelude::*;
+    let n = ln_y.len();
+    if n == 0 {
+        return None;
     }
+    ln_y.par_sort_unstable_by(f64::total_cmp);
+    let l = &*ln_y;
+    let mut prefix = Vec::with_capacity(n + 1);
+    prefix.push(0.0);
+    let mut acc = 0.0;
+    for &v in l {
+        acc += v;
+        prefix.push(acc);
+    }
+    // The piece at s: (values below the range, first value above it).
+    let piece = |s: f64| -> (usize, usize) {
+        (
+            l.partition_point(|&v| v + s < ln_black),
+            l.partition_point(|&v| v + s <= ln_peak),
+        )
+    };
+    let slope_root = |(lo, hi): (usize, usize)| -> Option<f64> {
+        let (n_lo, n_hi) = (lo as f64, (n - hi) as f64);
+        if lo == 0 && hi == n {
+            return None;
+        }
+        let (s_lo, s_hi) = (prefix[lo], prefix[n] - prefix[hi]);
+        Some((n_hi * ln_peak + n_lo * ln_black - s_hi - s_lo) / (n_hi + n_lo))
+    };
+    let derivative = |s: f64| -> f64 {
+        let (lo, hi) = piece(s);
+        let (n_lo, n_hi) = (lo as f64, (n - hi) as f64);
+        let (s_lo, s_hi) = (prefix[lo], prefix[n] - prefix[hi]);
+        (n_hi + n_lo) * s + s_hi + s_lo - n_hi * ln_peak - n_lo * ln_black
+    };
+    let (l_min, l_max) = (l[0], l[n - 1]);
+    // Below a everything is under the range (E' < 0), above b over it.
+    let (mut a, mut b) = (ln_black - l_max - 1.0, ln_peak - l_min + 1.0);
+    let s = loop {
+        let m = 0.5 * (a + b);
+        let pm = piece(m);
+        if piece(a) == pm && pm == piece(b) || m <= a || m >= b {
+            break match slope_root(pm) {
+                Some(r) => r.clamp(a, b),
+                // A plateau: nothing clips.
+                None => ln_peak - l_max,
+            };
+        }
+        if derivative(m) < 0.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+    };
+    let error = l
+        .par_iter()
+        .map(|&v| clip_distance(v + s, ln_black, ln_peak).powi(2))
+        .sum::<f64>();
+    Some((s, error / n as f64))
+}
+
+/// The distance of `x` from `[lo, hi]`.
+#[inline]
+fn clip_distance(x: f64, lo: f64, hi: f64) -> f64 {
+    (lo - x).max(x - hi).max(0.0)
+}
+
+/// The clipping error of `scale` on luminance `y`: the mean over samples
+/// with `Y > 0` (after [`clean_sample`]) of the squared distance of
+/// `ln(scale Y)` from `[ln black, ln peak]` (nepers^2), and the count of
+/// those samples. The part of the log error that no layers can recover.
+pub fn clipping_error(y: &[f64], scale: f64, display: &Display) -> (f64, usize) {
+    use rayon::prelude::*;
+    let (lb, lp) = (display.black_cd_m2().ln(), display.peak_cd_m2().ln());
+    let ls = scale.ln();
+    let (sum, count) = y
+        .par_chunks(1 << 14)
+        .map(|c| {
+            let (mut s, mut n) = (0.0, 0usize);
+            for &v in c {
+                let v = clean_sample(v);
+                if v > 0.0 {
+                    s += clip_distance(v.ln() + ls, lb, lp).powi(2);
+                    n += 1;
+                }
+            }
+            (s, n)
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold((0.0, 0), |(s, n), (a, b)| (s + a, n + b));
+    (if count > 0 { sum / count as f64 } else { 0.0 }, count)
 }
 
 impl PeakRule {
@@ -79,6 +186,12 @@ pub struct Target {
     pub absorbance: Vec<f64>,
     pub clipped_low_fraction: f64,
     pub clipped_high_fraction: f64,
+    /// The clipping error ([`clipping_error`], nepers^2 per pixel with
+    /// `Y > 0`), whatever rule chose the scale.
+    pub clipping_error: f64,
+    /// Fraction of pixels with `Y = 0` (or negative or not finite): black
+    /// at any scale, left out of the clipping error.
+    pub zero_fraction: f64,
 }
 
 /// Scale factor, clipping range and fractions for a luminance image.
@@ -94,6 +207,24 @@ pub fn build(
     // Non-finite and negative samples count as 0 ([`clean_sample`], as in
     // absorbance_of); only the percentile needs a copy (it reorders).
     let reference_peak = match rule {
+        PeakRule::Auto => {
+            let mut ln_y: Vec<f64> = y
+                .iter()
+                .map(|&v| clean_sample(v))
+                .filter(|&v| v > 0.0)
+                .map(f64::ln)
+                .collect();
+            let (lb, lp) = (display.black_cd_m2().ln(), display.peak_cd_m2().ln());
+            match auto_log_scale(&mut ln_y, lb, lp) {
+                // The input luminance that the scale maps to the peak.
+                Some((s, _)) => (lp - s).exp(),
+                None => {
+                    return Err(Error::param(
+                        "the input luminance is zero (or negative, or not finite) everywhere: no exposure can show it",
+                    ))
+                }
+            }
+        }
         PeakRule::Percentile { percentile: p } => percentile_in_place(
             &mut y.iter().map(|&v| clean_sample(v)).collect::<Vec<_>>(),
             p,
@@ -108,6 +239,7 @@ pub fn build(
     }
     let scale = display.peak_cd_m2() / reference_peak;
     let (absorbance, lo, hi) = absorbance_of(y, scale, display);
+    let (clip_error, positive) = clipping_error(y, scale, display);
     let n = y.len() as f64;
     Ok(Target {
         width,
@@ -117,6 +249,8 @@ pub fn build(
         absorbance,
         clipped_low_fraction: lo as f64 / n,
         clipped_high_fraction: hi as f64 / n,
+        clipping_error: clip_error,
+        zero_fraction: (y.len() - positive) as f64 / n,
     })
 }
 
@@ -258,6 +392,137 @@ mod tests {
             assert_eq!(got, want, "channel {c}");
             assert!(want.0 > 0 && want.1 > 0, "both clips occur");
         }
+    }
+
+    /// `E(s)` summed directly, the definition the exact rule must minimise.
+    fn clip_error_sum(l: &[f64], s: f64, lb: f64, lp: f64) -> f64 {
+        l.iter()
+            .map(|&v| clip_distance(v + s, lb, lp).powi(2))
+            .sum()
+    }
+
+    /// The exact rule against a dense scan of `E(s)` refined by golden
+    /// section: the same minimum, on wide and narrow images, with heavy
+    /// tails at either end.
+    #[test]
+    fn auto_exposure_minimises_the_clipping_error() {
+        let (lb, lp) = ((0.5f64).ln(), (500.0f64).ln());
+        let mut state = 0x2545F4914F6CDD1Du64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (n, spread, tail) in [
+            (1, 1.0, 0.0),
+            (7, 30.0, 0.0),
+            (500, 12.0, 0.2),
+            (4001, 4.0, 0.05),
+        ] {
+            let l: Vec<f64> = (0..n)
+                .map(|_| {
+                    let base = spread * (uniform() - 0.5);
+                    if uniform() < tail {
+                        base + 15.0 * uniform()
+                    } else {
+                        base
+                    }
+                })
+                .collect();
+            let (s, err) = auto_log_scale(&mut l.clone(), lb, lp).unwrap();
+            let e = |s: f64| clip_error_sum(&l, s, lb, lp);
+            assert!((err - e(s) / n as f64).abs() <= 1e-12 * (1.0 + err));
+            // Dense scan, then golden section around the best sample.
+            let (a0, b0) = (lb - 40.0, lp + 40.0);
+            let steps = 20000;
+            let best = (0..=steps)
+                .map(|i| a0 + (b0 - a0) * i as f64 / steps as f64)
+                .min_by(|x, y| e(*x).total_cmp(&e(*y)))
+                .unwrap();
+            let h = (b0 - a0) / steps as f64;
+            let (mut a, mut b) = (best - h, best + h);
+            let g = (5f64.sqrt() - 1.0) / 2.0;
+            for _ in 0..200 {
+                let (c, d) = (b - g * (b - a), a + g * (b - a));
+                if e(c) < e(d) {
+                    b = d;
+                } else {
+                    a = c;
+                }
+            }
+            let reference = e(0.5 * (a + b));
+            assert!(
+                e(s) <= reference * (1.0 + 1e-9) + 1e-12,
+                "n {n}: exact {} vs scanned {reference}",
+                e(s)
+            );
+            if reference > 0.0 {
+                assert!(
+                    e(s - 1e-3) > e(s) && e(s + 1e-3) > e(s),
+                    "n {n}: a strict minimum"
+                );
+            }
+        }
+    }
+
+    /// An image whose log range fits the display's clips nothing, and the
+    /// rule maps its maximum to the peak.
+    #[test]
+    fn auto_exposure_of_a_narrow_image_maps_the_maximum_to_the_peak() {
+        let (lb, lp) = (0.0, 5.0);
+        let mut l = vec![-3.0, -1.0, -2.5, 0.5];
+        let (s, err) = auto_log_scale(&mut l, lb, lp).unwrap();
+        assert_eq!(err, 0.0);
+        assert!((s - (lp - 0.5)).abs() < 1e-12);
+        assert!(auto_log_scale(&mut [], lb, lp).is_none());
+    }
+
+    /// On an image of dim content with a few bright sources (a captured
+    /// environment map), the default rule clips far less than the 99.9th
+    /// percentile rule, which puts most of the image below black. (The
+    /// least clipping error still gives up the darkest tenth or so, zero
+    /// pixels included, to pull the sources, 11 nepers above the dim
+    /// content on a 3.6-neper display, down towards the peak.)
+    #[test]
+    fn auto_exposure_keeps_dim_content_above_black() {
+        let d = crate::display::DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let (w, h) = (100, 50);
+        let y: Vec<f64> = (0..w * h)
+            .map(|p| {
+                if p % 500 == 0 {
+                    3e4
+                } else if p % 37 == 0 {
+                    0.0
+                } else {
+                    0.1 + 0.4 * ((p as f64) * 0.13).sin().abs()
+                }
+            })
+            .collect();
+        let auto = build(&y, w, h, &d, PeakRule::Auto).unwrap();
+        let pct = build(&y, w, h, &d, PeakRule::Percentile { percentile: 99.9 }).unwrap();
+        assert!(
+            pct.clipped_low_fraction > 0.9,
+            "{}",
+            pct.clipped_low_fraction
+        );
+        assert!(
+            auto.clipped_low_fraction < 0.2,
+            "{}",
+            auto.clipped_low_fraction
+        );
+        assert!(auto.clipping_error < pct.clipping_error);
+        let zeros = (0..w * h).filter(|p| p % 37 == 0 && p % 500 != 0).count();
+        assert!((auto.zero_fraction - zeros as f64 / (w * h) as f64).abs() < 1e-12);
+        // The reported error is the definition's, at the chosen scale.
+        let (lb, lp) = (d.black_cd_m2().ln(), d.peak_cd_m2().ln());
+        let l: Vec<f64> = y.iter().filter(|&&v| v > 0.0).map(|v| v.ln()).collect();
+        let want = clip_error_sum(&l, auto.scale.ln(), lb, lp) / l.len() as f64;
+        assert!((auto.clipping_error - want).abs() <= 1e-9 * want);
+        assert!(build(&[0.0; 6], 3, 2, &d, PeakRule::Auto).is_err());
     }
 
     #[test]
