@@ -1,7 +1,7 @@
 //! LED backlights: the LED grid, its point-spread function (PSF), the
 //! backlight field, its adjoint, power, and the set of feasible LED levels.
 //!
-//! The model (README, "LED backlights"; an extension of MODEL.md, whose
+//! The model (README, "LED backlights"; an extension of docs/model.md, whose
 //! uniform backlight it replaces when the display file asks for one):
 //!
 //! - LED `i` sits at `x_i` (mm, in the image's coordinates: pixel `(i, j)`
@@ -19,7 +19,7 @@
 //!   far below the solver's tolerance).
 //! - `B`, the nominal full-white luminance, is what every LED at full output
 //!   gives on an unbounded grid: `L_led * (integral of psf) / (cell area)`.
-//!   It plays MODEL.md's uniform `B`: the target maps its reference peak to
+//!   It plays docs/model.md's uniform `B`: the target maps its reference peak to
 //!   `B * prod t_max` and its black to `B * min_level * prod t_min`.
 //! - Power is linear in the LEDs' light output: `P = led_power_w * sum u_i`,
 //!   capped by `power_cap_w` where the display gives one.

@@ -1,4 +1,4 @@
-//! Chrominance onto the front layer (MODEL.md, "Colour").
+//! Chrominance onto the front layer (docs/model.md, "Colour").
 //!
 //! With the neutral rear layers fixed, the front layer is unshifted in
 //! every view, so each channel's optimum is per pixel: the mean over views

@@ -1,7 +1,7 @@
 //! The display description: layers, spacer, pixel pitch, backlight and the
 //! viewing cone, read from a versioned TOML file or a named preset.
 //!
-//! The physical meaning of every field is defined in `shared/MODEL.md`; this
+//! The physical meaning of every field is defined in `docs/model.md`; this
 //! module only parses, resolves (contrast + black level -> `t_min`/`t_max`)
 //! and validates. Presets live in `calibration/presets/*.toml` and are
 //! compiled into the binary so that `--preset NAME` works from any folder.
@@ -145,7 +145,7 @@ impl Layer {
     pub fn contrast(&self) -> f64 {
         self.t_max / self.t_min
     }
-    /// Absorbance bounds `[-ln t_max, -ln t_min]` (MODEL.md).
+    /// Absorbance bounds `[-ln t_max, -ln t_min]` (docs/model.md).
     pub fn absorbance_bounds(&self) -> (f64, f64) {
         (-self.t_max.ln(), -self.t_min.ln())
     }

@@ -1,6 +1,6 @@
 //! l3d-hdr: tomographic layer decomposition for stacked-attenuator HDR
 //! displays (Wetzstein et al. 2011, "Layered 3D"), with the forward model of
-//! `shared/MODEL.md`.
+//! `docs/model.md`.
 //!
 //! The pipeline, one module per stage (see `ARCHITECTURE.md`):
 //!

@@ -1,4 +1,4 @@
-//! The forward model's geometry (MODEL.md, "Geometry" and "Views"): view
+//! The forward model's geometry (docs/model.md, "Geometry" and "Views"): view
 //! directions, per-layer shifts and the 1-D interpolation that bilinear
 //! sampling factors into.
 //!

@@ -2,7 +2,7 @@
 //! the viewing cone (the seed paper's Fig. 12).
 //!
 //! For each frequency a cosine grating of luminance `L0 (1 + m cos(2 pi f
-//! x))` on the front plane is decomposed (MODEL.md objective, or the
+//! x))` on the front plane is decomposed (docs/model.md objective, or the
 //! heuristic), every view of the cone is simulated, and the Michelson
 //! contrast of the grating's fundamental is measured in each view by a DFT
 //! at the grating frequency over a window of whole periods, away from the

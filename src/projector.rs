@@ -1,5 +1,5 @@
 //! The projector `P`: layer absorbances -> per-view summed absorbance
-//! (MODEL.md, "Transmittance and absorbance"), with its adjoint, and the
+//! (docs/model.md, "Transmittance and absorbance"), with its adjoint, and the
 //! exact separable normal operator that the fast solver uses.
 //!
 //! `Projector` is the plain, matrix-free definition: for every view and
@@ -201,7 +201,7 @@ impl NormalOperator {
 
     /// Mean over views of the rear layers as seen through each front pixel,
     /// `(1/V) sum_{l>=1} F_l a_l`: what the front layer's per-pixel optimum
-    /// subtracts from the target (MODEL.md, "Colour").
+    /// subtracts from the target (docs/model.md, "Colour").
     pub fn rear_view_mean(&self, rear: &[Vec<f64>]) -> Vec<f64> {
         let np = self.geometry.num_pixels();
         let nv = self.geometry.num_views() as f64;

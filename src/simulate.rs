@@ -1,5 +1,5 @@
-//! The simulator: what each view of the cone shows (MODEL.md, "Views" and
-//! "Transmittance and absorbance"), and the error figures of MODEL.md,
+//! The simulator: what each view of the cone shows (docs/model.md, "Views" and
+//! "Transmittance and absorbance"), and the error figures of docs/model.md,
 //! "Objective": RMS log error (nepers), maximum error (log10 units) and
 //! PSNR of log10 luminance with peak `log10(prod_k c_k)`.
 

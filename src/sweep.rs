@@ -3,7 +3,7 @@
 //!
 //! Every (image, value) pair is a full run: the display is resolved with
 //! the value applied, the target is rebuilt for that display's range
-//! (MODEL.md "Target"), then both modes solve it and are scored over the
+//! (docs/model.md "Target"), then both modes solve it and are scored over the
 //! cone with [`crate::compare::cone_stats`]. Writes `sweep.csv`,
 //! `sweep.json` and `sweep.svg`/`sweep.png` (PSNR of log10 luminance over
 //! the cone against the parameter, one line per mode and image, or per

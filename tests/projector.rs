@@ -1,4 +1,4 @@
-//! The projector against an explicit matrix built here from MODEL.md, the
+//! The projector against an explicit matrix built here from docs/model.md, the
 //! dot-product identity, and the normal operator against `P^T P`.
 
 use l3d_hdr::display::{DisplayFile, DisplayOverrides};
@@ -20,7 +20,7 @@ fn display(layers: usize, gap: f64, views: usize) -> l3d_hdr::display::Display {
 }
 
 /// Dense `P` (rows: view-major then pixel; columns: layer-major then
-/// pixel), written directly from MODEL.md: ray through front pixel (i, j)
+/// pixel), written directly from docs/model.md: ray through front pixel (i, j)
 /// crosses layer k at (i - s_k(theta_x), j - s_k(theta_y)), bilinear with
 /// clamp-to-edge.
 fn explicit_matrix(d: &l3d_hdr::display::Display, w: usize, h: usize) -> Vec<Vec<f64>> {

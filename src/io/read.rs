@@ -8,7 +8,7 @@
 //! colourspace the file itself declares (EXR chromaticities).
 //!
 //! Non-finite and negative samples are handled by one rule, documented in
-//! [`SampleRule`]: they are counted, then set to 0 (MODEL.md: "Negative,
+//! [`SampleRule`]: they are counted, then set to 0 (docs/model.md: "Negative,
 //! NaN and infinite luminance count as 0"), or rejected in strict mode.
 
 use crate::error::{Error, Result};

@@ -2,12 +2,12 @@
 //! stack of `N` attenuating layers.
 //!
 //! Exactly: with `tau = L*/B` the target transmittance product (clipped to
-//! the display range, MODEL.md "Target"),
+//! the display range, docs/model.md "Target"),
 //!
 //! 1. every rear layer `k >= 1` gets the blurred `N`-th root of the target,
 //!    `t_k = clamp_k(G_k * tau^(1/N))`, where `G_k` is a Gaussian whose
 //!    standard deviation is the layer's largest parallax over the cone,
-//!    `sigma_k = max_theta |s_k(theta)|` pixels (MODEL.md "Views"): the
+//!    `sigma_k = max_theta |s_k(theta)|` pixels (docs/model.md "Views"): the
 //!    blur makes the rear layer look nearly the same from every view, as a
 //!    backlight's PSF does in a dual-modulation LCD; with zero gap there is
 //!    no blur;

@@ -2,7 +2,7 @@
 //!
 //! The backlight is one more plane of the model, behind the layers, whose
 //! absorbance `a_B = -ln(L_B / B)` is not free but follows from the LED
-//! levels `u`: `L_B = L_led K u`. The objective is MODEL.md's `J` over all
+//! levels `u`: `L_B = L_led K u`. The objective is docs/model.md's `J` over all
 //! planes.
 //!
 //! **Tomographic.** `J` is not convex in `u`, but it is smooth. The LEDs

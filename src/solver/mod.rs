@@ -1,4 +1,4 @@
-//! Solvers for the tomographic objective (MODEL.md, "Objective").
+//! Solvers for the tomographic objective (docs/model.md, "Objective").
 //!
 //! `J(a) = mean_{v,p} (sum_k a_k(sample_k) - A*)^2` subject to box bounds.
 //! [`tomographic::solve`] is the fast path (accelerated projected gradient
@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
-    /// The optimum of the tomographic objective (MODEL.md).
+    /// The optimum of the tomographic objective (docs/model.md).
     #[default]
     Tomographic,
     /// The Seetzen-style heuristic ([`heuristic`]).

@@ -2,7 +2,7 @@
 //!
 //! The front layer is unshifted in every view, so for fixed rear layers its
 //! optimum is per pixel: `a_0 = clamp(A* - (1/V) sum_{k>=1} F_k a_k)`
-//! (MODEL.md, "Colour" uses the same fact). Eliminating it leaves a convex,
+//! (docs/model.md, "Colour" uses the same fact). Eliminating it leaves a convex,
 //! smooth problem in the rear layers (partial minimisation of a convex
 //! quadratic over a box), whose gradient is `2/V (H a - b)` evaluated at
 //! the eliminated front layer. We minimise it with FISTA (Beck and

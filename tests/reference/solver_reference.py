@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Independent reference optimum for an l3d-hdr problem dump.
 
-Written from shared/MODEL.md alone (it shares no code with the Rust crate):
+Written from docs/model.md alone (it shares no code with the Rust crate):
 builds the explicit sparse projection matrix P (rows: views x pixels,
 columns: layers x pixels, bilinear sampling with clamp-to-edge, Snell
 refraction in the spacer) and minimises
