@@ -1,4 +1,4 @@
-//! Solver-at-scale benchmark (issue "Solver at scale"): prints the table of
+//! Solver-at-scale benchmark: prints the table of
 //! size, layers, views, wall time, solve time, iterations, objective,
 //! optimality and peak RSS for end-to-end `decompose` runs on synthetic HDR
 //! images, and optionally the side-by-side run against scipy.
@@ -538,7 +538,7 @@ fn huge(exe: &Path, n: usize, max_it: usize) {
     }
 }
 
-/// The issue's comparison problems: 2 layers 6 mm apart, 0.149 mm pixels,
+/// The comparison problems: 2 layers 6 mm apart, 0.149 mm pixels,
 /// 3.3:1 each, 7x7 views over 10 degrees; trf at 64x64, L-BFGS-B at 256x256.
 fn scipy_side_by_side() {
     use l3d_hdr::display::DisplayFile;

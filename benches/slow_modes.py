@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Which error is left when the solver is still proving (issue "Solver at scale").
+"""Which error is left when the solver is still proving .
 
 On a `decompose --dump-problem` dump (small: it builds the explicit matrix of
 tests/reference/solver_reference.py), run the eliminated-front FISTA of

@@ -892,14 +892,7 @@ window.addEventListener('load', function () {{
         range = display.dynamic_range(),
         black = black,
         peak = peak,
-        rule = match cfg.job.peak {
-            crate::target::PeakRule::Auto => "auto (least clipping error)".to_string(),
-            crate::target::PeakRule::Percentile { percentile } => {
-                format!("{percentile}th percentile to peak")
-            }
-            crate::target::PeakRule::Max => "maximum to peak".to_string(),
-            crate::target::PeakRule::Nits { peak_cd_m2 } => format!("{peak_cd_m2} cd/m&sup2; to peak"),
-        },
+        rule = cfg.job.peak.label().replace("cd/m^2", "cd/m&sup2;"),
         clip_err = prep.tgt.clipping_error,
         zero = 100.0 * prep.tgt.zero_fraction,
         lo = 100.0 * prep.tgt.clipped_low_fraction,

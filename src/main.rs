@@ -663,13 +663,8 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             100.0 * r.target.clipped_high_fraction
         );
         println!(
-            "  exposure   {} scale {:.4e}, clipping error {:.3e} nepers^2 per pixel, {:.3}% of pixels zero",
-            match r.target.peak_rule {
-                PeakRule::Auto => "auto (least clipping error):".to_string(),
-                PeakRule::Percentile { percentile } => format!("{percentile}th percentile to peak:"),
-                PeakRule::Max => "maximum to peak:".to_string(),
-                PeakRule::Nits { peak_cd_m2 } => format!("{peak_cd_m2} cd/m^2 to peak:"),
-            },
+            "  exposure   {}: scale {:.4e}, clipping error {:.3e} nepers^2 per pixel, {:.3}% of pixels zero",
+            r.target.peak_rule.label(),
             r.target.scale,
             r.target.clipping_error_np2,
             100.0 * r.target.zero_fraction

@@ -134,6 +134,16 @@ pub fn clipping_error(y: &[f64], scale: f64, display: &Display) -> (f64, usize) 
 }
 
 impl PeakRule {
+    /// What the rule maps to the display peak, for reports.
+    pub fn label(&self) -> String {
+        match *self {
+            PeakRule::Auto => "auto (least clipping error)".into(),
+            PeakRule::Percentile { percentile } => format!("{percentile}th percentile to peak"),
+            PeakRule::Max => "maximum to peak".into(),
+            PeakRule::Nits { peak_cd_m2 } => format!("{peak_cd_m2} cd/m^2 to peak"),
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         match *self {
             PeakRule::Percentile { percentile } if !(percentile > 0.0 && percentile <= 100.0) => {

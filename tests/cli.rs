@@ -1099,3 +1099,49 @@ fn exr_compression_applies_to_every_exr() {
         .code(2);
     assert!(!bad.exists());
 }
+
+/// The default exposure on the bundled sample: the least clipping error,
+/// reported in `report.json`, and far less of the image at black than a
+/// 99.9th-percentile reference peak (whose error it must not exceed);
+/// `--exposure` and a `--peak-*` option together are refused.
+#[test]
+fn default_exposure_minimises_the_clipping_error() {
+    let d = tempfile::tempdir().unwrap();
+    let sample = common::root().join("samples/studio.exr");
+    let fast = ["--downsample", "8", "--views", "3", "--max-iterations", "5"];
+    let auto = decompose_ok(&sample, &d.path().join("auto"), &fast);
+    let mut with_pct = fast.to_vec();
+    with_pct.extend(["--peak-percentile", "99.9"]);
+    let pct = decompose_ok(&sample, &d.path().join("pct"), &with_pct);
+    let (ta, tp) = (&auto["target"], &pct["target"]);
+    assert_eq!(ta["peak_rule"]["rule"], "auto");
+    assert_eq!(tp["peak_rule"]["rule"], "percentile");
+    let err = |t: &serde_json::Value| t["clipping_error_np2"].as_f64().unwrap();
+    let low = |t: &serde_json::Value| t["clipped_low_fraction"].as_f64().unwrap();
+    assert!(
+        err(ta) > 0.0 && err(ta) < err(tp),
+        "{} vs {}",
+        err(ta),
+        err(tp)
+    );
+    assert!(low(tp) > 0.9 && low(ta) < 0.5, "{} vs {}", low(ta), low(tp));
+    assert_eq!(ta["zero_fraction"], 0.0);
+    // The reported reference peak is the luminance the scale maps to peak.
+    let (peak, scale) = (
+        ta["display_peak_cd_m2"].as_f64().unwrap(),
+        ta["scale"].as_f64().unwrap(),
+    );
+    let rp = ta["reference_peak"].as_f64().unwrap();
+    assert!((rp * scale / peak - 1.0).abs() < 1e-12);
+    let bad = d.path().join("bad");
+    bin()
+        .arg("decompose")
+        .arg(&sample)
+        .arg("-o")
+        .arg(&bad)
+        .args(["--exposure", "auto", "--peak-max"])
+        .assert()
+        .failure()
+        .code(2);
+    assert!(!bad.exists());
+}

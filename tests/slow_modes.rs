@@ -1,5 +1,5 @@
-//! The README's account of the solver's proving iterations
-//! (benches/slow_modes.py, "What the proving iterations resolve"), on the
+//! The account of the solver's proving iterations in `docs/solver.md`
+//! (benches/slow_modes.py, "What sets the iteration count"), on the
 //! bundled interior sample at 64x32 with the default 3-layer preset: the
 //! error left early is the rear combination `e1 = -(d2/d1) e2`, and in the
 //! free-front Hessian's interior symbol that combination's eigenvalue grows

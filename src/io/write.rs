@@ -73,9 +73,8 @@ pub enum ExrPrecision {
     Float,
     /// 16-bit half float (11 significant bits, relative step <= 2^-10):
     /// simulated views, which are images to look at. PIZ compresses half
-    /// samples well and fast: a 3840x2160 RGB frame wrote in 0.18 s and
-    /// 19 MB, against 0.90 s and 71 MB as float (this project's 2-core
-    /// machine, 2026-12-14, `examples/exr_encodings.rs`).
+    /// samples well and fast, about 5x faster and 4x smaller than float
+    /// (`examples/exr_encodings.rs`).
     Half,
 }
 
@@ -112,13 +111,9 @@ impl ExrPrecision {
 ///
 /// The default ([`ExrCompression::chosen`]) follows the samples:
 /// 32-bit float layers are written uncompressed, half-float views with
-/// PIZ. Measured on a 3840x2160 `decompose` (3 layers, one solver
-/// iteration, this project's 2-core machine, 2026-12-16): PIZ on every
-/// file wrote the outputs in 4.9-5.4 s and 333 MB; float layers
-/// uncompressed, views PIZ in 2.3-2.5 s and 400 MB; everything
-/// uncompressed in 1.7-2.0 s and 561 MB. PIZ packs the float layers only
-/// 1.6x (their mantissas are noise to its wavelet and Huffman stages, which
-/// then cost 2.5 s of wall time), the half views 3.1x at about 0.1 s each.
+/// PIZ: it packs the float layers only 1.6x (their mantissas are noise to
+/// its wavelet and Huffman stages, which then cost more than the rest of
+/// the write), the half views 3.1x at little cost (`docs/performance.md`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ExrCompression {
@@ -161,9 +156,7 @@ impl ExrCompression {
 }
 
 /// An EXR with the named channels (each `width * height` samples), in
-/// scanlines under `compression` (lossless for the stored precision). On a
-/// 3840x2160 RGB float frame PIZ wrote in 0.92 s and 71 MB, where ZIP16
-/// took 2.18 s and 92 MB (this project's 2-core machine, 2026-12-14).
+/// scanlines under `compression` (lossless for the stored precision).
 /// `chromaticities` tags the primaries.
 pub fn write_exr(
     path: &Path,

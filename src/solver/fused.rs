@@ -19,20 +19,14 @@
 //! another (fixed) order: in eight lanes per row, then rows and bands in
 //! order, so that nothing depends on the thread count.
 //!
-//! Measured (1920x1080, `paper-hdr-3`, this project's 2-core machine,
-//! 2026-12-14): 42 ms per iteration, against 83 ms for the evaluator and
-//! separate update passes; together with the constant interior stencils
-//! of [`crate::banded`], which halved each block's cost.
+//! Keeping the rows in cache halves an iteration's cost against the
+//! evaluator with separate update passes (`docs/performance.md`).
 //!
 //! The FISTA momentum, `y = clamp(x + beta (x - x_prev))`, is formed in
 //! the sweep too: each band computes the rows of `y` it reads (its halo's
 //! rows again in the neighbouring bands, the same operations, so the same
 //! bits) instead of a separate pass that read two iterates and wrote `y`
-//! (13 % of an iteration at 1920x1080). Measured 2026-12-16 against the
-//! separate pass in the same session: 512x512, 3 layers, to the default
-//! gap, the same 596 iterations and `J` (3.534407255e-3), solve 4.57 ->
-//! 4.13 s; 1920x1080, 100 iterations, 6.10-7.20 -> 5.48-6.76 s.
-
+//! (13 % of an iteration at 1920x1080); the iterates are the same.
 //!
 //! The step is a diagonal metric ([`Metric`]): each rear pixel moves by
 //! its own step `1 / c_p`, with `c_p` its row sum of the rear block of the
@@ -44,13 +38,10 @@
 //! problem's Hessian is no larger than the rear block (eliminating the
 //! front subtracts a positive semi-definite term), so the bound holds for
 //! it too. Away from the borders every block row sums to `V`, so the step
-//! is `1 / (2 (L - 1))` there; the scalar step it replaced came from a
-//! bound on the largest eigenvalue, which the clamp-to-edge borders of the
-//! deepest layers raise (3 layers: 122 against an interior row sum of 98).
-//! Measured on 512x512 frames to the default gap (2026-12-16, this
-//! project's 2-core machine): 2 layers 222 -> 222 iterations, 3 layers
-//! 672 -> 596, 4 layers 1383 -> 959, 5 layers 1236 -> 759; the bundled
-//! interior sample (1024x512, 3 layers) 419 -> 368.
+//! is `1 / (2 (L - 1))` there. A scalar step would come from a bound on
+//! the largest eigenvalue, which the clamp-to-edge borders of the deepest
+//! layers raise (3 layers: 122 against an interior row sum of 98), so every
+//! interior pixel would step shorter than it can (`docs/solver.md`).
 //!
 //! The solver multiplies these steps by a gain
 //! ([`super::tomographic::SolverParams::step_gain`], default 1.3, inside

@@ -31,7 +31,7 @@
 //! excess.
 //!
 //! Those directions are one combination of the rear layers (measured with
-//! `benches/slow_modes.py`, README "What the proving iterations resolve"):
+//! `benches/slow_modes.py`, `docs/solver.md`):
 //! with two rear layers at depths `d1 < d2`, the error left after 150
 //! iterations has `e1 = -(d2/d1) e2` (correlation -0.9994). That
 //! combination cancels every view's first-order parallax, and a free front
@@ -61,8 +61,8 @@ pub struct SolverParams {
     /// proves `J` within this fraction of the optimum
     /// ([`super::gap_certifies`]: `gap <= gap_tolerance (J - gap)`, so
     /// `(J - J*) / J* <= gap_tolerance`). 0 turns the rule off. Default
-    /// 1e-3, the 0.1 % of the solver issue; the true excess is far smaller
-    /// (the README's certificate table).
+    /// 1e-3, 0.1 %; the true excess is far smaller (`docs/performance.md`,
+    /// the certificate table).
     #[serde(default = "default_gap_tolerance")]
     pub gap_tolerance: f64,
     /// Iteration limit. Default 20000.
@@ -86,13 +86,9 @@ pub struct SolverParams {
     pub step_gain: f64,
 }
 
-/// The default [`SolverParams::step_gain`]. Measured against 1 on
-/// 512x512 frames to the default gap (2026-12-16, this project's 2-core
-/// machine): 2 layers 222 -> 192 iterations, 3 layers 596 -> 516, 4
-/// layers 959 -> 817, 5 layers 759 -> 643; the bundled samples (1024x512)
-/// interior, 3 layers, 545 -> 465 and studio, 2 layers, 338 -> 296. At
-/// 1.6 three to five layers took 471, 722 and 565, but 2 layers stalled
-/// at J 12 % above the optimum (the stall rule then recovers).
+/// The default [`SolverParams::step_gain`]: it takes 13-16 % fewer
+/// iterations than the metric's own step on 2 to 5 layers, where 1.6
+/// stalls a 2-layer solve above the optimum (`docs/solver.md`).
 pub const DEFAULT_STEP_GAIN: f64 = 1.3;
 
 /// Iterations without a lower `J` after which FISTA drops its step gain
