@@ -441,39 +441,103 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     let (b, y, x_old, x_new) = (&b[..n], &y[..n], &x_old[..n], &mut x_new[..n]);
     let (step, curv) = (&step[..n], &curv[..n]);
     let held = if HELD { &held[..n] } else { held };
-    let (mut quad, mut meas, mut up) = ([0.0; LANES], [0.0f64; LANES], [0.0; LANES]);
-    let mut opt = [0.0f64; LANES];
-    let mut gap = [0.0; LANES];
-    let g = 2.0 / nv;
+    let k = LaneConstants {
+        g: 2.0 / nv,
+        gain,
+        bound,
+    };
+    let mut acc = Lanes::default();
+    // Whole groups of lanes from fixed-size arrays (so that the lanes are
+    // vector registers), then the tail in lanes 0..: the same operations
+    // on every pixel either way.
     let full = n / LANES * LANES;
-    let mut i = 0;
-    while i < n {
-        let lanes = if i < full { LANES } else { n - full };
-        for j in 0..lanes {
-            let p = i + j;
-            let (h, bv, yv) = (ha[p], b[p], y[p]);
-            quad[j] += yv * (h - 2.0 * bv);
-            let gr = g * (h - bv);
-            let free = bound.clamp(yv - gain * step[p] * gr);
-            let hold = HELD && held[p];
-            let nx = if hold { yv } else { free };
-            if !hold {
-                gap[j] += bound.gap_term(yv, gr);
-                if CERT {
-                    opt[j] = opt[j].max((yv - bound.clamp(yv - gr)).abs());
-                }
-            }
-            let d = yv - nx;
-            meas[j] = meas[j].max(d.abs() * curv[p]);
-            up[j] += d * curv[p] * (nx - x_old[p]);
-            x_new[p] = nx;
+    let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
+    for i in (0..full).step_by(LANES) {
+        let (h, bv, yv) = (group(ha, i), group(b, i), group(y, i));
+        let (xo, st, cv) = (group(x_old, i), group(step, i), group(curv, i));
+        let mut nx = [0.0; LANES];
+        for j in 0..LANES {
+            let hold = HELD && held[i + j];
+            nx[j] = acc.add::<CERT>(j, &k, hold, h[j], bv[j], yv[j], xo[j], st[j], cv[j]);
         }
-        i += lanes;
+        x_new[i..i + LANES].copy_from_slice(&nx);
     }
+    for (j, p) in (full..n).enumerate() {
+        let hold = HELD && held[p];
+        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p], b[p], y[p], x_old[p], step[p], curv[p]);
+    }
+    let Lanes {
+        quad,
+        meas,
+        up,
+        gap,
+        opt,
+    } = acc;
     let q: f64 = quad.iter().sum();
     let m = meas.iter().copied().fold(0.0, f64::max);
     let o = opt.iter().copied().fold(0.0, f64::max);
     [q, m, up.iter().sum(), gap.iter().sum(), o]
+}
+
+/// Per-lane partial sums of [`rear_step_lanes`].
+#[derive(Default)]
+struct Lanes {
+    quad: [f64; LANES],
+    meas: [f64; LANES],
+    up: [f64; LANES],
+    gap: [f64; LANES],
+    opt: [f64; LANES],
+}
+
+/// What every pixel of a row of [`rear_step_lanes`] shares.
+struct LaneConstants {
+    /// `2 / V`: the per-pixel gradient's factor.
+    g: f64,
+    gain: f64,
+    bound: Bounds,
+}
+
+impl Lanes {
+    /// One pixel of [`rear_step_lanes`] in lane `j`: its terms added to
+    /// the lane's sums, and its new value returned. Branch free: the gap
+    /// term is `g+ (y - lo) + g- (y - hi)` ([`Bounds::gap_term`] for
+    /// finite bounds, the same value), held pixels select rather than skip,
+    /// and the maxima compare (no operand is NaN).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn add<const CERT: bool>(
+        &mut self,
+        j: usize,
+        k: &LaneConstants,
+        hold: bool,
+        h: f64,
+        bv: f64,
+        yv: f64,
+        x_old: f64,
+        step: f64,
+        curv: f64,
+    ) -> f64 {
+        let max = |a: f64, b: f64| if b > a { b } else { a };
+        let bound = k.bound;
+        self.quad[j] += yv * (h - 2.0 * bv);
+        let gr = k.g * (h - bv);
+        let free = bound.clamp(yv - k.gain * step * gr);
+        let nx = if hold { yv } else { free };
+        let term = max(gr, 0.0) * (yv - bound.lo) + gr.min(0.0) * (yv - bound.hi);
+        self.gap[j] += if hold { 0.0 } else { term };
+        if CERT {
+            let o = if hold {
+                0.0
+            } else {
+                (yv - bound.clamp(yv - gr)).abs()
+            };
+            self.opt[j] = max(self.opt[j], o);
+        }
+        let d = yv - nx;
+        self.meas[j] = max(self.meas[j], d.abs() * curv);
+        self.up[j] += d * curv * (nx - x_old);
+        nx
+    }
 }
 
 #[cfg(test)]
