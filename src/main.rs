@@ -364,6 +364,11 @@ struct SharedArgs {
     /// First-order method for stacked displays.
     #[arg(long, value_enum, default_value = "fista")]
     method: l3d_hdr::solver::Method,
+    /// Start FISTA from the target split evenly over the layers, not from
+    /// a solve of the same display at twice the pixel pitch (the default
+    /// for frames of 128 px a side and up).
+    #[arg(long)]
+    no_coarse_start: bool,
     /// Box-downsample the input by this integer factor first.
     #[arg(long, default_value_t = 1)]
     downsample: usize,
@@ -406,6 +411,7 @@ impl SharedArgs {
         }
         solver.require_convergence = self.require_convergence;
         solver.method = self.method;
+        solver.coarse_start = !self.no_coarse_start;
         solver
     }
 }
@@ -682,6 +688,12 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
                 "NOT converged"
             }
         );
+        if let Some(c) = &r.solver.coarse {
+            println!(
+                "  start      coarse solve at {}x{}: {} iterations, {:.2} s",
+                c.width, c.height, c.iterations, c.time_s
+            );
+        }
         if let Some(rel) = r.solver.relative_gap {
             println!(
                 "  certified  objective within {:.2e} of the optimum (duality gap {:.2e})",

@@ -927,9 +927,12 @@ fn an_unstable_step_gain_recovers_through_the_stall_rule() {
     .absorbance;
     let op = NormalOperator::new(g);
     let run = |gain: f64| {
+        // From the cold start, where the unstable gain stalls (a coarse
+        // start lands close enough that it may never stall).
         let params = SolverParams {
             step_gain: gain,
             max_iterations: 5000,
+            coarse_start: false,
             ..Default::default()
         };
         solver::solve(&op, &t, &b, &params, None, &mut |_| {})

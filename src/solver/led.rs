@@ -459,6 +459,7 @@ pub fn solve_tomographic(
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: Some(led_opt),
         tiles: None,
+        coarse: None,
     };
     Ok((layers, led, info))
 }

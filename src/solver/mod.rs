@@ -5,6 +5,7 @@
 //! on the exact separable normal operator, with the front layer eliminated
 //! in closed form). The slow references live in the tests.
 
+pub mod coarse;
 pub mod fused;
 pub mod heuristic;
 mod lbfgs;
@@ -255,6 +256,7 @@ fn heuristic_info(
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
         tiles: None,
+        coarse: None,
     }
 }
 

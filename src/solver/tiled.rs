@@ -356,6 +356,7 @@ pub fn solve(
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
         tiles: Some(info.clone()),
+        coarse: None,
     };
     Ok(TiledSolution {
         layers,

@@ -84,6 +84,17 @@ pub struct SolverParams {
     /// [`STALL_ITERATIONS`]) drops the gain to 1. `(0, 2)`.
     #[serde(default = "default_step_gain")]
     pub step_gain: f64,
+    /// Start FISTA from a coarse solve ([`super::coarse`]): the same
+    /// display at twice the pixel pitch, solved to ten times the gap
+    /// tolerance, its rear layers interpolated onto the full grid. Only
+    /// for frames of at least [`super::coarse::MIN_SIDE`] pixels a side
+    /// and no starting layers given. Default true; the stop is unchanged.
+    #[serde(default = "default_coarse_start")]
+    pub coarse_start: bool,
+}
+
+fn default_coarse_start() -> bool {
+    true
 }
 
 /// The default [`SolverParams::step_gain`]: it takes 13-16 % fewer
@@ -214,6 +225,7 @@ impl Default for SolverParams {
             require_convergence: false,
             method: Method::default(),
             step_gain: DEFAULT_STEP_GAIN,
+            coarse_start: true,
         }
     }
 }
@@ -296,6 +308,11 @@ pub struct SolveInfo {
     /// the assembled layers over the whole image.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tiles: Option<super::tiled::TiledInfo>,
+    /// The coarse solve FISTA started from, where it did
+    /// ([`SolverParams::coarse_start`]); `iterations` and `time_s` above
+    /// count the full-size solve and the coarse one together in time only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coarse: Option<super::coarse::CoarseInfo>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -363,12 +380,24 @@ pub fn solve_with_fixed(
             time_s: start.elapsed().as_secs_f64(),
             led_optimality: None,
             tiles: None,
+            coarse: None,
         };
         return Ok((vec![a0], info));
     }
 
     let rear_bounds = &bounds[1..];
 
+    let mut coarse = None;
+    let init_rear = match init_rear {
+        Some(r) => Some(r),
+        None if params.coarse_start && params.method == Method::Fista => {
+            super::coarse::start(g, target, bounds, params).map(|(r, info)| {
+                coarse = Some(info);
+                r
+            })
+        }
+        None => None,
+    };
     let mut x: Vec<Vec<f64>> = match init_rear {
         Some(r) => r,
         None => (1..nl)
@@ -535,6 +564,7 @@ pub fn solve_with_fixed(
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: None,
         tiles: None,
+        coarse,
     };
     Ok((layers, info))
 }

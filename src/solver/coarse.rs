@@ -1,0 +1,270 @@
+//! A coarse start for the tomographic solve (nested iteration).
+//!
+//! The iterations are spent on smooth rear-layer error (`docs/solver.md`,
+//! "What sets the iteration count"), which a coarser grid resolves at a
+//! quarter of the cost per iteration. So FISTA starts from the optimum of
+//! the same display at twice the pixel pitch: the target absorbance
+//! averaged over 2x2 blocks, every shift halved in pixels (`s = z tan
+//! theta' / p`), solved to ten times the gap tolerance, and its rear layers
+//! interpolated bilinearly onto the full grid and clamped to their bounds.
+//! Only the start changes: the full-size solve stops on its own
+//! certificate. One level: a coarse start of its own (a third grid) was
+//! measured to give a worse start for the full grid (`docs/solver.md`).
+
+use super::tomographic::{solve, SolverParams};
+use super::Bounds;
+use crate::model::Geometry;
+use crate::projector::NormalOperator;
+use serde::{Deserialize, Serialize};
+
+/// The smallest frame side (pixels) that gets a coarse start.
+pub const MIN_SIDE: usize = 128;
+
+/// The coarse solve's gap tolerance over the full-size one's.
+pub const TOLERANCE_FACTOR: f64 = 10.0;
+
+/// What the coarse solve did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoarseInfo {
+    pub width: usize,
+    pub height: usize,
+    pub iterations: usize,
+    pub objective: f64,
+    pub relative_gap: Option<f64>,
+    pub time_s: f64,
+}
+
+/// The geometry of the same display at twice the pitch: half the size
+/// (rounded up) and every shift halved.
+pub fn coarse_geometry(g: &Geometry) -> Geometry {
+    Geometry {
+        width: g.width.div_ceil(2),
+        height: g.height.div_ceil(2),
+        shifts_px: g
+            .shifts_px
+            .iter()
+            .map(|s| s.iter().map(|v| v / 2.0).collect())
+            .collect(),
+        angles_deg: g.angles_deg.clone(),
+    }
+}
+
+/// The mean of `img` (`w x h`) over 2x2 blocks (the last row and column
+/// of an odd size average what they hold).
+pub fn downsample(img: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let (wc, hc) = (w.div_ceil(2), h.div_ceil(2));
+    let mut out = Vec::with_capacity(wc * hc);
+    for jc in 0..hc {
+        for ic in 0..wc {
+            let (mut s, mut n) = (0.0, 0.0);
+            for j in 2 * jc..(2 * jc + 2).min(h) {
+                for i in 2 * ic..(2 * ic + 2).min(w) {
+                    s += img[j * w + i];
+                    n += 1.0;
+                }
+            }
+            out.push(s / n);
+        }
+    }
+    out
+}
+
+/// Bilinear interpolation of the coarse image `c` (`wc x hc`) onto the
+/// `w x h` grid whose 2x2 blocks it covers: the centre of fine pixel `i`
+/// lies at coarse coordinate `i / 2 - 1/4` (pixel centres at integers),
+/// clamped to the coarse grid at the edges.
+pub fn upsample(c: &[f64], wc: usize, hc: usize, w: usize, h: usize) -> Vec<f64> {
+    let taps = |n: usize, nc: usize| -> Vec<(usize, usize, f64)> {
+        (0..n)
+            .map(|i| {
+                let x = (i as f64 / 2.0 - 0.25).clamp(0.0, (nc - 1) as f64);
+                let x0 = x.floor() as usize;
+                (x0, (x0 + 1).min(nc - 1), x - x0 as f64)
+            })
+            .collect()
+    };
+    let (tx, ty) = (taps(w, wc), taps(h, hc));
+    let mut out = Vec::with_capacity(w * h);
+    for &(y0, y1, fy) in &ty {
+        let (r0, r1) = (&c[y0 * wc..][..wc], &c[y1 * wc..][..wc]);
+        for &(x0, x1, fx) in &tx {
+            let top = (1.0 - fx) * r0[x0] + fx * r0[x1];
+            let bottom = (1.0 - fx) * r1[x0] + fx * r1[x1];
+            out.push((1.0 - fy) * top + fy * bottom);
+        }
+    }
+    out
+}
+
+/// The coarse start for `target` on geometry `g` under `bounds`: rear
+/// layers on the full grid, inside their bounds, with the coarse solve's
+/// account; `None` for frames under [`MIN_SIDE`] or one layer.
+pub fn start(
+    g: &Geometry,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
+    let (w, h) = (g.width, g.height);
+    if w.min(h) < MIN_SIDE || g.num_layers() < 2 {
+        return None;
+    }
+    let cg = coarse_geometry(g);
+    let (wc, hc) = (cg.width, cg.height);
+    let coarse_target = downsample(target, w, h);
+    let op = NormalOperator::new(cg);
+    let coarse_params = SolverParams {
+        gap_tolerance: params.gap_tolerance * TOLERANCE_FACTOR,
+        require_convergence: false,
+        coarse_start: false,
+        ..*params
+    };
+    let (layers, info) = solve(
+        &op,
+        &coarse_target,
+        bounds,
+        &coarse_params,
+        None,
+        &mut |_| {},
+    )
+    .ok()?;
+    log::debug!(
+        "coarse start at {wc}x{hc}: {} iterations, J {:.6e}, {:.2} s",
+        info.iterations,
+        info.objective,
+        info.time_s
+    );
+    let rear = layers[1..]
+        .iter()
+        .zip(&bounds[1..])
+        .map(|(l, b)| {
+            let mut r = upsample(l, wc, hc, w, h);
+            r.iter_mut().for_each(|v| *v = b.clamp(*v));
+            r
+        })
+        .collect();
+    Some((
+        rear,
+        CoarseInfo {
+            width: wc,
+            height: hc,
+            iterations: info.iterations,
+            objective: info.objective,
+            relative_gap: info.relative_gap,
+            time_s: info.time_s,
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::display::{DisplayFile, DisplayOverrides};
+
+    /// The coarse geometry is the display's own at twice the pitch.
+    #[test]
+    fn coarse_geometry_is_the_display_at_twice_the_pitch() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&DisplayOverrides {
+                spacer_index: Some(1.49),
+                ..Default::default()
+            })
+            .unwrap();
+        let mut d2 = d.clone();
+        d2.pitch_mm *= 2.0;
+        let c = coarse_geometry(&Geometry::new(&d, 301, 200));
+        let want = Geometry::new(&d2, 151, 100);
+        assert_eq!((c.width, c.height), (want.width, want.height));
+        for (a, b) in c
+            .shifts_px
+            .iter()
+            .flatten()
+            .zip(want.shifts_px.iter().flatten())
+        {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+
+    /// An affine image sampled at the coarse pixel centres upsamples to
+    /// the same affine function at the fine centres (away from the clamped
+    /// edge); the block mean of an affine image is its value at the block
+    /// centre, so down- then up-sampling returns it.
+    #[test]
+    fn resampling_is_exact_on_affine_images() {
+        let (w, h) = (37, 20);
+        let (wc, hc) = (19, 10);
+        // Coarse pixel I covers fine pixels 2I, 2I+1: its centre is fine
+        // coordinate 2I + 0.5.
+        let f = |x: f64, y: f64| 0.3 + 0.7 * x - 0.2 * y;
+        let coarse: Vec<f64> = (0..hc)
+            .flat_map(|j| (0..wc).map(move |i| f(2.0 * i as f64 + 0.5, 2.0 * j as f64 + 0.5)))
+            .collect();
+        let fine = upsample(&coarse, wc, hc, w, h);
+        for j in 1..h - 1 {
+            for i in 1..w - 2 {
+                let want = f(i as f64, j as f64);
+                assert!((fine[j * w + i] - want).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+        let img: Vec<f64> = (0..h)
+            .flat_map(|j| (0..w).map(move |i| f(i as f64, j as f64)))
+            .collect();
+        let down = downsample(&img, w, h);
+        for jc in 0..hc {
+            for ic in 0..wc - 1 {
+                assert!((down[jc * wc + ic] - coarse[jc * wc + ic]).abs() < 1e-12);
+            }
+        }
+        // The odd last column averages its single pixel column.
+        assert!((down[wc - 1] - (f(36.0, 0.0) + f(36.0, 1.0)) / 2.0).abs() < 1e-12);
+    }
+
+    /// A coarse-started solve reaches the cold solve's certified optimum:
+    /// both proven within the gap tolerance, so their objectives agree to
+    /// within it, and the start lies inside the bounds.
+    #[test]
+    fn a_coarse_start_reaches_the_same_certified_optimum() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let (w, h) = (160, 130);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let bounds = Bounds::of_display(&d);
+        let (lo, hi) = (
+            bounds.iter().map(|b| b.lo).sum::<f64>(),
+            bounds.iter().map(|b| b.hi).sum::<f64>(),
+        );
+        let target: Vec<f64> = (0..w * h)
+            .map(|p| {
+                let (x, y) = ((p % w) as f64 / w as f64, (p / w) as f64 / h as f64);
+                let v = 0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos();
+                (lo + (hi - lo) * v + 0.3 * ((p * 7919) % 13) as f64 / 13.0).clamp(lo, hi)
+            })
+            .collect();
+        let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default()).unwrap();
+        assert_eq!((info.width, info.height), (80, 65));
+        for (r, b) in rear.iter().zip(&bounds[1..]) {
+            assert!(r.iter().all(|&v| v >= b.lo && v <= b.hi));
+        }
+        let solve_with = |coarse_start| {
+            let params = SolverParams {
+                coarse_start,
+                require_convergence: true,
+                ..Default::default()
+            };
+            solve(&op, &target, &bounds, &params, None, &mut |_| {})
+                .unwrap()
+                .1
+        };
+        let (cold, warm) = (solve_with(false), solve_with(true));
+        assert!(cold.coarse.is_none());
+        assert_eq!(warm.coarse.as_ref().unwrap().iterations, info.iterations);
+        for i in [&cold, &warm] {
+            assert!(i.converged && i.relative_gap.unwrap() <= 1e-3);
+        }
+        let rel = (warm.objective - cold.objective).abs() / cold.objective;
+        assert!(rel <= 1e-3, "{} vs {}", warm.objective, cold.objective);
+    }
+}
