@@ -349,15 +349,25 @@ fn halo(
     })
 }
 
-/// Error sums of one view (or row of one), in order.
+/// Error sums of one view (or row of one), in order: the plain form, the
+/// tests' reference for [`cone_stats`].
+#[cfg(test)]
 fn view_acc(shown: &[f64], wanted: &[f64], threshold: f64) -> Acc {
+    let wanted_pu: Vec<f64> = wanted.iter().map(|&t| pu21_encode(t)).collect();
+    view_acc_pu(shown, wanted, &wanted_pu, threshold)
+}
+
+/// [`view_acc`] with the target's PU21 encoding given (`wanted_pu`): the
+/// same for every view, so the cone encodes it once per pixel, not once
+/// per view.
+fn view_acc_pu(shown: &[f64], wanted: &[f64], wanted_pu: &[f64], threshold: f64) -> Acc {
     let mut a = Acc::default();
-    for (&s, &t) in shown.iter().zip(wanted) {
+    for ((&s, &t), &tp) in shown.iter().zip(wanted).zip(wanted_pu) {
         let e = (s / t).ln();
         let e10 = (e / std::f64::consts::LN_10).abs();
         a.n += 1;
         a.sq_ln += e * e;
-        let dp = pu21_encode(s) - pu21_encode(t);
+        let dp = pu21_encode(s) - tp;
         a.sq_pu += dp * dp;
         a.over += (e10 > threshold) as usize;
         a.max10 = a.max10.max(e10);
@@ -387,15 +397,23 @@ pub fn cone_stats(
     let rows: Vec<Vec<Acc>> = (0..h)
         .into_par_iter()
         .map_init(
-            || (vec![vec![0.0; w]; planes.len()], vec![0.0; w], vec![0.0; w]),
-            |(comb, shown, wanted), j| {
-                for (o, &a) in wanted.iter_mut().zip(&target[j * w..][..w]) {
+            || {
+                let row = || vec![0.0; w];
+                (vec![row(); planes.len()], row(), row(), row())
+            },
+            |(comb, shown, wanted, wanted_pu), j| {
+                for ((o, op), &a) in wanted
+                    .iter_mut()
+                    .zip(wanted_pu.iter_mut())
+                    .zip(&target[j * w..][..w])
+                {
                     *o = b * (-a).exp();
+                    *op = pu21_encode(*o);
                 }
                 let mut out = vec![Acc::default(); n * n];
                 sampler.each_view_row(planes, j, comb, shown, |v, row| {
                     row.iter_mut().for_each(|a| *a = b * (-*a).exp());
-                    out[v] = view_acc(row, wanted, threshold_log10);
+                    out[v] = view_acc_pu(row, wanted, wanted_pu, threshold_log10);
                 });
                 out
             },
