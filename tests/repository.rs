@@ -103,9 +103,11 @@ fn tracked_text_files_carry_no_development_narration() {
     let text_kinds = [".rs", ".md", ".py", ".toml", ".sh"];
     let mut found = Vec::new();
     for f in &files {
+        // This file holds the matcher's examples of narration.
         let data_dir = ["tests/invalid/", "luts/", "samples/"]
             .iter()
-            .any(|d| f.starts_with(d));
+            .any(|d| f.starts_with(d))
+            || f == "tests/repository.rs";
         let text = text_kinds.iter().any(|k| f.ends_with(k))
             || f.starts_with("scripts/")
             || f.starts_with(".ci/");
