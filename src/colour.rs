@@ -9,9 +9,21 @@
 //! role -> OCIO's built-in `ACES-AP0_to_CIE-XYZ-D65_BFD`), so they follow
 //! whatever working space and config are chosen; no coefficients are typed
 //! in here.
+//!
+//! An input whose primaries match no colourspace of the config (an EXR
+//! `chromaticities` attribute such as sRGB primaries adapted to D50) is
+//! converted by its own matrix: RGB -> CIE XYZ built from the primaries and
+//! white point, then the Bradford chromatic adaptation from its white to
+//! D65, applied as an OCIO `MatrixTransform` in front of the inverse of the
+//! same built-in `ACES-AP0_to_CIE-XYZ-D65_BFD` and the config's
+//! `aces_interchange` -> working conversion. Bradford is the transform
+//! OCIO's built-in config uses: its AP0 -> XYZ D65 matrix is the AP0
+//! primaries' matrix followed by Bradford from the ACES white to D65, which
+//! the tests check against the built-in to 1e-6.
 
 use crate::error::{Error, Result};
-use ocio_rs::transform::BuiltinTransform;
+use nalgebra::{Matrix3, Vector3};
+use ocio_rs::transform::{BuiltinTransform, ColorSpaceTransform, GroupTransform, MatrixTransform};
 use ocio_rs::{Config, TransformDirection};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -29,6 +41,187 @@ pub const DEFAULT_ENCODED: &str = "sRGB - Texture";
 /// measured PSF.
 pub const REC709_WEIGHTS: [f64; 3] = [0.212639, 0.715169, 0.072192];
 const AP0_TO_XYZ_D65: &str = "UTILITY - ACES-AP0_to_CIE-XYZ-D65_BFD";
+
+/// CIE 1931 xy of D65 as OCIO's built-in transforms use it.
+pub const D65_XY: [f64; 2] = [0.3127, 0.3290];
+
+/// The Bradford cone response matrix (Lam 1985), as OCIO builds its
+/// chromatic adaptations.
+const BRADFORD: [[f64; 3]; 3] = [
+    [0.8951, 0.2664, -0.1614],
+    [-0.7502, 1.7135, 0.0367],
+    [0.0389, -0.0685, 1.0296],
+];
+
+/// Primaries and white point of an RGB space in CIE 1931 xy, as an EXR
+/// `chromaticities` attribute carries them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Chromaticities {
+    pub red: [f64; 2],
+    pub green: [f64; 2],
+    pub blue: [f64; 2],
+    pub white: [f64; 2],
+}
+
+/// Named colourspaces of OCIO's built-in CG config and their
+/// chromaticities, matched to 2e-3 in x and y.
+const KNOWN_CHROMATICITIES: &[(&str, [f64; 8])] = &[
+    (
+        "Linear Rec.709 (sRGB)",
+        [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
+    ),
+    (
+        "Linear Rec.2020",
+        [0.708, 0.292, 0.170, 0.797, 0.131, 0.046, 0.3127, 0.3290],
+    ),
+    (
+        "Linear P3-D65",
+        [0.680, 0.320, 0.265, 0.690, 0.150, 0.060, 0.3127, 0.3290],
+    ),
+    (
+        "ACES2065-1",
+        [0.7347, 0.2653, 0.0, 1.0, 0.0001, -0.077, 0.32168, 0.33767],
+    ),
+    (
+        "ACEScg",
+        [0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767],
+    ),
+];
+
+fn xy_to_xyz(xy: [f64; 2]) -> Vector3<f64> {
+    Vector3::new(xy[0] / xy[1], 1.0, (1.0 - xy[0] - xy[1]) / xy[1])
+}
+
+/// The Bradford adaptation of XYZ from white `src_xy` to white `dst_xy`.
+pub fn bradford_adaptation(src_xy: [f64; 2], dst_xy: [f64; 2]) -> Matrix3<f64> {
+    let b = Matrix3::from_fn(|i, j| BRADFORD[i][j]);
+    let binv = b.try_inverse().expect("the Bradford matrix is invertible");
+    let s = b * xy_to_xyz(src_xy);
+    let d = b * xy_to_xyz(dst_xy);
+    binv * Matrix3::from_diagonal(&d.component_div(&s)) * b
+}
+
+/// Row-major 3x3 as a 4x4 OCIO matrix.
+fn matrix44(m: &Matrix3<f64>) -> [f64; 16] {
+    let mut out = [0.0; 16];
+    for i in 0..3 {
+        for j in 0..3 {
+            out[4 * i + j] = m[(i, j)];
+        }
+    }
+    out[15] = 1.0;
+    out
+}
+
+impl Chromaticities {
+    /// From the eight numbers r x, r y, g x, g y, b x, b y, w x, w y.
+    pub fn from_array(v: [f64; 8]) -> Self {
+        Self {
+            red: [v[0], v[1]],
+            green: [v[2], v[3]],
+            blue: [v[4], v[5]],
+            white: [v[6], v[7]],
+        }
+    }
+
+    fn to_array(self) -> [f64; 8] {
+        [
+            self.red[0],
+            self.red[1],
+            self.green[0],
+            self.green[1],
+            self.blue[0],
+            self.blue[1],
+            self.white[0],
+            self.white[1],
+        ]
+    }
+
+    /// The values in plain numbers, for messages and the report.
+    pub fn describe(&self) -> String {
+        let f = |p: [f64; 2]| format!("({}, {})", p[0], p[1]);
+        format!(
+            "red {} green {} blue {} white {}",
+            f(self.red),
+            f(self.green),
+            f(self.blue),
+            f(self.white)
+        )
+    }
+
+    /// The built-in config's colourspace with these chromaticities, if any.
+    pub fn known_colourspace(&self) -> Option<&'static str> {
+        let got = self.to_array();
+        KNOWN_CHROMATICITIES
+            .iter()
+            .find(|(_, k)| k.iter().zip(&got).all(|(a, b)| (a - b).abs() < 2e-3))
+            .map(|(n, _)| *n)
+    }
+
+    /// RGB -> CIE XYZ for this space, normalised so that RGB (1, 1, 1) has
+    /// Y = 1 (SMPTE RP 177). Degenerate values are an error naming them:
+    /// non-finite numbers, a white point with y <= 0, collinear primaries,
+    /// and a white point outside the primaries' triangle.
+    pub fn rgb_to_xyz(&self) -> std::result::Result<Matrix3<f64>, String> {
+        let bad = |why: &str| format!("chromaticities {} {why}", self.describe());
+        if self.to_array().iter().any(|v| !v.is_finite()) {
+            return Err(bad("are not all finite numbers"));
+        }
+        if self.white[1] <= 0.0 {
+            return Err(bad("have a white point with y <= 0"));
+        }
+        // Columns (x, y, 1 - x - y): the primaries on the plane x + y + z = 1.
+        let col = |p: [f64; 2]| Vector3::new(p[0], p[1], 1.0 - p[0] - p[1]);
+        let p = Matrix3::from_columns(&[col(self.red), col(self.green), col(self.blue)]);
+        // The determinant is twice the triangle's area in the xy plane
+        // (times a constant); a real gamut has an area of at least 1e-4.
+        if p.determinant().abs() < 1e-6 {
+            return Err(bad("have collinear primaries (a gamut of no area)"));
+        }
+        let pinv = p
+            .try_inverse()
+            .ok_or_else(|| bad("have collinear primaries (a gamut of no area)"))?;
+        // The white's barycentric weights: all positive when it lies inside
+        // the triangle.
+        let s = pinv * col(self.white);
+        if s.iter().any(|v| *v <= 0.0) {
+            return Err(bad("have a white point outside the primaries' triangle"));
+        }
+        let scale = Vector3::new(s[0], s[1], s[2]) / self.white[1];
+        Ok(p * Matrix3::from_diagonal(&scale))
+    }
+
+    /// RGB -> CIE XYZ, Bradford-adapted from this space's white to D65.
+    pub fn rgb_to_xyz_d65(&self) -> std::result::Result<Matrix3<f64>, String> {
+        Ok(bradford_adaptation(self.white, D65_XY) * self.rgb_to_xyz()?)
+    }
+}
+
+/// How input samples are interpreted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum InputSpace {
+    /// A colourspace of the config.
+    Named(String),
+    /// An RGB space given by its chromaticities; the matrix is its
+    /// RGB -> CIE XYZ (D65, Bradford-adapted).
+    Primaries {
+        chromaticities: Chromaticities,
+        to_xyz_d65: Matrix3<f64>,
+    },
+}
+
+impl InputSpace {
+    /// What the report calls it.
+    pub fn label(&self) -> String {
+        match self {
+            InputSpace::Named(n) => n.clone(),
+            InputSpace::Primaries { chromaticities, .. } => format!(
+                "RGB with chromaticities {} (Bradford-adapted to D65)",
+                chromaticities.describe()
+            ),
+        }
+    }
+}
 
 /// What the user asked for.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -161,20 +354,84 @@ impl Colour {
         Ok(name)
     }
 
-    /// The input space: explicit, else declared by the file, else default.
+    /// The input space: explicit (`--input-colourspace`, which always
+    /// wins), else the colourspace the file's chromaticities name, else a
+    /// matrix built from those chromaticities, else the default for the
+    /// file's kind.
     pub fn input_space(
         &self,
         settings: &ColourSettings,
-        declared: Option<&str>,
+        declared: Option<&Chromaticities>,
         encoded: bool,
-    ) -> Result<String> {
-        let name = match (&settings.input_colourspace, declared) {
-            (Some(n), _) => n.clone(),
-            (None, Some(d)) => d.to_string(),
-            (None, None) if encoded => DEFAULT_ENCODED.to_string(),
-            (None, None) => DEFAULT_LINEAR.to_string(),
-        };
-        self.require(&name, "input")
+    ) -> Result<InputSpace> {
+        if let Some(n) = &settings.input_colourspace {
+            return Ok(InputSpace::Named(self.require(n, "input")?));
+        }
+        match declared {
+            Some(c) => {
+                if let Some(name) = c.known_colourspace().filter(|n| self.has(n)) {
+                    return Ok(InputSpace::Named(self.require(name, "input")?));
+                }
+                let to_xyz_d65 = c.rgb_to_xyz_d65().map_err(|e| {
+                    Error::Colour(format!(
+                        "the input's {e}; name its colourspace with --input-colourspace"
+                    ))
+                })?;
+                if self.config.role_color_space("aces_interchange").is_none() {
+                    return Err(Error::Colour(format!(
+                        "config {} has no aces_interchange role, through which input chromaticities {} are converted; name the input colourspace with --input-colourspace",
+                        self.config_label,
+                        c.describe()
+                    )));
+                }
+                Ok(InputSpace::Primaries {
+                    chromaticities: *c,
+                    to_xyz_d65,
+                })
+            }
+            None if encoded => Ok(InputSpace::Named(self.require(DEFAULT_ENCODED, "input")?)),
+            None => Ok(InputSpace::Named(self.require(DEFAULT_LINEAR, "input")?)),
+        }
+    }
+
+    /// Convert interleaved RGB in place from the input space to `dst`.
+    pub fn convert_input(&self, rgb: &mut [f32], src: &InputSpace, dst: &str) -> Result<()> {
+        match src {
+            InputSpace::Named(n) => self.convert(rgb, n, dst),
+            InputSpace::Primaries { to_xyz_d65, .. } => {
+                if rgb.is_empty() {
+                    return Ok(());
+                }
+                let interchange = self
+                    .config
+                    .role_color_space("aces_interchange")
+                    .ok_or_else(|| Error::Colour("config has no aces_interchange role".into()))?;
+                let oc = |e| ocio_err("cannot build the input's matrix conversion", e);
+                let group = GroupTransform::create().map_err(oc)?;
+                let m = MatrixTransform::create().map_err(oc)?;
+                m.set_matrix(&matrix44(to_xyz_d65)).map_err(oc)?;
+                group.append_transform(&m).map_err(oc)?;
+                let bt = BuiltinTransform::create().map_err(oc)?;
+                bt.set_style(AP0_TO_XYZ_D65).map_err(oc)?;
+                bt.set_direction(TransformDirection::Inverse);
+                group.append_transform(&bt).map_err(oc)?;
+                let cs = ColorSpaceTransform::create().map_err(oc)?;
+                cs.set_src(&interchange).map_err(oc)?;
+                cs.set_dst(dst).map_err(oc)?;
+                group.append_transform(&cs).map_err(oc)?;
+                let proc = self
+                    .config
+                    .processor_from_transform(&group, TransformDirection::Forward)
+                    .map_err(oc)?;
+                let cpu = proc.default_cpu_processor().map_err(oc)?;
+                for chunk in rgb.chunks_mut(3 * 65536) {
+                    let n = (chunk.len() / 3) as i64;
+                    cpu.try_apply_rgb_pixels(chunk, n, 3)
+                        .map_err(|e| ocio_err("OCIO failed to apply a conversion", e))?;
+                }
+                Ok(())
+            }
+        }
     }
 
     /// Convert interleaved RGB in place from `src` to `dst`.
@@ -282,5 +539,173 @@ mod tests {
         c.convert(&mut px, DEFAULT_ENCODED, DEFAULT_LINEAR).unwrap();
         // sRGB EOTF at 0.5 is 0.21404.
         assert!((px[0] - 0.21404).abs() < 1e-4, "{px:?}");
+    }
+
+    /// The sRGB primaries Bradford-adapted to D50, as some HDRI tools tag
+    /// their files.
+    fn srgb_d50() -> Chromaticities {
+        Chromaticities::from_array([
+            0.6484, 0.3309, 0.3212, 0.5978, 0.1559, 0.0661, 0.3457, 0.3585,
+        ])
+    }
+
+    fn ocio_matrix(c: &Colour, style: &str) -> Matrix3<f64> {
+        let bt = BuiltinTransform::create().unwrap();
+        bt.set_style(style).unwrap();
+        let cpu = c
+            .config
+            .processor_from_transform(&bt, TransformDirection::Forward)
+            .unwrap()
+            .default_cpu_processor()
+            .unwrap();
+        let mut prim = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        cpu.try_apply_rgb_pixels(&mut prim, 3, 3).unwrap();
+        Matrix3::from_fn(|i, j| prim[3 * j + i] as f64)
+    }
+
+    #[test]
+    fn ocio_builtin_adapts_with_bradford_not_cat02() {
+        let c = Colour::open(&ColourSettings::default()).unwrap();
+        let ocio = ocio_matrix(&c, AP0_TO_XYZ_D65);
+        let ap0 = Chromaticities::from_array(KNOWN_CHROMATICITIES[3].1);
+        let ours = ap0.rgb_to_xyz_d65().unwrap();
+        let diff = (ours - ocio).abs().max();
+        assert!(diff < 1e-6, "Bradford: {diff:e}\nours {ours}\nocio {ocio}");
+        // CAT02 (CIECAM02's cone space), as a von Kries adaptation in the
+        // same form, differs from the built-in by far more: the check can
+        // tell the transforms apart.
+        let cat02 = Matrix3::new(
+            0.7328, 0.4296, -0.1624, -0.7036, 1.6975, 0.0061, 0.0030, 0.0136, 0.9834,
+        );
+        let s = cat02 * xy_to_xyz(ap0.white);
+        let d = cat02 * xy_to_xyz(D65_XY);
+        let cat =
+            cat02.try_inverse().unwrap() * Matrix3::from_diagonal(&d.component_div(&s)) * cat02;
+        let other = (cat * ap0.rgb_to_xyz().unwrap() - ocio).abs().max();
+        assert!(other > 1e-3, "CAT02 differs by only {other:e}");
+    }
+
+    #[test]
+    fn primaries_matrix_matches_the_named_spaces() {
+        // The matrix route for the chromaticities of a named space gives
+        // what OCIO's own definition of that space gives.
+        let c = Colour::open(&ColourSettings::default()).unwrap();
+        let mut px = Vec::new();
+        for i in 0..4 {
+            px.extend([0.1 + i as f32, 0.7 * i as f32, 2.0 - 0.4 * i as f32]);
+        }
+        px.extend([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
+        for (name, arr) in KNOWN_CHROMATICITIES {
+            let chroma = Chromaticities::from_array(*arr);
+            let m = InputSpace::Primaries {
+                chromaticities: chroma,
+                to_xyz_d65: chroma.rgb_to_xyz_d65().unwrap(),
+            };
+            let mut a = px.clone();
+            c.convert_input(&mut a, &m, DEFAULT_LINEAR).unwrap();
+            let mut b = px.clone();
+            c.convert(&mut b, name, DEFAULT_LINEAR).unwrap();
+            for (x, y) in a.iter().zip(&b) {
+                assert!(
+                    (x - y).abs() < 2e-4 * (1.0 + y.abs()),
+                    "{name}: {a:?} vs {b:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn srgb_adapted_to_d50_reads_as_srgb() {
+        let c = Colour::open(&ColourSettings::default()).unwrap();
+        let chroma = srgb_d50();
+        assert_eq!(chroma.known_colourspace(), None);
+        let space = c
+            .input_space(&ColourSettings::default(), Some(&chroma), false)
+            .unwrap();
+        assert!(matches!(space, InputSpace::Primaries { .. }), "{space:?}");
+        assert!(space.label().contains("0.6484"), "{}", space.label());
+        // Bradford-adapted sRGB primaries adapted back to D65 are the sRGB
+        // primaries, to the attribute's four decimals: the conversion is
+        // close to the identity, and white stays white.
+        let mut px = [
+            1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0,
+        ];
+        c.convert_input(&mut px, &space, DEFAULT_LINEAR).unwrap();
+        let want = [
+            1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0,
+        ];
+        for (x, y) in px.iter().zip(&want) {
+            assert!((x - y).abs() < 3e-3, "{px:?}");
+        }
+    }
+
+    #[test]
+    fn degenerate_chromaticities_are_named_in_plain_numbers() {
+        let c = Colour::open(&ColourSettings::default()).unwrap();
+        let good = srgb_d50();
+        let cases = [
+            (
+                Chromaticities {
+                    green: [0.5, 0.2],
+                    red: [0.7, 0.1],
+                    blue: [0.3, 0.3],
+                    ..good
+                },
+                "collinear",
+            ),
+            (
+                Chromaticities {
+                    white: [0.7, 0.29],
+                    ..good
+                },
+                "outside the primaries' triangle",
+            ),
+            (
+                Chromaticities {
+                    blue: [f64::NAN, 0.06],
+                    ..good
+                },
+                "not all finite",
+            ),
+            (
+                Chromaticities {
+                    white: [0.3, 0.0],
+                    ..good
+                },
+                "y <= 0",
+            ),
+        ];
+        for (chroma, why) in cases {
+            let e = c
+                .input_space(&ColourSettings::default(), Some(&chroma), false)
+                .unwrap_err();
+            let msg = e.to_string();
+            assert!(msg.contains(why), "{msg}");
+            assert!(msg.contains("--input-colourspace"), "{msg}");
+            assert!(!msg.contains("Vec2") && !msg.contains('['), "{msg}");
+            assert_eq!(e.exit_code(), 4, "{msg}");
+            // The option overrides the attribute, however broken.
+            let s = ColourSettings {
+                input_colourspace: Some("ACEScg".into()),
+                ..Default::default()
+            };
+            assert_eq!(
+                c.input_space(&s, Some(&chroma), false).unwrap(),
+                InputSpace::Named("ACEScg".into())
+            );
+        }
+    }
+
+    #[test]
+    fn known_chromaticities_are_recognised() {
+        let acescg = Chromaticities::from_array([
+            0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767,
+        ]);
+        assert_eq!(acescg.known_colourspace(), Some("ACEScg"));
+        let odd = Chromaticities {
+            red: [0.5, 0.3],
+            ..acescg
+        };
+        assert_eq!(odd.known_colourspace(), None);
     }
 }

@@ -280,7 +280,7 @@ pub struct Prepared {
     pub display: Display,
     pub colour: Colour,
     pub working: String,
-    pub input_space: String,
+    pub input_space: colour::InputSpace,
     pub weights: [f64; 3],
     pub weights_source: String,
     pub luts: Vec<ResponseLut>,
@@ -362,10 +362,10 @@ pub fn prepare(
     let t = Instant::now();
     let input_space = colour.input_space(
         &cfg.colour,
-        img.info.declared_colourspace.as_deref(),
+        img.info.declared_chromaticities.as_ref(),
         img.info.encoded,
     )?;
-    colour.convert(&mut img.rgb, &input_space, &working)?;
+    colour.convert_input(&mut img.rgb, &input_space, &working)?;
     // OCIO may produce small negatives for out-of-gamut colours; those
     // count as 0 like any other negative (docs/model.md, "Target").
     let gamut_neg = io::read::apply_sample_rule(&mut img.rgb);
@@ -911,7 +911,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         colour: ColourSummary {
             ocio_version: colour::ocio_version(),
             config: colour.config_label().to_string(),
-            input_colourspace: input_space,
+            input_colourspace: input_space.label(),
             working_colourspace: working,
             luminance_weights: weights,
             luminance_weights_source: weights_source,

@@ -1145,3 +1145,94 @@ fn default_exposure_minimises_the_clipping_error() {
         .code(2);
     assert!(!bad.exists());
 }
+
+/// A float RGB EXR of the test pattern tagged with `chroma`
+/// (r x, r y, g x, g y, b x, b y, w x, w y).
+fn write_tagged_exr(path: &Path, chroma: [f32; 8]) {
+    let px = pattern(W, H);
+    let chan = |name: &str, c: usize| {
+        AnyChannel::new(name, FlatSamples::F32(px.iter().map(|p| p[c]).collect()))
+    };
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
+        smallvec::smallvec![chan("R", 0), chan("G", 1), chan("B", 2)];
+    let layer = Layer::new(
+        (W, H),
+        LayerAttributes::default(),
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let mut image = Image::from_layer(layer);
+    image.attributes.chromaticities = Some(exr::meta::attribute::Chromaticities {
+        red: Vec2(chroma[0], chroma[1]),
+        green: Vec2(chroma[2], chroma[3]),
+        blue: Vec2(chroma[4], chroma[5]),
+        white: Vec2(chroma[6], chroma[7]),
+    });
+    image.write().to_file(path).unwrap();
+}
+
+#[test]
+fn any_chromaticities_are_read_and_degenerate_ones_named() {
+    let d = tempfile::tempdir().unwrap();
+    // sRGB primaries adapted to D50: no named colourspace, read through
+    // their own matrix.
+    let d50 = d.path().join("d50.exr");
+    write_tagged_exr(
+        &d50,
+        [
+            0.6484, 0.3309, 0.3212, 0.5978, 0.1559, 0.0661, 0.3457, 0.3585,
+        ],
+    );
+    let r = decompose_ok(&d50, &d.path().join("out-d50"), FAST);
+    let space = r["colour"]["input_colourspace"].as_str().unwrap();
+    assert!(
+        space.contains("0.6484") && space.contains("Bradford"),
+        "{space}"
+    );
+    let declared = &r["input"]["declared_chromaticities"];
+    assert!(
+        (declared["white"][0].as_f64().unwrap() - 0.3457).abs() < 1e-6,
+        "{declared}"
+    );
+    // The same pixels read as Rec.709 give nearly the same target: the
+    // adapted primaries are sRGB's, to four decimals.
+    let plain = d.path().join("plain.exr");
+    write_tagged_exr(&plain, [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290]);
+    let rp = decompose_ok(&plain, &d.path().join("out-plain"), FAST);
+    assert_eq!(rp["colour"]["input_colourspace"], "Linear Rec.709 (sRGB)");
+    let (s1, s2) = (
+        r["target"]["scale"].as_f64().unwrap(),
+        rp["target"]["scale"].as_f64().unwrap(),
+    );
+    assert!((s1 / s2 - 1.0).abs() < 0.01, "{s1} vs {s2}");
+
+    // Collinear primaries: exit 4, the numbers in plain form, nothing written.
+    let bad = d.path().join("bad.exr");
+    write_tagged_exr(&bad, [0.7, 0.1, 0.5, 0.2, 0.3, 0.3, 0.3127, 0.3290]);
+    let out = d.path().join("out-bad");
+    let o = bin()
+        .arg("decompose")
+        .arg(&bad)
+        .arg("-o")
+        .arg(&out)
+        .args(FAST)
+        .arg("-q")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    eprintln!("degenerate attribute: {err}");
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("collinear") && err.contains("(0.7, 0.1)"),
+        "{err}"
+    );
+    assert!(!err.contains("Vec2"), "{err}");
+    assert!(!out.join("report.json").exists());
+    // --input-colourspace overrides even a broken attribute.
+    let r = decompose_ok(
+        &bad,
+        &d.path().join("out-override"),
+        &["--views", "3", "--input-colourspace", "ACEScg"],
+    );
+    assert_eq!(r["colour"]["input_colourspace"], "ACEScg");
+}

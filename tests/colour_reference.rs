@@ -3,7 +3,7 @@
 
 mod common;
 
-use l3d_hdr::colour::{Colour, ColourSettings};
+use l3d_hdr::colour::{Chromaticities, Colour, ColourSettings};
 
 #[test]
 fn conversions_and_weights_match_colour_science() {
@@ -40,6 +40,26 @@ fn conversions_and_weights_match_colour_science() {
         c.convert(&mut out, src, dst).unwrap();
         conversions
             .push(serde_json::json!({"src": src, "dst": dst, "input": input, "output": out}));
+    }
+    // Inputs tagged with chromaticities that name no colourspace: sRGB
+    // primaries adapted to D50, and a wide made-up gamut with a D55-like
+    // white.
+    for arr in [
+        [
+            0.6484, 0.3309, 0.3212, 0.5978, 0.1559, 0.0661, 0.3457, 0.3585,
+        ],
+        [0.69, 0.30, 0.20, 0.76, 0.14, 0.05, 0.3324, 0.3474],
+    ] {
+        let chroma = Chromaticities::from_array(arr);
+        let space = c
+            .input_space(&ColourSettings::default(), Some(&chroma), false)
+            .unwrap();
+        let mut out = pixels.clone();
+        c.convert_input(&mut out, &space, linear).unwrap();
+        conversions.push(serde_json::json!({
+            "src": "primaries", "primaries": arr, "dst": linear,
+            "input": pixels, "output": out
+        }));
     }
     let mut weights = serde_json::Map::new();
     for ws in [linear, "ACEScg", "Linear Rec.2020", "ACES2065-1"] {

@@ -5,7 +5,7 @@
 //! Every reader returns an [`InputImage`]: interleaved RGB `f32` samples
 //! exactly as stored (no colour conversion yet), plus what the colour stage
 //! needs to know: whether the samples are linear or encoded, and the
-//! colourspace the file itself declares (EXR chromaticities).
+//! primaries the file itself declares (EXR chromaticities).
 //!
 //! Non-finite and negative samples are handled by one rule, documented in
 //! [`SampleRule`]: they are counted, then set to 0 (docs/model.md: "Negative,
@@ -44,9 +44,10 @@ pub struct InputInfo {
     /// `true` for display-encoded integer files (PNG/TIFF) that the colour
     /// stage must linearise.
     pub encoded: bool,
-    /// Colourspace the file declares (from EXR chromaticities), if any.
+    /// Primaries and white point the file declares (EXR
+    /// `chromaticities`), if any.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub declared_colourspace: Option<String>,
+    pub declared_chromaticities: Option<crate::colour::Chromaticities>,
     /// Invalid samples found and how they were handled.
     pub invalid_samples: InvalidSamples,
 }
@@ -239,38 +240,17 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
     }
 }
 
-/// Colourspace names (of OCIO's built-in CG config) for the primaries an
-/// EXR `chromaticities` attribute may carry.
-fn colourspace_from_chromaticities(c: &exr::meta::attribute::Chromaticities) -> Option<String> {
-    let known: &[(&str, [f32; 8])] = &[
-        (
-            "Linear Rec.709 (sRGB)",
-            [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
-        ),
-        (
-            "Linear Rec.2020",
-            [0.708, 0.292, 0.170, 0.797, 0.131, 0.046, 0.3127, 0.3290],
-        ),
-        (
-            "Linear P3-D65",
-            [0.680, 0.320, 0.265, 0.690, 0.150, 0.060, 0.3127, 0.3290],
-        ),
-        (
-            "ACES2065-1",
-            [0.7347, 0.2653, 0.0, 1.0, 0.0001, -0.077, 0.32168, 0.33767],
-        ),
-        (
-            "ACEScg",
-            [0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767],
-        ),
-    ];
-    let got = [
-        c.red.0, c.red.1, c.green.0, c.green.1, c.blue.0, c.blue.1, c.white.0, c.white.1,
-    ];
-    known
-        .iter()
-        .find(|(_, k)| k.iter().zip(&got).all(|(a, b)| (a - b).abs() < 2e-3))
-        .map(|(n, _)| n.to_string())
+/// The attribute as plain numbers. Each `f32` becomes the `f64` of its
+/// shortest decimal form, so 0.3457 stays 0.3457 in messages and reports.
+fn chromaticities_of(c: &exr::meta::attribute::Chromaticities) -> crate::colour::Chromaticities {
+    let f = |v: f32| v.to_string().parse::<f64>().unwrap_or(v as f64);
+    let p = |v: &exr::math::Vec2<f32>| [f(v.0), f(v.1)];
+    crate::colour::Chromaticities {
+        red: p(&c.red),
+        green: p(&c.green),
+        blue: p(&c.blue),
+        white: p(&c.white),
+    }
 }
 
 fn exr_err(path: &Path, e: exr::error::Error) -> Error {
@@ -371,22 +351,13 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
         check_size(path, size.0, size.1, opts)?;
         let compression = format!("{:?}", header.compression);
         let origin = header.own_attributes.layer_position;
+        // Interpreted by the colour stage, where --input-colourspace
+        // overrides it.
         let declared = header
             .shared_attributes
             .chromaticities
             .as_ref()
-            .map(|c| {
-                colourspace_from_chromaticities(c).ok_or_else(|| {
-                    Error::Unsupported {
-                        path: path.to_path_buf(),
-                        reason: format!(
-                            "its chromaticities (r {:?} g {:?} b {:?} w {:?}) match no known colourspace; name one with --input-colourspace",
-                            c.red, c.green, c.blue, c.white
-                        ),
-                    }
-                })
-            })
-            .transpose()?;
+            .map(chromaticities_of);
 
         let image = exr::prelude::read()
             .no_deep_data()
@@ -468,7 +439,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
                     .map(|t| t.to_string()),
                 data_window_origin: Some((origin.0, origin.1)),
                 encoded: false,
-                declared_colourspace: declared,
+                declared_chromaticities: declared,
                 invalid_samples: InvalidSamples::default(),
             },
         })
@@ -525,7 +496,7 @@ fn read_with_image_crate(
                 data_window_origin: None,
                 // Float TIFFs hold linear data; integer ones are encoded.
                 encoded: encoded && !float_samples,
-                declared_colourspace: None,
+                declared_chromaticities: None,
                 invalid_samples: InvalidSamples::default(),
             },
         })
@@ -606,7 +577,7 @@ fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
             part: None,
             data_window_origin: None,
             encoded: false,
-            declared_colourspace: None,
+            declared_chromaticities: None,
             invalid_samples: InvalidSamples::default(),
         },
     })
@@ -646,25 +617,5 @@ mod tests {
         };
         assert_eq!(apply_sample_rule(&mut v), want);
         assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0));
-    }
-
-    #[test]
-    fn known_chromaticities_are_recognised() {
-        use exr::math::Vec2;
-        let c = exr::meta::attribute::Chromaticities {
-            red: Vec2(0.713, 0.293),
-            green: Vec2(0.165, 0.830),
-            blue: Vec2(0.128, 0.044),
-            white: Vec2(0.32168, 0.33767),
-        };
-        assert_eq!(
-            colourspace_from_chromaticities(&c).as_deref(),
-            Some("ACEScg")
-        );
-        let odd = exr::meta::attribute::Chromaticities {
-            red: Vec2(0.5, 0.3),
-            ..c
-        };
-        assert_eq!(colourspace_from_chromaticities(&odd), None);
     }
 }

@@ -4,8 +4,9 @@ colour-science (an independent implementation of the same standards).
 
 usage: colour_reference.py CASES.json
 CASES.json (written by tests/colour_reference.rs) holds, for each case,
-the source and destination colourspace names, the input pixels and what the
-tool produced; plus the luminance weights the tool derived per working
+the source and destination colourspace names (or, for a source tagged only
+with chromaticities, "primaries" and the eight numbers), the input pixels
+and what the tool produced; plus the luminance weights the tool derived per working
 space. Exits non-zero, naming the worst case, if anything differs by more
 than the stated tolerance.
 """
@@ -42,6 +43,24 @@ def space(name):
     return cs
 
 
+def primaries_space(p):
+    """An RGB colourspace from eight chromaticity numbers (r, g, b, white)."""
+    p = np.asarray(p, float)
+    return colour.RGB_Colourspace("primaries", p[:6].reshape(3, 2), p[6:8],
+                                  use_derived_matrix_RGB_to_XYZ=True,
+                                  use_derived_matrix_XYZ_to_RGB=True)
+
+
+def convert_primaries(rgb, p, dst):
+    """Input tagged with chromaticities: Bradford to the destination's white."""
+    d, d_enc = SPACES[dst]
+    out = colour.RGB_to_RGB(rgb, primaries_space(p), space(d),
+                            chromatic_adaptation_transform="Bradford")
+    if d_enc:
+        out = colour.cctf_encoding(out, function="sRGB")
+    return out
+
+
 def convert(rgb, src, dst):
     s, s_enc = SPACES[src]
     d, d_enc = SPACES[dst]
@@ -69,7 +88,10 @@ def main():
     for c in cases["conversions"]:
         src = np.asarray(c["input"], float).reshape(-1, 3)
         got = np.asarray(c["output"], float).reshape(-1, 3)
-        want = convert(src, c["src"], c["dst"])
+        if c["src"] == "primaries":
+            want = convert_primaries(src, c["primaries"], c["dst"])
+        else:
+            want = convert(src, c["src"], c["dst"])
         # float32 matrix arithmetic errs relative to the pixel's largest
         # component, so that is what the tolerance scales with.
         mag = np.max(np.abs(want), axis=1, keepdims=True)
