@@ -242,6 +242,9 @@ pub struct ColourSummary {
     pub config: String,
     pub input_colourspace: String,
     pub working_colourspace: String,
+    /// The chromaticities every EXR output is tagged with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub working_chromaticities: Option<Chromaticities>,
     /// `Y = w . RGB` in the working space.
     pub luminance_weights: [f64; 3],
     /// How the weights were obtained.
@@ -455,22 +458,16 @@ impl Colour {
         Ok(())
     }
 
-    /// Luminance weights of a linear working space, from OCIO (see the
-    /// module doc). Returns the weights and a note of how they were found.
-    pub fn luminance_weights(&self, working: &str) -> Result<([f64; 3], String)> {
+    /// RGB -> CIE XYZ (D65) of a linear colourspace, from OCIO: the unit
+    /// primaries pushed through `space` -> the config's `aces_interchange`
+    /// role -> the built-in AP0 -> XYZ D65 (Bradford). `None` when the
+    /// config has no `aces_interchange` role.
+    pub fn rgb_to_xyz_d65_of(&self, space: &str) -> Result<Option<Matrix3<f64>>> {
         let Some(interchange) = self.config.role_color_space("aces_interchange") else {
-            let w = self
-                .config
-                .default_luma_coefs()
-                .map_err(|e| ocio_err("cannot read the config's luma coefficients", e))?;
-            log::warn!("config has no aces_interchange role: using its declared luma coefficients");
-            return Ok((
-                w,
-                "config luma coefficients (no aces_interchange role)".into(),
-            ));
+            return Ok(None);
         };
         let mut prim = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-        self.convert(&mut prim, working, &interchange)?;
+        self.convert(&mut prim, space, &interchange)?;
         let bt = BuiltinTransform::create().map_err(|e| ocio_err("builtin transform", e))?;
         bt.set_style(AP0_TO_XYZ_D65)
             .map_err(|e| ocio_err("builtin transform", e))?;
@@ -483,7 +480,29 @@ impl Colour {
             .map_err(|e| ocio_err("AP0 -> XYZ processor", e))?;
         cpu.try_apply_rgb_pixels(&mut prim, 3, 3)
             .map_err(|e| ocio_err("AP0 -> XYZ", e))?;
-        let w = [prim[1] as f64, prim[4] as f64, prim[7] as f64];
+        // Pixel j is the XYZ of primary j: column j.
+        Ok(Some(Matrix3::from_fn(|i, j| prim[3 * j + i] as f64)))
+    }
+
+    /// Luminance weights of a linear working space, from OCIO (see the
+    /// module doc). Returns the weights and a note of how they were found.
+    pub fn luminance_weights(&self, working: &str) -> Result<([f64; 3], String)> {
+        let Some(m) = self.rgb_to_xyz_d65_of(working)? else {
+            let w = self
+                .config
+                .default_luma_coefs()
+                .map_err(|e| ocio_err("cannot read the config's luma coefficients", e))?;
+            log::warn!("config has no aces_interchange role: using its declared luma coefficients");
+            return Ok((
+                w,
+                "config luma coefficients (no aces_interchange role)".into(),
+            ));
+        };
+        let interchange = self
+            .config
+            .role_color_space("aces_interchange")
+            .unwrap_or_default();
+        let w = [m[(1, 0)], m[(1, 1)], m[(1, 2)]];
         let sum: f64 = w.iter().sum();
         if !(sum.is_finite() && (sum - 1.0).abs() < 0.02) {
             return Err(Error::Colour(format!(
@@ -494,6 +513,30 @@ impl Colour {
             w,
             format!("Y row of '{working}' -> '{interchange}' -> {AP0_TO_XYZ_D65}"),
         ))
+    }
+
+    /// The chromaticities that tag files written in `space`: the standard
+    /// ones of the built-in config's named spaces, otherwise those of its
+    /// D65-adapted RGB -> XYZ matrix from OCIO (primaries are the columns'
+    /// xy, white that of RGB (1, 1, 1)). `None` when neither is known.
+    pub fn chromaticities_of(&self, space: &str) -> Result<Option<Chromaticities>> {
+        if let Some((_, arr)) = KNOWN_CHROMATICITIES.iter().find(|(n, _)| *n == space) {
+            return Ok(Some(Chromaticities::from_array(*arr)));
+        }
+        let Some(m) = self.rgb_to_xyz_d65_of(space)? else {
+            return Ok(None);
+        };
+        let xy = |v: Vector3<f64>| {
+            let s = v.sum();
+            [v[0] / s, v[1] / s]
+        };
+        let c = Chromaticities {
+            red: xy(m.column(0).into()),
+            green: xy(m.column(1).into()),
+            blue: xy(m.column(2).into()),
+            white: xy(m * Vector3::new(1.0, 1.0, 1.0)),
+        };
+        Ok(c.rgb_to_xyz().is_ok().then_some(c))
     }
 }
 

@@ -119,16 +119,21 @@ pub fn to_code16(v: f32) -> u16 {
     (v * 65535.0).round() as u16
 }
 
-/// `l3d-hdr lut apply`: apply `lut` (or its inverse) to every channel of
-/// every part of an EXR and write the result as float EXR. `R`, `G`, `B`
-/// go through the LUT together (as a pixel, which matters for 3-D LUTs);
-/// every other channel goes through on its own, as a grey value.
+/// `l3d-hdr lut apply`: apply `lut` (or its inverse) to the colour
+/// channels of every part of an EXR and write the result as float EXR,
+/// with every attribute (chromaticities included) kept. Colour channels
+/// are `R`, `G`, `B` and `Y`, bare or in a layer (`diffuse.R`): each
+/// layer's `R`, `G`, `B` go through the LUT together (as a pixel, which
+/// matters for 3-D LUTs), `Y` on its own as a grey value. Alpha, depth and
+/// every other channel are copied unchanged unless `all_channels`, which
+/// sends each of them through as a grey value too.
 pub fn apply_exr(
     input: &Path,
     lut_path: &Path,
     inverse: bool,
     output: &Path,
     force: bool,
+    all_channels: bool,
 ) -> Result<usize> {
     use exr::prelude::traits::*;
     use exr::prelude::FlatSamples;
@@ -174,12 +179,27 @@ pub fn apply_exr(
             }
         };
         let names: Vec<String> = chans.iter().map(|c| c.name.to_string()).collect();
-        let idx = |n: &str| names.iter().position(|c| c == n);
-        let rgb = match (idx("R"), idx("G"), idx("B")) {
-            (Some(r), Some(g), Some(b)) => Some([r, g, b]),
-            _ => None,
+        // (layer prefix, base name) of each channel.
+        let split = |n: &str| match n.rfind('.') {
+            Some(i) => (n[..i].to_string(), n[i + 1..].to_string()),
+            None => (String::new(), n.to_string()),
         };
-        if let Some(ix) = rgb {
+        let parts: Vec<(String, String)> = names.iter().map(|n| split(n)).collect();
+        let find =
+            |prefix: &str, base: &str| parts.iter().position(|(p, b)| p == prefix && b == base);
+        let mut done = vec![false; chans.len()];
+        let mut prefixes: Vec<&str> = parts.iter().map(|(p, _)| p.as_str()).collect();
+        prefixes.dedup();
+        for prefix in prefixes {
+            let (Some(r), Some(g), Some(b)) =
+                (find(prefix, "R"), find(prefix, "G"), find(prefix, "B"))
+            else {
+                continue;
+            };
+            if done[r] {
+                continue;
+            }
+            let ix = [r, g, b];
             let planes: Vec<Vec<f32>> = ix.iter().map(|&i| as_f32(&chans[i].sample_data)).collect();
             let mut inter: Vec<f32> = (0..planes[0].len())
                 .flat_map(|p| [planes[0][p], planes[1][p], planes[2][p]])
@@ -188,11 +208,12 @@ pub fn apply_exr(
             for (c, &i) in ix.iter().enumerate() {
                 chans[i].sample_data =
                     FlatSamples::F32(inter.iter().skip(c).step_by(3).copied().collect());
+                done[i] = true;
             }
             count += 3;
         }
         for (i, ch) in chans.iter_mut().enumerate() {
-            if rgb.is_some_and(|ix| ix.contains(&i)) {
+            if done[i] || !(all_channels || parts[i].1 == "Y") {
                 continue;
             }
             let v = as_f32(&ch.sample_data);

@@ -220,7 +220,8 @@ struct CalibrateArgs {
 #[derive(Subcommand)]
 enum LutCommand {
     /// Apply a LUT (drive -> transmittance; --inverse for transmittance ->
-    /// drive) to every channel of an EXR.
+    /// drive) to the colour channels (R, G, B, Y) of an EXR; alpha, depth
+    /// and other channels are copied unchanged unless --all-channels.
     Apply {
         /// Input OpenEXR.
         image: PathBuf,
@@ -236,6 +237,10 @@ enum LutCommand {
         /// Replace an existing output file.
         #[arg(long)]
         force: bool,
+        /// Send every channel through the LUT, alpha and data channels
+        /// included.
+        #[arg(long)]
+        all_channels: bool,
     },
 }
 
@@ -669,6 +674,16 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             100.0 * r.target.clipped_high_fraction
         );
         println!(
+            "  colour     {} -> {}{}",
+            r.colour.input_colourspace,
+            r.colour.working_colourspace,
+            if r.colour.working_chromaticities.is_some() {
+                " (EXR outputs tagged with its chromaticities)"
+            } else {
+                " (no chromaticities known: EXR outputs untagged)"
+            }
+        );
+        println!(
             "  exposure   {}: scale {:.4e}, clipping error {:.3e} nepers^2 per pixel, {:.3}% of pixels zero",
             r.target.peak_rule.label(),
             r.target.scale,
@@ -880,8 +895,8 @@ fn main() -> ExitCode {
             })
         }
         Command::Lut {
-            command: LutCommand::Apply { image, lut, inverse, output, force },
-        } => l3d_hdr::lut::apply_exr(image, lut, *inverse, output, *force).map(|n| {
+            command: LutCommand::Apply { image, lut, inverse, output, force, all_channels },
+        } => l3d_hdr::lut::apply_exr(image, lut, *inverse, output, *force, *all_channels).map(|n| {
             if !cli.quiet {
                 println!(
                     "l3d-hdr lut apply: {} channels of {} through {}{} -> {}",

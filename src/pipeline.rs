@@ -688,6 +688,13 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         channel_clipped_high: ch_hi,
     } = prepare(cfg, true, progress, &mut timings)?;
     let (w, h) = (img.width, img.height);
+    // Every EXR written is tagged with the working space's chromaticities.
+    let working_chroma = colour.chromaticities_of(&working)?;
+    if working_chroma.is_none() {
+        log::warn!(
+            "the working space '{working}' has no known chromaticities: EXR outputs are not tagged"
+        );
+    }
     let io::InputImage {
         rgb: mut front_t,
         info: input_info,
@@ -800,7 +807,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         h,
         display: &display,
         print: &cfg.print,
-        chroma_tag: (working == colour::DEFAULT_LINEAR).then(write::rec709_chromaticities),
+        chroma_tag: working_chroma.as_ref().map(write::exr_chromaticities),
         view_precision: if cfg.float_views {
             write::ExrPrecision::Float
         } else {
@@ -913,6 +920,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             config: colour.config_label().to_string(),
             input_colourspace: input_space.label(),
             working_colourspace: working,
+            working_chromaticities: working_chroma,
             luminance_weights: weights,
             luminance_weights_source: weights_source,
         },

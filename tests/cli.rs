@@ -1236,3 +1236,187 @@ fn any_chromaticities_are_read_and_degenerate_ones_named() {
     );
     assert_eq!(r["colour"]["input_colourspace"], "ACEScg");
 }
+
+/// Every tagged RGB space decomposes end to end, and gives what the same
+/// pixels give when converted to the working space first and written
+/// untagged: the attribute is honoured through the whole job.
+#[test]
+fn every_tagged_rgb_space_decomposes_as_its_working_space_pixels() {
+    use l3d_hdr::colour::{Chromaticities, Colour, ColourSettings, DEFAULT_LINEAR};
+    let d = tempfile::tempdir().unwrap();
+    let colour = Colour::open(&ColourSettings::default()).unwrap();
+    for (k, (label, arr)) in common::tagged_spaces().into_iter().enumerate() {
+        let f32s = arr.map(|v| v as f32);
+        let tagged = d.path().join(format!("tagged-{k}.exr"));
+        write_tagged_exr(&tagged, f32s);
+        let r = decompose_ok(&tagged, &d.path().join(format!("out-{k}")), FAST);
+        let space = r["colour"]["input_colourspace"].as_str().unwrap();
+        assert!(space.contains("Bradford"), "{label}: {space}");
+        // The same pixels converted by the library and written as Rec.709.
+        let chroma = Chromaticities::from_array(f32s.map(|v| v.to_string().parse().unwrap()));
+        let input = colour
+            .input_space(&ColourSettings::default(), Some(&chroma), false)
+            .unwrap();
+        let mut rgb: Vec<f32> = pattern(W, H).into_iter().flatten().collect();
+        colour
+            .convert_input(&mut rgb, &input, DEFAULT_LINEAR)
+            .unwrap();
+        let plain = d.path().join(format!("plain-{k}.exr"));
+        let planes: Vec<(&str, Vec<f32>)> = ["R", "G", "B"]
+            .iter()
+            .enumerate()
+            .map(|(c, n)| (*n, rgb.iter().skip(c).step_by(3).copied().collect()))
+            .collect();
+        l3d_hdr::io::write::write_exr(
+            &plain,
+            W,
+            H,
+            planes,
+            l3d_hdr::io::write::ExrPrecision::Float,
+            l3d_hdr::io::write::ExrCompression::Piz,
+            None,
+        )
+        .unwrap();
+        let rp = decompose_ok(&plain, &d.path().join(format!("plain-out-{k}")), FAST);
+        assert_eq!(r["target"]["scale"], rp["target"]["scale"], "{label}");
+        assert_eq!(r["objective"], rp["objective"], "{label}");
+        let (a, b) = (
+            exr_channel(&d.path().join(format!("out-{k}/layer-0.exr")), "R"),
+            exr_channel(&d.path().join(format!("plain-out-{k}/layer-0.exr")), "R"),
+        );
+        assert_eq!(a, b, "{label}: front layer R");
+    }
+}
+
+/// Every EXR output carries the working space's chromaticities, whatever
+/// the working space, and reading one back makes the same colour decision
+/// and gives the same pixels.
+#[test]
+fn outputs_are_tagged_with_their_working_space_and_read_back_unchanged() {
+    use l3d_hdr::colour::{Colour, ColourSettings, InputSpace};
+    let d = tempfile::tempdir().unwrap();
+    let src = d.path().join("in.exr");
+    write_exr_rgb(&src, W, H, Compression::ZIP16, false, false, false);
+    let colour = Colour::open(&ColourSettings::default()).unwrap();
+    for (k, ws) in [
+        "Linear Rec.709 (sRGB)",
+        "ACEScg",
+        "ACES2065-1",
+        "Linear Rec.2020",
+        "Linear P3-D65",
+        "Linear AdobeRGB",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let out = d.path().join(format!("out-{k}"));
+        let r = decompose_ok(&src, &out, &["--views", "3", "--working-colourspace", ws]);
+        assert_eq!(r["colour"]["working_colourspace"], ws);
+        let tagged = &r["colour"]["working_chromaticities"];
+        assert!(tagged.is_object(), "{ws}: {tagged}");
+        for f in ["layer-0.exr", "layer-1.exr", "view-1-1.exr", "view-0-0.exr"] {
+            let meta = exr::meta::MetaData::read_from_file(out.join(f), false).unwrap();
+            let c = meta.headers[0]
+                .shared_attributes
+                .chromaticities
+                .unwrap_or_else(|| panic!("{ws}: {f} is untagged"));
+            assert!(
+                (c.white.0 as f64 - tagged["white"][0].as_f64().unwrap()).abs() < 1e-6,
+                "{ws}: {f}"
+            );
+        }
+        if ws == "Linear AdobeRGB" {
+            // Derived from OCIO's matrix: the published Adobe RGB (1998)
+            // chromaticities.
+            let want = [0.64, 0.33, 0.21, 0.71, 0.15, 0.06, 0.3127, 0.3290];
+            let got: Vec<f64> = ["red", "green", "blue", "white"]
+                .iter()
+                .flat_map(|n| (0..2).map(move |i| tagged[n][i].as_f64().unwrap()))
+                .collect();
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() < 1e-4, "{got:?}");
+            }
+        }
+        // Read back: the view decomposes in the same working space, as the
+        // colourspace it was written in, with unchanged pixels.
+        let view = out.join("view-1-1.exr");
+        let back = decompose_ok(
+            &view,
+            &d.path().join(format!("back-{k}")),
+            &["--views", "3", "--working-colourspace", ws],
+        );
+        let decided = back["colour"]["input_colourspace"].as_str().unwrap();
+        let img = l3d_hdr::io::read_image(&view, &Default::default()).unwrap();
+        let space = colour
+            .input_space(
+                &ColourSettings::default(),
+                img.info.declared_chromaticities.as_ref(),
+                false,
+            )
+            .unwrap();
+        assert_eq!(decided, space.label());
+        if ws != "Linear AdobeRGB" {
+            assert_eq!(space, InputSpace::Named(ws.into()), "{ws}");
+        }
+        let mut px = img.rgb.clone();
+        colour.convert_input(&mut px, &space, ws).unwrap();
+        for (a, b) in px.iter().zip(&img.rgb) {
+            assert!((a - b).abs() <= 2e-6 * (1.0 + b.abs()), "{ws}: {a} vs {b}");
+        }
+    }
+}
+
+/// A full-resolution luminance/chroma EXR (`Y`, `RY`, `BY`) is converted to
+/// RGB, not read as grey: it decomposes as the RGB file it came from.
+#[test]
+fn luminance_chroma_exr_is_converted_not_read_as_grey() {
+    let d = tempfile::tempdir().unwrap();
+    let rgb_path = d.path().join("rgb.exr");
+    write_exr_rgb(&rgb_path, W, H, Compression::ZIP16, false, false, false);
+    let w709 = [0.212639f64, 0.715169, 0.072192];
+    let px = pattern(W, H);
+    let plane =
+        |f: &dyn Fn(&[f32; 3]) -> f64| -> Vec<f32> { px.iter().map(|p| f(p) as f32).collect() };
+    let y = |p: &[f32; 3]| w709[0] * p[0] as f64 + w709[1] * p[1] as f64 + w709[2] * p[2] as f64;
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = smallvec::smallvec![
+        AnyChannel::new("Y", FlatSamples::F32(plane(&y))),
+        AnyChannel::new(
+            "RY",
+            FlatSamples::F32(plane(&|p| (p[0] as f64 - y(p)) / y(p)))
+        ),
+        AnyChannel::new(
+            "BY",
+            FlatSamples::F32(plane(&|p| (p[2] as f64 - y(p)) / y(p)))
+        ),
+    ];
+    let layer = Layer::new(
+        (W, H),
+        LayerAttributes::default(),
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let yc_path = d.path().join("yc.exr");
+    Image::from_layer(layer).write().to_file(&yc_path).unwrap();
+    let a = decompose_ok(&rgb_path, &d.path().join("out-rgb"), FAST);
+    let b = decompose_ok(&yc_path, &d.path().join("out-yc"), FAST);
+    assert_eq!(b["input"]["channels"], serde_json::json!(["Y", "RY", "BY"]));
+    let (sa, sb) = (
+        a["target"]["scale"].as_f64().unwrap(),
+        b["target"]["scale"].as_f64().unwrap(),
+    );
+    assert!((sa / sb - 1.0).abs() < 1e-4, "{sa} vs {sb}");
+    // The front layer's colour comes back: red and blue differ from grey.
+    for c in ["R", "G", "B"] {
+        let fa = exr_channel(&d.path().join("out-rgb/layer-0.exr"), c);
+        let fb = exr_channel(&d.path().join("out-yc/layer-0.exr"), c);
+        let worst = fa
+            .iter()
+            .zip(&fb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max);
+        assert!(worst < 1e-3, "{c}: {worst}");
+    }
+    let fr = exr_channel(&d.path().join("out-yc/layer-0.exr"), "R");
+    let fbl = exr_channel(&d.path().join("out-yc/layer-0.exr"), "B");
+    assert!(fr.iter().zip(&fbl).any(|(r, b)| (r - b).abs() > 0.05));
+}

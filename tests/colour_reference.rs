@@ -41,15 +41,11 @@ fn conversions_and_weights_match_colour_science() {
         conversions
             .push(serde_json::json!({"src": src, "dst": dst, "input": input, "output": out}));
     }
-    // Inputs tagged with chromaticities that name no colourspace: sRGB
-    // primaries adapted to D50, and a wide made-up gamut with a D55-like
-    // white.
-    for arr in [
-        [
-            0.6484, 0.3309, 0.3212, 0.5978, 0.1559, 0.0661, 0.3457, 0.3585,
-        ],
-        [0.69, 0.30, 0.20, 0.76, 0.14, 0.05, 0.3324, 0.3474],
-    ] {
+    // Inputs tagged with chromaticities that name no colourspace of the
+    // config: the tool's matrices (from the primaries, and adapted to D65)
+    // and its conversions through OCIO.
+    let mut matrices = Vec::new();
+    for (label, arr) in common::tagged_spaces() {
         let chroma = Chromaticities::from_array(arr);
         let space = c
             .input_space(&ColourSettings::default(), Some(&chroma), false)
@@ -57,8 +53,16 @@ fn conversions_and_weights_match_colour_science() {
         let mut out = pixels.clone();
         c.convert_input(&mut out, &space, linear).unwrap();
         conversions.push(serde_json::json!({
-            "src": "primaries", "primaries": arr, "dst": linear,
+            "src": "primaries", "label": label, "primaries": arr, "dst": linear,
             "input": pixels, "output": out
+        }));
+        let flat =
+            |m: nalgebra::Matrix3<f64>| -> Vec<f64> { (0..9).map(|k| m[(k / 3, k % 3)]).collect() };
+        matrices.push(serde_json::json!({
+            "label": label,
+            "primaries": arr,
+            "rgb_to_xyz": flat(chroma.rgb_to_xyz().unwrap()),
+            "rgb_to_xyz_d65": flat(chroma.rgb_to_xyz_d65().unwrap()),
         }));
     }
     let mut weights = serde_json::Map::new();
@@ -75,7 +79,7 @@ fn conversions_and_weights_match_colour_science() {
     let f = d.path().join("cases.json");
     std::fs::write(
         &f,
-        serde_json::to_string(&serde_json::json!({"conversions": conversions, "weights": weights}))
+        serde_json::to_string(&serde_json::json!({"conversions": conversions, "weights": weights, "matrices": matrices}))
             .unwrap(),
     )
     .unwrap();

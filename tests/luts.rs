@@ -337,3 +337,99 @@ fn lut_apply_and_inverse_round_trip_every_channel() {
         .unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("does not exist"));
 }
+
+/// `lut apply` changes colour channels (R, G, B, Y, bare or in a layer)
+/// and copies alpha and data channels unchanged, unless --all-channels;
+/// the chromaticities tag is kept.
+#[test]
+fn lut_apply_leaves_alpha_and_data_channels_alone() {
+    use exr::prelude::*;
+    let d = tempfile::tempdir().unwrap();
+    let (w, h) = (8, 4);
+    let vals = |o: f32| -> Vec<f32> {
+        (0..w * h)
+            .map(|i| 0.3 + 0.6 * ((i as f32 + o) % 7.0) / 7.0)
+            .collect()
+    };
+    let names = [
+        "A",
+        "Z",
+        "diffuse.R",
+        "diffuse.G",
+        "diffuse.B",
+        "R",
+        "G",
+        "B",
+    ];
+    let chans: SmallVec<[AnyChannel<FlatSamples>; 4]> = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| AnyChannel::new(*n, FlatSamples::F32(vals(k as f32))))
+        .collect();
+    let src = d.path().join("t.exr");
+    let mut image = Image::from_layer(Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(chans),
+    ));
+    image.attributes.chromaticities = Some(exr::meta::attribute::Chromaticities {
+        red: Vec2(0.713, 0.293),
+        green: Vec2(0.165, 0.830),
+        blue: Vec2(0.128, 0.044),
+        white: Vec2(0.32168, 0.33767),
+    });
+    image.write().to_file(&src).unwrap();
+    let lut = common::root().join("luts/gamma22-lcd-1000.cube");
+    let run = |out: &Path, extra: &[&str]| -> String {
+        let o = Command::cargo_bin("l3d-hdr")
+            .unwrap()
+            .args(["lut", "apply"])
+            .arg(&src)
+            .arg("--lut")
+            .arg(&lut)
+            .arg("--inverse")
+            .arg("-o")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let read = |p: &Path| {
+        let img = read_first_flat_layer_from_file(p).unwrap();
+        let chroma = img.attributes.chromaticities;
+        let chans: Vec<(String, Vec<f32>)> = img
+            .layer_data
+            .channel_data
+            .list
+            .iter()
+            .map(|c| match &c.sample_data {
+                FlatSamples::F32(v) => (c.name.to_string(), v.clone()),
+                _ => panic!("float channels"),
+            })
+            .collect();
+        (chroma, chans)
+    };
+    let plain = d.path().join("plain.exr");
+    assert!(run(&plain, &[]).contains("6 channels"));
+    let all = d.path().join("all.exr");
+    assert!(run(&all, &["--all-channels"]).contains("8 channels"));
+    let (c0, a) = read(&src);
+    let (c1, b) = read(&plain);
+    let (_, c) = read(&all);
+    assert_eq!(c0, c1, "chromaticities kept");
+    for (((n, va), (_, vb)), (_, vc)) in a.iter().zip(&b).zip(&c) {
+        let data = n == "A" || n == "Z";
+        let drive = |v: f32| ((v - 0.001) / 0.999).powf(1.0 / 2.2);
+        for i in 0..va.len() {
+            let want = if data { va[i] } else { drive(va[i]) };
+            assert!((vb[i] - want).abs() < 2e-4, "{n}[{i}]: {} vs {want}", vb[i]);
+            assert!(
+                (vc[i] - drive(va[i])).abs() < 2e-4,
+                "--all-channels {n}[{i}]"
+            );
+        }
+    }
+}

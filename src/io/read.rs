@@ -253,8 +253,42 @@ fn chromaticities_of(c: &exr::meta::attribute::Chromaticities) -> crate::colour:
     }
 }
 
+/// OpenEXR luminance/chroma samples (interleaved `Y`, `RY`, `BY`, with
+/// `RY = (R - Y) / Y` and `BY = (B - Y) / Y`) to RGB in place, with the
+/// luminance weights of the file's chromaticities (Rec.709 when it has
+/// none), as OpenEXR's `RgbaYca` defines them.
+fn luma_chroma_to_rgb(
+    samples: &mut [f32],
+    chroma: Option<&crate::colour::Chromaticities>,
+) -> std::result::Result<(), String> {
+    let m = match chroma {
+        Some(c) => c
+            .rgb_to_xyz()
+            .map_err(|e| format!("its luminance/chroma channels need valid chromaticities: {e}"))?,
+        None => crate::colour::Chromaticities::from_array([
+            0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290,
+        ])
+        .rgb_to_xyz()?,
+    };
+    let (wr, wg, wb) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
+    for p in samples.chunks_exact_mut(3) {
+        let (y, ry, by) = (p[0] as f64, p[1] as f64, p[2] as f64);
+        let r = (ry + 1.0) * y;
+        let b = (by + 1.0) * y;
+        let g = (y - wr * r - wb * b) / wg;
+        p[0] = r as f32;
+        p[1] = g as f32;
+        p[2] = b as f32;
+    }
+    Ok(())
+}
+
 fn exr_err(path: &Path, e: exr::error::Error) -> Error {
     match e {
+        exr::error::Error::NotSupported(m) if m.contains("subsampling") => Error::Unsupported {
+            path: path.to_path_buf(),
+            reason: "subsampled channels (as luminance/chroma Y, RY, BY files store their chroma) are not supported; convert the file to full-resolution RGB".into(),
+        },
         exr::error::Error::NotSupported(m) => Error::Unsupported {
             path: path.to_path_buf(),
             reason: format!("OpenEXR feature not supported: {m}"),
@@ -274,6 +308,9 @@ fn pick_channels(names: &[String]) -> Option<Vec<String>> {
     let has = |n: &str| names.iter().any(|c| c == n);
     if has("R") && has("G") && has("B") {
         Some(vec!["R".into(), "G".into(), "B".into()])
+    } else if has("Y") && has("RY") && has("BY") {
+        // OpenEXR luminance/chroma: converted to RGB below.
+        Some(vec!["Y".into(), "RY".into(), "BY".into()])
     } else if has("Y") {
         Some(vec!["Y".into()])
     } else {
@@ -418,10 +455,15 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
                     rgb[3 * p..3 * p + 3].fill(*v);
                 }
             } else {
+                // R, G, B; or Y, RY, BY in that order, converted below.
                 for (p, v) in vals.iter().enumerate() {
                     rgb[3 * p + ci] = *v;
                 }
             }
+        }
+        if want[0] == "Y" && want.len() == 3 {
+            luma_chroma_to_rgb(&mut rgb, declared.as_ref())
+                .map_err(|e| Error::bad_input(path, e))?;
         }
         Ok(InputImage {
             width: w,

@@ -263,14 +263,17 @@ pub fn write_exr_pixels<const N: usize>(
     }
 }
 
-/// Rec.709 / sRGB primaries with a D65 white, for tagging outputs.
-pub fn rec709_chromaticities() -> exr::meta::attribute::Chromaticities {
+/// The EXR attribute for `c`, to tag outputs with their colourspace.
+pub fn exr_chromaticities(
+    c: &crate::colour::Chromaticities,
+) -> exr::meta::attribute::Chromaticities {
     use exr::math::Vec2;
+    let v = |p: [f64; 2]| Vec2(p[0] as f32, p[1] as f32);
     exr::meta::attribute::Chromaticities {
-        red: Vec2(0.64, 0.33),
-        green: Vec2(0.30, 0.60),
-        blue: Vec2(0.15, 0.06),
-        white: Vec2(0.3127, 0.3290),
+        red: v(c.red),
+        green: v(c.green),
+        blue: v(c.blue),
+        white: v(c.white),
     }
 }
 

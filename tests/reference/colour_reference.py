@@ -32,6 +32,11 @@ SPACES = {
 REL_TOL = 1e-4
 ABS_TOL = 1e-6
 D65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+# D65 as OpenColorIO's built-in transforms write it (four decimals), the
+# white the tool adapts tagged inputs to.
+D65_OCIO = np.array([0.3127, 0.3290])
+# The matrices are built in float64 on both sides.
+MATRIX_TOL = 1e-9
 
 
 def space(name):
@@ -98,7 +103,19 @@ def main():
         err = np.max(np.abs(got - want) / (ABS_TOL + REL_TOL * mag))
         n += src.shape[0]
         if err > worst[0]:
-            worst = (err, f"{c['src']} -> {c['dst']}")
+            worst = (err, f"{c.get('label', c['src'])} -> {c['dst']}")
+    for m in cases.get("matrices", []):
+        cs = primaries_space(m["primaries"])
+        want = cs.matrix_RGB_to_XYZ
+        wp = colour.xy_to_XYZ(cs.whitepoint)
+        cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(
+            wp, colour.xy_to_XYZ(D65_OCIO), transform="Bradford")
+        for key, ref in (("rgb_to_xyz", want), ("rgb_to_xyz_d65", cat @ want)):
+            got = np.asarray(m[key], float).reshape(3, 3)
+            err = np.max(np.abs(got - ref)) / MATRIX_TOL
+            n += 1
+            if err > worst[0]:
+                worst = (err, f"{key} of {m['label']}: got {got.tolist()}, want {ref.tolist()}")
     for name, got in cases["weights"].items():
         want = weights(name)
         err = np.max(np.abs(np.asarray(got) - want) / (ABS_TOL + REL_TOL * np.abs(want)))
