@@ -80,11 +80,13 @@ impl Banded {
     }
 
     /// The constant-stencil rows (diagnostics and tests).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn interior(&self) -> (usize, usize) {
         self.interior
     }
 
     /// Size of the matrix.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn n(&self) -> usize {
         self.n
     }
@@ -95,6 +97,7 @@ impl Banded {
     }
 
     /// Entry `M[p][q]` (zero outside the band).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn get(&self, p: usize, q: usize) -> f64 {
         let d = q as isize - p as isize;
         if d.unsigned_abs() > self.half {
@@ -177,6 +180,7 @@ impl Banded {
     }
 
     /// `dst += M v` by diagonals, the plain definition (tests).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn mul_add_vec_reference(&self, v: &[f64], dst: &mut [f64]) {
         let h = self.half as isize;
         for d in -h..=h {
@@ -192,6 +196,7 @@ impl Banded {
 
     /// Largest eigenvalue of a symmetric positive semi-definite banded
     /// matrix, by power iteration to a relative change below 1e-10.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn lambda_max_psd(&self) -> f64 {
         let n = self.n;
         if n == 0 {
@@ -386,6 +391,7 @@ impl Separable {
 
     /// The rows `p - half ..= p + half` (clipped to the image) that output
     /// row `p` reads.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn source_rows(&self, p: usize) -> std::ops::Range<usize> {
         p.saturating_sub(self.y.half)..(p + self.y.half + 1).min(self.y.n)
     }

@@ -2,53 +2,114 @@
 //! displays (Wetzstein et al. 2011, "Layered 3D"), with the forward model of
 //! `docs/model.md`.
 //!
-//! The pipeline, one module per stage (see `ARCHITECTURE.md`):
+//! # In memory
+//!
+//! [`decompose_image`] takes an image in linear light, a [`Display`] and
+//! [`Options`], and returns the layers' transmittances, the front layer's
+//! colour and the certificate of the solve:
+//!
+//! ```
+//! use l3d_hdr::{decompose_image, DisplayFile, LinearImage, Options};
+//!
+//! // A small HDR scene: a gradient with a bright bar, linear Rec.709.
+//! let (w, h) = (48, 32);
+//! let rgb: Vec<f32> = (0..w * h)
+//!     .flat_map(|p| {
+//!         let x = (p % w) as f32 / w as f32;
+//!         let v = 0.05 + 2.0 * x + if (x - 0.7).abs() < 0.05 { 20.0 } else { 0.0 };
+//!         [v, 0.9 * v, 0.8 * v]
+//!     })
+//!     .collect();
+//! let image = LinearImage::new(w, h, rgb)?;
+//! // Three printed films 36:1 overall, viewed over a 7x7 cone.
+//! let display = DisplayFile::preset("paper-hdr-3")?.resolve(&Default::default())?;
+//! let d = decompose_image(&image, &display, &Options::default())?;
+//!
+//! assert_eq!(d.layers.len(), 3);
+//! assert!(d.solver.converged); // proven within 0.1 % of the optimum
+//! let [red, _green, _blue] = d.render_view(&display, (0.0, 0.0));
+//! assert_eq!(red.len(), w * h);
+//! # Ok::<(), l3d_hdr::Error>(())
+//! ```
+//!
+//! # From files
+//!
+//! The command-line jobs are library functions too: [`pipeline::decompose`]
+//! (read, colour-manage, decompose, write layers, views and the report),
+//! [`compare::run`], [`sweep::run`], [`mtf::run`], [`calibrate::run`] and
+//! [`lut::apply_exr`]. `default-features = false` leaves out the
+//! command-line dependencies (clap, indicatif, env_logger).
+//!
+//! # The stages
+//!
+//! One module per stage, in the order the file job runs them:
 //!
 //! | stage | module |
 //! |---|---|
-//! | read the input image | [`io::read`] |
+//! | read the input image | `io::read` |
 //! | colour management (OpenColorIO) | [`colour`] |
-//! | luminance target, peak scaling, clipping | [`target`] |
+//! | luminance target, exposure, clipping | `target` |
 //! | display description and presets | [`display`] |
-//! | geometry of the viewing cone | [`model`] |
-//! | projector and normal operator | [`projector`], [`banded`] |
-//! | the tomographic solver | [`solver`] |
-//! | chrominance onto the front layer | [`chroma`] |
-//! | simulated views and error metrics | [`simulate`] |
+//! | geometry of the viewing cone | `model` |
+//! | projector and normal operator | `projector`, `banded` |
+//! | the tomographic solver and the heuristic | `solver` |
+//! | chrominance onto the front layer | `chroma` |
+//! | simulated views and error metrics | `simulate` |
+//! | the stages above, in memory | [`decomposition`] |
 //! | response LUTs (transmittance -> drive) | [`lut`] |
-//! | print preparation: DPI, marks, mirror, layout page | [`print`] |
-//! | writing layers, views and the report | [`io::write`], [`report`] |
+//! | print preparation: DPI, marks, mirror, layout page | `print` |
+//! | writing layers, views and the report | `io::write`, [`report`] |
 //! | the whole `decompose` job | [`pipeline`] |
-//! | MTF reports and the contrast-resolution chart | [`mtf`], [`plot`] |
+//! | MTF reports and the contrast-resolution chart | [`mtf`], `plot` |
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
-//! | LED backlights: grid, PSF, field, power | [`backlight`] |
+//! | LED backlights: grid, PSF, field, power | `backlight` |
 //! | optimum against heuristic, side by side | [`compare`] |
 //! | one display parameter swept over images | [`sweep`] |
+//!
+//! The unlinked stages are internal: the `internals` feature makes them
+//! public for this crate's own tests and benchmarks, with no stability
+//! promise.
 #![deny(unsafe_code)]
 
-pub mod backlight;
-pub mod banded;
+/// Internal stages: public with the `internals` feature (this crate's
+/// tests and benchmarks), crate-private otherwise.
+macro_rules! internal_mods {
+    ($($name:ident),* $(,)?) => {
+        $(
+            #[cfg(feature = "internals")]
+            #[doc(hidden)]
+            pub mod $name;
+            #[cfg(not(feature = "internals"))]
+            pub(crate) mod $name;
+        )*
+    };
+}
+
+internal_mods!(
+    backlight, banded, chroma, io, model, plot, print, projector, simulate, solver, target
+);
+
 pub mod calibrate;
-pub mod chroma;
 pub mod colour;
 pub mod compare;
+pub mod decomposition;
 pub mod display;
 pub mod error;
-pub mod io;
 pub mod lut;
-pub mod model;
 pub mod mtf;
 pub mod pipeline;
-pub mod plot;
-pub mod print;
-pub mod projector;
 pub mod report;
-pub mod simulate;
-pub mod solver;
 pub mod sweep;
-pub mod target;
 
+pub use decomposition::{decompose_image, Backlight, Decomposition, LinearImage, Options};
+pub use display::{Display, DisplayFile, DisplayOverrides};
 pub use error::{Error, Result};
+pub use io::write::ExrCompression;
+pub use io::SampleRule;
+pub use print::PrintOptions;
+pub use simulate::{ConeMetrics, ViewMetrics};
+pub use solver::{relative_gap, Method, Mode, SolveInfo, SolverParams};
+pub use target::PeakRule;
 
 /// Version of this tool, as written into reports.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

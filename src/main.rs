@@ -6,13 +6,65 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use l3d_hdr::colour::ColourSettings;
 use l3d_hdr::display::{DisplayOverrides, PRESETS};
-use l3d_hdr::io::SampleRule;
 use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource, Progress};
-use l3d_hdr::solver::SolverParams;
-use l3d_hdr::target::PeakRule;
+use l3d_hdr::PeakRule;
+use l3d_hdr::SampleRule;
+use l3d_hdr::SolverParams;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+
+/// A command-line mirror of a library enum, so that the library does not
+/// depend on clap: the same variants, converted with `From`.
+macro_rules! cli_enum {
+    ($(#[$doc:meta])* $cli:ident => $lib:path { $($(#[$vdoc:meta])* $v:ident),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+        enum $cli { $($(#[$vdoc])* $v),* }
+        impl From<$cli> for $lib {
+            fn from(c: $cli) -> Self {
+                match c { $($cli::$v => <$lib>::$v),* }
+            }
+        }
+    };
+}
+
+cli_enum!(CliSweepParam => l3d_hdr::sweep::SweepParam {
+    /// Number of layers (whole numbers >= 1).
+    Layers,
+    /// Uniform gap between layers, mm.
+    Gap,
+    /// LED pitch, mm (LED displays).
+    LedPitch,
+    /// PSF width, mm: Gaussian sigma or Lambertian height (LED displays).
+    PsfWidth,
+    /// Contrast of every layer (t_max kept).
+    Contrast,
+});
+cli_enum!(CliMethod => l3d_hdr::Method {
+    /// FISTA with adaptive restart.
+    Fista,
+    /// Projected L-BFGS.
+    Lbfgs,
+});
+cli_enum!(CliMode => l3d_hdr::Mode {
+    /// The optimum of the tomographic objective.
+    Tomographic,
+    /// The Seetzen-style heuristic.
+    Heuristic,
+});
+cli_enum!(CliCompression => l3d_hdr::ExrCompression {
+    /// Uncompressed.
+    None,
+    /// Run-length.
+    Rle,
+    /// zlib, one scanline per block.
+    Zips,
+    /// zlib, 16 scanlines per block.
+    Zip,
+    /// Wavelet and Huffman, 32 scanlines per block.
+    Piz,
+});
 
 #[derive(Parser)]
 #[command(
@@ -75,7 +127,7 @@ struct SweepArgs {
     images: Vec<PathBuf>,
     /// The display parameter to vary.
     #[arg(long, value_enum)]
-    param: l3d_hdr::sweep::SweepParam,
+    param: CliSweepParam,
     /// Its values, comma-separated.
     #[arg(
         long,
@@ -102,7 +154,7 @@ struct SweepArgs {
 fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     let cfg = l3d_hdr::sweep::SweepConfig {
         images: a.images.clone(),
-        param: a.param,
+        param: a.param.into(),
         values: a.values.clone(),
         job: DecomposeConfig {
             output_dir: a.output.clone(),
@@ -368,7 +420,7 @@ struct SharedArgs {
     require_convergence: bool,
     /// First-order method for stacked displays.
     #[arg(long, value_enum, default_value = "fista")]
-    method: l3d_hdr::solver::Method,
+    method: CliMethod,
     /// Start FISTA from the target split evenly over the layers, not from
     /// a solve of the same display at twice the pixel pitch (the default
     /// for frames of 128 px a side and up).
@@ -415,7 +467,7 @@ impl SharedArgs {
             solver.max_iterations = m;
         }
         solver.require_convergence = self.require_convergence;
-        solver.method = self.method;
+        solver.method = self.method.into();
         solver.coarse_start = !self.no_coarse_start;
         solver
     }
@@ -462,13 +514,13 @@ struct DecomposeArgs {
     /// the 32-bit float layers (PIZ packs them only 1.6x, at half the
     /// write time of a 4K frame), PIZ for the half-float views (3.1x).
     #[arg(long, value_enum, value_name = "C")]
-    exr_compression: Option<l3d_hdr::io::write::ExrCompression>,
+    exr_compression: Option<CliCompression>,
     /// Also write the solved problem as JSON (for reference solvers).
     #[arg(long, value_name = "FILE")]
     dump_problem: Option<PathBuf>,
     /// Decomposition: the tomographic optimum or the Seetzen-style heuristic.
     #[arg(long, value_enum, default_value = "tomographic")]
-    mode: l3d_hdr::solver::Mode,
+    mode: CliMode,
     /// Resample drive images to this printer resolution (dots per inch).
     #[arg(long, value_name = "DPI")]
     print_dpi: Option<f64>,
@@ -516,11 +568,11 @@ impl DecomposeArgs {
         DecomposeConfig {
             all_views: self.all_views,
             float_views: self.float_views,
-            exr_compression: self.exr_compression,
+            exr_compression: self.exr_compression.map(Into::into),
             dump_problem: self.dump_problem.clone(),
-            mode: self.mode,
+            mode: self.mode.into(),
             tile_px: self.tile,
-            print: l3d_hdr::print::PrintOptions {
+            print: l3d_hdr::PrintOptions {
                 dpi: self.print_dpi,
                 marks: self.marks,
                 mirror: self.mirror,
@@ -629,7 +681,7 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
                     Some(g) => format!(
                         "optimality {:.2e}, within {:.1e}",
                         st.optimality,
-                        l3d_hdr::solver::relative_gap(st.objective, g)
+                        l3d_hdr::relative_gap(st.objective, g)
                     ),
                     None => format!("optimality {:.2e}", st.optimality),
                 });
@@ -695,7 +747,7 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
             r.solver.iterations,
             r.objective,
             r.optimality,
-            if r.config.mode == l3d_hdr::solver::Mode::Heuristic {
+            if r.config.mode == l3d_hdr::Mode::Heuristic {
                 "heuristic, not an optimum"
             } else if r.solver.converged {
                 "converged"
@@ -765,7 +817,7 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
 }
 
 fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
-    use l3d_hdr::solver::Mode;
+    use l3d_hdr::Mode;
     let sweep_gap_mm = match &a.sweep {
         None => Vec::new(),
         Some(s) => {

@@ -5,15 +5,14 @@
 //! Everything that can be checked is checked before the output folder is
 //! touched, so a bad input or parameter writes nothing.
 
-use crate::chroma;
 use crate::colour::{self, Colour, ColourSettings, ColourSummary};
+use crate::decomposition::{solve_stages, Solved, StageEvent, Stages};
 use crate::display::{Display, DisplayFile, DisplayOverrides, DEFAULT_PRESET};
 use crate::error::{Error, Result};
 use crate::io::{self, write, ReadOptions, SampleRule};
 use crate::lut::{self, ResponseLut};
-use crate::model::Geometry;
 use crate::print::{self, PrintOptions};
-use crate::projector::{NormalOperator, Sample};
+use crate::projector::Sample;
 use crate::report::{
     BacklightReport, InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION,
 };
@@ -494,13 +493,6 @@ fn run_output_jobs(
     })
 }
 
-/// A solve's result: the whole image's (the solver's `f64` layers), or a
-/// tiled one's (`f32` layers, the rear mean).
-enum Solved {
-    Whole(solver::Decomposition),
-    Tiled(solver::tiled::TiledSolution),
-}
-
 /// What every output job of `decompose` reads.
 struct OutputContext<'a> {
     dir: &'a Path,
@@ -709,72 +701,34 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     // Everything is validated: now the output folder may be touched.
     write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
 
-    progress(Progress::Stage("solve"));
-    let t = Instant::now();
-    let geometry = Geometry::new(&display, w, h);
-    let bounds = Bounds::of_display(&display);
-    // Banded per axis: small whatever the image size.
-    let op = NormalOperator::new(geometry.clone());
-    let mut solved = match plan {
-        Some(plan) => Solved::Tiled(solver::tiled::solve(
-            &display,
-            &op,
-            &tgt.absorbance,
-            &cfg.solver,
-            &plan,
-            &mut |done, total| progress(Progress::Tiles { done, total }),
-            &mut |_| {},
-        )?),
-        _ => Solved::Whole(solver::decompose_luminance(
-            &display,
-            &op,
-            &tgt.absorbance,
-            cfg.mode,
-            &cfg.solver,
-            &mut |s| progress(Progress::Solver(*s)),
-        )?),
-    };
-    let (info, method) = match &solved {
-        Solved::Tiled(s) => (s.info.clone(), solver::tiled::METHOD),
-        Solved::Whole(s) => (s.info.clone(), s.method),
-    };
-    stage("solve", t, &mut timings);
-
-    // The image becomes the front layer's colour transmittance, in place.
-    progress(Progress::Stage("chroma"));
-    let t = Instant::now();
-    match &mut solved {
-        Solved::Tiled(s) => {
-            chroma::front_transmittance_in_place(
-                &mut front_t,
-                &s.rear_mean,
-                tgt.scale,
-                &display,
-                bounds[0],
-            );
-            s.rear_mean = Vec::new();
-        }
-        Solved::Whole(s) => chroma::front_transmittance_in_place(
-            &mut front_t,
-            &op.rear_view_mean(&s.rear_planes()),
-            tgt.scale,
-            &display,
-            bounds[0],
-        ),
-    }
-    stage("chroma", t, &mut timings);
-
-    progress(Progress::Stage("simulate"));
-    let t = Instant::now();
-    let metrics = match &solved {
-        Solved::Tiled(s) => {
-            let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();
-            simulate::cone_metrics(&geometry, &planes, &tgt.absorbance, &display)
-        }
-        Solved::Whole(s) => {
-            simulate::cone_metrics(&geometry, &s.planes(), &tgt.absorbance, &display)
-        }
-    };
+    // Solve, chroma and simulate: the stages the in-memory entry point
+    // runs too, timed as they report themselves.
+    let mut current: Option<(&'static str, Instant)> = None;
+    let stages = solve_stages(
+        &display,
+        &tgt,
+        &mut front_t,
+        cfg.mode,
+        &cfg.solver,
+        plan,
+        &mut |e| match e {
+            StageEvent::Stage(name) => {
+                if let Some((prev, t)) = current.replace((name, Instant::now())) {
+                    timings.insert(prev.to_string(), t.elapsed().as_secs_f64());
+                }
+                progress(Progress::Stage(name));
+            }
+            StageEvent::Solver(s) => progress(Progress::Solver(*s)),
+            StageEvent::Tiles { done, total } => progress(Progress::Tiles { done, total }),
+        },
+    )?;
+    let t = current.map_or_else(Instant::now, |(_, t)| t);
+    let Stages {
+        solved,
+        info,
+        method,
+        metrics,
+    } = stages;
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);

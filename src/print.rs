@@ -27,12 +27,15 @@ pub const MARGIN_MM: f64 = 6.0;
 pub struct PrintImage {
     pub width: usize,
     pub height: usize,
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub channels: usize,
     pub codes: Vec<u16>,
     /// Physical size of one output pixel, millimetres.
     pub pitch_mm: f64,
     /// Offset of the image area inside the output, pixels.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub image_origin: (usize, usize),
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub image_size: (usize, usize),
 }
 

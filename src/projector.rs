@@ -140,6 +140,7 @@ fn axis_sum(n: usize, a: Option<&[Interp1]>, b: &[Interp1]) -> Banded {
 pub struct NormalOperator {
     pub geometry: Geometry,
     /// `fsum[k] = sum_v S_kv` (maps layer `k` to the sum over views).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fsum: Vec<Separable>,
     /// `fsum_t[k] = fsum[k]^T` (maps one image to layer `k`).
     pub fsum_t: Vec<Separable>,
@@ -186,6 +187,7 @@ impl NormalOperator {
     }
 
     /// `P^T P a`, one image per layer.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn normal(&self, layers: &[&[f64]]) -> Vec<Vec<f64>> {
         let np = self.geometry.num_pixels();
         (0..layers.len())
@@ -221,6 +223,7 @@ impl NormalOperator {
     /// Upper bound on the largest eigenvalue of the rear block of `P^T P`
     /// (layers `1..`): `||[P_1 .. P_m]||^2 <= sum_k ||P_k||^2`, and
     /// `||P_k||^2 = lambda_max(Mx_kk) lambda_max(My_kk)` exactly.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn rear_lipschitz_bound(&self) -> f64 {
         (1..self.geometry.num_layers())
             .map(|k| self.h[k][k].x.lambda_max_psd() * self.h[k][k].y.lambda_max_psd())
@@ -367,6 +370,7 @@ impl RowSampler {
 
     /// Row `j` of view `(vx, vy)` of `planes` (summed absorbance), into
     /// `dst`; `scratch` is one row.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn view_row<T: Sample>(
         &self,
         planes: &[&[T]],

@@ -132,6 +132,7 @@ fn assemble(
 /// [`cone_metrics`] by its definition: every view rendered whole with
 /// [`Projector::forward_view`], then compared with the target. The slow
 /// reference of the tests.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn cone_metrics_reference(
     geometry: &Geometry,
     layers: &[&[f64]],

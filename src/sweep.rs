@@ -25,7 +25,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The display parameter a sweep varies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SweepParam {
     /// Number of layers (whole numbers >= 1).

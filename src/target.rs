@@ -163,6 +163,7 @@ impl PeakRule {
 
 /// The `p`-th percentile (0..=100) of `values`, linearly interpolated
 /// between ranks (rank `p/100 * (n-1)`, as numpy's default).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn percentile(values: &[f64], p: f64) -> f64 {
     percentile_in_place(&mut values.to_vec(), p)
 }

@@ -6,6 +6,7 @@ mod common;
 use l3d_hdr::colour::{Chromaticities, Colour, ColourSettings};
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn conversions_and_weights_match_colour_science() {
     let c = Colour::open(&ColourSettings::default()).unwrap();
     // A spread of pixels: greys, primaries, saturated and HDR values.

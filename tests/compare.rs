@@ -50,6 +50,7 @@ fn run_compare(preset: &str, out: &Path) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "needs Chromium (scripts/test runs it)"]
 fn compare_report_opens_in_headless_chromium() {
     let tmp = tempfile::tempdir().unwrap();
     for preset in ["led-lcd", "paper-hdr-3"] {

@@ -33,6 +33,7 @@ fn sample_luminance(name: &str) -> (Vec<f64>, usize, usize) {
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn auto_exposure_matches_a_brute_force_scan() {
     use rand::{Rng, SeedableRng};
     let display = DisplayFile::preset("paper-hdr-3")

@@ -23,6 +23,7 @@ fn shipped_luts() -> Vec<PathBuf> {
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn shipped_luts_match_colour_science() {
     let luts = shipped_luts();
     assert!(luts.len() >= 3, "{luts:?}");

@@ -52,16 +52,19 @@ fn run(downsample: &str, extra: &[&str], methods: &str) {
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn default_preset_matches_trf_at_32x16() {
     run("32", &[], "trf,lbfgsb");
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn default_preset_matches_lbfgsb_at_64x32() {
     run("16", &[], "lbfgsb");
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn median_peak_matches_trf_and_lbfgsb_at_32x16() {
     // A peak at the median leaves half the image inside the range: a
     // harder problem with many free pixels.

@@ -11,6 +11,7 @@ use assert_cmd::Command;
 use std::path::Path;
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn early_error_is_the_parallax_cancelling_rear_combination() {
     let d = tempfile::tempdir().unwrap();
     let prob = d.path().join("problem.json");

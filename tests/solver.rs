@@ -343,6 +343,7 @@ fn check_against_scipy(d: Display, w: usize, h: usize, methods: &str, seed: u64)
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn matches_scipy_trf_two_layers_3x3_views() {
     let d = display(
         "paper-hdr-2",
@@ -355,18 +356,21 @@ fn matches_scipy_trf_two_layers_3x3_views() {
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn matches_scipy_trf_three_layers_7x7_views() {
     let d = display("paper-hdr-3", DisplayOverrides::default());
     check_against_scipy(d, 24, 16, "trf,lbfgsb", 3);
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn matches_scipy_lbfgsb_three_layers_7x7_views_48x32() {
     let d = display("paper-hdr-3", DisplayOverrides::default());
     check_against_scipy(d, 48, 32, "lbfgsb", 4);
 }
 
 #[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn matches_scipy_dual_lcd() {
     let d = display(
         "dual-lcd",

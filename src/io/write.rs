@@ -114,7 +114,7 @@ impl ExrPrecision {
 /// PIZ: it packs the float layers only 1.6x (their mantissas are noise to
 /// its wavelet and Huffman stages, which then cost more than the rest of
 /// the write), the half views 3.1x at little cost (`docs/performance.md`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ExrCompression {
     /// Uncompressed.
@@ -127,6 +127,17 @@ pub enum ExrCompression {
     Zip,
     /// Wavelet and Huffman, 32 scanlines per block.
     Piz,
+}
+
+impl ExrCompression {
+    /// Every compression offered.
+    pub const ALL: [ExrCompression; 5] = [
+        ExrCompression::None,
+        ExrCompression::Rle,
+        ExrCompression::Zips,
+        ExrCompression::Zip,
+        ExrCompression::Piz,
+    ];
 }
 
 impl ExrCompression {
@@ -457,7 +468,6 @@ mod tests {
     /// file says which compression it holds.
     #[test]
     fn exr_round_trip_is_bit_exact() {
-        use clap::ValueEnum;
         use exr::prelude::*;
         let d = tempfile::tempdir().unwrap();
         let (w, h) = (37, 23);
@@ -471,7 +481,7 @@ mod tests {
             })
             .collect();
         let rev: Vec<f32> = data.iter().rev().copied().collect();
-        for &c in ExrCompression::value_variants() {
+        for c in ExrCompression::ALL {
             let p = d.path().join(format!("{c:?}.exr"));
             write_exr(
                 &p,

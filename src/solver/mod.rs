@@ -22,7 +22,7 @@ pub const METHOD: &str = "FISTA with adaptive restart on the rear layers, front 
 use serde::{Deserialize, Serialize};
 
 /// Which decomposition to compute.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The optimum of the tomographic objective (docs/model.md).

@@ -194,6 +194,7 @@ pub struct TiledSolution {
     /// ([`NormalOperator::rear_view_mean`]), for the front's colour.
     pub rear_mean: Vec<f32>,
     pub info: SolveInfo,
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub tiles: TiledInfo,
 }
 

@@ -111,7 +111,7 @@ fn default_step_gain() -> f64 {
 }
 
 /// The method [`solve`] uses on the rear layers.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// FISTA with adaptive restart, per-pixel steps from the rear block's
