@@ -29,7 +29,7 @@ use crate::display::Display;
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::model::Geometry;
-use crate::pipeline::{self, DecomposeConfig, Prepared, Progress};
+use crate::pipeline::{self, DecomposeConfig, Prepared, Progress, Stage};
 use crate::projector::{NormalOperator, Projector, RowSampler};
 use crate::solver::{self, Decomposition, Mode};
 use base64::Engine;
@@ -643,6 +643,39 @@ fn error_colour(t: f64) -> [u8; 3] {
     out
 }
 
+/// The page `compare.html` is made from: `{{name}}` marks a value.
+const REPORT_TEMPLATE: &str = include_str!("compare.html");
+
+/// `template` with every `{{name}}` replaced by its value. Every mark must
+/// have a value and every value a mark (checked, so that the template and
+/// the code cannot drift apart).
+fn fill_template(template: &str, values: &[(&str, String)]) -> String {
+    let mut out =
+        String::with_capacity(template.len() + values.iter().map(|(_, v)| v.len()).sum::<usize>());
+    let mut rest = template;
+    let mut used = vec![false; values.len()];
+    while let Some(at) = rest.find("{{") {
+        out.push_str(&rest[..at]);
+        let end = rest[at..]
+            .find("}}")
+            .map(|e| at + e)
+            .expect("an unclosed {{ in the report template");
+        let name = &rest[at + 2..end];
+        let k = values
+            .iter()
+            .position(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("the report template's {{{{{name}}}}} has no value"));
+        used[k] = true;
+        out.push_str(&values[k].1);
+        rest = &rest[end + 2..];
+    }
+    out.push_str(rest);
+    if let Some(k) = used.iter().position(|u| !u) {
+        panic!("the report template has no {{{{{}}}}}", values[k].0);
+    }
+    out
+}
+
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -663,17 +696,15 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let op = NormalOperator::new(geometry.clone());
     let projector = Projector::new(geometry);
     let mut runs = Vec::new();
-    for (mode, name) in [
-        (Mode::Tomographic, "solve tomographic"),
-        (Mode::Heuristic, "solve heuristic"),
-    ] {
-        progress(Progress::Stage(name));
+    for mode in [Mode::Tomographic, Mode::Heuristic] {
+        let stage = Stage::SolveMode(mode);
+        progress(Progress::Stage(stage));
         let t = Instant::now();
         runs.push(run_mode(&prep, &op, &projector, mode, cfg)?);
-        timings.insert(name.into(), t.elapsed().as_secs_f64());
+        timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
     }
 
-    progress(Progress::Stage("report"));
+    progress(Progress::Stage(Stage::Report));
     let t = Instant::now();
     let scale = prep.tgt.scale;
     let b = display.backlight_cd_m2;
@@ -861,62 +892,48 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         .map(|p| (p % 256) as f64 / 255.0 * emax)
         .collect();
     let bar_uri = preview(&bar, 1, 256, 16, &err_map).png_data_uri()?;
-    html.push_str(&format!(
-        r#"<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>l3d-hdr compare: {title}</title>
-<style>
-body{{font-family:sans-serif;margin:1.5em;color:#111;background:#fafafa}}
-figure{{display:inline-block;margin:0 .6em .8em 0;vertical-align:top}}
-figure img{{max-width:420px;width:100%;image-rendering:pixelated;border:1px solid #ccc}}
-figcaption{{font-size:.8em}}
-table{{border-collapse:collapse;font-size:.8em;margin:.5em 0}}
-td,th{{border:1px solid #bbb;padding:2px 6px;text-align:right}}
-.method{{font-size:.85em;color:#444}}
-</style>
-<script>
-window.__errors = [];
-window.addEventListener('error', function (e) {{ window.__errors.push(String(e.message)); }});
-(function () {{ var orig = console.error; console.error = function () {{ window.__errors.push(Array.prototype.join.call(arguments, ' ')); orig.apply(console, arguments); }}; }})();
-window.addEventListener('load', function () {{
-  var imgs = Array.prototype.slice.call(document.images);
-  var ok = imgs.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
-  document.body.setAttribute('data-images', String(imgs.length));
-  document.body.setAttribute('data-images-decoded', String(ok));
-  document.body.setAttribute('data-errors', String(window.__errors.length));
-}});
-</script></head><body>
-<h1>Optimum against heuristic: {title}</h1>
-<p>Display <b>{dname}</b>: {layers} layer(s){led}, {n}&times;{n} views over {fov}&deg;, range {range:.0}:1 ({black:.4} to {peak:.1} cd/m&sup2;). Image {w}&times;{h}; exposure {rule}: scale {scale:.4e}, clipped {lo:.3} % at black, {hi:.3} % at peak, clipping error {clip_err:.3e} nepers&sup2; per pixel ({zero:.3} % of pixels zero).</p>
-{summary}
-<h2>Target (tone-mapped for viewing)</h2>
-<figure><img alt="target" src="{target_uri}"><figcaption>target, clipped to the display range</figcaption></figure>
-<figure><img alt="error scale" src="{bar_uri}" style="height:16px"><figcaption>|log10 error| scale: 0 to {emax} (a factor {fac:.2})</figcaption></figure>
-{sections}
-<h2>Metrics</h2>
-<p>RMS log error in nepers; PSNR of log10 luminance with peak log10 of the range; PU21-PSNR on absolute cd/m&sup2; with the encoded display peak as peak; "&gt; thr": pixels whose |log10 error| exceeds {thr:.4}.</p>
-{table}
-</body></html>
-"#,
-        title = html_escape(&cfg.job.input.display().to_string()),
-        dname = html_escape(&display.name),
-        layers = display.num_layers(),
-        led = if display.led.is_some() {
-            " over an LED backlight"
-        } else {
-            ""
-        },
-        n = display.views_per_axis,
-        fov = display.fov_deg,
-        range = display.dynamic_range(),
-        black = black,
-        peak = peak,
-        rule = cfg.job.peak.label().replace("cd/m^2", "cd/m&sup2;"),
-        clip_err = prep.tgt.clipping_error,
-        zero = 100.0 * prep.tgt.zero_fraction,
-        lo = 100.0 * prep.tgt.clipped_low_fraction,
-        hi = 100.0 * prep.tgt.clipped_high_fraction,
-        fac = 10f64.powf(emax),
-        thr = cfg.threshold_log10,
+    html.push_str(&fill_template(
+        REPORT_TEMPLATE,
+        &[
+            ("title", html_escape(&cfg.job.input.display().to_string())),
+            ("dname", html_escape(&display.name)),
+            ("layers", display.num_layers().to_string()),
+            (
+                "led",
+                if display.led.is_some() {
+                    " over an LED backlight".into()
+                } else {
+                    String::new()
+                },
+            ),
+            ("n", display.views_per_axis.to_string()),
+            ("fov", display.fov_deg.to_string()),
+            ("range", format!("{:.0}", display.dynamic_range())),
+            ("black", format!("{black:.4}")),
+            ("peak", format!("{peak:.1}")),
+            ("w", w.to_string()),
+            ("h", h.to_string()),
+            ("rule", cfg.job.peak.label().replace("cd/m^2", "cd/m&sup2;")),
+            ("scale", format!("{scale:.4e}")),
+            (
+                "lo",
+                format!("{:.3}", 100.0 * prep.tgt.clipped_low_fraction),
+            ),
+            (
+                "hi",
+                format!("{:.3}", 100.0 * prep.tgt.clipped_high_fraction),
+            ),
+            ("clip_err", format!("{:.3e}", prep.tgt.clipping_error)),
+            ("zero", format!("{:.3}", 100.0 * prep.tgt.zero_fraction)),
+            ("summary", summary),
+            ("target_uri", target_uri),
+            ("bar_uri", bar_uri),
+            ("emax", emax.to_string()),
+            ("fac", format!("{:.2}", 10f64.powf(emax))),
+            ("sections", sections),
+            ("thr", format!("{:.4}", cfg.threshold_log10)),
+            ("table", table),
+        ],
     ));
     timings.insert("report".into(), t.elapsed().as_secs_f64());
 
@@ -955,6 +972,26 @@ window.addEventListener('load', function () {{
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_report_template_has_exactly_the_values_the_code_gives() {
+        assert_eq!(
+            fill_template(
+                "a {{x}} b {{y}}{{x}}",
+                &[("x", "1".into()), ("y", "<2>".into())]
+            ),
+            "a 1 b <2>1"
+        );
+        let unfilled =
+            std::panic::catch_unwind(|| fill_template("{{x}} {{z}}", &[("x", "1".into())]));
+        assert!(unfilled.is_err());
+        let unused = std::panic::catch_unwind(|| {
+            fill_template("{{x}}", &[("x", "1".into()), ("y", "2".into())])
+        });
+        assert!(unused.is_err());
+        // What ships carries no test hooks.
+        assert!(!REPORT_TEMPLATE.contains("<script"));
+    }
     use crate::display::DisplayFile;
 
     #[test]

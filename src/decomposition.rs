@@ -247,7 +247,7 @@ pub(crate) struct Stages {
 
 /// Events of [`solve_stages`], for progress reports.
 pub(crate) enum StageEvent<'a> {
-    Stage(&'static str),
+    Stage(crate::pipeline::Stage),
     Solver(&'a IterationState),
     Tiles { done: usize, total: usize },
 }
@@ -265,7 +265,7 @@ pub(crate) fn solve_stages(
     progress: &mut dyn FnMut(StageEvent),
 ) -> Result<Stages> {
     let (w, h) = (tgt.width, tgt.height);
-    progress(StageEvent::Stage("solve"));
+    progress(StageEvent::Stage(crate::pipeline::Stage::Solve));
     let geometry = Geometry::new(display, w, h);
     let bounds = Bounds::of_display(display);
     // Banded per axis: small whatever the image size.
@@ -295,7 +295,7 @@ pub(crate) fn solve_stages(
     };
 
     // The image becomes the front layer's colour transmittance, in place.
-    progress(StageEvent::Stage("chroma"));
+    progress(StageEvent::Stage(crate::pipeline::Stage::Chroma));
     match &mut solved {
         Solved::Tiled(s) => {
             chroma::front_transmittance_in_place(rgb, &s.rear_mean, tgt.scale, display, bounds[0]);
@@ -310,7 +310,7 @@ pub(crate) fn solve_stages(
         ),
     }
 
-    progress(StageEvent::Stage("simulate"));
+    progress(StageEvent::Stage(crate::pipeline::Stage::Simulate));
     let metrics = match &solved {
         Solved::Tiled(s) => {
             let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();

@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use l3d_hdr::colour::ColourSettings;
 use l3d_hdr::display::{DisplayOverrides, PRESETS};
-use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource, Progress};
+use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource, Progress, Stage};
 use l3d_hdr::PeakRule;
 use l3d_hdr::SampleRule;
 use l3d_hdr::SolverParams;
@@ -661,17 +661,17 @@ fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error
     )
     .expect("template")
     .progress_chars("=> ");
-    let mut mode = "";
+    let mut mode = None;
     let outcome = pipeline::decompose(&cfg, &mut |p| match p {
         Progress::Stage(s) => {
-            if s != "solve" && s != "write" {
+            if s != Stage::Solve && s != Stage::Write {
                 bar.set_style(ProgressStyle::default_spinner());
                 bar.set_message(s.to_string());
             }
-            mode = s;
+            mode = Some(s);
         }
         Progress::Solver(st) => {
-            if mode == "solve" && st.iteration == 1 {
+            if mode == Some(Stage::Solve) && st.iteration == 1 {
                 bar.set_style(solve_style.clone());
                 bar.set_length(st.max_iterations as u64);
             }

@@ -253,11 +253,53 @@ impl DecomposeConfig {
     }
 }
 
+/// The stages of a job, in the order they run; their names key the
+/// reports' `timings_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    ColourSetup,
+    Read,
+    Colour,
+    Target,
+    Solve,
+    /// One mode's solve in `compare`.
+    SolveMode(crate::solver::Mode),
+    Chroma,
+    Simulate,
+    Write,
+    Report,
+}
+
+impl Stage {
+    /// The stage's name, as progress messages and `timings_s` give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::ColourSetup => "colour setup",
+            Stage::Read => "read",
+            Stage::Colour => "colour",
+            Stage::Target => "target",
+            Stage::Solve => "solve",
+            Stage::SolveMode(crate::solver::Mode::Tomographic) => "solve tomographic",
+            Stage::SolveMode(crate::solver::Mode::Heuristic) => "solve heuristic",
+            Stage::Chroma => "chroma",
+            Stage::Simulate => "simulate",
+            Stage::Write => "write",
+            Stage::Report => "report",
+        }
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Progress reported to the caller (the library never prints).
 #[derive(Debug, Clone)]
 pub enum Progress {
     /// A stage begins.
-    Stage(&'static str),
+    Stage(Stage),
     /// One solver iteration.
     Solver(IterationState),
     /// Output files written so far.
@@ -316,7 +358,7 @@ pub fn prepare(
     }
 
     // Colour config and LUTs first: a bad name fails before any decoding.
-    progress(Progress::Stage("colour setup"));
+    progress(Progress::Stage(Stage::ColourSetup));
     let colour = Colour::open(&cfg.colour)?;
     let working = colour.working_space(&cfg.colour)?;
     if cfg.colour.input_colourspace.is_some() {
@@ -328,7 +370,7 @@ pub fn prepare(
         .map(|l| ResponseLut::for_layer(l.lut.as_deref()))
         .collect::<Result<_>>()?;
 
-    progress(Progress::Stage("read"));
+    progress(Progress::Stage(Stage::Read));
     let t = Instant::now();
     let read_opts = ReadOptions {
         part: cfg.part.clone(),
@@ -357,7 +399,7 @@ pub fn prepare(
     let mut img = original.into_downsampled(cfg.downsample);
     stage("read", t, timings);
 
-    progress(Progress::Stage("colour"));
+    progress(Progress::Stage(Stage::Colour));
     let t = Instant::now();
     let input_space = colour.input_space(
         &cfg.colour,
@@ -378,7 +420,7 @@ pub fn prepare(
     let y = colour::luminance(&img.rgb, weights);
     stage("colour", t, timings);
 
-    progress(Progress::Stage("target"));
+    progress(Progress::Stage(Stage::Target));
     let t = Instant::now();
     let (w, h) = (img.width, img.height);
     let tgt = target::build(&y, w, h, &display, cfg.peak)?;
@@ -703,7 +745,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
 
     // Solve, chroma and simulate: the stages the in-memory entry point
     // runs too, timed as they report themselves.
-    let mut current: Option<(&'static str, Instant)> = None;
+    let mut current: Option<(Stage, Instant)> = None;
     let stages = solve_stages(
         &display,
         &tgt,
@@ -712,11 +754,11 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         &cfg.solver,
         plan,
         &mut |e| match e {
-            StageEvent::Stage(name) => {
-                if let Some((prev, t)) = current.replace((name, Instant::now())) {
-                    timings.insert(prev.to_string(), t.elapsed().as_secs_f64());
+            StageEvent::Stage(stage) => {
+                if let Some((prev, t)) = current.replace((stage, Instant::now())) {
+                    timings.insert(prev.name().to_string(), t.elapsed().as_secs_f64());
                 }
-                progress(Progress::Stage(name));
+                progress(Progress::Stage(stage));
             }
             StageEvent::Solver(s) => progress(Progress::Solver(*s)),
             StageEvent::Tiles { done, total } => progress(Progress::Tiles { done, total }),
@@ -744,7 +786,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     stage("simulate", t, &mut timings);
 
     let t = Instant::now();
-    progress(Progress::Stage("write"));
+    progress(Progress::Stage(Stage::Write));
     let dir = &cfg.output_dir;
     let dump = cfg.dump_problem.as_ref().map(|p| {
         (

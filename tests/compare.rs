@@ -32,6 +32,21 @@ fn chromium(profile: &Path) -> std::process::Command {
     c
 }
 
+/// Recorded at load on <body>: images, images decoded, script and console
+/// errors.
+const HOOK: &str = r#"<script>
+window.__errors = [];
+window.addEventListener('error', function (e) { window.__errors.push(String(e.message)); });
+(function () { var orig = console.error; console.error = function () { window.__errors.push(Array.prototype.join.call(arguments, ' ')); orig.apply(console, arguments); }; })();
+window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
+  document.body.setAttribute('data-images', String(imgs.length));
+  document.body.setAttribute('data-images-decoded', String(ok));
+  document.body.setAttribute('data-errors', String(window.__errors.length));
+});
+</script>"#;
+
 fn run_compare(preset: &str, out: &Path) -> serde_json::Value {
     let o = bin()
         .args(["compare", "-q", "--preset", preset, "--downsample", "8"])
@@ -84,10 +99,18 @@ fn compare_report_opens_in_headless_chromium() {
         }
 
         // Headless Chromium: every image decoded, no script or console
-        // error (the page records both on its <body> at load).
-        let html = out.join("compare.html");
-        let text = std::fs::read_to_string(&html).unwrap();
+        // error. The report ships without scripts; a copy with a hook that
+        // records both on its <body> at load is what the browser opens.
+        let shipped = out.join("compare.html");
+        let text = std::fs::read_to_string(&shipped).unwrap();
         assert!(!text.contains("src=\"http") && !text.contains("src=\"file"));
+        assert!(!text.contains("<script"), "the shipped page has a script");
+        let html = out.join("compare-hooked.html");
+        std::fs::write(
+            &html,
+            text.replacen("</head>", &format!("{HOOK}</head>"), 1),
+        )
+        .unwrap();
         let dom = chromium(&tmp.path().join(format!("profile-dom-{preset}")))
             .arg("--dump-dom")
             .arg(format!("file://{}", html.display()))
