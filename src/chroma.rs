@@ -6,19 +6,10 @@
 
 use crate::display::Display;
 use crate::projector::{NormalOperator, Sample};
-use crate::solver::Bounds;
+use crate::display::Bounds;
 use rayon::prelude::*;
 
-/// Front-layer absorbance for one channel's target absorbance `target_c`,
-/// given the rear layers' mean view `rear_mean` (see
-/// [`NormalOperator::rear_view_mean`]).
-pub fn front_channel(target_c: &[f64], rear_mean: &[f64], front: Bounds) -> Vec<f64> {
-    target_c
-        .iter()
-        .zip(rear_mean)
-        .map(|(&t, &m)| front.clamp(t - m))
-        .collect()
-}
+pub use crate::solver::front::front_channel;
 
 /// Front absorbance for every channel: `targets[c]` is channel `c`'s `A*`.
 pub fn front_layers(

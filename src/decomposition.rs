@@ -230,6 +230,48 @@ pub fn decompose_image(
     })
 }
 
+/// The stages of a job, in the order they run; their names key the
+/// reports' `timings_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    ColourSetup,
+    Read,
+    Colour,
+    Target,
+    Solve,
+    /// One mode's solve in `compare`.
+    SolveMode(crate::solver::Mode),
+    Chroma,
+    Simulate,
+    Write,
+    Report,
+}
+
+impl Stage {
+    /// The stage's name, as progress messages and `timings_s` give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::ColourSetup => "colour setup",
+            Stage::Read => "read",
+            Stage::Colour => "colour",
+            Stage::Target => "target",
+            Stage::Solve => "solve",
+            Stage::SolveMode(crate::solver::Mode::Tomographic) => "solve tomographic",
+            Stage::SolveMode(crate::solver::Mode::Heuristic) => "solve heuristic",
+            Stage::Chroma => "chroma",
+            Stage::Simulate => "simulate",
+            Stage::Write => "write",
+            Stage::Report => "report",
+        }
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A solve's result: the whole image's (the solver's `f64` layers), or a
 /// tiled one's (`f32` layers, the rear mean).
 pub(crate) enum Solved {
@@ -247,7 +289,7 @@ pub(crate) struct Stages {
 
 /// Events of [`solve_stages`], for progress reports.
 pub(crate) enum StageEvent<'a> {
-    Stage(crate::pipeline::Stage),
+    Stage(Stage),
     Solver(&'a IterationState),
     Tiles { done: usize, total: usize },
 }
@@ -265,7 +307,7 @@ pub(crate) fn solve_stages(
     progress: &mut dyn FnMut(StageEvent),
 ) -> Result<Stages> {
     let (w, h) = (tgt.width, tgt.height);
-    progress(StageEvent::Stage(crate::pipeline::Stage::Solve));
+    progress(StageEvent::Stage(Stage::Solve));
     let geometry = Geometry::new(display, w, h);
     let bounds = Bounds::of_display(display);
     // Banded per axis: small whatever the image size.
@@ -295,7 +337,7 @@ pub(crate) fn solve_stages(
     };
 
     // The image becomes the front layer's colour transmittance, in place.
-    progress(StageEvent::Stage(crate::pipeline::Stage::Chroma));
+    progress(StageEvent::Stage(Stage::Chroma));
     match &mut solved {
         Solved::Tiled(s) => {
             chroma::front_transmittance_in_place(rgb, &s.rear_mean, tgt.scale, display, bounds[0]);
@@ -310,7 +352,7 @@ pub(crate) fn solve_stages(
         ),
     }
 
-    progress(StageEvent::Stage(crate::pipeline::Stage::Simulate));
+    progress(StageEvent::Stage(Stage::Simulate));
     let metrics = match &solved {
         Solved::Tiled(s) => {
             let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();

@@ -633,6 +633,68 @@ impl Display {
     }
 }
 
+/// Box bounds on one layer's absorbance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Lowest absorbance `-ln t_max`.
+    pub lo: f64,
+    /// Highest absorbance `-ln t_min`.
+    pub hi: f64,
+}
+
+impl Bounds {
+    /// The absorbance bounds of every layer of `display`, front first.
+    pub fn of_display(display: &Display) -> Vec<Bounds> {
+        display
+            .layers
+            .iter()
+            .map(|l| {
+                let (lo, hi) = l.absorbance_bounds();
+                Bounds { lo, hi }
+            })
+            .collect()
+    }
+
+    /// Clamp one absorbance.
+    #[inline]
+    pub fn clamp(&self, a: f64) -> f64 {
+        a.max(self.lo).min(self.hi)
+    }
+
+    /// `a` clamped and stored as `f32`: the nearest `f32`, moved one step
+    /// inwards where rounding put it outside the box (so that stored
+    /// layers stay feasible).
+    #[inline]
+    pub fn store_f32(&self, a: f64) -> f32 {
+        let r = self.clamp(a) as f32;
+        if (r as f64) < self.lo {
+            r.next_up()
+        } else if (r as f64) > self.hi {
+            r.next_down()
+        } else {
+            r
+        }
+    }
+
+    /// One pixel's term of the Frank-Wolfe duality gap of a convex
+    /// function over this box, at `a` with gradient `g`:
+    /// `max over x in [lo, hi] of g (a - x) = (a - lo) g+ + (hi - a) g-`.
+    /// Summed over the pixels it bounds `J(a) - min J` from above
+    /// (convexity: `J(x) >= J(a) + g . (x - a)`); it is zero exactly at the
+    /// optimum (where `g = 0` off the bounds and points outwards on them),
+    /// and infinite where an unbounded side is downhill.
+    #[inline(always)]
+    pub fn gap_term(&self, a: f64, g: f64) -> f64 {
+        if g > 0.0 {
+            (a - self.lo) * g
+        } else if g < 0.0 {
+            (a - self.hi) * g
+        } else {
+            0.0
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

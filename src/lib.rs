@@ -86,12 +86,14 @@ macro_rules! internal_mods {
 }
 
 internal_mods!(
-    backlight, banded, chroma, io, model, plot, print, projector, simulate, solver, target
+    backlight, banded, chroma, io, memory, metrics, model, plot, print, projector, simulate,
+    solver, target,
 );
 
 pub mod calibrate;
 pub mod colour;
 pub mod compare;
+pub mod config;
 pub mod decomposition;
 pub mod display;
 pub mod error;

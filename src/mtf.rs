@@ -11,10 +11,10 @@
 //! largest modulation is the display's full range, `m_max = (peak - black)
 //! / (peak + black)`; `--modulation` gives fractions of it.
 
+use crate::config::DisplaySource;
 use crate::display::{Display, DisplayOverrides};
 use crate::error::{Error, Result};
 use crate::model::Geometry;
-use crate::pipeline::DisplaySource;
 use crate::projector::{NormalOperator, Projector};
 use crate::solver::{self, Mode, SolverParams};
 use serde::{Deserialize, Serialize};
@@ -310,6 +310,39 @@ pub fn measure(
     Ok((display, curves))
 }
 
+/// Write `curves` as an SVG and a PNG plot. Both go through temporary
+/// names and are renamed when complete.
+fn mtf_plots(
+    svg: &std::path::Path,
+    png: &std::path::Path,
+    curves: &[MtfCurve],
+    title: &str,
+) -> Result<()> {
+    use crate::plot::{line_plots, Frame, Series};
+    let series: Vec<Series> = curves
+        .iter()
+        .map(|c| Series {
+            label: c.label.clone(),
+            points: c
+                .points
+                .iter()
+                .map(|p| (p.cycles_per_mm, p.mtf_mean))
+                .collect(),
+        })
+        .collect();
+    line_plots(
+        svg,
+        png,
+        &series,
+        &Frame {
+            title,
+            x_desc: "spatial frequency (cycles/mm)",
+            y_desc: "MTF (achieved / target contrast), cone mean",
+            y_range: Some((0.0, 1.1)),
+        },
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -468,7 +501,7 @@ pub fn run(
         .filter(|c| c.orientation == Orientation::Horizontal)
         .cloned()
         .collect();
-    crate::plot::mtf_plots(
+    mtf_plots(
         &dir.join("mtf.svg"),
         &dir.join("mtf.png"),
         &horizontal,

@@ -5,11 +5,11 @@
 //! Everything that can be checked is checked before the output folder is
 //! touched, so a bad input or parameter writes nothing.
 
-use crate::colour::{self, Colour, ColourSettings, ColourSummary};
+use crate::colour::{self, Colour, ColourSummary};
 use crate::decomposition::{solve_stages, Solved, StageEvent, Stages};
-use crate::display::{Display, DisplayFile, DisplayOverrides, DEFAULT_PRESET};
+use crate::display::Display;
 use crate::error::{Error, Result};
-use crate::io::{self, write, ReadOptions, SampleRule};
+use crate::io::{self, write, ReadOptions};
 use crate::lut::{self, ResponseLut};
 use crate::print::{self, PrintOptions};
 use crate::projector::Sample;
@@ -17,283 +17,20 @@ use crate::report::{
     BacklightReport, InputSummary, Report, TargetSummary, ToolInfo, REPORT_VERSION,
 };
 use crate::simulate;
-use crate::solver::{self, Bounds, IterationState, SolverParams};
-use crate::target::{self, PeakRule};
+use crate::solver::{self, Bounds, IterationState};
+use crate::target;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Where the display description comes from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DisplaySource {
-    Preset(String),
-    File(PathBuf),
-}
-
-impl Default for DisplaySource {
-    fn default() -> Self {
-        DisplaySource::Preset(DEFAULT_PRESET.into())
-    }
-}
-
-impl DisplaySource {
-    /// Load, override and validate.
-    pub fn resolve(&self, overrides: &DisplayOverrides) -> Result<Display> {
-        let file = match self {
-            DisplaySource::Preset(n) => DisplayFile::preset(n)?,
-            DisplaySource::File(p) => DisplayFile::read(p)?,
-        };
-        file.resolve(overrides)
-    }
-}
-
-/// Everything a `decompose` run needs; written into the report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DecomposeConfig {
-    pub input: PathBuf,
-    pub output_dir: PathBuf,
-    pub display: DisplaySource,
-    pub overrides: DisplayOverrides,
-    pub colour: ColourSettings,
-    pub peak: PeakRule,
-    pub solver: SolverParams,
-    /// EXR part to read.
-    pub part: Option<String>,
-    pub sample_rule: SampleRule,
-    /// Memory budget, MiB.
-    pub max_memory_mib: u64,
-    /// Write into a non-empty output folder.
-    pub force: bool,
-    /// Integer box-downsampling before the solve (1 = none).
-    pub downsample: usize,
-    /// Write every view of the cone, not only the centre and corners.
-    pub all_views: bool,
-    /// Write the views as 32-bit float EXRs instead of half floats (which
-    /// are used only when every value fits half's normal range).
-    #[serde(default)]
-    pub float_views: bool,
-    /// Compression of every EXR written; `None`: none for float samples
-    /// (the layers), PIZ for half (the views), by
-    /// [`write::ExrCompression::chosen`].
-    #[serde(default)]
-    pub exr_compression: Option<write::ExrCompression>,
-    /// Also write the solved problem (geometry, bounds, target) as JSON for
-    /// the independent reference solvers.
-    pub dump_problem: Option<PathBuf>,
-    /// Tomographic optimum or the Seetzen-style heuristic.
-    #[serde(default)]
-    pub mode: solver::Mode,
-    /// Printer resolution, registration marks, mirroring of drive images.
-    #[serde(default)]
-    pub print: PrintOptions,
-    /// Solve in tiles with this core size (pixels) whatever the memory
-    /// budget; `None` tiles only when the solver would exceed the budget.
-    #[serde(default)]
-    pub tile_px: Option<usize>,
-}
-
-impl Default for DecomposeConfig {
-    fn default() -> Self {
-        Self {
-            input: PathBuf::new(),
-            output_dir: PathBuf::from("out"),
-            display: DisplaySource::default(),
-            overrides: DisplayOverrides::default(),
-            colour: ColourSettings::default(),
-            peak: PeakRule::default(),
-            solver: SolverParams::default(),
-            part: None,
-            sample_rule: SampleRule::default(),
-            max_memory_mib: default_max_memory_mib(),
-            force: false,
-            downsample: 1,
-            all_views: false,
-            float_views: false,
-            exr_compression: None,
-            dump_problem: None,
-            print: PrintOptions::default(),
-            mode: solver::Mode::default(),
-            tile_px: None,
-        }
-    }
-}
-
-/// Half of the machine's physical memory (8 GiB when it cannot be read).
-pub fn default_max_memory_mib() -> u64 {
-    let total_kib = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemTotal:"))
-                .and_then(|l| {
-                    l.split_whitespace()
-                        .nth(1)
-                        .and_then(|v| v.parse::<u64>().ok())
-                })
-        })
-        .unwrap_or(16 << 20);
-    total_kib / 1024 / 2
-}
-
-/// Bytes an untiled job holds per pixel for `layers` planes besides the
-/// solver's state (input, target, layers, front colour, outputs being
-/// written). Measured: a 2048x2048 frame with 3 layers peaked at 634 MiB
-/// with 112 here (before tiled jobs got their own, leaner accounting); 128
-/// leaves a margin.
-pub fn pipeline_bytes_per_pixel(layers: usize) -> u64 {
-    (8 * layers + 104) as u64
-}
-
-/// Bytes a tiled job holds per pixel during its solve, besides one tile's
-/// solver state: the working-space image (12, `f32` RGB), the target (8)
-/// and the rear layers (4 each, `f32`), with 8 of margin.
-pub fn tiled_solve_bytes_per_pixel(layers: usize) -> u64 {
-    (4 * layers + 24) as u64
-}
-
-/// A tiled job's peak per pixel outside its solve: reading (the file's
-/// channels and the image), then after the solve the image turned front
-/// colour (12), the layers (4 each), and the largest output being written
-/// (the front layer's four `f32` channels, 16; the target is dropped
-/// first), with 4 of margin.
-pub fn tiled_job_bytes_per_pixel(layers: usize) -> u64 {
-    (4 * layers + 32) as u64
-}
-
-/// Bytes the tomographic solver's state takes per solved pixel (iterates,
-/// momentum, gradients, `H a`, `P^T A*` for every plane).
-pub fn solver_bytes_per_pixel(layers: usize) -> u64 {
-    (40 * layers + 40) as u64
-}
-
-/// Everything per pixel for an untiled job.
-pub fn bytes_per_pixel(layers: usize) -> u64 {
-    pipeline_bytes_per_pixel(layers) + solver_bytes_per_pixel(layers)
-}
-
-/// An explicit `--tile` must fit the job: the tomographic mode of a
-/// stacked display.
-fn check_tile_request(cfg: &DecomposeConfig, display: &Display) -> Result<()> {
-    if cfg.tile_px.is_none() {
-        return Ok(());
-    }
-    if cfg.mode != solver::Mode::Tomographic {
-        return Err(Error::param(
-            "--tile applies to the tomographic mode (the heuristic is local and needs no tiles)",
-        ));
-    }
-    if display.led.is_some() {
-        return Err(Error::param(
-            "--tile: tiled solving covers stacked displays; an LED backlight couples the whole image",
-        ));
-    }
-    Ok(())
-}
-
-/// Whether and how to tile the solve of a `w x h` image within
-/// `budget_mib`: `Ok(None)` when the untiled solve fits (or tiling does
-/// not apply: heuristic mode, LED backlights), the plan otherwise.
-pub fn tile_plan(
-    cfg: &DecomposeConfig,
-    display: &Display,
-    w: usize,
-    h: usize,
-) -> Result<Option<solver::tiled::TilePlan>> {
-    check_tile_request(cfg, display)?;
-    if let Some(core) = cfg.tile_px {
-        return solver::tiled::TilePlan::new(core).map(Some);
-    }
-    if cfg.mode != solver::Mode::Tomographic || display.led.is_some() {
-        return Ok(None);
-    }
-    let planes = display.num_planes();
-    let np = (w * h) as u64;
-    let budget = cfg.max_memory_mib << 20;
-    if np * bytes_per_pixel(planes) <= budget {
-        return Ok(None);
-    }
-    let too_large = |needed: u64| Error::TooLarge {
-        what: format!("a {w}x{h} image, even solved in the smallest tiles,"),
-        needed_mib: needed >> 20,
-        limit_mib: cfg.max_memory_mib,
-    };
-    let outside = np * tiled_job_bytes_per_pixel(planes);
-    if outside > budget {
-        return Err(too_large(outside));
-    }
-    let left = budget.saturating_sub(np * tiled_solve_bytes_per_pixel(planes));
-    solver::tiled::TilePlan::for_region_pixels(left / solver_bytes_per_pixel(planes))
-        .map(Some)
-        .ok_or_else(|| {
-            too_large(
-                np * tiled_solve_bytes_per_pixel(planes)
-                    + (4 * solver::tiled::DEFAULT_BLEND_PX + 2 * solver::tiled::DEFAULT_HALO_PX)
-                        .pow(2) as u64
-                        * solver_bytes_per_pixel(planes),
-            )
-        })
-}
-
-impl DecomposeConfig {
-    pub fn validate(&self) -> Result<()> {
-        if self.downsample == 0 {
-            return Err(Error::param("downsample factor must be >= 1, got 0"));
-        }
-        if self.max_memory_mib == 0 {
-            return Err(Error::param("memory limit must be > 0 MiB, got 0"));
-        }
-        if let Some(t) = self.tile_px {
-            solver::tiled::TilePlan::new(t)?;
-        }
-        self.peak.validate()?;
-        self.print.validate()?;
-        self.solver.validate()
-    }
-}
-
-/// The stages of a job, in the order they run; their names key the
-/// reports' `timings_s`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stage {
-    ColourSetup,
-    Read,
-    Colour,
-    Target,
-    Solve,
-    /// One mode's solve in `compare`.
-    SolveMode(crate::solver::Mode),
-    Chroma,
-    Simulate,
-    Write,
-    Report,
-}
-
-impl Stage {
-    /// The stage's name, as progress messages and `timings_s` give it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Stage::ColourSetup => "colour setup",
-            Stage::Read => "read",
-            Stage::Colour => "colour",
-            Stage::Target => "target",
-            Stage::Solve => "solve",
-            Stage::SolveMode(crate::solver::Mode::Tomographic) => "solve tomographic",
-            Stage::SolveMode(crate::solver::Mode::Heuristic) => "solve heuristic",
-            Stage::Chroma => "chroma",
-            Stage::Simulate => "simulate",
-            Stage::Write => "write",
-            Stage::Report => "report",
-        }
-    }
-}
-
-impl std::fmt::Display for Stage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+pub use crate::config::{default_max_memory_mib, DecomposeConfig, DisplaySource};
+pub use crate::decomposition::Stage;
+use crate::memory::check_tile_request;
+pub use crate::memory::{
+    bytes_per_pixel, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,
+    tiled_job_bytes_per_pixel, tiled_solve_bytes_per_pixel,
+};
 
 /// Progress reported to the caller (the library never prints).
 #[derive(Debug, Clone)]

@@ -1,10 +1,10 @@
-//! Plots (plotters): MTF curves and design sweeps as SVG and PNG, with
-//! labelled axes, units, a legend and a title naming the display. Text in PNGs is drawn with the
+//! Line plots (plotters), for MTF curves and design sweeps, as SVG and
+//! PNG, with labelled axes, units, a legend and a title naming the
+//! display. Text in PNGs is drawn with the
 //! DejaVu Sans font embedded by the `dejavu` crate, so no system font is
 //! needed.
 
 use crate::error::{Error, Result};
-use crate::mtf::MtfCurve;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -116,33 +116,6 @@ where
         .draw()
         .map_err(|e| e.to_string())?;
     root.present().map_err(|e| e.to_string())
-}
-
-/// Write `curves` as an SVG and a PNG plot. Both go through temporary
-/// names and are renamed when complete.
-pub fn mtf_plots(svg: &Path, png: &Path, curves: &[MtfCurve], title: &str) -> Result<()> {
-    let series: Vec<Series> = curves
-        .iter()
-        .map(|c| Series {
-            label: c.label.clone(),
-            points: c
-                .points
-                .iter()
-                .map(|p| (p.cycles_per_mm, p.mtf_mean))
-                .collect(),
-        })
-        .collect();
-    line_plots(
-        svg,
-        png,
-        &series,
-        &Frame {
-            title,
-            x_desc: "spatial frequency (cycles/mm)",
-            y_desc: "MTF (achieved / target contrast), cone mean",
-            y_range: Some((0.0, 1.1)),
-        },
-    )
 }
 
 /// Write `series` as an SVG and a PNG line plot, each through a temporary

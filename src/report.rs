@@ -67,7 +67,7 @@ pub struct Report {
     pub tool: ToolInfo,
     /// The run's full configuration (rerun with `--config report.json`'s
     /// `config` section or by the same flags).
-    pub config: crate::pipeline::DecomposeConfig,
+    pub config: crate::config::DecomposeConfig,
     /// The effective display, as a loadable display file.
     pub display: DisplayFile,
     pub input: InputSummary,

@@ -4,16 +4,16 @@
 //! Every (image, value) pair is a full run: the display is resolved with
 //! the value applied, the target is rebuilt for that display's range
 //! (docs/model.md "Target"), then both modes solve it and are scored over the
-//! cone with [`crate::compare::cone_stats`]. Writes `sweep.csv`,
+//! cone with [`crate::metrics::cone_stats`]. Writes `sweep.csv`,
 //! `sweep.json` and `sweep.svg`/`sweep.png` (PSNR of log10 luminance over
 //! the cone against the parameter, one line per mode and image, or per
 //! mode averaged over the images when there are more than four; a PSNR
 //! above 150 dB, a reproduction exact to rounding, is left off the plot).
 
-use crate::compare::{self, ErrorStats};
 use crate::display::{Display, DisplayOverrides};
 use crate::error::{Error, Result};
 use crate::io::write;
+use crate::metrics::{self, ErrorStats};
 use crate::model::Geometry;
 use crate::pipeline::{self, DecomposeConfig, Progress};
 use crate::plot::{self, Frame, Series};
@@ -189,7 +189,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                     &mut |_| {},
                 )?;
                 let time_s = t.elapsed().as_secs_f64();
-                let (cone, _) = compare::cone_stats(
+                let (cone, _) = metrics::cone_stats(
                     d,
                     &proj,
                     &s.planes(),

@@ -1420,3 +1420,45 @@ fn luminance_chroma_exr_is_converted_not_read_as_grey() {
     let fbl = exr_channel(&d.path().join("out-yc/layer-0.exr"), "B");
     assert!(fr.iter().zip(&fbl).any(|(r, b)| (r - b).abs() > 0.05));
 }
+
+/// The library's in-memory entry point and the file job run the same
+/// stages: on the same pixels they give the same layers, bit for bit, and
+/// the same objective.
+#[test]
+fn decompose_image_gives_what_the_file_job_writes() {
+    use l3d_hdr::{decompose_image, DisplayFile, DisplayOverrides, LinearImage, Options};
+    let d = tempfile::tempdir().unwrap();
+    let src = d.path().join("in.exr");
+    write_exr_rgb(&src, W, H, Compression::ZIP16, false, false, false);
+    let r = decompose_ok(&src, &d.path().join("out"), FAST);
+    let rgb: Vec<f32> = pattern(W, H).into_iter().flatten().collect();
+    let display = DisplayFile::preset("paper-hdr-3")
+        .unwrap()
+        .resolve(&DisplayOverrides {
+            views_per_axis: Some(3),
+            ..Default::default()
+        })
+        .unwrap();
+    // The weights the file job derives through OpenColorIO.
+    let colour = l3d_hdr::colour::Colour::open(&Default::default()).unwrap();
+    let (weights, _) = colour
+        .luminance_weights(l3d_hdr::colour::DEFAULT_LINEAR)
+        .unwrap();
+    let lib = decompose_image(
+        &LinearImage::new(W, H, rgb)
+            .unwrap()
+            .with_luminance_weights(weights),
+        &display,
+        &Options::default(),
+    )
+    .unwrap();
+    assert_eq!(r["objective"].as_f64().unwrap(), lib.solver.objective);
+    assert_eq!(r["solver"]["iterations"], lib.solver.iterations);
+    for (k, layer) in lib.layers.iter().enumerate() {
+        let file = exr_channel(&d.path().join(format!("out/layer-{k}.exr")), "Y");
+        assert_eq!(&file, layer, "layer {k}");
+    }
+    let front_r = exr_channel(&d.path().join("out/layer-0.exr"), "R");
+    let lib_r: Vec<f32> = lib.front_rgb.iter().step_by(3).copied().collect();
+    assert_eq!(front_r, lib_r);
+}

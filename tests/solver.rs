@@ -481,7 +481,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         let (_, info) =
             solver::solve(&op, &t, &b, &SolverParams::default(), None, &mut |_| {}).unwrap();
         let heur = solver::heuristic::solve(&d, &t, w, h, &b);
-        let (j_heur, _, _) = solver::tomographic::evaluate(&op, &t, &b, &heur);
+        let (j_heur, _, _) = solver::problem::evaluate(&op, &t, &b, &heur);
         assert!(
             j_heur >= info.objective * (1.0 - 1e-9),
             "{preset}: heuristic {j_heur} < optimum {}",
@@ -499,7 +499,7 @@ fn heuristic_never_beats_the_optimum_and_is_exact_at_zero_gap() {
         let inside: Vec<f64> = t.iter().map(|v| v.clamp(lo, hi)).collect();
         let op0 = NormalOperator::new(Geometry::new(&d0, w, h));
         let heur0 = solver::heuristic::solve(&d0, &inside, w, h, &b);
-        let (j0, _, _) = solver::tomographic::evaluate(&op0, &inside, &b, &heur0);
+        let (j0, _, _) = solver::problem::evaluate(&op0, &inside, &b, &heur0);
         let (_, info0) = solver::solve(
             &op0,
             &inside,
@@ -704,7 +704,7 @@ fn tiled_solve_matches_the_untiled_optimum() {
     // same layers (the front in f64).
     let mut exact = tl.clone();
     exact[0] = (0..w * h).map(|p| b[0].clamp(t[p] - mean[p])).collect();
-    let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &exact);
+    let (j, opt, gap) = solver::problem::evaluate(&op, &t, &b, &exact);
     // J = (sum a (Ha - 2b) + V sum A*^2) / (V N) cancels terms about 1e4
     // times J at this optimum, so the strips' summation order moves it by
     // about 1e-11 relative.
@@ -763,7 +763,7 @@ fn strip_certificate_matches_the_whole_image() {
         .map(|p| b[0].clamp(t[p] - mean[p]))
         .collect::<Vec<f64>>()];
     layers.extend(rear.iter().cloned());
-    let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+    let (j, opt, gap) = solver::problem::evaluate(&op, &t, &b, &layers);
     let gap = gap.unwrap();
     assert!(gap > 0.0 && opt > 0.0, "a point away from the optimum");
     let refs: Vec<&[f32]> = rear32.iter().map(|r| r.as_slice()).collect();
@@ -817,7 +817,7 @@ fn reported_certificate_is_that_of_the_returned_layers() {
         };
         let (layers, info) =
             solver::tomographic::solve(&op, &t, &b, &params, None, &mut |_| {}).unwrap();
-        let (j, opt, gap) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+        let (j, opt, gap) = solver::problem::evaluate(&op, &t, &b, &layers);
         let gap = gap.unwrap();
         let what = format!("{method:?}, at most {limit} iterations");
         assert!(info.iterations <= limit, "{what}");
@@ -867,7 +867,7 @@ fn reported_certificate_is_that_of_the_returned_layers() {
         &mut |_| {},
     )
     .unwrap();
-    let (j, _, _) = solver::tomographic::evaluate(&op, &t, &b, &layers);
+    let (j, _, _) = solver::problem::evaluate(&op, &t, &b, &layers);
     assert!((info.objective / j - 1.0).abs() < 1e-10);
     // The free pixels' measure, by hand from the evaluator's gradient.
     let nv = op.geometry.num_views() as f64;

@@ -1,6 +1,6 @@
 //! The fused FISTA step: one sweep over the image per iteration.
 //!
-//! [`super::tomographic::Evaluator`] applies the normal operator block by
+//! [`super::problem::Evaluator`] applies the normal operator block by
 //! block, each block a pass over whole images, then forms the gradient and
 //! the objective in more passes, and the FISTA update reads and writes the
 //! iterates several times more: about 600 bytes of memory traffic per
@@ -13,7 +13,7 @@
 //! bands: the same operations, so the same bits), then each rear row's
 //! `H a`, gradient, objective term and projected-gradient step are formed
 //! while the rows are in cache. Every output value is computed by the same
-//! operations as in the [`super::tomographic::Evaluator`] (both go through
+//! operations as in the [`super::problem::Evaluator`] (both go through
 //! [`crate::banded::Separable::mul_add_row`]), so the iterates are the
 //! same; only the objective's and the restart test's sums are taken in
 //! another (fixed) order: in eight lanes per row, then rows and bands in
@@ -48,7 +48,7 @@
 //! the momentum recurrence's stable range), with a stall rule that falls
 //! back to the metric's own step.
 
-use super::tomographic::Problem;
+use super::problem::Problem;
 use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
@@ -545,7 +545,7 @@ mod tests {
     use super::*;
     use crate::display::{DisplayFile, DisplayOverrides};
     use crate::model::Geometry;
-    use crate::solver::tomographic::Evaluator;
+    use crate::solver::problem::Evaluator;
 
     /// The fused step against the block-by-block evaluator at the
     /// extrapolated point `y = clamp(x + beta (x - x_prev))` formed here

@@ -89,7 +89,7 @@ pub fn solve(
     }
     let front = if n > 1 {
         let op = NormalOperator::new(geometry);
-        crate::chroma::front_channel(target, &op.rear_view_mean(&rear), bounds[0])
+        super::front::front_channel(target, &op.rear_view_mean(&rear), bounds[0])
     } else {
         target.iter().map(|&a| bounds[0].clamp(a)).collect()
     };

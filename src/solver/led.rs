@@ -40,10 +40,11 @@
 //!    dimming, floors kept) until the cap holds;
 //! 5. rear LCD layers get the stacked heuristic on what the backlight
 //!    leaves, `A* - a_B`; the front layer the compensating ratio averaged
-//!    over the cone ([`crate::chroma::front_channel`]).
+//!    over the cone ([`super::front::front_channel`]).
 
 use super::lbfgs::lbfgs;
-use super::tomographic::{Evaluator, Problem, SolveInfo, SolverParams};
+use super::problem::{Evaluator, Problem};
+use super::tomographic::{SolveInfo, SolverParams};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
 use crate::display::Display;
@@ -582,7 +583,7 @@ pub fn solve_heuristic(
         }
     }
     rear.push(led.absorbance.clone());
-    let front = crate::chroma::front_channel(target, &op.rear_view_mean(&rear), bounds[0]);
+    let front = super::front::front_channel(target, &op.rear_view_mean(&rear), bounds[0]);
     rear.pop();
     let mut layers = vec![front];
     layers.extend(rear);

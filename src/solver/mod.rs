@@ -5,11 +5,13 @@
 //! on the exact separable normal operator, with the front layer eliminated
 //! in closed form). The slow references live in the tests.
 
+pub mod front;
 pub mod coarse;
 pub mod fused;
 pub mod heuristic;
 mod lbfgs;
 pub mod led;
+pub mod problem;
 pub mod strips;
 pub mod tiled;
 pub mod tomographic;
@@ -32,67 +34,9 @@ pub enum Mode {
     Heuristic,
 }
 
-/// Box bounds on one layer's absorbance.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Bounds {
-    /// Lowest absorbance `-ln t_max`.
-    pub lo: f64,
-    /// Highest absorbance `-ln t_min`.
-    pub hi: f64,
-}
-
-impl Bounds {
-    /// The absorbance bounds of every layer of `display`, front first.
-    pub fn of_display(display: &crate::display::Display) -> Vec<Bounds> {
-        display
-            .layers
-            .iter()
-            .map(|l| {
-                let (lo, hi) = l.absorbance_bounds();
-                Bounds { lo, hi }
-            })
-            .collect()
-    }
-
-    /// Clamp one absorbance.
-    #[inline]
-    pub fn clamp(&self, a: f64) -> f64 {
-        a.max(self.lo).min(self.hi)
-    }
-
-    /// `a` clamped and stored as `f32`: the nearest `f32`, moved one step
-    /// inwards where rounding put it outside the box (so that stored
-    /// layers stay feasible).
-    #[inline]
-    pub fn store_f32(&self, a: f64) -> f32 {
-        let r = self.clamp(a) as f32;
-        if (r as f64) < self.lo {
-            r.next_up()
-        } else if (r as f64) > self.hi {
-            r.next_down()
-        } else {
-            r
-        }
-    }
-
-    /// One pixel's term of the Frank-Wolfe duality gap of a convex
-    /// function over this box, at `a` with gradient `g`:
-    /// `max over x in [lo, hi] of g (a - x) = (a - lo) g+ + (hi - a) g-`.
-    /// Summed over the pixels it bounds `J(a) - min J` from above
-    /// (convexity: `J(x) >= J(a) + g . (x - a)`); it is zero exactly at the
-    /// optimum (where `g = 0` off the bounds and points outwards on them),
-    /// and infinite where an unbounded side is downhill.
-    #[inline(always)]
-    pub fn gap_term(&self, a: f64, g: f64) -> f64 {
-        if g > 0.0 {
-            (a - self.lo) * g
-        } else if g < 0.0 {
-            (a - self.hi) * g
-        } else {
-            0.0
-        }
-    }
-}
+/// The box bounds of a layer's absorbance live with the display they come
+/// from.
+pub use crate::display::Bounds;
 
 /// The smallest optimum the gap rule scales with (nepers^2, an RMS error
 /// of 1e-5 nepers, far below anything visible): below it the rule is
@@ -242,7 +186,7 @@ fn heuristic_info(
     params: &SolverParams,
     start: std::time::Instant,
 ) -> SolveInfo {
-    let (objective, optimality, gap) = tomographic::evaluate(op, target, bounds, planes);
+    let (objective, optimality, gap) = problem::evaluate(op, target, bounds, planes);
     SolveInfo {
         iterations: 0,
         objective,

@@ -11,7 +11,7 @@
 //! of `2 s + 2` rows therefore leaves every core row exact (the front over
 //! the ring is exact where the core's rows read it). Strips span the whole
 //! width, so columns are exact. Tests check the result against
-//! [`super::tomographic::evaluate`] over the whole image.
+//! [`super::problem::evaluate`] over the whole image.
 
 use super::Bounds;
 use crate::display::Display;
@@ -29,7 +29,7 @@ pub struct StripResult {
     /// The rear layers' mean view through each front pixel, rounded.
     pub rear_mean: Vec<f32>,
     /// `J`, the optimality measure and the duality gap, as
-    /// [`super::tomographic::evaluate`] gives them for the front (in
+    /// [`super::problem::evaluate`] gives them for the front (in
     /// `f64`, before rounding) and the stored rear layers.
     pub objective: f64,
     pub optimality: f64,
@@ -60,7 +60,7 @@ pub fn front_and_certificate<T: Sample>(
     let nl = bounds.len();
     let mut front = vec![0f32; w * h];
     let mut rear_mean = vec![0f32; w * h];
-    let mut sums = super::tomographic::EvaluationSums::default();
+    let mut sums = super::problem::EvaluationSums::default();
     let mut nv = 1.0;
     let strip_rows = strip_rows.max(1);
     let mut y0 = 0;

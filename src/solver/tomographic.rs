@@ -11,8 +11,8 @@
 //! inverse of its row sum of the rear block of the Hessian, which bounds
 //! the spectrum by the Schur test ([`super::fused::Metric`]). Each FISTA
 //! iteration is one fused sweep ([`super::fused`]), and so is the final
-//! certificate; the [`Evaluator`] here, block by block, serves L-BFGS and
-//! the fused sweep's test.
+//! certificate; the block-by-block [`super::problem::Evaluator`] serves
+//! L-BFGS and the fused sweep's test.
 //!
 //! Gradients are per pixel (the objective times the pixel count), so the
 //! optimality measure, the infinity norm of the projected gradient, is in
@@ -40,6 +40,7 @@
 //! for the other combination); the diagonal metric cannot reach it, and coarse
 //! corrections, free-set Newton and FFT-preconditioned CG did not either.
 
+use super::problem::{Evaluator, Problem};
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
 use crate::projector::NormalOperator;
@@ -569,183 +570,3 @@ pub fn solve_with_fixed(
     Ok((layers, info))
 }
 
-/// Evaluates the reduced objective and the full per-pixel gradient.
-pub(crate) struct Evaluator<'a> {
-    op: &'a NormalOperator,
-    target: &'a [f64],
-    b: &'a [Vec<f64>],
-    bounds: &'a [Bounds],
-    c: f64,
-    /// Eliminated front layer at the last evaluated point.
-    pub(crate) front: Vec<f64>,
-    /// `H a` per layer at the last point.
-    ha: Vec<Vec<f64>>,
-    /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
-    pub(crate) grad: Vec<Vec<f64>>,
-}
-
-/// What every evaluation of one stacked problem shares: the operator, the
-/// target and the bounds, and what follows from them once, `b = P^T A*`
-/// (one image per plane) and `c = V sum A*^2`.
-pub(crate) struct Problem<'a> {
-    pub(crate) op: &'a NormalOperator,
-    pub(crate) target: &'a [f64],
-    pub(crate) bounds: &'a [Bounds],
-    pub(crate) b: Vec<Vec<f64>>,
-    pub(crate) c: f64,
-}
-
-impl<'a> Problem<'a> {
-    pub(crate) fn new(op: &'a NormalOperator, target: &'a [f64], bounds: &'a [Bounds]) -> Self {
-        let nv = op.geometry.num_views() as f64;
-        Self {
-            op,
-            target,
-            bounds,
-            b: op.adjoint_of_constant(target),
-            c: target.iter().map(|t| t * t).sum::<f64>() * nv,
-        }
-    }
-}
-
-impl<'a> Evaluator<'a> {
-    pub(crate) fn new(problem: &'a Problem<'a>) -> Self {
-        let np = problem.target.len();
-        let nl = problem.op.geometry.num_layers();
-        Self {
-            op: problem.op,
-            target: problem.target,
-            b: &problem.b,
-            bounds: problem.bounds,
-            c: problem.c,
-            front: vec![0.0; np],
-            ha: vec![vec![0.0; np]; nl],
-            grad: vec![vec![0.0; np]; nl],
-        }
-    }
-
-    /// Objective at (optimal front | rear); fills `front`, `ha`, `grad`.
-    pub(crate) fn eval(&mut self, rear: &[Vec<f64>]) -> f64 {
-        let op = self.op;
-        let nl = op.geometry.num_layers();
-        let nv = op.geometry.num_views() as f64;
-        // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
-        let mut r = std::mem::take(&mut self.ha[0]);
-        r.par_iter_mut().for_each(|v| *v = 0.0);
-        for (l, a) in rear.iter().enumerate() {
-            op.h[0][l + 1].mul_add(a, &mut r);
-        }
-        let b0 = self.bounds[0];
-        self.front
-            .par_iter_mut()
-            .zip(r.par_iter())
-            .zip(self.target.par_iter())
-            .for_each(|((f, &rv), &t)| *f = b0.clamp(t - rv / nv));
-        // (H a)_0 = V a_0 + r.
-        r.par_iter_mut()
-            .zip(self.front.par_iter())
-            .for_each(|(rv, &f)| *rv += nv * f);
-        self.ha[0] = r;
-        for k in 1..nl {
-            let mut out = std::mem::take(&mut self.ha[k]);
-            out.par_iter_mut().for_each(|v| *v = 0.0);
-            op.h[k][0].mul_add(&self.front, &mut out);
-            for (l, a) in rear.iter().enumerate() {
-                op.h[k][l + 1].mul_add(a, &mut out);
-            }
-            self.ha[k] = out;
-        }
-        // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b).
-        let np = self.target.len() as f64;
-        let mut quad = 0.0;
-        for k in 0..nl {
-            let a: &[f64] = if k == 0 { &self.front } else { &rear[k - 1] };
-            quad += a
-                .par_chunks(4096)
-                .zip(self.ha[k].par_chunks(4096))
-                .zip(self.b[k].par_chunks(4096))
-                .map(|((a, h), b)| {
-                    a.iter()
-                        .zip(h)
-                        .zip(b)
-                        .map(|((a, h), b)| a * (h - 2.0 * b))
-                        .sum::<f64>()
-                })
-                .collect::<Vec<f64>>()
-                .iter()
-                .sum::<f64>();
-            let (ha, b) = (&self.ha[k], &self.b[k]);
-            self.grad[k]
-                .par_iter_mut()
-                .zip(ha.par_iter())
-                .zip(b.par_iter())
-                .for_each(|((g, &h), &bv)| *g = 2.0 / nv * (h - bv));
-        }
-        ((quad + self.c) / (nv * np)).max(0.0)
-    }
-}
-
-/// Objective `J`, optimality measure (infinity norm of the projected
-/// per-pixel gradient) and duality gap (`J - J* <= gap`, over every plane
-/// as given, the front included) of any layers, e.g. a heuristic's. Planes
-/// with unbounded `bounds` (an LED backlight's, whose freedom is the
-/// LEDs') count in `J` but not in the measure, and leave the gap `None`
-/// where they are not stationary.
-pub fn evaluate(
-    op: &NormalOperator,
-    target: &[f64],
-    bounds: &[Bounds],
-    layers: &[Vec<f64>],
-) -> (f64, f64, Option<f64>) {
-    let nv = op.geometry.num_views() as f64;
-    let mut sums = EvaluationSums::default();
-    sums.add_target(target, nv);
-    // One layer at a time, so that only two extra images are held.
-    for k in 0..layers.len() {
-        let mut ha = crate::banded::zeroed(target.len());
-        for (l, a) in layers.iter().enumerate() {
-            op.h[k][l].mul_add(a, &mut ha);
-        }
-        let b = op.fsum_t[k].apply(target);
-        sums.add_layer(&layers[k], &ha, &b, bounds[k], nv);
-    }
-    sums.finish(nv, target.len() as f64)
-}
-
-/// [`evaluate`]'s sums over pixels, taken in order: what the whole-image
-/// evaluation and the strip-wise one ([`super::strips`]) share.
-#[derive(Debug, Default)]
-pub(super) struct EvaluationSums {
-    quad: f64,
-    c: f64,
-    opt: f64,
-    gap: f64,
-}
-
-impl EvaluationSums {
-    /// `V sum A*^2` over the pixels `target`.
-    pub(super) fn add_target(&mut self, target: &[f64], nv: f64) {
-        self.c += target.iter().map(|t| t * t).sum::<f64>() * nv;
-    }
-
-    /// Pixels of layer `k` with bounds `bk`: its values `a`, `(H a)_k` and
-    /// `b_k = sum_v S_kv^T A*` there.
-    pub(super) fn add_layer(&mut self, a: &[f64], ha: &[f64], b: &[f64], bk: Bounds, nv: f64) {
-        let bounded = bk.lo.is_finite() || bk.hi.is_finite();
-        for ((&a, &h), &bv) in a.iter().zip(ha).zip(b) {
-            self.quad += a * (h - 2.0 * bv);
-            let g = 2.0 / nv * (h - bv);
-            if bounded {
-                self.opt = self.opt.max((a - bk.clamp(a - g)).abs());
-            }
-            self.gap += bk.gap_term(a, g);
-        }
-    }
-
-    /// `(J, optimality, gap)` of an image of `np` pixels.
-    pub(super) fn finish(&self, nv: f64, np: f64) -> (f64, f64, Option<f64>) {
-        let objective = ((self.quad + self.c) / (nv * np)).max(0.0);
-        let gap = self.gap / np;
-        (objective, self.opt, gap.is_finite().then_some(gap))
-    }
-}

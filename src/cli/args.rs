@@ -1,0 +1,518 @@
+//! Command-line arguments: clap structs, one per subcommand, and their
+//! conversion into the library's config structs.
+
+use clap::{Args, Parser, Subcommand};
+use l3d_hdr::colour::ColourSettings;
+use l3d_hdr::display::DisplayOverrides;
+use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource};
+use l3d_hdr::PeakRule;
+use l3d_hdr::SampleRule;
+use l3d_hdr::SolverParams;
+use std::path::PathBuf;
+
+/// A command-line mirror of a library enum, so that the library does not
+/// depend on clap: the same variants, converted with `From`.
+macro_rules! cli_enum {
+    ($(#[$doc:meta])* $cli:ident => $lib:path { $($(#[$vdoc:meta])* $v:ident),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+        pub(crate) enum $cli { $($(#[$vdoc])* $v),* }
+        impl From<$cli> for $lib {
+            fn from(c: $cli) -> Self {
+                match c { $($cli::$v => <$lib>::$v),* }
+            }
+        }
+    };
+}
+
+cli_enum!(CliSweepParam => l3d_hdr::sweep::SweepParam {
+    /// Number of layers (whole numbers >= 1).
+    Layers,
+    /// Uniform gap between layers, mm.
+    Gap,
+    /// LED pitch, mm (LED displays).
+    LedPitch,
+    /// PSF width, mm: Gaussian sigma or Lambertian height (LED displays).
+    PsfWidth,
+    /// Contrast of every layer (t_max kept).
+    Contrast,
+});
+cli_enum!(CliMethod => l3d_hdr::Method {
+    /// FISTA with adaptive restart.
+    Fista,
+    /// Projected L-BFGS.
+    Lbfgs,
+});
+cli_enum!(CliMode => l3d_hdr::Mode {
+    /// The optimum of the tomographic objective.
+    Tomographic,
+    /// The Seetzen-style heuristic.
+    Heuristic,
+});
+cli_enum!(CliCompression => l3d_hdr::ExrCompression {
+    /// Uncompressed.
+    None,
+    /// Run-length.
+    Rle,
+    /// zlib, one scanline per block.
+    Zips,
+    /// zlib, 16 scanlines per block.
+    Zip,
+    /// Wavelet and Huffman, 32 scanlines per block.
+    Piz,
+});
+
+#[derive(Parser)]
+#[command(
+    name = "l3d-hdr",
+    version,
+    about = "Layer decomposition for stacked-attenuator HDR displays (Layered 3D, 2D HDR mode)"
+)]
+pub(crate) struct Cli {
+    /// Print only errors.
+    #[arg(short, long, global = true)]
+    pub(crate) quiet: bool,
+    /// More detail (-v: info, -vv: debug).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub(crate) verbose: u8,
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// Decompose an HDR image into layer transmittances for a display.
+    Decompose(Box<DecomposeArgs>),
+    /// List the shipped display presets.
+    Presets,
+    /// MTF report: contrast surviving at each frequency across the cone.
+    Mtf(Box<MtfArgs>),
+    /// Fit a response LUT to step-wedge measurements (CSV).
+    Calibrate(CalibrateArgs),
+    /// Run both modes on one display and write compare.html and compare.json.
+    Compare(Box<CompareArgs>),
+    /// Sweep one display parameter over images, in both modes.
+    DesignSweep(Box<SweepArgs>),
+    /// Response LUT tools.
+    Lut {
+        #[command(subcommand)]
+        command: LutCommand,
+    },
+}
+
+#[derive(Args)]
+pub(crate) struct CompareArgs {
+    #[command(flatten)]
+    pub(crate) job: JobArgs,
+    /// Error threshold for the "pixels over" figure and the halo, log10
+    /// units (default log10 1.1 = 0.0414: a 10 % luminance error).
+    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    pub(crate) threshold_log10: Option<f64>,
+    /// How far from bright sources the halo is searched, mm.
+    #[arg(long = "halo-radius", value_name = "MM", default_value_t = 60.0)]
+    pub(crate) halo_radius_mm: f64,
+    /// Top of the error maps' colour scale, log10 units.
+    #[arg(long = "error-max-log10", value_name = "LOG10", default_value_t = 0.5)]
+    pub(crate) error_max_log10: f64,
+}
+
+#[derive(Args)]
+pub(crate) struct SweepArgs {
+    /// Input images (any format decompose reads).
+    #[arg(required = true)]
+    pub(crate) images: Vec<PathBuf>,
+    /// The display parameter to vary.
+    #[arg(long, value_enum)]
+    pub(crate) param: CliSweepParam,
+    /// Its values, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_negative_numbers = true
+    )]
+    pub(crate) values: Vec<f64>,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "sweep")]
+    pub(crate) output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    pub(crate) force: bool,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    #[command(flatten)]
+    pub(crate) shared: SharedArgs,
+    /// Error threshold, log10 units (default log10 1.1).
+    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    pub(crate) threshold_log10: Option<f64>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum Exposure {
+    /// The scale with the least clipping error (docs/model.md, "Target").
+    Auto,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum MtfMode {
+    Tomographic,
+    Heuristic,
+    Both,
+}
+
+#[derive(Args)]
+pub(crate) struct MtfArgs {
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "mtf")]
+    pub(crate) output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    pub(crate) force: bool,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    /// Decomposition(s) to measure.
+    #[arg(long, value_enum, default_value = "tomographic")]
+    pub(crate) mode: MtfMode,
+    /// Grating modulations as fractions of the largest the display shows.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub(crate) modulation: Vec<f64>,
+    /// Viewing distance for cycles/degree, mm.
+    #[arg(long = "viewing-distance", value_name = "MM", default_value_t = 500.0)]
+    pub(crate) viewing_distance_mm: f64,
+    /// Parameter sweep, e.g. `gap=0,1,2,4` (mm).
+    #[arg(long)]
+    pub(crate) sweep: Option<String>,
+}
+
+#[derive(Args)]
+pub(crate) struct CalibrateArgs {
+    /// Measurements: drive values with luminance, density or transmittance
+    /// (see calibration/README.md).
+    pub(crate) measurements: PathBuf,
+    /// Output LUT; the format follows the extension (.spi1d, .cube, .clf).
+    #[arg(short, long)]
+    pub(crate) output: PathBuf,
+    /// LUT entries.
+    #[arg(long, default_value_t = 4096)]
+    pub(crate) size: usize,
+    /// Stray light added to every luminance reading, cd/m^2 (overrides
+    /// the file's `# flare_cd_m2`).
+    #[arg(long, value_name = "CD_M2")]
+    pub(crate) flare: Option<f64>,
+    /// Replace an existing LUT file.
+    #[arg(long)]
+    pub(crate) force: bool,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum LutCommand {
+    /// Apply a LUT (drive -> transmittance; --inverse for transmittance ->
+    /// drive) to the colour channels (R, G, B, Y) of an EXR; alpha, depth
+    /// and other channels are copied unchanged unless --all-channels.
+    Apply {
+        /// Input OpenEXR.
+        image: PathBuf,
+        /// Any LUT OpenColorIO reads.
+        #[arg(long)]
+        lut: PathBuf,
+        /// Apply the inverse (transmittance -> drive value).
+        #[arg(long)]
+        inverse: bool,
+        /// Output OpenEXR (float).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
+        /// Send every channel through the LUT, alpha and data channels
+        /// included.
+        #[arg(long)]
+        all_channels: bool,
+    },
+}
+
+#[derive(Args)]
+pub(crate) struct DisplayArgs {
+    /// Shipped display preset (see `l3d-hdr presets`). Default: paper-hdr-3.
+    #[arg(long, conflicts_with = "display")]
+    pub(crate) preset: Option<String>,
+    /// Display description file (TOML, see README).
+    #[arg(long)]
+    pub(crate) display: Option<PathBuf>,
+    /// Number of layers (each new layer copies the last one's response).
+    #[arg(long)]
+    pub(crate) layers: Option<usize>,
+    /// Uniform gap between layers, mm.
+    #[arg(long = "gap", value_name = "MM", allow_negative_numbers = true)]
+    pub(crate) gap_mm: Option<f64>,
+    /// Pixel pitch, mm.
+    #[arg(long = "pitch", value_name = "MM")]
+    pub(crate) pitch_mm: Option<f64>,
+    /// Refractive index of the spacer.
+    #[arg(long)]
+    pub(crate) spacer_index: Option<f64>,
+    /// Views per axis (n x n views).
+    #[arg(long = "views", value_name = "N")]
+    pub(crate) views: Option<usize>,
+    /// Field of view, degrees.
+    #[arg(long = "fov", value_name = "DEG")]
+    pub(crate) fov_deg: Option<f64>,
+    /// Contrast t_max/t_min of every layer.
+    #[arg(long)]
+    pub(crate) contrast: Option<f64>,
+    /// Black level (t_min) of every layer.
+    #[arg(long)]
+    pub(crate) black_level: Option<f64>,
+    /// Clearest transmittance (t_max) of every layer.
+    #[arg(long)]
+    pub(crate) t_max: Option<f64>,
+    /// Backlight luminance, cd/m^2.
+    #[arg(long = "backlight-nits", value_name = "CD_M2")]
+    pub(crate) backlight_cd_m2: Option<f64>,
+    /// LED backlights: distance between neighbouring LEDs, mm.
+    #[arg(long = "led-pitch", value_name = "MM")]
+    pub(crate) led_pitch_mm: Option<f64>,
+    /// LED backlights: PSF width, mm (Gaussian sigma, Lambertian height).
+    #[arg(long = "psf-width", value_name = "MM")]
+    pub(crate) psf_width_mm: Option<f64>,
+    /// LED backlights: distance of the diffuser behind the rearmost layer, mm.
+    #[arg(long = "led-distance", value_name = "MM")]
+    pub(crate) led_distance_mm: Option<f64>,
+    /// LED backlights: cap on the total LED power, W.
+    #[arg(long = "power-cap", value_name = "W")]
+    pub(crate) power_cap_w: Option<f64>,
+}
+
+impl DisplayArgs {
+    pub(crate) fn source(&self) -> DisplaySource {
+        match (&self.preset, &self.display) {
+            (_, Some(p)) => DisplaySource::File(p.clone()),
+            (Some(n), None) => DisplaySource::Preset(n.clone()),
+            (None, None) => DisplaySource::default(),
+        }
+    }
+    pub(crate) fn overrides(&self) -> DisplayOverrides {
+        DisplayOverrides {
+            layers: self.layers,
+            gap_mm: self.gap_mm,
+            pitch_mm: self.pitch_mm,
+            spacer_index: self.spacer_index,
+            views_per_axis: self.views,
+            fov_deg: self.fov_deg,
+            contrast: self.contrast,
+            black_level: self.black_level,
+            t_max: self.t_max,
+            backlight_cd_m2: self.backlight_cd_m2,
+            led_pitch_mm: self.led_pitch_mm,
+            psf_width_mm: self.psf_width_mm,
+            led_distance_mm: self.led_distance_mm,
+            power_cap_w: self.power_cap_w,
+        }
+    }
+}
+
+/// Colour, target and solver options every decomposing job takes.
+#[derive(Args)]
+pub(crate) struct SharedArgs {
+    /// OpenColorIO config file (default: OCIO's built-in default config).
+    #[arg(long)]
+    pub(crate) ocio_config: Option<PathBuf>,
+    /// Input colourspace (default: the EXR's chromaticities, else
+    /// "Linear Rec.709 (sRGB)"; "sRGB - Texture" for PNG/TIFF).
+    #[arg(long)]
+    pub(crate) input_colourspace: Option<String>,
+    /// Linear working and output colourspace.
+    #[arg(long)]
+    pub(crate) working_colourspace: Option<String>,
+    /// Exposure: `auto` (the default) chooses the scale with the least
+    /// clipping error in the log domain; the `--peak-*` options choose a
+    /// reference peak instead.
+    #[arg(long, value_enum, default_value = "auto", conflicts_with_all = ["peak_percentile", "peak_max", "peak_nits"])]
+    pub(crate) exposure: Exposure,
+    /// Reference peak: this percentile of the luminance.
+    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
+    pub(crate) peak_percentile: Option<f64>,
+    /// Reference peak: the maximum luminance.
+    #[arg(long, conflicts_with = "peak_nits")]
+    pub(crate) peak_max: bool,
+    /// Input is in cd/m^2; this luminance maps to the display peak.
+    #[arg(long, value_name = "CD_M2")]
+    pub(crate) peak_nits: Option<f64>,
+    /// Stop when the projected-gradient norm (nepers) is below this. Given
+    /// alone, it replaces the default gap rule (a tight solve: `--tolerance
+    /// 1e-9`); with `--gap-tolerance`, the first rule met stops.
+    #[arg(long)]
+    pub(crate) tolerance: Option<f64>,
+    /// Stop when the duality gap proves the objective within this fraction
+    /// of the optimum (default 1e-3, i.e. 0.1 %; 0 turns the rule off).
+    #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
+    pub(crate) gap_tolerance: Option<f64>,
+    /// Solver iteration limit.
+    #[arg(long)]
+    pub(crate) max_iterations: Option<usize>,
+    /// Fail if the solver does not reach its tolerance.
+    #[arg(long)]
+    pub(crate) require_convergence: bool,
+    /// First-order method for stacked displays.
+    #[arg(long, value_enum, default_value = "fista")]
+    pub(crate) method: CliMethod,
+    /// Start FISTA from the target split evenly over the layers, not from
+    /// a solve of the same display at twice the pixel pitch (the default
+    /// for frames of 128 px a side and up).
+    #[arg(long)]
+    pub(crate) no_coarse_start: bool,
+    /// Box-downsample the input by this integer factor first.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) downsample: usize,
+}
+
+impl SharedArgs {
+    pub(crate) fn colour(&self) -> ColourSettings {
+        ColourSettings {
+            ocio_config: self.ocio_config.clone(),
+            input_colourspace: self.input_colourspace.clone(),
+            working_colourspace: self.working_colourspace.clone(),
+        }
+    }
+
+    pub(crate) fn peak(&self) -> PeakRule {
+        if self.peak_max {
+            PeakRule::Max
+        } else if let Some(n) = self.peak_nits {
+            PeakRule::Nits { peak_cd_m2: n }
+        } else if let Some(p) = self.peak_percentile {
+            PeakRule::Percentile { percentile: p }
+        } else {
+            match self.exposure {
+                Exposure::Auto => PeakRule::Auto,
+            }
+        }
+    }
+
+    pub(crate) fn solver(&self) -> SolverParams {
+        let mut solver = SolverParams::default();
+        if let Some(t) = self.tolerance {
+            solver.tolerance = Some(t);
+            solver.gap_tolerance = 0.0;
+        }
+        if let Some(g) = self.gap_tolerance {
+            solver.gap_tolerance = g;
+        }
+        if let Some(m) = self.max_iterations {
+            solver.max_iterations = m;
+        }
+        solver.require_convergence = self.require_convergence;
+        solver.method = self.method.into();
+        solver.coarse_start = !self.no_coarse_start;
+        solver
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct JobArgs {
+    /// Input image: OpenEXR, Radiance .hdr, PFM, 16-bit PNG or TIFF.
+    pub(crate) input: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "out")]
+    pub(crate) output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    pub(crate) force: bool,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    #[command(flatten)]
+    pub(crate) shared: SharedArgs,
+    /// EXR part (layer) to read.
+    #[arg(long)]
+    pub(crate) part: Option<String>,
+    /// Fail on NaN, infinite or negative samples instead of setting them to 0.
+    #[arg(long)]
+    pub(crate) strict: bool,
+    /// Memory budget in MiB (default: half the machine's memory).
+    #[arg(long, value_name = "MIB")]
+    pub(crate) max_memory: Option<u64>,
+}
+
+#[derive(Args)]
+pub(crate) struct DecomposeArgs {
+    #[command(flatten)]
+    pub(crate) job: JobArgs,
+    /// Write every view of the cone, not only the centre and corners.
+    #[arg(long)]
+    pub(crate) all_views: bool,
+    /// Write the views as 32-bit float EXRs (default: half floats, which
+    /// hold 11 significant bits and write about 5x faster, unless a value
+    /// falls outside half's normal range).
+    #[arg(long)]
+    pub(crate) float_views: bool,
+    /// Compression of every EXR written (all lossless). Default: none for
+    /// the 32-bit float layers (PIZ packs them only 1.6x, at half the
+    /// write time of a 4K frame), PIZ for the half-float views (3.1x).
+    #[arg(long, value_enum, value_name = "C")]
+    pub(crate) exr_compression: Option<CliCompression>,
+    /// Also write the solved problem as JSON (for reference solvers).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) dump_problem: Option<PathBuf>,
+    /// Decomposition: the tomographic optimum or the Seetzen-style heuristic.
+    #[arg(long, value_enum, default_value = "tomographic")]
+    pub(crate) mode: CliMode,
+    /// Resample drive images to this printer resolution (dots per inch).
+    #[arg(long, value_name = "DPI")]
+    pub(crate) print_dpi: Option<f64>,
+    /// Registration marks in a margin around each drive image.
+    #[arg(long)]
+    pub(crate) marks: bool,
+    /// Mirror drive images left-right (printing on the film's back).
+    #[arg(long)]
+    pub(crate) mirror: bool,
+    /// Solve in overlapping tiles with this core size in pixels (96 px
+    /// halo); without it, tiles are used only when the solve would exceed
+    /// --max-memory.
+    #[arg(long, value_name = "PX")]
+    pub(crate) tile: Option<usize>,
+}
+
+impl JobArgs {
+    pub(crate) fn config(&self) -> DecomposeConfig {
+        DecomposeConfig {
+            input: self.input.clone(),
+            output_dir: self.output.clone(),
+            display: self.display.source(),
+            overrides: self.display.overrides(),
+            colour: self.shared.colour(),
+            peak: self.shared.peak(),
+            solver: self.shared.solver(),
+            part: self.part.clone(),
+            sample_rule: if self.strict {
+                SampleRule::Strict
+            } else {
+                SampleRule::ClampToZero
+            },
+            max_memory_mib: self
+                .max_memory
+                .unwrap_or_else(pipeline::default_max_memory_mib),
+            force: self.force,
+            downsample: self.shared.downsample,
+            ..DecomposeConfig::default()
+        }
+    }
+}
+
+impl DecomposeArgs {
+    pub(crate) fn config(&self) -> DecomposeConfig {
+        DecomposeConfig {
+            all_views: self.all_views,
+            float_views: self.float_views,
+            exr_compression: self.exr_compression.map(Into::into),
+            dump_problem: self.dump_problem.clone(),
+            mode: self.mode.into(),
+            tile_px: self.tile,
+            print: l3d_hdr::PrintOptions {
+                dpi: self.print_dpi,
+                marks: self.marks,
+                mirror: self.mirror,
+            },
+            ..self.job.config()
+        }
+    }
+}

@@ -1,0 +1,384 @@
+//! Running one subcommand: progress bars and spinners while the library
+//! works, then the summary it prints.
+
+use super::args::*;
+use indicatif::{ProgressBar, ProgressStyle};
+use l3d_hdr::pipeline::{self, DecomposeConfig, Progress, Stage};
+use std::time::Duration;
+
+pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = l3d_hdr::sweep::SweepConfig {
+        images: a.images.clone(),
+        param: a.param.into(),
+        values: a.values.clone(),
+        job: DecomposeConfig {
+            output_dir: a.output.clone(),
+            force: a.force,
+            display: a.display.source(),
+            overrides: a.display.overrides(),
+            colour: a.shared.colour(),
+            peak: a.shared.peak(),
+            solver: a.shared.solver(),
+            downsample: a.shared.downsample,
+            ..DecomposeConfig::default()
+        },
+        threshold_log10: a.threshold_log10.unwrap_or(1.1f64.log10()),
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs")
+                .expect("template")
+                .progress_chars("=> "),
+        )
+    };
+    let report = l3d_hdr::sweep::run(&cfg, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let r = report?;
+    if !quiet {
+        println!(
+            "l3d-hdr design-sweep: {} image(s), {} = {:?}",
+            cfg.images.len(),
+            cfg.param.label(),
+            cfg.values
+        );
+        for row in &r.rows {
+            println!(
+                "  {:>8} {:<12} PSNR(log10) {:6.2} dB  PU21-PSNR {:6.2} dB  J {:.4e}  {}",
+                row.value,
+                format!("{:?}", row.mode).to_lowercase(),
+                row.cone.psnr_log10_db,
+                row.cone.pu21_psnr_db,
+                row.objective,
+                row.image
+            );
+        }
+        println!(
+            "  wrote      sweep.csv, sweep.json, sweep.svg, sweep.png to {}",
+            cfg.job.output_dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// `--exposure`: how the global scale is chosen when no `--peak-*` option
+/// is given.
+pub(crate) fn stage_spinner(quiet: bool) -> ProgressBar {
+    if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new_spinner();
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    }
+}
+
+pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let mut cfg = l3d_hdr::compare::CompareConfig {
+        job: args.job.config(),
+        halo_radius_mm: args.halo_radius_mm,
+        error_map_max_log10: args.error_max_log10,
+        ..Default::default()
+    };
+    if let Some(t) = args.threshold_log10 {
+        cfg.threshold_log10 = t;
+    }
+    let bar = stage_spinner(quiet);
+    let report = l3d_hdr::compare::run(&cfg, &mut |p| {
+        if let Progress::Stage(s) = p {
+            bar.set_message(s.to_string());
+        }
+    });
+    bar.finish_and_clear();
+    let r = report?;
+    if !quiet {
+        println!("l3d-hdr compare: {}", cfg.job.input.display());
+        println!(
+            "  display    {} ({}x{} solved)",
+            r.display.name, r.width, r.height
+        );
+        for m in &r.modes {
+            println!(
+                "  {:<12} J {:.4e}  PSNR(log10) {:.2} dB  PU21-PSNR {:.2} dB  over thr {:.2} %  halo {}  {}time {:.2} s",
+                format!("{:?}", m.mode).to_lowercase(),
+                m.objective,
+                m.cone.psnr_log10_db,
+                m.cone.pu21_psnr_db,
+                100.0 * m.cone.fraction_over_threshold,
+                m.halo
+                    .as_ref()
+                    .map_or("-".to_string(), |h| format!("{:.1} mm", h.extent_mm)),
+                m.power_w.map_or(String::new(), |p| format!("power {p:.2} W  ")),
+                m.time_s
+            );
+        }
+        println!(
+            "  wrote      compare.html, compare.json to {}",
+            cfg.job.output_dir.display()
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = args.config();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new_spinner();
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    };
+    let solve_style =
+        ProgressStyle::with_template("{spinner} solve   [{bar:30}] iter {pos}/{len}  {msg}")
+            .expect("template")
+            .progress_chars("=> ");
+    let write_style =
+        ProgressStyle::with_template("{spinner} write   [{bar:30}] {pos}/{len} files")
+            .expect("template")
+            .progress_chars("=> ");
+    let tile_style = ProgressStyle::with_template(
+        "{spinner} solve   [{bar:30}] tile {pos}/{len}  {elapsed} (eta {eta})",
+    )
+    .expect("template")
+    .progress_chars("=> ");
+    let mut mode = None;
+    let outcome = pipeline::decompose(&cfg, &mut |p| match p {
+        Progress::Stage(s) => {
+            if s != Stage::Solve && s != Stage::Write {
+                bar.set_style(ProgressStyle::default_spinner());
+                bar.set_message(s.to_string());
+            }
+            mode = Some(s);
+        }
+        Progress::Solver(st) => {
+            if mode == Some(Stage::Solve) && st.iteration == 1 {
+                bar.set_style(solve_style.clone());
+                bar.set_length(st.max_iterations as u64);
+            }
+            if st.iteration % 16 == 1 {
+                bar.set_position(st.iteration as u64);
+                bar.set_message(match st.gap {
+                    Some(g) => format!(
+                        "optimality {:.2e}, within {:.1e}",
+                        st.optimality,
+                        l3d_hdr::relative_gap(st.objective, g)
+                    ),
+                    None => format!("optimality {:.2e}", st.optimality),
+                });
+            }
+        }
+        Progress::Writing { done, total } => {
+            if done <= 1 {
+                bar.set_style(write_style.clone());
+                bar.set_length(total as u64);
+            }
+            bar.set_position(done as u64);
+        }
+        Progress::Tiles { done, total } => {
+            if done == 0 {
+                bar.set_style(tile_style.clone());
+                bar.set_length(total as u64);
+            }
+            bar.set_position(done as u64);
+        }
+    });
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    if !quiet {
+        let r = &outcome.report;
+        println!("l3d-hdr decompose: {}", r.input.path.display());
+        println!(
+            "  display    {} ({} layers, {}x{} views over {} deg, range {:.0}:1)",
+            r.display.name,
+            r.display.layer.len(),
+            r.display.views.n,
+            r.display.views.n,
+            r.display.views.fov_deg,
+            r.target.dynamic_range
+        );
+        println!(
+            "  image      {}x{} solved at {}x{}, clipped {:.3}% black / {:.3}% peak",
+            r.input.width,
+            r.input.height,
+            r.input.solved_width,
+            r.input.solved_height,
+            100.0 * r.target.clipped_low_fraction,
+            100.0 * r.target.clipped_high_fraction
+        );
+        println!(
+            "  colour     {} -> {}{}",
+            r.colour.input_colourspace,
+            r.colour.working_colourspace,
+            if r.colour.working_chromaticities.is_some() {
+                " (EXR outputs tagged with its chromaticities)"
+            } else {
+                " (no chromaticities known: EXR outputs untagged)"
+            }
+        );
+        println!(
+            "  exposure   {}: scale {:.4e}, clipping error {:.3e} nepers^2 per pixel, {:.3}% of pixels zero",
+            r.target.peak_rule.label(),
+            r.target.scale,
+            r.target.clipping_error_np2,
+            100.0 * r.target.zero_fraction
+        );
+        println!(
+            "  solver     {} iterations, objective {:.6e}, optimality {:.2e} ({})",
+            r.solver.iterations,
+            r.objective,
+            r.optimality,
+            if r.config.mode == l3d_hdr::Mode::Heuristic {
+                "heuristic, not an optimum"
+            } else if r.solver.converged {
+                "converged"
+            } else {
+                "NOT converged"
+            }
+        );
+        if let Some(c) = &r.solver.coarse {
+            println!(
+                "  start      coarse solve at {}x{}: {} iterations, {:.2} s",
+                c.width, c.height, c.iterations, c.time_s
+            );
+        }
+        if let Some(rel) = r.solver.relative_gap {
+            println!(
+                "  certified  objective within {:.2e} of the optimum (duality gap {:.2e})",
+                rel,
+                r.solver.gap.unwrap_or(f64::NAN)
+            );
+        }
+        println!(
+            "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
+            r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
+        );
+        if let Some(t) = &r.solver.tiles {
+            println!(
+                "  tiles      {} tiles of {} px (+{} px halo), slowest {} iterations, {} iterations in all, {}",
+                t.count,
+                t.plan.core_px,
+                t.plan.halo_px,
+                t.max_tile_iterations,
+                t.total_iterations,
+                if t.all_tiles_converged {
+                    "every tile converged"
+                } else {
+                    "NOT every tile converged"
+                }
+            );
+        }
+        if let Some(b) = &r.backlight {
+            println!(
+                "  backlight  {} LEDs, {:.2} W of {:.1} W{}, levels {:.4}..{:.4}{}",
+                b.leds,
+                b.power_w,
+                b.full_power_w,
+                b.power_cap_w
+                    .map_or(String::new(), |c| format!(" (cap {c} W)")),
+                b.level_min,
+                b.level_max,
+                r.solver
+                    .led_optimality
+                    .map_or(String::new(), |o| format!(", LED optimality {o:.2e}"))
+            );
+        }
+        println!(
+            "  wrote      {} files to {}",
+            r.outputs.len(),
+            outcome.output_dir.display()
+        );
+        println!(
+            "  time       {:.2} s (solve {:.2} s)",
+            r.total_time_s,
+            r.timings_s.get("solve").copied().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    use l3d_hdr::Mode;
+    let sweep_gap_mm = match &a.sweep {
+        None => Vec::new(),
+        Some(s) => {
+            let (name, values) = s.split_once('=').ok_or_else(|| {
+                l3d_hdr::Error::param(format!("--sweep must look like gap=0,1,2 (got '{s}')"))
+            })?;
+            if name.trim() != "gap" {
+                return Err(l3d_hdr::Error::param(format!(
+                    "--sweep supports 'gap' (mm), got '{name}'"
+                )));
+            }
+            values
+                .split(',')
+                .map(|v| {
+                    v.trim().parse::<f64>().map_err(|_| {
+                        l3d_hdr::Error::param(format!("--sweep gap value '{v}' is not a number"))
+                    })
+                })
+                .collect::<Result<Vec<f64>, _>>()?
+        }
+    };
+    let cfg = l3d_hdr::mtf::MtfConfig {
+        display: a.display.source(),
+        overrides: a.display.overrides(),
+        modes: match a.mode {
+            MtfMode::Tomographic => vec![Mode::Tomographic],
+            MtfMode::Heuristic => vec![Mode::Heuristic],
+            MtfMode::Both => vec![Mode::Tomographic, Mode::Heuristic],
+        },
+        modulations: a.modulation.clone(),
+        viewing_distance_mm: a.viewing_distance_mm,
+        sweep_gap_mm,
+        ..Default::default()
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template("{spinner} mtf     [{bar:30}] curve {pos}/{len}")
+                .expect("template")
+                .progress_chars("=> "),
+        )
+    };
+    let report = l3d_hdr::mtf::run(&cfg, &a.output, a.force, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let report = report?;
+    if !quiet {
+        println!(
+            "l3d-hdr mtf: {} ({} curves)",
+            report.display.name,
+            report.curves.len()
+        );
+        for c in report
+            .curves
+            .iter()
+            .filter(|c| c.orientation == l3d_hdr::mtf::Orientation::Horizontal)
+        {
+            println!(
+                "  {:40} MTF50 {:>9}  finest grille {}",
+                c.label,
+                c.mtf50_cycles_per_mm
+                    .map(|v| format!("{v:.2}/mm"))
+                    .unwrap_or_else(|| "> Nyquist".into()),
+                c.finest_grille_contrast
+                    .map(|v| format!("{v:.3}"))
+                    .unwrap_or_else(|| "-".into())
+            );
+        }
+        println!(
+            "  wrote      {} files to {}",
+            report.outputs.len(),
+            a.output.display()
+        );
+    }
+    Ok(())
+}
