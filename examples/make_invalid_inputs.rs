@@ -54,5 +54,60 @@ fn main() {
     let png = std::fs::read(&png_path).unwrap();
     std::fs::remove_file(&png_path).unwrap();
     std::fs::write(dir.join("truncated.png"), &png[..png.len() / 2]).unwrap();
+    // A valid small EXR whose data window is then rewritten to declare
+    // 537088000 x 780587508 pixels (inside the exr crate's coordinate
+    // limits; the byte count overflows a 64-bit product with the job's
+    // bytes per pixel).
+    let small = |name: &str, w: usize, h: usize| {
+        let r = AnyChannel::new("R", FlatSamples::F32(vec![0.5; w * h]));
+        let g = AnyChannel::new("G", FlatSamples::F32(vec![0.5; w * h]));
+        let b = AnyChannel::new("B", FlatSamples::F32(vec![0.5; w * h]));
+        Layer::new(
+            (w, h),
+            LayerAttributes::named(name),
+            Encoding::UNCOMPRESSED,
+            AnyChannels::sort(smallvec::smallvec![r, g, b]),
+        )
+    };
+    let mut buf = std::io::Cursor::new(Vec::new());
+    Image::from_layer(small("main", 4, 4))
+        .write()
+        .to_buffered(&mut buf)
+        .unwrap();
+    let mut bytes = buf.into_inner();
+    set_data_window(&mut bytes, 0, [0, 0, 537_088_000 - 1, 780_587_508 - 1]);
+    std::fs::write(dir.join("overflowing-window.exr"), &bytes).unwrap();
+    // A two-part EXR: a small first part, and a second whose data window
+    // declares 60000 x 60000 pixels (about 43 GB decoded; the decoder
+    // decodes every part).
+    let mut buf = std::io::Cursor::new(Vec::new());
+    Image::empty(ImageAttributes::new(IntegerBounds::from_dimensions((4, 4))))
+        .with_layer(small("small", 4, 4))
+        .with_layer(small("huge", 4, 4))
+        .write()
+        .to_buffered(&mut buf)
+        .unwrap();
+    let mut bytes = buf.into_inner();
+    set_data_window(&mut bytes, 1, [0, 0, 59_999, 59_999]);
+    std::fs::write(dir.join("huge-second-part.exr"), &bytes).unwrap();
     println!("wrote broken inputs to {}", dir.display());
+}
+
+/// Rewrite the `dataWindow` attribute of part `part` (the `part`-th one
+/// in the header bytes) to `[x_min, y_min, x_max, y_max]`.
+fn set_data_window(bytes: &mut [u8], part: usize, window: [i32; 4]) {
+    let key = b"dataWindow\0box2i\0";
+    let mut at = 0;
+    for _ in 0..=part {
+        at += bytes[at..]
+            .windows(key.len())
+            .position(|w| w == key)
+            .expect("a dataWindow attribute")
+            + key.len();
+    }
+    // The attribute's size (16), then four little-endian i32.
+    let values = at + 4;
+    for (k, v) in window.iter().enumerate() {
+        bytes[values + 4 * k..values + 4 * k + 4].copy_from_slice(&v.to_le_bytes());
+    }
 }

@@ -144,15 +144,11 @@ pub fn apply_exr(
             reason: "exists (use --force to replace it)".into(),
         });
     }
-    let read_opts = crate::io::ReadOptions::default();
-    // Reuse the reader's checks (empty, non-EXR, truncated) on the header.
-    let head = crate::io::read_image(input, &read_opts);
-    if let Err(e) = head {
-        if !matches!(e, Error::BadInput { ref reason, .. } if reason.starts_with("no colour channels"))
-        {
-            return Err(e);
-        }
-    }
+    // The admission check from the headers alone, before anything is
+    // decoded (the decoder holds every part).
+    let meta = exr::meta::MetaData::read_from_file(input, false)
+        .map_err(|e| crate::io::read::exr_error(input, e))?;
+    crate::io::read::admit_exr(input, &meta, None, &crate::io::ReadOptions::default())?;
     let mut image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()

@@ -343,6 +343,56 @@ mod tests {
     use super::*;
     use crate::display::DisplayFile;
 
+    /// A bright disc with a glow of known reach: the halo extent is where
+    /// the glow's overshoot stops exceeding the threshold, to one ring;
+    /// with no glow it is 0, and with no source there is no halo.
+    #[test]
+    fn halo_extent_is_the_reach_of_the_overshoot() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let (w, h) = (96, 96);
+        let peak = d.peak_cd_m2();
+        let (cx, cy) = (48.0, 48.0);
+        let dist_px = |p: usize| {
+            let (x, y) = ((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+            ((x - cx).powi(2) + (y - cy).powi(2)).sqrt()
+        };
+        let wanted: Vec<f64> = (0..w * h)
+            .map(|p| if dist_px(p) < 6.0 { peak } else { 0.05 * peak })
+            .collect();
+        // 25 % too bright (0.097 log10) out to 10 px beyond the disc edge.
+        let reach_px = 10.0;
+        let shown: Vec<f64> = (0..w * h)
+            .map(|p| {
+                let r = dist_px(p) - 6.0;
+                if r > 0.0 && r < reach_px {
+                    1.25 * wanted[p]
+                } else {
+                    wanted[p]
+                }
+            })
+            .collect();
+        let radius_mm = 40.0 * d.pitch_mm;
+        let halo = halo(&shown, &wanted, w, h, &d, radius_mm, 0.05).unwrap();
+        assert!(halo.source_pixels > 100, "{}", halo.source_pixels);
+        let reach_mm = reach_px * d.pitch_mm;
+        assert!(
+            (halo.extent_mm - reach_mm).abs() <= 1.5 * halo.ring_mm,
+            "extent {} mm, reach {reach_mm} mm (ring {} mm)",
+            halo.extent_mm,
+            halo.ring_mm
+        );
+        // Above the overshoot the threshold finds nothing.
+        let none = super::halo(&shown, &wanted, w, h, &d, radius_mm, 0.2).unwrap();
+        assert_eq!(none.extent_mm, 0.0);
+        let clean = super::halo(&wanted, &wanted, w, h, &d, radius_mm, 0.05).unwrap();
+        assert_eq!(clean.extent_mm, 0.0);
+        let dim: Vec<f64> = wanted.iter().map(|v| 0.1 * v).collect();
+        assert!(super::halo(&dim, &dim, w, h, &d, radius_mm, 0.05).is_none());
+    }
+
     #[test]
     fn pu21_matches_its_published_anchor_points() {
         // The encoding is built so that 100 cd/m^2 maps to about 256 (the

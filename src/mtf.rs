@@ -141,6 +141,55 @@ pub struct MtfPoint {
     pub worst_view: (usize, usize),
 }
 
+/// Where a curve's cone-mean MTF falls to 0.5.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Mtf50 {
+    /// It falls through 0.5 here (cycles/mm, linear between the two
+    /// measured frequencies around it).
+    At { cycles_per_mm: f64 },
+    /// It is below 0.5 already at the lowest frequency measured.
+    BelowLowest { lowest_cycles_per_mm: f64 },
+    /// It stays at or above 0.5 up to Nyquist.
+    AboveNyquist,
+}
+
+impl Mtf50 {
+    /// Of a curve's points, in rising frequency.
+    pub fn of(points: &[MtfPoint]) -> Mtf50 {
+        match points.first() {
+            None => Mtf50::AboveNyquist,
+            Some(p) if p.mtf_mean < 0.5 => Mtf50::BelowLowest {
+                lowest_cycles_per_mm: p.cycles_per_mm,
+            },
+            Some(_) => points
+                .windows(2)
+                .find_map(|p| {
+                    (p[0].mtf_mean >= 0.5 && p[1].mtf_mean < 0.5).then(|| {
+                        let t = (p[0].mtf_mean - 0.5) / (p[0].mtf_mean - p[1].mtf_mean);
+                        Mtf50::At {
+                            cycles_per_mm: p[0].cycles_per_mm
+                                + t * (p[1].cycles_per_mm - p[0].cycles_per_mm),
+                        }
+                    })
+                })
+                .unwrap_or(Mtf50::AboveNyquist),
+        }
+    }
+
+    /// As the reports write it, with `digits` decimals and `unit` after
+    /// the number; `lt`/`gt` are the comparison signs (HTML or text).
+    pub fn label(&self, digits: usize, unit: &str, lt: &str, gt: &str) -> String {
+        match self {
+            Mtf50::At { cycles_per_mm } => format!("{cycles_per_mm:.digits$}{unit}"),
+            Mtf50::BelowLowest {
+                lowest_cycles_per_mm,
+            } => format!("{lt} {lowest_cycles_per_mm:.digits$}{unit}"),
+            Mtf50::AboveNyquist => format!("{gt} Nyquist"),
+        }
+    }
+}
+
 /// One curve: a display variant, mode, modulation and orientation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MtfCurve {
@@ -151,8 +200,8 @@ pub struct MtfCurve {
     pub modulation: f64,
     pub orientation: Orientation,
     pub points: Vec<MtfPoint>,
-    /// Lowest frequency (cycles/mm) where the cone-mean MTF falls to 0.5.
-    pub mtf50_cycles_per_mm: Option<f64>,
+    /// Where the cone-mean MTF falls to 0.5.
+    pub mtf50: Mtf50,
     /// Michelson contrast of the finest grille (one pixel on, one off),
     /// cone mean.
     pub finest_grille_contrast: Option<f64>,
@@ -233,12 +282,7 @@ pub fn measure_curve(
             worst_view,
         });
     }
-    let mtf50 = points.windows(2).find_map(|p| {
-        (p[0].mtf_mean >= 0.5 && p[1].mtf_mean < 0.5).then(|| {
-            let t = (p[0].mtf_mean - 0.5) / (p[0].mtf_mean - p[1].mtf_mean);
-            p[0].cycles_per_mm + t * (p[1].cycles_per_mm - p[0].cycles_per_mm)
-        })
-    });
+    let mtf50 = Mtf50::of(&points);
     let grille = points
         .iter()
         .find(|p| 2 * p.frequency_index == WINDOW_PX)
@@ -265,7 +309,7 @@ pub fn measure_curve(
         modulation,
         orientation,
         points,
-        mtf50_cycles_per_mm: mtf50,
+        mtf50,
         finest_grille_contrast: grille,
     })
 }
@@ -346,6 +390,36 @@ fn mtf_plots(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn point(cycles_per_mm: f64, mtf_mean: f64) -> MtfPoint {
+        MtfPoint {
+            frequency_index: 0,
+            cycles_per_px: 0.0,
+            cycles_per_mm,
+            cycles_per_degree: 0.0,
+            target_contrast: 1.0,
+            mtf_mean,
+            mtf_worst: mtf_mean,
+            worst_view: (0, 0),
+        }
+    }
+
+    #[test]
+    fn mtf50_says_below_the_lowest_frequency_not_above_nyquist() {
+        let crossing = [point(1.0, 0.9), point(2.0, 0.7), point(3.0, 0.3)];
+        assert_eq!(Mtf50::of(&crossing), Mtf50::At { cycles_per_mm: 2.5 });
+        let low = [point(1.0, 0.4), point(2.0, 0.2)];
+        assert_eq!(
+            Mtf50::of(&low),
+            Mtf50::BelowLowest {
+                lowest_cycles_per_mm: 1.0
+            }
+        );
+        assert_eq!(Mtf50::of(&low).label(2, "/mm", "<", ">"), "< 1.00/mm");
+        let high = [point(1.0, 0.9), point(2.0, 0.6)];
+        assert_eq!(Mtf50::of(&high), Mtf50::AboveNyquist);
+        assert_eq!(Mtf50::of(&high).label(2, "/mm", "<", ">"), "> Nyquist");
+    }
 
     #[test]
     fn estimator_recovers_known_contrast_through_noise_and_offset() {
@@ -541,9 +615,7 @@ pub fn run(
         rows.push_str(&format!(
             "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{}</td></tr>\n",
             c.label,
-            c.mtf50_cycles_per_mm
-                .map(|v| format!("{v:.3}"))
-                .unwrap_or_else(|| "&gt; Nyquist".into()),
+            c.mtf50.label(3, "", "&lt;", "&gt;"),
             c.points
                 .iter()
                 .map(|p| p.mtf_worst)

@@ -122,13 +122,17 @@ pub fn prepare(
                 }
             }
         }
-        // Layer index: layer + 1 squares along the top margin's middle.
-        let sq = (margin / 5).max(2);
-        for i in 0..=layer {
-            let x0 = ow / 2 - (layer + 1) * sq + i * 2 * sq;
-            for y in c - sq / 2..c - sq / 2 + sq {
-                for x in x0..x0 + sq {
-                    dot(x, y);
+        // Layer index: layer + 1 squares along the top margin's middle,
+        // as large as the width lets them be (at least a dot each); where
+        // even that is too wide, the row is centred and clipped.
+        let n = layer + 1;
+        let sq = (margin / 5).max(2).min(ow / (2 * n)).max(1);
+        let start = (ow / 2) as isize - (n * sq) as isize;
+        for i in 0..n {
+            let x0 = start + (2 * i * sq) as isize;
+            for y in c.saturating_sub(sq / 2)..c.saturating_sub(sq / 2) + sq {
+                for x in x0.max(0)..(x0 + sq as isize).max(0) {
+                    dot(x as usize, y);
                 }
             }
         }
@@ -207,6 +211,41 @@ fn xml(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Many layers on a small image: the layer squares shrink to fit (or
+    /// are clipped), never underflow, and stay in the top margin.
+    #[test]
+    fn layer_marks_fit_many_layers_on_a_small_image() {
+        let codes = vec![1000u16; 4 * 4];
+        let opts = PrintOptions {
+            dpi: None,
+            marks: true,
+            mirror: false,
+        };
+        for layer in [0, 3, 9, 40, 500] {
+            let p = prepare(&codes, 4, 4, 1, 0.5, layer, &opts);
+            let (ox, oy) = p.image_origin;
+            assert!(p.codes.contains(&0), "layer {layer}: marks drawn");
+            // The image itself is untouched.
+            for y in 0..4 {
+                for x in 0..4 {
+                    assert_eq!(p.codes[(y + oy) * p.width + x + ox], 1000, "layer {layer}");
+                }
+            }
+        }
+        // With room, layer K gets K + 1 separate squares in the top margin.
+        let wide = vec![1000u16; 400 * 10];
+        let p = prepare(&wide, 400, 10, 1, 0.5, 3, &opts);
+        let (_, oy) = p.image_origin;
+        let row = oy / 2;
+        let line = &p.codes[row * p.width..(row + 1) * p.width];
+        let mid = &line[p.width / 4..3 * p.width / 4];
+        let runs = mid
+            .windows(2)
+            .filter(|w| w[0] != 0 && w[1] == 0)
+            .count();
+        assert_eq!(runs, 4, "four squares for layer 3");
+    }
 
     #[test]
     fn resampling_keeps_the_physical_size() {

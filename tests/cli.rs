@@ -562,6 +562,8 @@ fn every_broken_input_fails_cleanly_and_writes_nothing() {
             "truncated.exr" | "corrupt.exr" => "OpenEXR",
             "no-colour-channels.exr" => "no colour channels",
             "huge-declared.pfm" => "memory limit",
+            "overflowing-window.exr" => "declared 537088000x780587508 pixels",
+            "huge-second-part.exr" => "60000x60000",
             "truncated.pfm" => "truncated",
             "truncated.png" => "decode",
             other => panic!("add an expectation for {other}"),
@@ -1461,4 +1463,33 @@ fn decompose_image_gives_what_the_file_job_writes() {
     let front_r = exr_channel(&d.path().join("out/layer-0.exr"), "R");
     let lib_r: Vec<f32> = lib.front_rgb.iter().step_by(3).copied().collect();
     assert_eq!(front_r, lib_r);
+}
+
+/// `lut apply` makes the same admission check from the headers, over
+/// every part it would decode, before decoding anything.
+#[test]
+fn lut_apply_refuses_what_the_headers_say_will_not_fit() {
+    let d = tempfile::tempdir().unwrap();
+    for (name, want) in [
+        ("overflowing-window.exr", "537088000x780587508"),
+        ("huge-second-part.exr", "60000x60000"),
+    ] {
+        let out = d.path().join(name);
+        let o = bin()
+            .args(["lut", "apply"])
+            .arg(common::root().join("tests/invalid").join(name))
+            .arg("--lut")
+            .arg(common::root().join("luts/gamma22-lcd-1000.cube"))
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(3), "{name}: {err}");
+        assert!(
+            err.contains(want) && err.contains("memory limit"),
+            "{name}: {err}"
+        );
+        assert!(!out.exists(), "{name}");
+    }
 }

@@ -366,9 +366,7 @@ pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
             println!(
                 "  {:40} MTF50 {:>9}  finest grille {}",
                 c.label,
-                c.mtf50_cycles_per_mm
-                    .map(|v| format!("{v:.2}/mm"))
-                    .unwrap_or_else(|| "> Nyquist".into()),
+                c.mtf50.label(2, "/mm", "<", ">"),
                 c.finest_grille_contrast
                     .map(|v| format!("{v:.3}"))
                     .unwrap_or_else(|| "-".into())

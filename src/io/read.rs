@@ -77,8 +77,9 @@ pub enum SampleRule {
     Strict,
 }
 
-/// Options for reading.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+/// Options for reading. The default budget is half the machine's memory
+/// (as `--max-memory`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReadOptions {
     /// EXR part (layer) name; default: the first part with colour channels.
     pub part: Option<String>,
@@ -87,6 +88,17 @@ pub struct ReadOptions {
     pub max_bytes: Option<u64>,
     /// Bytes the whole job needs per pixel (for the memory check).
     pub bytes_per_pixel: u64,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self {
+            part: None,
+            sample_rule: SampleRule::default(),
+            max_bytes: Some(crate::config::default_max_memory_mib() << 20),
+            bytes_per_pixel: 0,
+        }
+    }
 }
 
 impl InputImage {
@@ -215,20 +227,114 @@ pub fn apply_sample_rule(samples: &mut [f32]) -> InvalidSamples {
 }
 
 fn check_size(path: &Path, w: usize, h: usize, opts: &ReadOptions) -> Result<()> {
+    admit(path, w, h, opts, Some(0))
+}
+
+/// The admission check every reader makes from the header alone, before
+/// any sample is decoded: the declared `w x h` must be non-empty, and the
+/// job's bytes for it (`bytes_per_pixel`, at least the 12 of the RGB `f32`
+/// image) plus `decode_bytes` (what the decoder itself holds) must fit the
+/// budget. The arithmetic is checked: a product that overflows counts as
+/// more than any budget.
+fn admit(path: &Path, w: usize, h: usize, opts: &ReadOptions, decode_bytes: Option<u64>) -> Result<()> {
     if w == 0 || h == 0 {
         return Err(Error::bad_input(path, format!("image is empty ({w}x{h})")));
     }
-    if let Some(limit) = opts.max_bytes {
-        let needed = (w as u64) * (h as u64) * opts.bytes_per_pixel.max(12);
-        if needed > limit {
-            return Err(Error::TooLarge {
-                what: format!("{} ({w}x{h})", path.display()),
-                needed_mib: needed.div_ceil(1 << 20),
-                limit_mib: limit >> 20,
-            });
+    let needed = (w as u64)
+        .checked_mul(h as u64)
+        .and_then(|n| n.checked_mul(opts.bytes_per_pixel.max(12)))
+        .zip(decode_bytes)
+        .and_then(|(n, d)| n.checked_add(d));
+    within_budget(needed, opts, || {
+        format!("{} (declared {w}x{h} pixels)", path.display())
+    })
+}
+
+/// `needed` bytes (`None`: more than can be counted) against the budget.
+fn within_budget(needed: Option<u64>, opts: &ReadOptions, what: impl FnOnce() -> String) -> Result<()> {
+    let limit = opts.max_bytes.unwrap_or(u64::MAX);
+    match needed {
+        Some(n) if n <= limit => Ok(()),
+        _ => Err(Error::TooLarge {
+            what: what(),
+            needed_mib: needed.map_or(u64::MAX >> 20, |n| n.div_ceil(1 << 20)),
+            limit_mib: limit >> 20,
+        }),
+    }
+}
+
+/// Bytes the `exr` decoder holds for every part it decodes (each part's
+/// largest level, every channel at its sample size); `None` on overflow.
+fn exr_decode_bytes(meta: &exr::meta::MetaData) -> Option<u64> {
+    meta.headers.iter().try_fold(0u64, |acc, h| {
+        let px = (h.layer_size.0 as u64).checked_mul(h.layer_size.1 as u64)?;
+        let per_px: u64 = h
+            .channels
+            .list
+            .iter()
+            .map(|c| match c.sample_type {
+                exr::meta::attribute::SampleType::F16 => 2u64,
+                _ => 4,
+            })
+            .sum();
+        acc.checked_add(px.checked_mul(per_px)?)
+    })
+}
+
+/// The admission check of an OpenEXR file from its headers: every part the
+/// decoder holds, plus the job on the chosen part (`None`: every part is
+/// only decoded and rewritten, as `lut apply` does).
+pub(crate) fn admit_exr(
+    path: &Path,
+    meta: &exr::meta::MetaData,
+    chosen: Option<usize>,
+    opts: &ReadOptions,
+) -> Result<()> {
+    let decode = exr_decode_bytes(meta);
+    match chosen {
+        Some(i) if meta.headers.len() > 1 => {
+            let (w, h) = (meta.headers[i].layer_size.0, meta.headers[i].layer_size.1);
+            if w == 0 || h == 0 {
+                return admit(path, w, h, opts, decode);
+            }
+            let job = (w as u64)
+                .checked_mul(h as u64)
+                .and_then(|n| n.checked_mul(opts.bytes_per_pixel.max(12)));
+            let needed = job.zip(decode).and_then(|(j, d)| j.checked_add(d));
+            within_budget(needed, opts, || {
+                let sizes: Vec<String> = meta
+                    .headers
+                    .iter()
+                    .map(|h| format!("{}x{}", h.layer_size.0, h.layer_size.1))
+                    .collect();
+                format!(
+                    "{} (part #{i} declared {w}x{h} pixels; every part is decoded, declared {})",
+                    path.display(),
+                    sizes.join(", ")
+                )
+            })
+        }
+        Some(i) => {
+            let (w, h) = (meta.headers[i].layer_size.0, meta.headers[i].layer_size.1);
+            admit(path, w, h, opts, decode)
+        }
+        None => {
+            if let Some(h) = meta.headers.iter().find(|h| h.layer_size.0 == 0 || h.layer_size.1 == 0) {
+                return Err(Error::bad_input(
+                    path,
+                    format!("image is empty ({}x{})", h.layer_size.0, h.layer_size.1),
+                ));
+            }
+            within_budget(decode, opts, || {
+                let sizes: Vec<String> = meta
+                    .headers
+                    .iter()
+                    .map(|h| format!("{}x{}", h.layer_size.0, h.layer_size.1))
+                    .collect();
+                format!("{} (parts declared {} pixels)", path.display(), sizes.join(", "))
+            })
         }
     }
-    Ok(())
 }
 
 /// Run a third-party decoder, turning a panic inside it into a bad-input
@@ -283,7 +389,8 @@ fn luma_chroma_to_rgb(
     Ok(())
 }
 
-fn exr_err(path: &Path, e: exr::error::Error) -> Error {
+/// An `exr` error as the tool reports it.
+pub(crate) fn exr_error(path: &Path, e: exr::error::Error) -> Error {
     match e {
         exr::error::Error::NotSupported(m) if m.contains("subsampling") => Error::Unsupported {
             path: path.to_path_buf(),
@@ -322,7 +429,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
     use exr::prelude::traits::*;
     guarded(path, || {
         let meta =
-            exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_err(path, e))?;
+            exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
         // Choose the part from the header alone, so the memory check
         // happens before any pixel is decoded.
         let mut chosen = None;
@@ -384,8 +491,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
                 reason: "deep OpenEXR data".into(),
             });
         }
-        let size = header.layer_size;
-        check_size(path, size.0, size.1, opts)?;
+        admit_exr(path, &meta, Some(idx), opts)?;
         let compression = format!("{:?}", header.compression);
         let origin = header.own_attributes.layer_position;
         // Interpreted by the colour stage, where --input-colourspace
@@ -404,7 +510,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
             .all_attributes()
             .non_parallel()
             .from_file(path)
-            .map_err(|e| exr_err(path, e))?;
+            .map_err(|e| exr_error(path, e))?;
         let layer = image
             .layer_data
             .get(idx)
@@ -488,6 +594,16 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
     })
 }
 
+/// The `image` crate's limits from the same budget: its decoders may
+/// allocate at most what the budget allows.
+fn image_limits(opts: &ReadOptions) -> image::Limits {
+    let mut limits = image::Limits::default();
+    limits.max_alloc = opts.max_bytes;
+    limits.max_image_width = None;
+    limits.max_image_height = None;
+    limits
+}
+
 fn read_with_image_crate(
     path: &Path,
     opts: &ReadOptions,
@@ -496,14 +612,14 @@ fn read_with_image_crate(
     guarded(path, || {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         let mut reader = image::ImageReader::with_format(std::io::BufReader::new(file), format);
-        reader.no_limits();
+        reader.limits(image_limits(opts));
         let (w, h) = reader
             .into_dimensions()
             .map_err(|e| Error::bad_input(path, format!("cannot read header: {e}")))?;
         check_size(path, w as usize, h as usize, opts)?;
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         let mut reader = image::ImageReader::with_format(std::io::BufReader::new(file), format);
-        reader.no_limits();
+        reader.limits(image_limits(opts));
         let img = reader
             .decode()
             .map_err(|e| Error::bad_input(path, format!("cannot decode: {e}")))?;
