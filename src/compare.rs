@@ -14,7 +14,8 @@ use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::halo;
 pub use crate::metrics::{
-    cone_stats, pu21_encode, ErrorStats, Halo, ViewStats, PU21_PARAMS, PU21_RANGE_CD_M2,
+    cone_stats, pu21_encode, ErrorStats, Halo, ViewStats, PU21_PARAMS, PU21_PSNR_PEAK,
+    PU21_RANGE_CD_M2,
 };
 use crate::model::Geometry;
 use crate::pipeline::{self, DecomposeConfig, Prepared, Progress, Stage};
@@ -496,7 +497,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             Mode::Heuristic => "heuristic",
         };
         table.push_str(&format!(
-            "<th>{m} RMS log (Np)</th><th>{m} PSNR log10 (dB)</th><th>{m} PU21-PSNR (dB)</th><th>{m} &gt; thr</th><th>{m} max log10</th>"
+            "<th>{m} RMS log (Np)</th><th>{m} PSNR log10 (dB)</th><th>{m} PU21-PSNR (dB)</th><th>{m} PU21-PSNR, display peak (dB)</th><th>{m} &gt; thr</th><th>{m} max log10</th>"
         ));
     }
     table.push_str("</tr>");
@@ -504,10 +505,11 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         let mut s = format!("<tr><td>{label}</td><td>{angle}</td>");
         for st in stats {
             s.push_str(&format!(
-                "<td>{:.4}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2} %</td><td>{:.3}</td>",
+                "<td>{:.4}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2} %</td><td>{:.3}</td>",
                 st.rms_log_error,
                 st.psnr_log10_db,
                 st.pu21_psnr_db,
+                st.pu21_psnr_display_peak_db,
                 100.0 * st.fraction_over_threshold,
                 st.max_abs_error_log10
             ));
@@ -536,6 +538,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
 <tr><td>optimality (Np)</td><td>{:.2e}{}</td><td>{:.2e}</td></tr>\
 <tr><td>PSNR log10, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
 <tr><td>PU21-PSNR, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
+<tr><td>PU21-PSNR, display peak, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
 <tr><td>pixels over {:.4} log10</td><td>{:.2} %</td><td>{:.2} %</td></tr>\
 <tr><td>halo extent (mm)</td><td>{}</td><td>{}</td></tr>\
 <tr><td>LED power (W)</td><td>{}</td><td>{}</td></tr>\
@@ -551,6 +554,8 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         heu.cone.psnr_log10_db,
         opt.cone.pu21_psnr_db,
         heu.cone.pu21_psnr_db,
+        opt.cone.pu21_psnr_display_peak_db,
+        heu.cone.pu21_psnr_display_peak_db,
         cfg.threshold_log10,
         100.0 * opt.cone.fraction_over_threshold,
         100.0 * heu.cone.fraction_over_threshold,

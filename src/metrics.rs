@@ -7,7 +7,8 @@
 //!   defines them ([`crate::simulate`]);
 //! - PU21-PSNR: PSNR of the PU21 encoding (Mantiuk and Azimi 2021,
 //!   "banding + glare" parameters) of `L` against that of `L*`, with the
-//!   encoded display peak as the peak: `10 log10(V(peak)^2 / mse)`;
+//!   reference implementation's peak of 256: `10 log10(256^2 / mse)`; and
+//!   beside it the same with the encoded display peak `V(peak)` as peak;
 //! - the fraction of pixels whose `|log10 L - log10 L*|` exceeds the stated
 //!   threshold (default `log10 1.1`: a 10 % luminance error);
 //! - halo extent (centre view): the bright sources are the pixels whose
@@ -37,6 +38,11 @@ pub const PU21_PARAMS: [f64; 7] = [
 ];
 
 /// PU21's valid luminance range, cd/m^2; inputs are clamped to it.
+/// The peak of PU21-PSNR in the PU21 reference implementation
+/// (gfxdisp/pu21, `matlab/pu21_metric.m`: `psnr(T, R, 256)`; the encoding
+/// maps the SDR range to about 0-256).
+pub const PU21_PSNR_PEAK: f64 = 256.0;
+
 pub const PU21_RANGE_CD_M2: (f64, f64) = (0.005, 10000.0);
 
 /// PU21 encoding of absolute luminance `y_cd_m2` (cd/m^2): `V = p6 *
@@ -54,7 +60,12 @@ pub fn pu21_encode(y_cd_m2: f64) -> f64 {
 pub struct ErrorStats {
     pub rms_log_error: f64,
     pub psnr_log10_db: f64,
+    /// PSNR of the PU21 encodings with the peak of the PU21 reference
+    /// implementation, [`PU21_PSNR_PEAK`], so that figures compare with
+    /// published ones.
     pub pu21_psnr_db: f64,
+    /// The same with the encoded display peak as the peak.
+    pub pu21_psnr_display_peak_db: f64,
     /// Fraction of pixels with `|log10 error| > threshold`.
     pub fraction_over_threshold: f64,
     pub max_abs_error_log10: f64,
@@ -81,12 +92,14 @@ impl Acc {
 
     fn stats(&self, peak_log10: f64, pu_peak: f64) -> ErrorStats {
         let n = self.n.max(1) as f64;
+        let pu_mse = self.sq_pu / n;
         let mse = self.sq_ln / n;
         let mse10 = mse / std::f64::consts::LN_10.powi(2);
         ErrorStats {
             rms_log_error: mse.sqrt(),
             psnr_log10_db: 10.0 * (peak_log10 * peak_log10 / mse10).log10(),
-            pu21_psnr_db: 10.0 * (pu_peak * pu_peak / (self.sq_pu / n)).log10(),
+            pu21_psnr_db: 10.0 * (PU21_PSNR_PEAK * PU21_PSNR_PEAK / pu_mse).log10(),
+            pu21_psnr_display_peak_db: 10.0 * (pu_peak * pu_peak / pu_mse).log10(),
             fraction_over_threshold: self.over as f64 / n,
             max_abs_error_log10: self.max10,
         }
@@ -482,6 +495,7 @@ mod tests {
             c(a.rms_log_error, b.rms_log_error)
                 && c(a.psnr_log10_db, b.psnr_log10_db)
                 && c(a.pu21_psnr_db, b.pu21_psnr_db)
+                && c(a.pu21_psnr_display_peak_db, b.pu21_psnr_display_peak_db)
                 && a.fraction_over_threshold == b.fraction_over_threshold
                 && c(a.max_abs_error_log10, b.max_abs_error_log10)
         };
@@ -506,5 +520,10 @@ mod tests {
         assert_eq!(s.fraction_over_threshold, 1.0);
         let dv = pu21_encode(100.0) - pu21_encode(10.0);
         assert!((s.pu21_psnr_db - 20.0 * (256.0 / dv).log10()).abs() < 1e-9);
+        // The display-peak variant scales with its peak; the reference
+        // figure does not depend on it.
+        let t = view_acc(&shown, &wanted, 0.5).stats(3.0, 512.0);
+        assert_eq!(t.pu21_psnr_db, s.pu21_psnr_db);
+        assert!((t.pu21_psnr_display_peak_db - 20.0 * (512.0 / dv).log10()).abs() < 1e-9);
     }
 }

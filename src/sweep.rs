@@ -216,11 +216,11 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
 
     let dir = &cfg.job.output_dir;
     // CSV.
-    let mut csv = String::from("image,param,value,mode,objective,optimality,led_optimality,converged,rms_log_error,psnr_log10_db,pu21_psnr_db,fraction_over_threshold,max_abs_error_log10,power_w,time_s\n");
+    let mut csv = String::from("image,param,value,mode,objective,optimality,led_optimality,converged,rms_log_error,psnr_log10_db,pu21_psnr_db,pu21_psnr_display_peak_db,fraction_over_threshold,max_abs_error_log10,power_w,time_s\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6e}"));
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{:.8e},{:.3e},{},{},{:.6e},{:.4},{:.4},{:.6},{:.5},{},{:.3}\n",
+            "{},{},{},{},{:.8e},{:.3e},{},{},{:.6e},{:.4},{:.4},{:.4},{:.6},{:.5},{},{:.3}\n",
             r.image.replace(',', "_"),
             serde_json::to_value(cfg.param)
                 .ok()
@@ -235,6 +235,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             r.cone.rms_log_error,
             r.cone.psnr_log10_db,
             r.cone.pu21_psnr_db,
+            r.cone.pu21_psnr_display_peak_db,
             r.cone.fraction_over_threshold,
             r.cone.max_abs_error_log10,
             opt(r.power_w),
