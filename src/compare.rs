@@ -369,7 +369,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let prep = pipeline::prepare(&cfg.job, false, progress, &mut timings)?;
     let display = &prep.display;
     let (w, h) = (prep.img.width, prep.img.height);
-    write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;
+    let _held = write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;
 
     let geometry = Geometry::new(display, w, h);
     let op = NormalOperator::new(geometry.clone());

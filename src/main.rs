@@ -13,6 +13,17 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // SIGINT, SIGTERM and SIGHUP: remove what is half written (temporary
+    // outputs, the output folder's lock) and exit; finished files stay, and
+    // report.json, written last, is absent, so the folder does not look
+    // finished.
+    if let Err(e) = ctrlc::set_handler(|| {
+        l3d_hdr::pipeline::remove_unfinished_outputs();
+        eprintln!("l3d-hdr: interrupted: unfinished outputs removed");
+        std::process::exit(130);
+    }) {
+        eprintln!("l3d-hdr: warning: cannot install the interrupt handler: {e}");
+    }
     let level = if cli.quiet {
         log::LevelFilter::Error
     } else {

@@ -523,7 +523,7 @@ pub fn run(
 ) -> Result<MtfReport> {
     cfg.validate()?;
     let display = cfg.display.resolve(&cfg.overrides)?;
-    crate::io::write::prepare_output_dir(dir, force)?;
+    let _held = crate::io::write::prepare_output_dir(dir, force)?;
     let (display, curves) = {
         let (_, c) = measure(cfg, progress)?;
         (display, c)

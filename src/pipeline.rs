@@ -26,6 +26,7 @@ use std::time::Instant;
 
 pub use crate::config::{default_max_memory_mib, DecomposeConfig, DisplaySource};
 pub use crate::decomposition::Stage;
+pub use crate::io::write::{remove_unfinished_outputs, LOCK_FILE};
 use crate::memory::check_tile_request;
 pub use crate::memory::{
     bytes_per_pixel, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,
@@ -478,7 +479,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
     let memory_bound = plan.is_some();
 
     // Everything is validated: now the output folder may be touched.
-    write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
+    let _held = write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
 
     // Solve, chroma and simulate: the stages the in-memory entry point
     // runs too, timed as they report themselves.

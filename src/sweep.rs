@@ -159,7 +159,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             return Err(Error::bad_input(img, "no such file"));
         }
     }
-    write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;
+    let _held = write::prepare_output_dir(&cfg.job.output_dir, cfg.job.force)?;
 
     let total = cfg.images.len() * displays.len() * 2;
     let mut done = 0;

@@ -1493,3 +1493,153 @@ fn lut_apply_refuses_what_the_headers_say_will_not_fit() {
         assert!(!out.exists(), "{name}");
     }
 }
+
+/// Write a `w x h` float RGB EXR of the test pattern.
+fn write_pattern_exr(path: &Path, w: usize, h: usize) {
+    let px = pattern(w, h);
+    let planes: Vec<(&str, Vec<f32>)> = ["R", "G", "B"]
+        .iter()
+        .enumerate()
+        .map(|(c, n)| (*n, px.iter().map(|p| p[c]).collect()))
+        .collect();
+    l3d_hdr::io::write::write_exr(
+        path,
+        w,
+        h,
+        planes,
+        l3d_hdr::io::write::ExrPrecision::Float,
+        l3d_hdr::io::write::ExrCompression::None,
+        None,
+    )
+    .unwrap();
+}
+
+/// Files of `dir` that a run in progress or an interrupted one would
+/// leave: temporary outputs and the folder's lock.
+fn leftovers(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .map(|r| {
+            r.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.contains(".partial") || n == l3d_hdr::pipeline::LOCK_FILE)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// `decompose` killed by SIGTERM or SIGINT at several points (colour,
+/// solve, writing) leaves no temporary file, no lock and no report.json:
+/// nothing that looks finished, even over the outputs of an earlier run.
+#[test]
+fn interrupted_runs_leave_nothing_half_written() {
+    let d = tempfile::tempdir().unwrap();
+    let src = d.path().join("in.exr");
+    write_pattern_exr(&src, 1024, 768);
+    let bin_path = assert_cmd::cargo::cargo_bin("l3d-hdr");
+    let out = d.path().join("out");
+    // A finished run first: what the interrupted ones write over.
+    decompose_ok(&src, &out, &["--views", "3"]);
+    let old_report = std::fs::read(out.join("report.json")).unwrap();
+    let mut interrupted = 0;
+    for (k, (delay_ms, signal)) in [
+        (50, "TERM"),
+        (300, "INT"),
+        (800, "TERM"),
+        (1500, "TERM"),
+        (2500, "INT"),
+        (4000, "TERM"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut child = std::process::Command::new(&bin_path)
+            .arg("decompose")
+            .arg(&src)
+            .arg("-o")
+            .arg(&out)
+            .args(["-q", "--force"])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = std::process::Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status();
+        let status = child.wait().unwrap();
+        let left = leftovers(&out);
+        assert!(
+            left.is_empty(),
+            "run {k} ({signal} at {delay_ms} ms): left {left:?}"
+        );
+        if status.success() {
+            // It finished first: a complete run.
+            assert!(out.join("report.json").is_file(), "run {k}");
+        } else {
+            interrupted += 1;
+            assert_eq!(status.code(), Some(130), "run {k}: {status:?}");
+            // Either the run never touched the folder (killed before the
+            // solve: the earlier run's files stand, none newer than its
+            // report), or the report is gone.
+            let report = out.join("report.json");
+            if report.exists() {
+                assert_eq!(
+                    std::fs::read(&report).unwrap(),
+                    old_report,
+                    "run {k} ({signal} at {delay_ms} ms) looks finished"
+                );
+                let stamp = |p: &Path| std::fs::metadata(p).unwrap().modified().unwrap();
+                for e in std::fs::read_dir(&out).unwrap() {
+                    let p = e.unwrap().path();
+                    assert!(
+                        stamp(&p) <= stamp(&report),
+                        "run {k} ({signal} at {delay_ms} ms) wrote {} beside an old report",
+                        p.display()
+                    );
+                }
+            }
+        }
+    }
+    assert!(interrupted >= 3, "only {interrupted} runs were interrupted");
+}
+
+/// Two runs into one output folder do not interleave: while one holds it,
+/// the other is refused with a clear error, and the first completes.
+#[test]
+fn a_second_run_into_a_held_folder_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let src = d.path().join("in.exr");
+    write_pattern_exr(&src, 1024, 768);
+    let bin_path = assert_cmd::cargo::cargo_bin("l3d-hdr");
+    let out = d.path().join("out");
+    let first = std::process::Command::new(&bin_path)
+        .arg("decompose")
+        .arg(&src)
+        .arg("-o")
+        .arg(&out)
+        .arg("-q")
+        .spawn()
+        .unwrap();
+    // Wait until it holds the folder.
+    let lock = out.join(l3d_hdr::pipeline::LOCK_FILE);
+    let t0 = std::time::Instant::now();
+    while !lock.exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(lock.exists(), "the first run never took the folder");
+    let second = bin()
+        .arg("decompose")
+        .arg(&src)
+        .arg("-o")
+        .arg(&out)
+        .args(["-q", "--force"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(6), "{err}");
+    assert!(err.contains("in use by another l3d-hdr run"), "{err}");
+    let first = first.wait_with_output().unwrap();
+    assert!(first.status.success());
+    assert!(out.join("report.json").is_file());
+    assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
+}

@@ -12,10 +12,53 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// Files this process has started but not finished (temporary outputs and
+/// output-folder locks), for [`remove_unfinished_outputs`]; once that has
+/// run, no new one is started.
+static UNFINISHED: std::sync::Mutex<(bool, Vec<PathBuf>)> =
+    std::sync::Mutex::new((false, Vec::new()));
+
+fn unfinished() -> std::sync::MutexGuard<'static, (bool, Vec<PathBuf>)> {
+    UNFINISHED.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Record `path` as unfinished; an error once the process is terminating.
+fn register(path: &Path) -> Result<()> {
+    let mut u = unfinished();
+    if u.0 {
+        return Err(Error::Output {
+            path: path.to_path_buf(),
+            reason: "not started: the run was interrupted".into(),
+        });
+    }
+    u.1.push(path.to_path_buf());
+    Ok(())
+}
+
+fn unregister(path: &Path) {
+    let mut u = unfinished();
+    if let Some(i) = u.1.iter().position(|p| p == path) {
+        u.1.swap_remove(i);
+    }
+}
+
+/// Remove every temporary output and output-folder lock this process
+/// holds, and refuse to start new ones: what a signal handler runs before
+/// the process exits, so that an interrupted run leaves only complete
+/// files and no `report.json` (which is written last).
+pub fn remove_unfinished_outputs() {
+    let mut u = unfinished();
+    u.0 = true;
+    for p in u.1.drain(..) {
+        let _ = std::fs::remove_file(&p);
+    }
+}
+
 /// Write `path` through `f` on a temporary file, renamed on success and
 /// removed on failure.
 pub fn atomic_write(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
     let tmp = temp_name(path);
+    register(&tmp)?;
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = BufWriter::new(file);
@@ -29,6 +72,7 @@ pub fn atomic_write(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> Result<
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
+    unregister(&tmp);
     result
 }
 
@@ -40,9 +84,80 @@ fn temp_name(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
 }
 
-/// Make `dir` ready for output: create it if missing; an existing folder
-/// that holds anything needs `force`.
-pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
+/// The lock file that marks an output folder in use.
+pub const LOCK_FILE: &str = ".l3d-hdr.lock";
+
+/// An output folder held by this run (its [`LOCK_FILE`] holds the process
+/// id); released when dropped.
+#[derive(Debug)]
+pub struct OutputLock {
+    path: PathBuf,
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+        unregister(&self.path);
+    }
+}
+
+/// Whether the process `pid` is alive (Linux `/proc`; elsewhere a lock is
+/// taken to be live).
+fn process_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
+/// Take the folder's lock, or refuse if another live run holds it. A lock
+/// left by a process that no longer runs is taken over.
+fn lock_output_dir(dir: &Path) -> Result<OutputLock> {
+    let path = dir.join(LOCK_FILE);
+    let me = std::process::id();
+    for _ in 0..2 {
+        register(&path)?;
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+            Ok(mut f) => {
+                f.write_all(me.to_string().as_bytes())
+                    .map_err(|e| Error::io(&path, e))?;
+                return Ok(OutputLock { path });
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                unregister(&path);
+                let holder = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|s| s.trim().parse::<u32>().ok());
+                match holder {
+                    Some(pid) if pid != me && process_alive(pid) => {
+                        return Err(Error::Output {
+                            path: dir.to_path_buf(),
+                            reason: format!(
+                                "folder is in use by another l3d-hdr run (process {pid}); wait for it, or choose another folder"
+                            ),
+                        })
+                    }
+                    // Stale: its process is gone.
+                    _ => {
+                        let _ = std::fs::remove_file(&path);
+                    }
+                }
+            }
+            Err(e) => {
+                unregister(&path);
+                return Err(Error::io(&path, e));
+            }
+        }
+    }
+    Err(Error::Output {
+        path: dir.to_path_buf(),
+        reason: "cannot take the folder's lock".into(),
+    })
+}
+
+/// Make `dir` ready for output and hold it: create it if missing; an
+/// existing folder that holds anything needs `force`; a folder another
+/// live run holds is refused. With `force`, an old `report.json` is removed
+/// first, so that the folder does not look finished until this run is.
+pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<OutputLock> {
     if dir.exists() {
         if !dir.is_dir() {
             return Err(Error::Output {
@@ -50,19 +165,25 @@ pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
                 reason: "exists and is not a folder".into(),
             });
         }
+        let lock = lock_output_dir(dir)?;
         let non_empty = std::fs::read_dir(dir)
             .map_err(|e| Error::io(dir, e))?
-            .next()
-            .is_some();
+            .filter_map(|e| e.ok())
+            .any(|e| e.file_name() != LOCK_FILE);
         if non_empty && !force {
             return Err(Error::Output {
                 path: dir.to_path_buf(),
                 reason: "folder is not empty (use --force to write into it)".into(),
             });
         }
-        Ok(())
+        let report = dir.join("report.json");
+        if report.exists() {
+            std::fs::remove_file(&report).map_err(|e| Error::io(&report, e))?;
+        }
+        Ok(lock)
     } else {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        lock_output_dir(dir)
     }
 }
 
@@ -396,7 +517,10 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         std::fs::write(d.path().join("x"), b"1").unwrap();
         assert!(prepare_output_dir(d.path(), false).is_err());
-        assert!(prepare_output_dir(d.path(), true).is_ok());
+        let held = prepare_output_dir(d.path(), true).unwrap();
+        assert!(d.path().join(LOCK_FILE).is_file());
+        drop(held);
+        assert!(!d.path().join(LOCK_FILE).exists());
         let sub = d.path().join("new/deeper");
         prepare_output_dir(&sub, false).unwrap();
         assert!(sub.is_dir());
