@@ -209,9 +209,18 @@ impl DisplayFile {
     /// Parse a display file from TOML text; `origin` names it in errors and
     /// anchors relative LUT paths.
     pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
-        let file: DisplayFile = toml::from_str(text).map_err(|e| Error::BadDisplayFile {
-            path: origin.to_path_buf(),
-            reason: e.message().to_string(),
+        let file: DisplayFile = toml::from_str(text).map_err(|e| {
+            // One line, with where it is: the parser's message may span
+            // several.
+            let at = e.span().map(|s| {
+                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                format!(" (line {line})")
+            });
+            let message: Vec<&str> = e.message().split_whitespace().collect();
+            Error::BadDisplayFile {
+                path: origin.to_path_buf(),
+                reason: format!("{}{}", message.join(" "), at.unwrap_or_default()),
+            }
         })?;
         if file.version != DISPLAY_FILE_VERSION {
             return Err(Error::BadDisplayFile {

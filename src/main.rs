@@ -84,6 +84,15 @@ fn main() -> ExitCode {
                 );
             }
         }),
+        Command::Inspect { file, max_memory } => l3d_hdr::pipeline::inspect(
+            file,
+            max_memory.unwrap_or_else(l3d_hdr::pipeline::default_max_memory_mib),
+        )
+        .map(|i| {
+            let mut v = serde_json::to_value(&i).unwrap_or_default();
+            v["peak_rss_kib"] = serde_json::json!(peak_rss_kib());
+            println!("{v}");
+        }),
         Command::Presets => {
             PRESETS.iter().try_for_each(|(name, _)| {
                 let file = l3d_hdr::display::DisplayFile::preset(name)?;
@@ -99,4 +108,16 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code() as u8)
         }
     }
+}
+
+/// This process's peak resident memory (`VmHWM`, Linux), KiB.
+fn peak_rss_kib() -> Option<u64> {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()?
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
 }

@@ -7,7 +7,7 @@
 
 use crate::colour::{self, Colour, ColourSummary};
 use crate::decomposition::{solve_stages, Solved, StageEvent, Stages};
-use crate::display::Display;
+use crate::display::{Display, DisplayFile};
 use crate::error::{Error, Result};
 use crate::io::{self, write, ReadOptions};
 use crate::lut::{self, ResponseLut};
@@ -798,4 +798,47 @@ impl ProblemDump {
             objective,
         }
     }
+}
+
+/// What `l3d-hdr inspect` reports of a file: an image's size and what the
+/// reader found (format, channels, samples, declared chromaticities,
+/// invalid samples), or a display file's resolved display.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Inspection {
+    Image {
+        width: usize,
+        height: usize,
+        #[serde(flatten)]
+        info: io::InputInfo,
+    },
+    Display {
+        display: DisplayFile,
+    },
+}
+
+/// Read `path` as `decompose` would (an image under the memory budget of
+/// `max_memory_mib`, or a display file by its `.toml` extension) and say
+/// what it holds, without solving anything.
+pub fn inspect(path: &Path, max_memory_mib: u64) -> Result<Inspection> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+    {
+        let display = DisplayFile::read(path)?.resolve(&Default::default())?;
+        return Ok(Inspection::Display {
+            display: display.to_file(),
+        });
+    }
+    let opts = ReadOptions {
+        max_bytes: Some(max_memory_mib << 20),
+        bytes_per_pixel: 12,
+        ..Default::default()
+    };
+    let img = io::read_image(path, &opts)?;
+    Ok(Inspection::Image {
+        width: img.width,
+        height: img.height,
+        info: img.info,
+    })
 }

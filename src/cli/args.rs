@@ -85,6 +85,15 @@ pub(crate) enum Command {
     Decompose(Box<DecomposeArgs>),
     /// List the shipped display presets.
     Presets,
+    /// Read an image (or a display file) as decompose would and print, as
+    /// JSON, what it holds and the process's peak memory; solves nothing.
+    Inspect {
+        /// Image or display file (.toml).
+        file: PathBuf,
+        /// Memory budget, MiB (default: half the machine's memory).
+        #[arg(long, value_name = "MIB")]
+        max_memory: Option<u64>,
+    },
     /// MTF report: contrast surviving at each frequency across the cone.
     Mtf(Box<MtfArgs>),
     /// Fit a response LUT to step-wedge measurements (CSV).
