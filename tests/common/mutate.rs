@@ -126,7 +126,8 @@ fn pfm_seed() -> Seed {
 }
 
 /// Every seed: OpenEXR in every compression the `exr` crate writes,
-/// scanline and tiled, half and float, one and two parts; Radiance `.hdr`;
+/// scanline and tiled, half and float, one and two parts, and the bundled
+/// DWAB sample; Radiance `.hdr`;
 /// 16-bit PNG and TIFF; PFM; the shipped display files.
 pub fn seeds() -> Vec<Seed> {
     use exr::prelude::Compression as C;
@@ -159,6 +160,15 @@ pub fn seeds() -> Vec<Seed> {
     v.push(image_seed("tiff16", "tif", image::ImageFormat::Tiff));
     v.push(pfm_seed());
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    // DWAB, which the `exr` crate reads but does not write: the bundled
+    // sample.
+    if let Ok(b) = std::fs::read(root.join("samples/studio.exr")) {
+        v.push(Seed {
+            name: "exr-dwab-sample".into(),
+            ext: "exr",
+            bytes: b,
+        });
+    }
     let mut displays: Vec<_> = std::fs::read_dir(root.join("calibration"))
         .into_iter()
         .flatten()
