@@ -9,23 +9,13 @@
 //! (default docs/figure.png; scripts/readme-figure runs it)
 
 use exr::prelude::*;
+use l3d_hdr::colour::srgb_encode_8bit as srgb8;
 use l3d_hdr::{decompose_image, DisplayFile, LinearImage, Options};
 
 /// Panel size, pixels.
 const PW: usize = 512;
 const PH: usize = 256;
 const GAP: usize = 8;
-
-/// sRGB encoding of a linear value in [0, 1], as an 8-bit code.
-fn srgb8(v: f64) -> u8 {
-    let v = v.clamp(0.0, 1.0);
-    let e = if v <= 0.0031308 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (e * 255.0).round() as u8
-}
 
 /// Box-downsample an interleaved image of `c` channels to the panel size
 /// and paste it at `(x0, y0)`, each sample through `f`.

@@ -540,6 +540,18 @@ impl Colour {
     }
 }
 
+/// The sRGB encoding (IEC 61966-2-1) of a linear value, clamped to
+/// [0, 1], as an 8-bit code: what previews and figures are drawn with.
+pub fn srgb_encode_8bit(v: f64) -> u8 {
+    let v = v.clamp(0.0, 1.0);
+    let e = if v <= 0.0031308 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
+    (e * 255.0 + 0.5) as u8
+}
+
 /// Luminance `Y = w . RGB` of interleaved RGB.
 pub fn luminance(rgb: &[f32], weights: [f64; 3]) -> Vec<f64> {
     use rayon::prelude::*;

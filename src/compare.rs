@@ -10,6 +10,7 @@
 //!
 //! The metrics are those of [`crate::metrics`].
 
+use crate::colour::srgb_encode_8bit as srgb;
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::halo;
@@ -201,17 +202,6 @@ fn run_mode(
         front_rgb,
         result,
     })
-}
-
-/// sRGB encoding of a linear value in [0, 1].
-fn srgb(v: f64) -> u8 {
-    let v = v.clamp(0.0, 1.0);
-    let e = if v <= 0.0031308 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (e * 255.0 + 0.5) as u8
 }
 
 /// Images are embedded at most this wide (box-downsampled).
