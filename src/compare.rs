@@ -146,8 +146,15 @@ fn run_mode(
     let t = Instant::now();
     let display = &prep.display;
     let target = &prep.tgt.absorbance;
-    let solution =
-        solver::decompose_luminance(display, op, target, mode, &cfg.job.solver, &mut |_| {})?;
+    let solution = solver::decompose_luminance(
+        display,
+        op,
+        target,
+        mode,
+        &cfg.job.solver,
+        None,
+        &mut |_| {},
+    )?;
     let bounds = solver::Bounds::of_display(display);
     let front_rgb = crate::chroma::front_layers(
         op,

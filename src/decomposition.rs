@@ -188,6 +188,7 @@ pub fn decompose_image(
         options.mode,
         &options.solver,
         None,
+        None,
         &mut |_| {},
     )?;
     let Stages {
@@ -297,6 +298,7 @@ pub(crate) enum StageEvent<'a> {
 /// Solve the luminance target on `display` (whole, or in the tiles of
 /// `plan`), turn `rgb` (the working-space image, interleaved) into the
 /// front layer's colour transmittance in place, and measure the cone.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_stages(
     display: &Display,
     tgt: &Target,
@@ -304,8 +306,14 @@ pub(crate) fn solve_stages(
     mode: Mode,
     params: &SolverParams,
     plan: Option<solver::tiled::TilePlan>,
+    continuation: Option<&solver::Continuation>,
     progress: &mut dyn FnMut(StageEvent),
 ) -> Result<Stages> {
+    if plan.is_some() && continuation.is_some() {
+        return Err(Error::param(
+            "a sequence frame is solved whole, not in tiles: raise --max-memory",
+        ));
+    }
     let (w, h) = (tgt.width, tgt.height);
     progress(StageEvent::Stage(Stage::Solve));
     let geometry = Geometry::new(display, w, h);
@@ -328,6 +336,7 @@ pub(crate) fn solve_stages(
             &tgt.absorbance,
             mode,
             params,
+            continuation,
             &mut |s| progress(StageEvent::Solver(s)),
         )?),
     };

@@ -101,6 +101,7 @@ pub mod lut;
 pub mod mtf;
 pub mod pipeline;
 pub mod report;
+pub mod sequence;
 pub mod sweep;
 
 pub use decomposition::{decompose_image, Backlight, Decomposition, LinearImage, Options};
@@ -110,7 +111,7 @@ pub use io::write::ExrCompression;
 pub use io::SampleRule;
 pub use print::PrintOptions;
 pub use simulate::{ConeMetrics, ViewMetrics};
-pub use solver::{relative_gap, Method, Mode, SolveInfo, SolverParams};
+pub use solver::{relative_gap, Continuation, Method, Mode, SolveInfo, SolverParams};
 pub use target::PeakRule;
 
 /// Version of this tool, as written into reports.

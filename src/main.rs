@@ -7,7 +7,10 @@ mod cli;
 
 use clap::Parser;
 use cli::args::{Cli, Command, LutCommand};
-use cli::run::{run_compare, run_decompose, run_mtf, run_sweep};
+use cli::run::{
+    print_sequence_summary, run_compare, run_compare_sequence, run_decompose, run_mtf,
+    run_sequence, run_sweep,
+};
 use l3d_hdr::display::PRESETS;
 use std::process::ExitCode;
 
@@ -41,6 +44,13 @@ fn main() -> ExitCode {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
         Command::Mtf(a) => run_mtf(a, cli.quiet),
         Command::Compare(a) => run_compare(a, cli.quiet),
+        Command::DecomposeSequence(a) => run_sequence(a, cli.quiet),
+        Command::CompareSequence(a) => run_compare_sequence(a, cli.quiet),
+        Command::SequenceReport { folder } => l3d_hdr::sequence::merge::merge(folder).map(|r| {
+            if !cli.quiet {
+                print_sequence_summary(&r, folder);
+            }
+        }),
         Command::DesignSweep(a) => run_sweep(a, cli.quiet),
         Command::Calibrate(a) => {
             l3d_hdr::calibrate::run(&a.measurements, &a.output, a.size, a.flare, a.force).map(|r| {

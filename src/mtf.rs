@@ -248,7 +248,7 @@ pub fn measure_curve(
             })
             .collect();
         let solution =
-            solver::decompose_luminance(d, &op, &target, mode, &cfg.solver, &mut |_| {})?;
+            solver::decompose_luminance(d, &op, &target, mode, &cfg.solver, None, &mut |_| {})?;
         let refs = solution.planes();
         let (mut sum, mut worst, mut worst_view) = (0.0, f64::INFINITY, (0, 0));
         for v in 0..n * n {
@@ -477,7 +477,7 @@ pub fn contrast_resolution_chart(
         .map(|l| -(l / d.backlight_cd_m2).ln())
         .collect();
     let op = NormalOperator::new(Geometry::new(d, w, h));
-    let solution = solver::decompose_luminance(d, &op, &a_star, mode, solver, &mut |_| {})?;
+    let solution = solver::decompose_luminance(d, &op, &a_star, mode, solver, None, &mut |_| {})?;
     let proj = Projector::new(Geometry::from_angles(d, w, h, vec![0.0]));
     let refs = solution.planes();
     let view: Vec<f64> = proj

@@ -440,6 +440,39 @@ impl<'a> OutputContext<'a> {
 
 /// Run `decompose`.
 pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
+    decompose_frame(cfg, None, &mut |_| Ok(None), progress)
+}
+
+/// A frame's solution as the sequence job sees it, between the solve and
+/// the writes ([`decompose_frame`]).
+pub struct SolvedFrame<'a> {
+    pub display: &'a Display,
+    /// The luminance target's absorbance, one value per pixel.
+    pub target: &'a [f64],
+    pub width: usize,
+    pub height: usize,
+    /// Every plane's absorbance: the layers, front first, then any
+    /// backlight plane.
+    pub planes: Vec<&'a [f64]>,
+    /// The LED levels, for LED displays.
+    pub led_levels: Option<&'a [f64]>,
+    pub info: &'a solver::SolveInfo,
+}
+
+/// What the sequence job adds to a frame's report.
+pub type FrameHook<'a> =
+    dyn FnMut(&SolvedFrame) -> Result<Option<crate::sequence::FrameRecord>> + 'a;
+
+/// [`decompose`] as one frame of a sequence: the solve continues from the
+/// previous frame's solution (`continuation`), and `hook` sees the
+/// solution before anything is written; what it returns goes into the
+/// report (`sequence`), which is written last.
+pub fn decompose_frame(
+    cfg: &DecomposeConfig,
+    continuation: Option<&solver::Continuation>,
+    hook: &mut FrameHook,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Outcome> {
     let t_all = Instant::now();
     let mut timings = BTreeMap::new();
     let stage = |name: &'static str, t: Instant, timings: &mut BTreeMap<String, f64>| {
@@ -491,6 +524,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         cfg.mode,
         &cfg.solver,
         plan,
+        continuation,
         &mut |e| match e {
             StageEvent::Stage(stage) => {
                 if let Some((prev, t)) = current.replace((stage, Instant::now())) {
@@ -509,6 +543,18 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         method,
         metrics,
     } = stages;
+    let record = match &solved {
+        Solved::Whole(s) => hook(&SolvedFrame {
+            display: &display,
+            target: &tgt.absorbance,
+            width: w,
+            height: h,
+            planes: s.planes(),
+            led_levels: s.led.as_ref().map(|l| l.levels.as_slice()),
+            info: &info,
+        })?,
+        Solved::Tiled(_) => None,
+    };
     let mut views = simulate::written_views(&display);
     if cfg.all_views {
         let a = crate::model::view_angles_deg(display.views_per_axis, display.fov_deg);
@@ -674,7 +720,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
         },
         solver_method: method.into(),
         backlight: led_report,
-        objective: info.objective,
+        objective: info.objective - info.temporal_term.unwrap_or(0.0),
         optimality: info.optimality,
         solver: info,
         metrics,
@@ -685,6 +731,7 @@ pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> R
             o.push("report.json".into());
             o
         },
+        sequence: record,
     };
     let mut report = report;
     report.total_time_s = t_all.elapsed().as_secs_f64();

@@ -78,7 +78,9 @@ pub struct Report {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub backlight: Option<BacklightReport>,
     pub solver: SolveInfo,
-    /// `J` at the solution (nepers^2), docs/model.md "Objective".
+    /// `J` at the solution (nepers^2), docs/model.md "Objective"; a
+    /// sequence's temporal term is not in it (it is in `solver.objective`,
+    /// the objective solved).
     pub objective: f64,
     /// Infinity norm of the projected gradient (nepers).
     pub optimality: f64,
@@ -88,6 +90,10 @@ pub struct Report {
     pub total_time_s: f64,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
+    /// A sequence frame's link to its sequence: start, temporal term and
+    /// stability figures (`l3d-hdr decompose-sequence`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequence: Option<crate::sequence::FrameRecord>,
 }
 
 /// What an LED backlight did in one run.

@@ -186,6 +186,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                     &prep.tgt.absorbance,
                     mode,
                     &cfg.job.solver,
+                    None,
                     &mut |_| {},
                 )?;
                 let time_s = t.elapsed().as_secs_f64();

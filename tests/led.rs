@@ -242,10 +242,19 @@ fn both(
         max_iterations: 5000,
         ..Default::default()
     };
-    let opt = solver::decompose_luminance(d, &op, target, Mode::Tomographic, &params, &mut |_| {})
-        .unwrap();
+    let opt = solver::decompose_luminance(
+        d,
+        &op,
+        target,
+        Mode::Tomographic,
+        &params,
+        None,
+        &mut |_| {},
+    )
+    .unwrap();
     let heu =
-        solver::decompose_luminance(d, &op, target, Mode::Heuristic, &params, &mut |_| {}).unwrap();
+        solver::decompose_luminance(d, &op, target, Mode::Heuristic, &params, None, &mut |_| {})
+            .unwrap();
     (opt, heu)
 }
 
@@ -322,6 +331,7 @@ fn power_cap_binds_and_costs_error() {
         &target,
         Mode::Tomographic,
         &SolverParams::default(),
+        None,
         &mut |_| {},
     )
     .unwrap_err()

@@ -599,6 +599,7 @@ fn solves_are_identical_with_one_and_two_threads() {
                     &t,
                     solver::Mode::Tomographic,
                     &SolverParams::default(),
+                    None,
                     &mut |_| {},
                 )
                 .unwrap()

@@ -100,6 +100,19 @@ pub(crate) enum Command {
     Calibrate(CalibrateArgs),
     /// Run both modes on one display and write compare.html and compare.json.
     Compare(Box<CompareArgs>),
+    /// Decompose every frame of an image sequence, each continuing from
+    /// the previous frame's solution; resumable, and cut into chunks for
+    /// a scheduler with --chunk K/N.
+    DecomposeSequence(Box<SequenceArgs>),
+    /// Merge a sequence folder's finished frames (from any chunks) into
+    /// sequence.json and sequence.html.
+    SequenceReport {
+        /// The sequence's output folder.
+        folder: PathBuf,
+    },
+    /// Decompose a sequence in both modes and write compare-sequence.html
+    /// (J and flicker per frame of each).
+    CompareSequence(Box<SequenceArgs>),
     /// Sweep one display parameter over images, in both modes.
     DesignSweep(Box<SweepArgs>),
     /// Response LUT tools.
@@ -107,6 +120,76 @@ pub(crate) enum Command {
         #[command(subcommand)]
         command: LutCommand,
     },
+}
+
+#[derive(Args)]
+pub(crate) struct SequenceArgs {
+    /// The per-frame job. Its input is a frame pattern (shot.%04d.exr,
+    /// shot.####.exr) or a folder of numbered EXR files; its output folder
+    /// gets one frame-NNNN folder per frame.
+    #[command(flatten)]
+    pub(crate) decompose: DecomposeArgs,
+    /// Inclusive frame range, e.g. 1001-1048 (default: every frame found).
+    #[arg(long, value_name = "FIRST-LAST")]
+    pub(crate) frames: Option<String>,
+    /// Weight W of the temporal term: W times the mean squared change of
+    /// the rear layers' (and LED levels') absorbance from the previous
+    /// frame, added to J (docs/model.md). 0: none.
+    #[arg(long, value_name = "W", default_value_t = 0.0)]
+    pub(crate) temporal_weight: f64,
+    /// Solve every frame from a cold start (the temporal term still
+    /// applies).
+    #[arg(long)]
+    pub(crate) no_warm_start: bool,
+    /// Also solve each continuing frame from a cold start and report the
+    /// iterations the warm start saved (the outputs are the warm solve's).
+    #[arg(long)]
+    pub(crate) cold_baseline: bool,
+    /// The heuristic's first-order temporal low-pass of LED levels and
+    /// rear layers, new = previous + ALPHA (raw - previous); 1: none.
+    #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS)]
+    pub(crate) low_pass: f64,
+    /// Start a segment cold every L frames (no warm start, no temporal
+    /// term at its first frame); chunks then hold whole segments and are
+    /// independent of each other.
+    #[arg(long, value_name = "L")]
+    pub(crate) keyframe_interval: Option<usize>,
+    /// Run chunk K of N (e.g. 3/8) only: a contiguous run of frames.
+    #[arg(long, value_name = "K/N")]
+    pub(crate) chunk: Option<String>,
+}
+
+impl SequenceArgs {
+    pub(crate) fn config(&self) -> Result<l3d_hdr::sequence::SequenceConfig, l3d_hdr::Error> {
+        use l3d_hdr::sequence::{frames::Chunk, SequenceConfig};
+        let job = self.decompose.config();
+        let mut cfg = SequenceConfig::new(job.input.clone(), job.output_dir.clone(), job);
+        cfg.force = self.decompose.job.force;
+        cfg.frames = match &self.frames {
+            None => None,
+            Some(r) => {
+                let bad = || {
+                    l3d_hdr::Error::param(format!(
+                        "--frames must be FIRST-LAST (e.g. 1001-1048), got '{r}'"
+                    ))
+                };
+                let (a, b) = r.split_once('-').ok_or_else(bad)?;
+                Some((
+                    a.trim().parse().map_err(|_| bad())?,
+                    b.trim().parse().map_err(|_| bad())?,
+                ))
+            }
+        };
+        cfg.temporal_weight = self.temporal_weight;
+        cfg.warm_start = !self.no_warm_start;
+        cfg.cold_baseline = self.cold_baseline;
+        cfg.low_pass = self.low_pass;
+        cfg.keyframe_interval = self.keyframe_interval;
+        if let Some(c) = &self.chunk {
+            cfg.chunk = Chunk::parse(c)?;
+        }
+        Ok(cfg)
+    }
 }
 
 #[derive(Args)]

@@ -380,3 +380,136 @@ pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     }
     Ok(())
 }
+
+/// A progress bar over a sequence's frames.
+fn frame_bar(quiet: bool, label: &str) -> ProgressBar {
+    if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template(&format!(
+                "{{spinner}} {label} [{{bar:30}}] frame {{pos}}/{{len}}  {{msg}}  {{elapsed}} (eta {{eta}})"
+            ))
+            .expect("template")
+            .progress_chars("=> "),
+        )
+    }
+}
+
+fn on_frame(bar: &ProgressBar, p: &l3d_hdr::sequence::SequenceProgress) {
+    use l3d_hdr::sequence::SequenceProgress;
+    match p {
+        SequenceProgress::Frame {
+            done,
+            total,
+            number,
+            skipped,
+        } => {
+            bar.set_length(*total as u64);
+            bar.set_position(*done as u64);
+            bar.set_message(if *skipped {
+                format!("{number} finished, skipped")
+            } else {
+                format!("{number}")
+            });
+        }
+        SequenceProgress::Job(Progress::Solver(s)) if s.iteration % 16 == 1 => {
+            bar.tick();
+        }
+        SequenceProgress::Job(_) => {}
+    }
+}
+
+pub(crate) fn print_sequence_summary(
+    r: &l3d_hdr::sequence::merge::SequenceReport,
+    dir: &std::path::Path,
+) {
+    let s = &r.summary;
+    println!(
+        "  {:<12} {} of {} frames finished, {} iterations, mean J {:.4e}, flicker RMS mean {:.2e} max {:.2e} nepers",
+        format!("{:?}", r.mode).to_lowercase(),
+        s.finished,
+        s.frames,
+        s.iterations,
+        s.objective_mean_np2,
+        s.flicker_rms_mean_np,
+        s.flicker_rms_max_np
+    );
+    if let Some(x) = &s.iterations_saved {
+        println!(
+            "  warm starts saved {} of {} cold-start iterations ({:.1} %) over {} frames",
+            x.saved,
+            x.cold_iterations,
+            100.0 * x.saved_fraction,
+            x.frames
+        );
+    }
+    if !r.missing.is_empty() {
+        println!("  missing    {} frames: {:?}", r.missing.len(), r.missing);
+    }
+    if !s.unplanned_cold_starts.is_empty() {
+        println!(
+            "  cold       frames {:?} started cold: their previous frame was not finished",
+            s.unplanned_cold_starts
+        );
+    }
+    println!(
+        "  wrote      sequence.json, sequence.html to {}",
+        dir.display()
+    );
+}
+
+pub(crate) fn run_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = a.config()?;
+    let bar = frame_bar(quiet, "sequence");
+    let out = l3d_hdr::sequence::run(&cfg, &mut |p| on_frame(&bar, &p));
+    bar.finish_and_clear();
+    let c = out?;
+    if !quiet {
+        println!(
+            "l3d-hdr decompose-sequence: {} (chunk {}: {} frames, {} solved, {} finished before and skipped) in {:.1} s",
+            cfg.input.display(),
+            c.chunk,
+            c.frames.len(),
+            c.solved.len(),
+            c.skipped.len(),
+            c.time_s
+        );
+        if !c.cold_starts.is_empty() {
+            println!(
+                "  cold       frames {:?} started cold: their previous frame was not finished",
+                c.cold_starts
+            );
+        }
+        if c.chunk.count == 1 {
+            let r = l3d_hdr::sequence::merge::merge(&cfg.output_dir)?;
+            print_sequence_summary(&r, &cfg.output_dir);
+        } else {
+            println!(
+                "  wrote      chunks/chunk-{}-of-{}.json to {}; merge with l3d-hdr sequence-report",
+                c.chunk.index,
+                c.chunk.count,
+                cfg.output_dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn run_compare_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = a.config()?;
+    let bar = frame_bar(quiet, "compare");
+    let out = l3d_hdr::sequence::compare::run(&cfg, &mut |_, p| on_frame(&bar, &p));
+    bar.finish_and_clear();
+    let r = out?;
+    if !quiet {
+        println!("l3d-hdr compare-sequence: {}", cfg.input.display());
+        print_sequence_summary(&r.tomographic, &cfg.output_dir.join("tomographic"));
+        print_sequence_summary(&r.heuristic, &cfg.output_dir.join("heuristic"));
+        println!(
+            "  wrote      compare-sequence.html, compare-sequence.json to {}",
+            cfg.output_dir.display()
+        );
+    }
+    Ok(())
+}

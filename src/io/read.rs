@@ -741,6 +741,51 @@ fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
     })
 }
 
+/// One channel of an EXR this tool wrote (a layer's `Y`): its size and
+/// samples as `f32`, within the memory budget `max_bytes`.
+pub fn read_exr_channel(path: &Path, channel: &str, max_bytes: u64) -> Result<(usize, usize, Vec<f32>)> {
+    use exr::prelude::traits::*;
+    guarded(path, || {
+        let meta =
+            exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
+        let opts = ReadOptions {
+            max_bytes: Some(max_bytes),
+            bytes_per_pixel: 8,
+            ..Default::default()
+        };
+        admit_exr(path, &meta, Some(0), &opts)?;
+        let image = exr::prelude::read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .all_layers()
+            .all_attributes()
+            .non_parallel()
+            .from_file(path)
+            .map_err(|e| exr_error(path, e))?;
+        let layer = image
+            .layer_data
+            .first()
+            .ok_or_else(|| Error::bad_input(path, "no image part"))?;
+        let (w, h) = (layer.size.0, layer.size.1);
+        let ch = layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == channel)
+            .ok_or_else(|| Error::bad_input(path, format!("no channel {channel}")))?;
+        let vals: Vec<f32> = match &ch.sample_data {
+            exr::image::FlatSamples::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
+            exr::image::FlatSamples::F32(v) => v.clone(),
+            exr::image::FlatSamples::U32(v) => v.iter().map(|&x| x as f32).collect(),
+        };
+        if vals.len() != w * h {
+            return Err(Error::bad_input(path, "channel has the wrong sample count"));
+        }
+        Ok((w, h, vals))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -777,3 +822,4 @@ mod tests {
         assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0));
     }
 }
+

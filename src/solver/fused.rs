@@ -91,6 +91,9 @@ pub struct FusedStep<'a> {
     bounds: &'a [Bounds],
     /// `V sum A*^2`.
     c: f64,
+    /// Per plane: the temporal term's extra diagonal of `H`
+    /// ([`Problem::diagonal`]).
+    diagonal: &'a [f64],
     /// The eliminated front layer at the last evaluated point.
     pub front: Vec<f64>,
     /// The per-pixel steps.
@@ -116,14 +119,22 @@ pub(crate) struct Metric {
 }
 
 impl Metric {
+    #[cfg(test)]
     pub(crate) fn new(op: &NormalOperator) -> Self {
+        Self::with_diagonal(op, &vec![0.0; op.geometry.num_layers()])
+    }
+
+    /// The metric of a rear block with `diagonal[k]` added to plane `k`'s
+    /// diagonal (a temporal term's `V W`, [`Problem::diagonal`]): its row
+    /// sums grow by it, and the Schur test holds as before.
+    pub(crate) fn with_diagonal(op: &NormalOperator, diagonal: &[f64]) -> Self {
         let g = &op.geometry;
         let (w, h) = (g.width, g.height);
         let nl = g.num_layers();
         let scale = 1.01 * 2.0 / g.num_views() as f64;
         let mut rows = Vec::new();
         let mut row_of = Vec::new();
-        for k in 1..nl {
+        for (k, &extra) in diagonal.iter().enumerate().take(nl).skip(1) {
             let rx: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].x.row_sums()).collect();
             let ry: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].y.row_sums()).collect();
             let mut layer_rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
@@ -136,7 +147,9 @@ impl Metric {
                     None => {
                         let curv: Vec<f64> = (0..w)
                             .map(|i| {
-                                scale * rx.iter().zip(&ry).map(|(x, y)| x[i] * y[j]).sum::<f64>()
+                                scale
+                                    * (rx.iter().zip(&ry).map(|(x, y)| x[i] * y[j]).sum::<f64>()
+                                        + extra)
                             })
                             .collect();
                         // A pixel no view samples has no gradient: it stays.
@@ -184,8 +197,9 @@ impl<'a> FusedStep<'a> {
             b: &problem.b,
             bounds: problem.bounds,
             c: problem.c,
+            diagonal: &problem.diagonal,
             front: vec![0.0; problem.target.len()],
-            metric: Metric::new(problem.op),
+            metric: Metric::with_diagonal(problem.op, &problem.diagonal),
             step_gain: 1.0,
         }
     }
@@ -238,6 +252,7 @@ impl<'a> FusedStep<'a> {
         let free = nl - 1;
         let (target, b, bounds) = (self.target, self.b, self.bounds);
         let metric = &self.metric;
+        let diagonal = self.diagonal;
         let step_gain = self.step_gain;
         let band_px = BAND_ROWS * w;
         // Front rows that rear row p reads: within the union of H_k0's
@@ -328,6 +343,12 @@ impl<'a> FusedStep<'a> {
                             );
                             for l in 0..free {
                                 op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
+                            }
+                            let d = diagonal[k];
+                            if d != 0.0 {
+                                for (a, &yv) in acc.iter_mut().zip(y_row(k - 1, p)) {
+                                    *a += d * yv;
+                                }
                             }
                             let row = p * w..(p + 1) * w;
                             let (bk, yk, xo) =
@@ -569,7 +590,20 @@ mod tests {
             let np = w * h;
             let wave = |p: usize, f: f64| ((p as f64) * f).sin();
             let target: Vec<f64> = (0..np).map(|p| 1.5 + 1.4 * wave(p, 0.37)).collect();
-            let problem = Problem::new(&op, &target, &bounds);
+            // Every other rear layer with a temporal term.
+            let previous: Vec<Option<Vec<f64>>> = (1..layers)
+                .map(|k| {
+                    (k % 2 == 1).then(|| (0..np).map(|p| 0.5 + 0.3 * wave(p, 0.9 + k as f64)).collect())
+                })
+                .collect();
+            for prior in [
+                None,
+                Some(crate::solver::problem::Prior {
+                    weight: 0.7,
+                    previous,
+                }),
+            ] {
+            let problem = Problem::with_prior(&op, &target, &bounds, prior.as_ref());
             let rear = |s: f64| -> Vec<Vec<f64>> {
                 (1..layers)
                     .map(|k| {
@@ -603,6 +637,23 @@ mod tests {
                 .collect();
             let mut ev = Evaluator::new(&problem);
             let j = ev.eval(&y);
+            if let Some(prior) = &prior {
+                // The folded term is J plus W/P sum (y - a')^2, and its
+                // gradient 2 W (y - a') on top of J's.
+                let plain = Problem::new(&op, &target, &bounds);
+                let mut ev0 = Evaluator::new(&plain);
+                let j0 = ev0.eval(&y);
+                let planes: Vec<&[f64]> = y.iter().map(|v| v.as_slice()).collect();
+                let t = prior.value(&planes);
+                assert!(t > 0.0 && (j - j0 - t).abs() <= 1e-12 * j, "{j} {j0} {t}");
+                for (k, prev) in prior.previous.iter().enumerate() {
+                    for p in 0..np {
+                        let extra = prev.as_ref().map_or(0.0, |a| 2.0 * 0.7 * (y[k][p] - a[p]));
+                        let (g, g0) = (ev.grad[k + 1][p], ev0.grad[k + 1][p]);
+                        assert!((g - g0 - extra).abs() <= 1e-12 * (1.0 + g.abs()), "{g} {g0} {extra}");
+                    }
+                }
+            }
             let hd = Some(held.as_slice());
             for (hold, gain) in [(None, 1.0), (hd, 1.0), (hd, 1.3)] {
                 let mut fused = FusedStep::new(&problem);
@@ -656,6 +707,7 @@ mod tests {
                     out.gap
                 );
             }
+        }
         }
     }
 

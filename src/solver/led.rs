@@ -110,6 +110,10 @@ struct Joint<'a> {
     /// Augmented-Lagrangian term for the power cap, `(lambda, rho)`: while
     /// it is set, the cap is not part of the projection.
     penalty: Option<(f64, f64)>,
+    /// A sequence's temporal term on the log levels, `(W, v')`:
+    /// `W / LEDs sum (v - v')^2` added to `J` (the rear layers' term is in
+    /// the evaluator's problem).
+    level_prior: Option<(f64, Vec<f64>)>,
 }
 
 impl<'a> Joint<'a> {
@@ -149,6 +153,7 @@ impl<'a> Joint<'a> {
             .collect();
         let gu = self.field.adjoint(&w);
         // d/dx_v = (1/sigma) u d/du.
+        let mut j = j;
         let mut f = j * np as f64;
         let mut pen = 0.0;
         if let Some((lambda, rho)) = self.penalty {
@@ -164,7 +169,38 @@ impl<'a> Joint<'a> {
                 .zip(&u)
                 .map(|(gv, uv)| (gv + pen) * uv / self.sigma),
         );
+        if let Some((weight, prev)) = &self.level_prior {
+            let off = nr * np;
+            let n = prev.len() as f64;
+            let mut sq = 0.0;
+            for (i, vp) in prev.iter().enumerate() {
+                let d = x[off + i] / self.sigma - vp;
+                sq += d * d;
+                // d/dx_v = (1/sigma) d/dv.
+                g[off + i] += 2.0 * weight * np as f64 / n * d / self.sigma;
+            }
+            j += weight * sq / n;
+            f += weight * sq * np as f64 / n;
+        }
         (f, g, j)
+    }
+
+    /// The temporal term's value at `x` (nepers^2), where there is one.
+    fn temporal_term(&self, x: &[f64], prior: Option<&super::problem::Prior>) -> Option<f64> {
+        let prior = prior?;
+        let (np, nr) = (self.np, self.nrear());
+        let planes: Vec<&[f64]> = (0..nr).map(|k| &x[k * np..(k + 1) * np]).collect();
+        let mut t = prior.value(&planes);
+        if let Some((weight, prev)) = &self.level_prior {
+            let off = nr * np;
+            let sq: f64 = prev
+                .iter()
+                .enumerate()
+                .map(|(i, vp)| (x[off + i] / self.sigma - vp).powi(2))
+                .sum();
+            t += weight * sq / prev.len() as f64;
+        }
+        Some(t)
     }
 
     fn project(&self, x: &mut [f64]) {
@@ -339,15 +375,76 @@ fn plane_bounds(bounds: &[Bounds]) -> Vec<Bounds> {
     b
 }
 
+/// Iterations a warm-started LED solve gets before it starts again from
+/// the heuristic: a previous frame's levels can leave the projected
+/// L-BFGS creeping just above the LED measure's tolerance, where the
+/// heuristic start converges in tens of iterations.
+pub const WARM_START_ITERATIONS: usize = 200;
+
 /// The tomographic optimum for an LED display: layer absorbances (front
 /// first), the LED solution, and the solver's report. `op` is the normal
 /// operator of all planes (`Geometry::new` of the display).
+/// `continuation`: a sequence frame's warm start (the previous frame's
+/// rear layers and levels, given [`WARM_START_ITERATIONS`] to converge)
+/// and temporal term.
 pub fn solve_tomographic(
     display: &Display,
     field: &LedField,
     op: &NormalOperator,
     target: &[f64],
     params: &SolverParams,
+    continuation: Option<&super::Continuation>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, LedSolution, SolveInfo)> {
+    let Some(c) = continuation.filter(|c| c.warm_start) else {
+        return solve_from(display, field, op, target, params, continuation, callback);
+    };
+    let warm_params = SolverParams {
+        max_iterations: params.max_iterations.min(WARM_START_ITERATIONS),
+        require_convergence: false,
+        ..*params
+    };
+    let warm = solve_from(display, field, op, target, &warm_params, Some(c), callback)?;
+    if warm.2.converged || params.max_iterations <= WARM_START_ITERATIONS {
+        return Ok(warm);
+    }
+    let used = warm.2.iterations;
+    log::debug!("LED solve: the warm start did not converge in {used} iterations; from the heuristic");
+    let cold = super::Continuation {
+        warm_start: false,
+        ..c.clone()
+    };
+    let rest = SolverParams {
+        max_iterations: params.max_iterations - used,
+        ..*params
+    };
+    let (layers, led, mut info) = solve_from(
+        display,
+        field,
+        op,
+        target,
+        &rest,
+        Some(&cold),
+        &mut |s: &IterationState| {
+            callback(&IterationState {
+                iteration: used + s.iteration,
+                max_iterations: params.max_iterations,
+                ..*s
+            })
+        },
+    )?;
+    info.iterations += used;
+    info.time_s += warm.2.time_s;
+    Ok((layers, led, info))
+}
+
+fn solve_from(
+    display: &Display,
+    field: &LedField,
+    op: &NormalOperator,
+    target: &[f64],
+    params: &SolverParams,
+    continuation: Option<&super::Continuation>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, LedSolution, SolveInfo)> {
     params.validate()?;
@@ -357,13 +454,31 @@ pub fn solve_tomographic(
     let nlcd = bounds.len();
     let pb = plane_bounds(&bounds);
     let np = target.len();
-    let problem = Problem::new(op, target, &pb);
+    let levels_prev = match continuation {
+        Some(c) => {
+            c.check(nlcd - 1, np, Some(field.num_leds()))?;
+            c.led_levels.as_deref()
+        }
+        None => None,
+    };
+    let prior = continuation.and_then(|c| c.prior(true));
+    let problem = Problem::with_prior(op, target, &pb, prior.as_ref());
     let sigma = (np as f64 / field.num_leds() as f64).sqrt();
 
-    // Start from the heuristic.
-    let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
-    let mut x: Vec<f64> = h_layers[1..].iter().flatten().copied().collect();
-    x.extend(h_led.levels.iter().map(|u| u.ln() * sigma));
+    // Start from the previous frame's solution, or from the heuristic.
+    let mut x: Vec<f64> = match (continuation, levels_prev) {
+        (Some(c), Some(levels)) if c.warm_start => {
+            let mut x: Vec<f64> = c.rear.iter().flatten().copied().collect();
+            x.extend(levels.iter().map(|u| u.ln() * sigma));
+            x
+        }
+        _ => {
+            let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
+            let mut x: Vec<f64> = h_layers[1..].iter().flatten().copied().collect();
+            x.extend(h_led.levels.iter().map(|u| u.ln() * sigma));
+            x
+        }
+    };
     let mut obj = Joint {
         field,
         b_cd_m2: display.backlight_cd_m2,
@@ -374,7 +489,15 @@ pub fn solve_tomographic(
         sigma,
         rear: vec![vec![0.0; np]; nlcd],
         penalty: None,
+        level_prior: match (continuation, levels_prev) {
+            (Some(c), Some(levels)) if c.temporal_weight > 0.0 => Some((
+                c.temporal_weight,
+                levels.iter().map(|u| u.ln()).collect(),
+            )),
+            _ => None,
+        },
     };
+    obj.project(&mut x);
     let mut iterations = 0;
     let tol = params.gradient_tolerance();
     let mut run = |obj: &mut Joint, x: &mut Vec<f64>, iterations: &mut usize| {
@@ -431,6 +554,7 @@ pub fn solve_tomographic(
         .map(|(&v, &gr)| (v - b0.clamp(v - gr)).abs())
         .reduce(|| 0.0, f64::max);
     let optimality = rear_opt.max(front_opt);
+    let temporal_term = obj.temporal_term(&x, prior.as_ref());
     let converged = optimality <= tol && led_opt <= tol;
     if params.require_convergence && !converged {
         return Err(Error::NotConverged {
@@ -461,6 +585,7 @@ pub fn solve_tomographic(
         led_optimality: Some(led_opt),
         tiles: None,
         coarse: None,
+        temporal_term,
     };
     Ok((layers, led, info))
 }
@@ -557,7 +682,21 @@ pub fn solve_heuristic(
     }
     global_dim(field, &mut u);
     let led = LedSolution::of_levels(field, b_cd_m2, u);
+    Ok((heuristic_layers(display, field, op, target, &led), led))
+}
 
+/// The heuristic's LCD layers (absorbance, front first) for LED levels
+/// `led`: the stacked heuristic on what the backlight leaves, and the
+/// front compensating the rest.
+pub fn heuristic_layers(
+    display: &Display,
+    field: &LedField,
+    op: &NormalOperator,
+    target: &[f64],
+    led: &LedSolution,
+) -> Vec<Vec<f64>> {
+    let bounds = super::Bounds::of_display(display);
+    let nlcd = bounds.len();
     // Rear LCD layers: the stacked heuristic on what the backlight leaves.
     let (w, h) = (field.width, field.height);
     let mut rear: Vec<Vec<f64>> = Vec::with_capacity(nlcd);
@@ -587,7 +726,7 @@ pub fn solve_heuristic(
     rear.pop();
     let mut layers = vec![front];
     layers.extend(rear);
-    Ok((layers, led))
+    layers
 }
 
 #[cfg(test)]
@@ -619,40 +758,63 @@ mod tests {
         (d, field, op, target)
     }
 
+    /// The gradient of the joint objective against central differences,
+    /// without and with a temporal term on the log levels (whose value is
+    /// then in `J` too: `W / LEDs sum (v - v')^2` by its definition).
     #[test]
     fn led_gradient_matches_finite_differences() {
         let (d, field, op, target) = setup(None);
         let pb = plane_bounds(&Bounds::of_display(&d));
         let problem = Problem::new(&op, &target, &pb);
         let np = target.len();
-        let sigma = (np as f64 / field.num_leds() as f64).sqrt();
-        let mut obj = Joint {
-            field: &field,
-            b_cd_m2: d.backlight_cd_m2,
-            ev: Evaluator::new(&problem),
-            bounds: Bounds::of_display(&d),
-            set: LogLevels::of(&field),
-            np,
-            sigma,
-            rear: vec![vec![0.0; np]],
-            penalty: None,
-        };
-        let x: Vec<f64> = (0..field.num_leds())
+        let n = field.num_leds();
+        let sigma = (np as f64 / n as f64).sqrt();
+        let prev: Vec<f64> = (0..n).map(|i| -0.1 - 0.02 * (i % 7) as f64).collect();
+        let x: Vec<f64> = (0..n)
             .map(|i| sigma * (0.05 + 0.9 * ((i * 37 % 11) as f64 / 10.0)).ln())
             .collect();
-        let (_, g, _) = obj.eval(&x);
-        for i in [0, field.num_leds() / 3, field.num_leds() - 1] {
-            let hstep = 1e-2;
-            let mut up = x.clone();
-            up[i] += hstep;
-            let mut dn = x.clone();
-            dn[i] -= hstep;
-            let fd = (obj.eval(&up).0 - obj.eval(&dn).0) / (2.0 * hstep);
-            assert!(
-                (fd - g[i]).abs() <= 1e-5 * (g[i].abs() + 1e-3),
-                "LED {i}: analytic {} vs finite difference {fd}",
-                g[i]
-            );
+        let mut j_plain = None;
+        for level_prior in [None, Some((0.3, prev.clone()))] {
+            let mut obj = Joint {
+                field: &field,
+                b_cd_m2: d.backlight_cd_m2,
+                ev: Evaluator::new(&problem),
+                bounds: Bounds::of_display(&d),
+                set: LogLevels::of(&field),
+                np,
+                sigma,
+                rear: vec![vec![0.0; np]],
+                penalty: None,
+                level_prior: level_prior.clone(),
+            };
+            let (_, g, j) = obj.eval(&x);
+            match (&level_prior, j_plain) {
+                (None, _) => j_plain = Some(j),
+                (Some((w, p)), Some(j0)) => {
+                    let t: f64 = x
+                        .iter()
+                        .zip(p)
+                        .map(|(xv, pv)| (xv / sigma - pv).powi(2))
+                        .sum::<f64>()
+                        * w
+                        / n as f64;
+                    assert!(t > 0.0 && (j - j0 - t).abs() <= 1e-12 * j, "{j} {j0} {t}");
+                }
+                _ => unreachable!(),
+            }
+            for i in [0, n / 3, n - 1] {
+                let hstep = 1e-2;
+                let mut up = x.clone();
+                up[i] += hstep;
+                let mut dn = x.clone();
+                dn[i] -= hstep;
+                let fd = (obj.eval(&up).0 - obj.eval(&dn).0) / (2.0 * hstep);
+                assert!(
+                    (fd - g[i]).abs() <= 1e-5 * (g[i].abs() + 1e-3),
+                    "LED {i}: analytic {} vs finite difference {fd}",
+                    g[i]
+                );
+            }
         }
     }
 

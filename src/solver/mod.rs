@@ -79,6 +79,81 @@ pub struct IterationState {
     pub gap: Option<f64>,
 }
 
+/// What a frame of a sequence takes from the previous frame's solution:
+/// a warm start, the temporal term and the heuristic's low-pass
+/// (docs/model.md, "Sequences").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Continuation {
+    /// The previous frame's rear LCD layers (absorbance, plane 1 first).
+    pub rear: Vec<Vec<f64>>,
+    /// The previous frame's LED levels, for LED displays.
+    pub led_levels: Option<Vec<f64>>,
+    /// Start the tomographic solve from them (else from its cold start).
+    pub warm_start: bool,
+    /// `W` of the temporal term (0: none), per nepers^2 of change.
+    pub temporal_weight: f64,
+    /// The heuristic's first-order low-pass: a plane (or LED level) becomes
+    /// `previous + alpha (raw - previous)`; `alpha` in `(0, 1]`, 1 is none.
+    pub low_pass: f64,
+}
+
+impl Continuation {
+    /// The sizes agree with the problem: `rear_layers` planes of `np`
+    /// pixels, and `leds` levels where the display has LEDs.
+    pub fn check(&self, rear_layers: usize, np: usize, leds: Option<usize>) -> Result<()> {
+        let planes_ok = self.rear.len() == rear_layers && self.rear.iter().all(|p| p.len() == np);
+        let leds_ok = match (leds, &self.led_levels) {
+            (None, None) => true,
+            (Some(n), Some(l)) => l.len() == n && l.iter().all(|u| *u > 0.0 && u.is_finite()),
+            _ => false,
+        };
+        if !planes_ok || !leds_ok {
+            return Err(Error::param(
+                "the previous frame's solution does not match this frame's display and size",
+            ));
+        }
+        if !(self.temporal_weight.is_finite() && self.temporal_weight >= 0.0) {
+            return Err(Error::param(format!(
+                "temporal weight must be finite and >= 0, got {}",
+                self.temporal_weight
+            )));
+        }
+        if !(self.low_pass > 0.0 && self.low_pass <= 1.0) {
+            return Err(Error::param(format!(
+                "the heuristic's low-pass factor must lie in (0, 1], got {}",
+                self.low_pass
+            )));
+        }
+        Ok(())
+    }
+
+    /// The temporal term on the rear LCD layers (and, with `backlight`, a
+    /// plane after them left out), or `None` when `W` is 0.
+    pub fn prior(&self, backlight: bool) -> Option<problem::Prior> {
+        (self.temporal_weight > 0.0).then(|| {
+            let mut previous: Vec<Option<Vec<f64>>> =
+                self.rear.iter().cloned().map(Some).collect();
+            if backlight {
+                previous.push(None);
+            }
+            problem::Prior {
+                weight: self.temporal_weight,
+                previous,
+            }
+        })
+    }
+
+    /// `previous + alpha (raw - previous)`, in place on `raw`.
+    fn low_pass(&self, raw: &mut [f64], previous: &[f64]) {
+        let a = self.low_pass;
+        raw.iter_mut()
+            .zip(previous)
+            .for_each(|(r, &p)| *r = p + a * (*r - p));
+    }
+}
+
+use crate::error::{Error, Result};
+
 /// A luminance decomposition in either mode, for stacked or LED displays.
 #[derive(Debug, Clone)]
 pub struct Decomposition {
@@ -110,12 +185,15 @@ impl Decomposition {
 /// Decompose target absorbance `target` (`width x height`) on `display` in
 /// `mode`. `op` is the normal operator of all the display's planes
 /// (`NormalOperator::new(Geometry::new(display, width, height))`).
+/// `continuation`: a sequence frame's link to the previous frame's
+/// solution (warm start and temporal term, or the heuristic's low-pass).
 pub fn decompose_luminance(
     display: &crate::display::Display,
     op: &crate::projector::NormalOperator,
     target: &[f64],
     mode: Mode,
     params: &SolverParams,
+    continuation: Option<&Continuation>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> crate::error::Result<Decomposition> {
     let start = std::time::Instant::now();
@@ -123,13 +201,38 @@ pub fn decompose_luminance(
     let bounds = Bounds::of_display(display);
     match &display.led {
         None => {
+            if let Some(c) = continuation {
+                c.check(bounds.len() - 1, target.len(), None)?;
+            }
             let (layers, info, method) = match mode {
                 Mode::Tomographic => {
-                    let (l, i) = solve(op, target, &bounds, params, None, callback)?;
+                    let init = continuation
+                        .filter(|c| c.warm_start)
+                        .map(|c| c.rear.clone());
+                    let prior = continuation.and_then(|c| c.prior(false));
+                    let (l, i) = tomographic::solve_with_prior(
+                        op,
+                        target,
+                        &bounds,
+                        params,
+                        init,
+                        prior.as_ref(),
+                        callback,
+                    )?;
                     (l, i, METHOD)
                 }
                 Mode::Heuristic => {
-                    let layers = heuristic::solve(display, target, w, h, &bounds);
+                    let mut layers = heuristic::solve(display, target, w, h, &bounds);
+                    if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
+                        for (k, prev) in c.rear.iter().enumerate() {
+                            c.low_pass(&mut layers[k + 1], prev);
+                        }
+                        layers[0] = front::front_channel(
+                            target,
+                            &op.rear_view_mean(&layers[1..]),
+                            bounds[0],
+                        );
+                    }
                     let info = heuristic_info(op, target, &bounds, &layers, params, start);
                     (layers, info, heuristic::METHOD)
                 }
@@ -145,8 +248,15 @@ pub fn decompose_luminance(
             let field = crate::backlight::LedField::new(spec, w, h, display.pitch_mm)?;
             match mode {
                 Mode::Tomographic => {
-                    let (layers, led, info) =
-                        led::solve_tomographic(display, &field, op, target, params, callback)?;
+                    let (layers, led, info) = led::solve_tomographic(
+                        display,
+                        &field,
+                        op,
+                        target,
+                        params,
+                        continuation,
+                        callback,
+                    )?;
                     Ok(Decomposition {
                         layers,
                         led: Some(led),
@@ -155,7 +265,14 @@ pub fn decompose_luminance(
                     })
                 }
                 Mode::Heuristic => {
-                    let (layers, led) = led::solve_heuristic(display, &field, op, target)?;
+                    let (mut layers, mut led) = led::solve_heuristic(display, &field, op, target)?;
+                    if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
+                        c.check(bounds.len() - 1, target.len(), Some(field.num_leds()))?;
+                        let mut levels = led.levels.clone();
+                        c.low_pass(&mut levels, c.led_levels.as_deref().unwrap_or(&[]));
+                        led = led::LedSolution::of_levels(&field, display.backlight_cd_m2, levels);
+                        layers = led::heuristic_layers(display, &field, op, target, &led);
+                    }
                     let mut all = layers.clone();
                     all.push(led.absorbance.clone());
                     let mut pb = bounds.clone();
@@ -201,6 +318,7 @@ fn heuristic_info(
         led_optimality: None,
         tiles: None,
         coarse: None,
+        temporal_term: None,
     }
 }
 
@@ -237,5 +355,152 @@ mod tests {
         assert_eq!(relative_gap(1.0, 0.5), 1.0);
         assert_eq!(relative_gap(1.0, 1.0), f64::INFINITY);
         assert_eq!(relative_gap(1.0, 0.0), 0.0);
+    }
+
+    fn stacked(w: usize, h: usize) -> (crate::display::Display, crate::projector::NormalOperator, Vec<f64>) {
+        let d = crate::display::DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let op = crate::projector::NormalOperator::new(crate::model::Geometry::new(&d, w, h));
+        let target: Vec<f64> = (0..w * h)
+            .map(|p| {
+                let (x, y) = ((p % w) as f64, (p / w) as f64);
+                1.8 + 1.5 * (0.31 * x).sin() * (0.23 * y).cos()
+            })
+            .collect();
+        (d, op, target)
+    }
+
+    /// With a temporal term, FISTA and L-BFGS (two methods, each stopped
+    /// by its own certificate) reach the same objective `J + T`; the
+    /// optimum lies between the plain optimum and the previous frame (its
+    /// `J` is higher, its `T` lower than at the plain optimum); and a very
+    /// large `W` holds the rear layers at the previous frame's.
+    #[test]
+    fn temporal_term_optimum() {
+        let (d, op, target) = stacked(30, 20);
+        let bounds = Bounds::of_display(&d);
+        let np = target.len();
+        let params = SolverParams {
+            gap_tolerance: 1e-6,
+            coarse_start: false,
+            ..Default::default()
+        };
+        let (plain, plain_info) = solve(&op, &target, &bounds, &params, None, &mut |_| {}).unwrap();
+        let previous: Vec<Vec<f64>> = (1..3)
+            .map(|k| (0..np).map(|p| bounds[k].clamp(0.4 + 0.2 * ((p % 7) as f64))).collect())
+            .collect();
+        let value = |w: f64, layers: &[Vec<f64>]| {
+            let planes: Vec<&[f64]> = layers[1..].iter().map(|v| v.as_slice()).collect();
+            problem::Prior {
+                weight: w,
+                previous: previous.iter().cloned().map(Some).collect(),
+            }
+            .value(&planes)
+        };
+        for w in [0.05, 1.0] {
+            let prior = problem::Prior {
+                weight: w,
+                previous: previous.iter().cloned().map(Some).collect(),
+            };
+            let mut objectives = Vec::new();
+            for method in [Method::Fista, Method::Lbfgs] {
+                let p = SolverParams { method, ..params };
+                let (layers, info) = tomographic::solve_with_prior(
+                    &op,
+                    &target,
+                    &bounds,
+                    &p,
+                    None,
+                    Some(&prior),
+                    &mut |_| {},
+                )
+                .unwrap();
+                assert!(info.converged, "{method:?} W {w}: {info:?}");
+                let t = info.temporal_term.unwrap();
+                assert!((t - value(w, &layers)).abs() <= 1e-12 * t.max(1e-300));
+                let (j, _, _) = problem::evaluate(&op, &target, &bounds, &layers);
+                assert!((j + t - info.objective).abs() <= 1e-9 * info.objective);
+                assert!(j >= plain_info.objective * (1.0 - 1e-6), "J {j} below the plain optimum");
+                assert!(t <= value(w, &plain) * (1.0 + 1e-6));
+                objectives.push(info.objective);
+            }
+            let rel = (objectives[0] - objectives[1]).abs() / objectives[0];
+            assert!(rel <= 2e-6, "FISTA {} vs L-BFGS {}", objectives[0], objectives[1]);
+        }
+        let prior = problem::Prior {
+            weight: 1e6,
+            previous: previous.iter().cloned().map(Some).collect(),
+        };
+        let (layers, _) =
+            tomographic::solve_with_prior(&op, &target, &bounds, &params, None, Some(&prior), &mut |_| {})
+                .unwrap();
+        for (a, b) in layers[1..].iter().zip(&previous) {
+            let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-4, "held at the previous frame: {worst}");
+        }
+    }
+
+    /// The heuristic's low-pass moves each rear layer a fraction `alpha`
+    /// of the way from the previous frame's to its own, and the front
+    /// compensates the result; the warm start changes where the optimum's
+    /// solve begins, not where it ends.
+    #[test]
+    fn continuation_low_pass_and_warm_start() {
+        let (d, op, target) = stacked(24, 16);
+        let bounds = Bounds::of_display(&d);
+        let np = target.len();
+        let params = SolverParams {
+            coarse_start: false,
+            ..Default::default()
+        };
+        let raw = decompose_luminance(&d, &op, &target, Mode::Heuristic, &params, None, &mut |_| {})
+            .unwrap();
+        let previous: Vec<Vec<f64>> = (1..3).map(|k| vec![bounds[k].clamp(0.5); np]).collect();
+        let c = Continuation {
+            rear: previous.clone(),
+            led_levels: None,
+            warm_start: true,
+            temporal_weight: 0.0,
+            low_pass: 0.25,
+        };
+        let lp = decompose_luminance(&d, &op, &target, Mode::Heuristic, &params, Some(&c), &mut |_| {})
+            .unwrap();
+        for k in 1..3 {
+            for p in 0..np {
+                let want = previous[k - 1][p] + 0.25 * (raw.layers[k][p] - previous[k - 1][p]);
+                assert_eq!(lp.layers[k][p], want);
+            }
+        }
+        let front = front::front_channel(&target, &op.rear_view_mean(&lp.layers[1..]), bounds[0]);
+        assert_eq!(lp.layers[0], front);
+        let cold = decompose_luminance(&d, &op, &target, Mode::Tomographic, &params, None, &mut |_| {})
+            .unwrap();
+        let warm_from_optimum = Continuation {
+            rear: cold.layers[1..].to_vec(),
+            ..c.clone()
+        };
+        let warm = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Tomographic,
+            &params,
+            Some(&warm_from_optimum),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert!(warm.info.converged && cold.info.converged);
+        assert!(warm.info.iterations < cold.info.iterations / 4, "{} vs {}", warm.info.iterations, cold.info.iterations);
+        assert!((warm.info.objective - cold.info.objective).abs() <= 1e-3 * cold.info.objective);
+        let bad = Continuation {
+            rear: vec![vec![0.0; np - 1]; 2],
+            ..c
+        };
+        let e = decompose_luminance(&d, &op, &target, Mode::Tomographic, &params, Some(&bad), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("previous frame"), "{e}");
     }
 }

@@ -16,6 +16,7 @@ pub(crate) struct Evaluator<'a> {
     b: &'a [Vec<f64>],
     bounds: &'a [Bounds],
     c: f64,
+    diagonal: &'a [f64],
     /// Eliminated front layer at the last evaluated point.
     pub(crate) front: Vec<f64>,
     /// `H a` per layer at the last point.
@@ -24,26 +25,108 @@ pub(crate) struct Evaluator<'a> {
     pub(crate) grad: Vec<Vec<f64>>,
 }
 
+/// The temporal term of a sequence's objective (docs/model.md, "Temporal
+/// term"): `W / P sum_k sum_p (a_k(p) - a'_k(p))^2` over the planes `k`
+/// behind the front that `previous` gives (`None`: a plane left out, such
+/// as an LED backlight's, whose levels carry their own term), `a'` the
+/// previous frame's absorbances.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prior {
+    /// `W`, per nepers^2 of change per pixel; `> 0`.
+    pub weight: f64,
+    /// Per plane behind the front (plane `k + 1` at index `k`).
+    pub previous: Vec<Option<Vec<f64>>>,
+}
+
+impl Prior {
+    /// The term's value `W / P sum (a - a')^2` at `planes` (the planes
+    /// behind the front, in order).
+    pub fn value(&self, planes: &[&[f64]]) -> f64 {
+        let mut s = 0.0;
+        let mut np = 1;
+        for (a, prev) in planes.iter().zip(&self.previous) {
+            if let Some(prev) = prev {
+                np = a.len();
+                s += a
+                    .par_chunks(4096)
+                    .zip(prev.par_chunks(4096))
+                    .map(|(a, p)| a.iter().zip(p).map(|(x, y)| (x - y) * (x - y)).sum::<f64>())
+                    .collect::<Vec<f64>>()
+                    .iter()
+                    .sum::<f64>();
+            }
+        }
+        self.weight * s / np as f64
+    }
+
+    /// The extra diagonal of plane `k + 1`'s block of `H` (`V W`), 0 where
+    /// the plane has no term.
+    pub(crate) fn diagonal(&self, k: usize, nv: f64) -> f64 {
+        match self.previous.get(k) {
+            Some(Some(_)) => nv * self.weight,
+            _ => 0.0,
+        }
+    }
+}
+
 /// What every evaluation of one stacked problem shares: the operator, the
 /// target and the bounds, and what follows from them once, `b = P^T A*`
 /// (one image per plane) and `c = V sum A*^2`.
+///
+/// A [`Prior`] is folded in as a quadratic of the same form: plane `k`'s
+/// diagonal block of `H` gains `V W I` ([`Problem::diagonal`]), `b_k`
+/// gains `V W a'_k` and `c` gains `V W sum a'^2`, so that
+/// `(a.Ha - 2 a.b + c) / (V P)` is `J` plus the term and the per-pixel gradient
+/// `2/V (Ha - b)` gains `2 W (a - a')`. The front layer is not in the
+/// term, so its closed-form elimination is unchanged.
 pub(crate) struct Problem<'a> {
     pub(crate) op: &'a NormalOperator,
     pub(crate) target: &'a [f64],
     pub(crate) bounds: &'a [Bounds],
     pub(crate) b: Vec<Vec<f64>>,
     pub(crate) c: f64,
+    /// Per plane (front 0): the extra diagonal `V W` of its block of `H`.
+    pub(crate) diagonal: Vec<f64>,
 }
 
 impl<'a> Problem<'a> {
+    #[cfg(test)]
     pub(crate) fn new(op: &'a NormalOperator, target: &'a [f64], bounds: &'a [Bounds]) -> Self {
+        Self::with_prior(op, target, bounds, None)
+    }
+
+    /// The problem with the temporal term `prior`, if any.
+    pub(crate) fn with_prior(
+        op: &'a NormalOperator,
+        target: &'a [f64],
+        bounds: &'a [Bounds],
+        prior: Option<&Prior>,
+    ) -> Self {
         let nv = op.geometry.num_views() as f64;
+        let nl = op.geometry.num_layers();
+        let mut b = op.adjoint_of_constant(target);
+        let mut c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+        let mut diagonal = vec![0.0; nl];
+        if let Some(prior) = prior {
+            for (k, prev) in prior.previous.iter().enumerate() {
+                let Some(prev) = prev else { continue };
+                assert_eq!(prev.len(), target.len(), "prior plane size");
+                let d = prior.diagonal(k, nv);
+                diagonal[k + 1] = d;
+                b[k + 1]
+                    .par_iter_mut()
+                    .zip(prev.par_iter())
+                    .for_each(|(bv, &pv)| *bv += d * pv);
+                c += d * prev.iter().map(|v| v * v).sum::<f64>();
+            }
+        }
         Self {
             op,
             target,
             bounds,
-            b: op.adjoint_of_constant(target),
-            c: target.iter().map(|t| t * t).sum::<f64>() * nv,
+            b,
+            c,
+            diagonal,
         }
     }
 }
@@ -58,6 +141,7 @@ impl<'a> Evaluator<'a> {
             b: &problem.b,
             bounds: problem.bounds,
             c: problem.c,
+            diagonal: &problem.diagonal,
             front: vec![0.0; np],
             ha: vec![vec![0.0; np]; nl],
             grad: vec![vec![0.0; np]; nl],
@@ -92,6 +176,12 @@ impl<'a> Evaluator<'a> {
             op.h[k][0].mul_add(&self.front, &mut out);
             for (l, a) in rear.iter().enumerate() {
                 op.h[k][l + 1].mul_add(a, &mut out);
+            }
+            let d = self.diagonal[k];
+            if d != 0.0 {
+                out.par_iter_mut()
+                    .zip(rear[k - 1].par_iter())
+                    .for_each(|(o, &a)| *o += d * a);
             }
             self.ha[k] = out;
         }

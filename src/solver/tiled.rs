@@ -358,6 +358,7 @@ pub fn solve(
         led_optimality: None,
         tiles: Some(info.clone()),
         coarse: None,
+        temporal_term: None,
     };
     Ok(TiledSolution {
         layers,

@@ -40,7 +40,7 @@
 //! for the other combination); the diagonal metric cannot reach it, and coarse
 //! corrections, free-set Newton and FFT-preconditioned CG did not either.
 
-use super::problem::{Evaluator, Problem};
+use super::problem::{Evaluator, Prior, Problem};
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
 use crate::projector::NormalOperator;
@@ -314,6 +314,11 @@ pub struct SolveInfo {
     /// count the full-size solve and the coarse one together in time only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coarse: Option<super::coarse::CoarseInfo>,
+    /// A sequence's temporal term ([`super::problem::Prior`]), where the
+    /// solve had one: its value at the returned layers (nepers^2), which
+    /// `objective` includes, as does the certificate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal_term: Option<f64>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -330,6 +335,21 @@ pub fn solve(
     solve_with_fixed(op, target, bounds, params, init_rear, None, callback)
 }
 
+/// [`solve`] with a sequence's temporal term `prior` added to `J`
+/// (docs/model.md, "Temporal term"): the returned objective and its
+/// certificate are of the sum.
+pub fn solve_with_prior(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    prior: Option<&Prior>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    solve_inner(op, target, bounds, params, init_rear, None, prior, callback)
+}
+
 /// [`solve`] with some rear pixels held at their `init_rear` values
 /// (`fixed[k][p]` for rear layer `k`): the minimum over the others, which
 /// is what a tile of a larger image solves with its surroundings given
@@ -342,6 +362,20 @@ pub fn solve_with_fixed(
     params: &SolverParams,
     init_rear: Option<Vec<Vec<f64>>>,
     fixed: Option<&[Vec<bool>]>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    solve_inner(op, target, bounds, params, init_rear, fixed, None, callback)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_inner(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    fixed: Option<&[Vec<bool>]>,
+    prior: Option<&Prior>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
     params.validate()?;
@@ -357,7 +391,7 @@ pub fn solve_with_fixed(
     let np = g.num_pixels();
     assert_eq!(target.len(), np, "target size");
     assert_eq!(bounds.len(), nl, "one bound per layer");
-    let problem = Problem::new(op, target, bounds);
+    let problem = Problem::with_prior(op, target, bounds, prior);
 
     let free = nl - 1;
     if nl == 1 {
@@ -382,6 +416,7 @@ pub fn solve_with_fixed(
             led_optimality: None,
             tiles: None,
             coarse: None,
+            temporal_term: None,
         };
         return Ok((vec![a0], info));
     }
@@ -549,6 +584,10 @@ pub fn solve_with_fixed(
             },
         });
     }
+    let temporal_term = prior.map(|p| {
+        let planes: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+        p.value(&planes)
+    });
     let mut layers = Vec::with_capacity(nl);
     layers.push(front);
     layers.extend(x);
@@ -566,6 +605,7 @@ pub fn solve_with_fixed(
         led_optimality: None,
         tiles: None,
         coarse,
+        temporal_term,
     };
     Ok((layers, info))
 }

@@ -1,0 +1,394 @@
+//! `sequence.json` and `sequence.html`: every finished frame's report of a
+//! sequence folder merged, by one run or by `l3d-hdr sequence-report` after
+//! chunks ran anywhere.
+
+use super::temporal::Change;
+use super::{ChunkSummary, FrameRecord, FrameStart};
+use crate::error::{Error, Result};
+use crate::io::write;
+use crate::plot::{self, Series};
+use crate::report::Report;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One frame in `sequence.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameSummary {
+    pub frame: u64,
+    /// The frame's folder, relative to the sequence folder.
+    pub dir: String,
+    pub keyframe: bool,
+    pub start: FrameStart,
+    pub iterations: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cold_iterations: Option<usize>,
+    pub objective_np2: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal_term_np2: Option<f64>,
+    /// The certified bound on `(J - J*) / J*` of the solved objective.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative_gap: Option<f64>,
+    pub converged: bool,
+    pub solve_time_s: f64,
+    /// Flicker against the previous frame ([`super::temporal::Stability`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker: Option<Change>,
+    /// Per plane behind the front: its change in the static region.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plane_change: Vec<Change>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub led_level_change: Option<Change>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub static_fraction: Option<f64>,
+}
+
+/// The sequence's totals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceSummary {
+    /// Frames of the sequence, and how many are finished.
+    pub frames: usize,
+    pub finished: usize,
+    pub iterations: usize,
+    /// Over the frames with a cold baseline: their warm iterations, their
+    /// cold iterations, the difference and its fraction of the cold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations_saved: Option<IterationsSaved>,
+    pub keyframes: usize,
+    /// Frames that continued from the previous frame.
+    pub continued: usize,
+    /// Frames that should have continued but started cold (their previous
+    /// frame was not finished when they began).
+    pub unplanned_cold_starts: Vec<u64>,
+    pub objective_mean_np2: f64,
+    pub flicker_rms_mean_np: f64,
+    pub flicker_rms_max_np: f64,
+    pub flicker_p99_max_np: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IterationsSaved {
+    pub frames: usize,
+    pub warm_iterations: usize,
+    pub cold_iterations: usize,
+    pub saved: i64,
+    pub saved_fraction: f64,
+}
+
+/// `sequence.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceReport {
+    pub report_version: u32,
+    pub tool_version: String,
+    pub job_key: String,
+    pub mode: crate::solver::Mode,
+    pub temporal_weight: f64,
+    pub summary: SequenceSummary,
+    /// Frames of the sequence with no finished report yet.
+    pub missing: Vec<u64>,
+    pub frames: Vec<FrameSummary>,
+    pub chunks: Vec<ChunkSummary>,
+}
+
+/// The finished frames of the sequence folder `dir`: each frame folder's
+/// report with its sequence record, in frame order.
+pub fn frame_reports(dir: &Path) -> Result<Vec<(String, Report, FrameRecord)>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for e in entries {
+        let e = e.map_err(|e| Error::io(dir, e))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        if !name.starts_with("frame-") {
+            continue;
+        }
+        let path = e.path().join("report.json");
+        if !path.is_file() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let report: Report = serde_json::from_str(&text)
+            .map_err(|e| Error::bad_input(&path, format!("not a frame report: {e}")))?;
+        let record = report
+            .sequence
+            .clone()
+            .ok_or_else(|| Error::bad_input(&path, "not a sequence frame's report"))?;
+        out.push((name, report, record));
+    }
+    out.sort_by_key(|(_, _, r)| r.frame);
+    Ok(out)
+}
+
+/// Merge the sequence folder `dir` into `sequence.json` and
+/// `sequence.html` (with its plots); returns the report. Errors when the
+/// folder holds no frames or frames of two jobs.
+pub fn merge(dir: &Path) -> Result<SequenceReport> {
+    let reports = frame_reports(dir)?;
+    let Some((_, _, first)) = reports.first() else {
+        return Err(Error::param(format!(
+            "{}: no finished sequence frames (frame-*/report.json)",
+            dir.display()
+        )));
+    };
+    let key = first.job_key.clone();
+    if let Some((name, _, r)) = reports.iter().find(|(_, _, r)| r.job_key != key) {
+        return Err(Error::param(format!(
+            "{}: {name} belongs to another job (key {} against {key}); one folder holds one sequence",
+            dir.display(),
+            r.job_key
+        )));
+    }
+    let mut chunks: Vec<ChunkSummary> = Vec::new();
+    let cdir = dir.join("chunks");
+    if cdir.is_dir() {
+        let mut names: Vec<_> = std::fs::read_dir(&cdir)
+            .map_err(|e| Error::io(&cdir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        names.sort();
+        for p in names {
+            let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+            let c: ChunkSummary = serde_json::from_str(&text)
+                .map_err(|e| Error::bad_input(&p, format!("not a chunk summary: {e}")))?;
+            if c.job_key == key {
+                chunks.push(c);
+            }
+        }
+    }
+    chunks.sort_by_key(|c| (c.chunk.count, c.chunk.index));
+    let frames: Vec<FrameSummary> = reports
+        .iter()
+        .map(|(name, rep, r)| FrameSummary {
+            frame: r.frame,
+            dir: name.clone(),
+            keyframe: r.keyframe,
+            start: r.start.clone(),
+            iterations: r.iterations,
+            cold_iterations: r.cold_iterations,
+            objective_np2: r.objective_np2,
+            temporal_term_np2: r.temporal_term_np2,
+            relative_gap: rep.solver.relative_gap,
+            converged: rep.solver.converged,
+            solve_time_s: rep.timings_s.get("solve").copied().unwrap_or(0.0),
+            flicker: r.stability.as_ref().map(|s| s.flicker),
+            plane_change: r
+                .stability
+                .as_ref()
+                .map(|s| s.planes.clone())
+                .unwrap_or_default(),
+            led_level_change: r.stability.as_ref().and_then(|s| s.led_levels),
+            static_fraction: r.stability.as_ref().map(|s| s.static_fraction),
+        })
+        .collect();
+    let all: Vec<u64> = chunks
+        .iter()
+        .flat_map(|c| c.sequence_frames.iter().copied())
+        .collect::<std::collections::BTreeSet<u64>>()
+        .into_iter()
+        .collect();
+    let found: std::collections::BTreeSet<u64> = frames.iter().map(|f| f.frame).collect();
+    let missing: Vec<u64> = all.iter().copied().filter(|n| !found.contains(n)).collect();
+    let with_cold: Vec<&FrameSummary> = frames
+        .iter()
+        .filter(|f| f.cold_iterations.is_some())
+        .collect();
+    let iterations_saved = (!with_cold.is_empty()).then(|| {
+        let warm: usize = with_cold.iter().map(|f| f.iterations).sum();
+        let cold: usize = with_cold
+            .iter()
+            .map(|f| f.cold_iterations.unwrap_or(0))
+            .sum();
+        IterationsSaved {
+            frames: with_cold.len(),
+            warm_iterations: warm,
+            cold_iterations: cold,
+            saved: cold as i64 - warm as i64,
+            saved_fraction: if cold > 0 {
+                (cold as f64 - warm as f64) / cold as f64
+            } else {
+                0.0
+            },
+        }
+    });
+    let flickers: Vec<Change> = frames.iter().filter_map(|f| f.flicker).collect();
+    let n = frames.len() as f64;
+    let summary = SequenceSummary {
+        frames: all.len().max(frames.len()),
+        finished: frames.len(),
+        iterations: frames.iter().map(|f| f.iterations).sum(),
+        iterations_saved,
+        keyframes: frames.iter().filter(|f| f.keyframe).count(),
+        continued: frames
+            .iter()
+            .filter(|f| f.start.continued_from.is_some())
+            .count(),
+        unplanned_cold_starts: frames
+            .iter()
+            .filter(|f| !f.keyframe && f.start.continued_from.is_none())
+            .map(|f| f.frame)
+            .collect(),
+        objective_mean_np2: frames.iter().map(|f| f.objective_np2).sum::<f64>() / n,
+        flicker_rms_mean_np: if flickers.is_empty() {
+            0.0
+        } else {
+            flickers.iter().map(|c| c.rms_np).sum::<f64>() / flickers.len() as f64
+        },
+        flicker_rms_max_np: flickers.iter().map(|c| c.rms_np).fold(0.0, f64::max),
+        flicker_p99_max_np: flickers.iter().map(|c| c.p99_np).fold(0.0, f64::max),
+    };
+    let report = SequenceReport {
+        report_version: crate::report::REPORT_VERSION,
+        tool_version: crate::VERSION.into(),
+        job_key: key,
+        mode: first.mode,
+        temporal_weight: reports
+            .iter()
+            .map(|(_, _, r)| r.temporal_weight)
+            .fold(0.0, f64::max),
+        summary,
+        missing,
+        frames,
+        chunks,
+    };
+    write::write_json(&dir.join("sequence.json"), &report)?;
+    write_html(dir, &report)?;
+    Ok(report)
+}
+
+/// The per-frame series of a sequence report: `J`, flicker RMS and
+/// iterations (warm, and cold where measured).
+pub(crate) fn series(report: &SequenceReport, label: &str) -> [Vec<Series>; 3] {
+    let pts = |f: &dyn Fn(&FrameSummary) -> Option<f64>| -> Vec<(f64, f64)> {
+        report
+            .frames
+            .iter()
+            .filter_map(|fr| f(fr).map(|v| (fr.frame as f64, v)))
+            .collect()
+    };
+    let objective = vec![Series {
+        label: format!("J {label}"),
+        points: pts(&|f| Some(f.objective_np2)),
+    }];
+    let flicker = vec![Series {
+        label: format!("flicker RMS {label}"),
+        points: pts(&|f| f.flicker.map(|c| c.rms_np)),
+    }];
+    let mut iterations = vec![Series {
+        label: format!("iterations {label}"),
+        points: pts(&|f| Some(f.iterations as f64)),
+    }];
+    let cold = pts(&|f| f.cold_iterations.map(|c| c as f64));
+    if !cold.is_empty() {
+        iterations.push(Series {
+            label: format!("cold-start iterations {label}"),
+            points: cold,
+        });
+    }
+    [objective, flicker, iterations]
+}
+
+/// The three plots of `series` as `{stem}-objective`, `-flicker` and
+/// `-iterations` (SVG and PNG) in `dir`; returns the SVG names.
+pub(crate) fn write_plots(
+    dir: &Path,
+    stem: &str,
+    series: &[Vec<Series>; 3],
+) -> Result<Vec<String>> {
+    let frames = [
+        ("objective", "J per frame", "J (nepers^2)"),
+        (
+            "flicker",
+            "Flicker per frame (static region, every view)",
+            "RMS change (nepers)",
+        ),
+        ("iterations", "Solver iterations per frame", "iterations"),
+    ];
+    let mut names = Vec::new();
+    for (s, (name, title, y)) in series.iter().zip(frames) {
+        if s.iter().all(|s| s.points.is_empty()) {
+            continue;
+        }
+        let svg = format!("{stem}-{name}.svg");
+        plot::line_plots(
+            &dir.join(&svg),
+            &dir.join(format!("{stem}-{name}.png")),
+            s,
+            &plot::Frame {
+                title,
+                x_desc: "frame",
+                y_desc: y,
+                y_range: None,
+            },
+        )?;
+        names.push(svg);
+    }
+    Ok(names)
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
+    let plots = write_plots(dir, "sequence", &series(report, ""))?;
+    let s = &report.summary;
+    let mut html = String::from(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>l3d-hdr sequence</title>\
+         <style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}\
+         td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}img{max-width:48%}</style>\
+         </head><body>",
+    );
+    html.push_str(&format!(
+        "<h1>Sequence: {} of {} frames finished</h1><p>Mode {:?}, temporal weight {}, {} iterations in all",
+        s.finished, s.frames, report.mode, report.temporal_weight, s.iterations
+    ));
+    if let Some(saved) = &s.iterations_saved {
+        html.push_str(&format!(
+            "; warm starts saved {} of {} cold-start iterations ({:.1} %) over {} frames",
+            saved.saved,
+            saved.cold_iterations,
+            100.0 * saved.saved_fraction,
+            saved.frames
+        ));
+    }
+    html.push_str(&format!(
+        ". Mean J {:.5} Np&sup2;; flicker RMS mean {:.2e}, max {:.2e} Np; p99 max {:.2e} Np.</p>",
+        s.objective_mean_np2, s.flicker_rms_mean_np, s.flicker_rms_max_np, s.flicker_p99_max_np
+    ));
+    if !report.missing.is_empty() {
+        html.push_str(&format!("<p>Missing frames: {:?}</p>", report.missing));
+    }
+    if !s.unplanned_cold_starts.is_empty() {
+        html.push_str(&format!(
+            "<p>Frames that started cold because their previous frame was not finished: {:?}</p>",
+            s.unplanned_cold_starts
+        ));
+    }
+    for p in &plots {
+        html.push_str(&format!("<img src=\"{p}\" alt=\"{p}\">"));
+    }
+    html.push_str(
+        "<table><tr><th>frame</th><th>start</th><th>iterations</th><th>cold</th><th>J</th>\
+         <th>temporal term</th><th>flicker RMS</th><th>flicker p99</th><th>static</th></tr>",
+    );
+    for f in &report.frames {
+        html.push_str(&format!(
+            "<tr><td>{}</td><td style=\"text-align:left\">{}</td><td>{}</td><td>{}</td><td>{:.5}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            f.frame,
+            f.start.note,
+            f.iterations,
+            f.cold_iterations.map_or("-".into(), |c| c.to_string()),
+            f.objective_np2,
+            fmt_opt(f.temporal_term_np2, 6),
+            fmt_opt(f.flicker.map(|c| c.rms_np), 5),
+            fmt_opt(f.flicker.map(|c| c.p99_np), 5),
+            fmt_opt(f.static_fraction, 3),
+        ));
+    }
+    html.push_str("</table></body></html>\n");
+    let path = dir.join("sequence.html");
+    write::atomic_write(&path, |f| {
+        use std::io::Write;
+        f.write_all(html.as_bytes())
+            .map_err(|e| Error::io(&path, e))
+    })
+}

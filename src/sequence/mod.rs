@@ -1,0 +1,576 @@
+//! The `decompose-sequence` job: every frame of an image sequence
+//! decomposed as `decompose` does, each continuing from the previous
+//! frame's solution (docs/model.md, "Sequences"), into one output folder
+//! per frame, with the frames' temporal stability measured.
+//!
+//! A run is resumable and can be cut into chunks ([`frames::Chunk`]):
+//! a frame whose `report.json` (written last) holds this job's key is
+//! finished and skipped. A frame continues from the previous frame's
+//! solution as read back from that frame's written files, whether the
+//! previous frame was solved a moment ago or by another process, so that
+//! a chunked or resumed run writes the same bytes as one uninterrupted
+//! run wherever its frames continue from the same frames.
+
+pub mod compare;
+pub mod frames;
+pub mod merge;
+pub mod temporal;
+
+use crate::backlight::LedField;
+use crate::config::DecomposeConfig;
+use crate::display::Display;
+use crate::error::{Error, Result};
+use crate::io;
+use crate::pipeline::{self, Progress, SolvedFrame};
+use crate::projector::NormalOperator;
+use crate::solver::{self, Continuation, Mode};
+use crate::target::PeakRule;
+use frames::{Chunk, Frame};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use temporal::{FrameSolution, Stability};
+
+/// The default low-pass factor of the heuristic's LED levels (and rear
+/// layers): a first-order filter `u <- u' + alpha (u_raw - u')` with a
+/// time constant of about 2 frames (`alpha = 1 - exp(-1/2)`).
+pub const DEFAULT_LOW_PASS: f64 = 0.3934693402873666;
+
+/// Everything a `decompose-sequence` run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceConfig {
+    /// A frame pattern (`shot.%04d.exr`, `shot.####.exr`) or a folder.
+    pub input: PathBuf,
+    /// Inclusive frame range; `None`: every frame found.
+    pub frames: Option<(u64, u64)>,
+    /// The root folder: one `frame-NNNN` folder per frame in it.
+    pub output_dir: PathBuf,
+    /// The per-frame job (its input, output folder and force are set per
+    /// frame; its exposure rule is applied to the range's first frame and
+    /// that frame's scale held for every frame).
+    pub job: DecomposeConfig,
+    /// `W` of the temporal term (0: none).
+    pub temporal_weight: f64,
+    /// Start each frame's solve from the previous frame's solution.
+    pub warm_start: bool,
+    /// Also solve each continuing frame from a cold start, to count the
+    /// iterations the warm start saves (the outputs are the warm
+    /// solve's).
+    pub cold_baseline: bool,
+    /// The heuristic's low-pass factor `alpha` in (0, 1] (1: none).
+    pub low_pass: f64,
+    /// Frames that start a segment cold, every this many frames from the
+    /// range's first; `None`: only the first.
+    pub keyframe_interval: Option<usize>,
+    pub chunk: Chunk,
+    /// Solve finished frames again.
+    pub force: bool,
+}
+
+impl SequenceConfig {
+    /// A sequence of `input` into `output_dir` with the defaults: warm
+    /// starts, no temporal term, the default low-pass, one chunk.
+    pub fn new(input: PathBuf, output_dir: PathBuf, job: DecomposeConfig) -> Self {
+        Self {
+            input,
+            frames: None,
+            output_dir,
+            job,
+            temporal_weight: 0.0,
+            warm_start: true,
+            cold_baseline: false,
+            low_pass: DEFAULT_LOW_PASS,
+            keyframe_interval: None,
+            chunk: Chunk::whole(),
+            force: false,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(self.temporal_weight.is_finite() && self.temporal_weight >= 0.0) {
+            return Err(Error::param(format!(
+                "--temporal-weight must be finite and >= 0, got {}",
+                self.temporal_weight
+            )));
+        }
+        if !(self.low_pass > 0.0 && self.low_pass <= 1.0) {
+            return Err(Error::param(format!(
+                "--low-pass must lie in (0, 1], got {}",
+                self.low_pass
+            )));
+        }
+        if self.keyframe_interval == Some(0) {
+            return Err(Error::param("--keyframe-interval must be >= 1, got 0"));
+        }
+        if self.job.tile_px.is_some() {
+            return Err(Error::param(
+                "a sequence frame is solved whole: --tile is not available",
+            ));
+        }
+        if self.job.dump_problem.is_some() {
+            return Err(Error::param(
+                "--dump-problem writes one problem; decompose a single frame for it",
+            ));
+        }
+        self.job.validate()
+    }
+}
+
+/// How a frame's solve began.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameStart {
+    /// From the previous frame's solution.
+    pub warm: bool,
+    /// The frame continued from (warm start, temporal term or low-pass).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub continued_from: Option<u64>,
+    /// Why, in words.
+    pub note: String,
+}
+
+/// What a sequence frame's `report.json` adds (its `sequence` section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// The job's key ([`job_key`]): frames of one job carry the same.
+    pub job_key: String,
+    pub frame: u64,
+    /// Position in the sequence (0: the range's first frame).
+    pub index: usize,
+    pub keyframe: bool,
+    pub start: FrameStart,
+    pub mode: Mode,
+    pub iterations: usize,
+    /// The same frame's iterations from a cold start, where measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cold_iterations: Option<usize>,
+    /// `J` without the temporal term, nepers^2.
+    pub objective_np2: f64,
+    /// The temporal term's value (its `W` below), where there was one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal_term_np2: Option<f64>,
+    pub temporal_weight: f64,
+    /// The input luminance mapped to the display peak, held for the
+    /// whole sequence.
+    pub reference_peak: f64,
+    /// Change from the previous frame, where there is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability: Option<Stability>,
+    /// The LED levels, exactly (the next frame continues from them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub led_levels: Option<Vec<f64>>,
+}
+
+/// What one chunk's run did, written to `chunks/chunk-K-of-N.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChunkSummary {
+    pub chunk: Chunk,
+    pub job_key: String,
+    /// Every frame number of the sequence (all chunks).
+    pub sequence_frames: Vec<u64>,
+    /// This chunk's frames.
+    pub frames: Vec<u64>,
+    pub solved: Vec<u64>,
+    /// Frames found finished and left as they were.
+    pub skipped: Vec<u64>,
+    /// Frames that are not keyframes but started cold: the previous frame
+    /// was not finished when they began.
+    pub cold_starts: Vec<u64>,
+    pub time_s: f64,
+}
+
+/// Progress of a sequence run.
+#[derive(Debug, Clone)]
+pub enum SequenceProgress {
+    /// A frame begins (`skipped`: it was finished).
+    Frame {
+        done: usize,
+        total: usize,
+        number: u64,
+        skipped: bool,
+    },
+    /// Inside the current frame's job.
+    Job(Progress),
+}
+
+/// A frame's solution as read back from its folder, with its target.
+struct Carry {
+    index: usize,
+    number: u64,
+    target: Vec<f64>,
+    /// Every plane: layers (front first), then any backlight plane.
+    planes: Vec<Vec<f64>>,
+    led_levels: Option<Vec<f64>>,
+}
+
+/// The job's key: a hash of everything that decides a frame's result
+/// (the per-frame job, the temporal settings, the exposure and the
+/// sequence's first frame), not of where or in how many chunks it runs.
+pub fn job_key(cfg: &SequenceConfig, reference_peak: f64, first_frame: u64) -> String {
+    let mut job = cfg.job.clone();
+    job.input = PathBuf::new();
+    job.output_dir = PathBuf::new();
+    job.force = false;
+    let text = serde_json::json!({
+        "job": job,
+        "temporal_weight": cfg.temporal_weight,
+        "warm_start": cfg.warm_start,
+        "low_pass": cfg.low_pass,
+        "keyframe_interval": cfg.keyframe_interval,
+        "reference_peak": reference_peak,
+        "first_frame": first_frame,
+    })
+    .to_string();
+    // FNV-1a, 64 bits.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// A frame folder's state.
+enum Finished {
+    /// Its report holds this job's key.
+    Yes(Box<crate::report::Report>),
+    No,
+}
+
+fn finished(dir: &Path, key: &str, force: bool) -> Result<Finished> {
+    let path = dir.join("report.json");
+    if !path.is_file() {
+        return Ok(Finished::No);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let report: Option<crate::report::Report> = serde_json::from_str(&text).ok();
+    match report {
+        Some(r) if r.sequence.as_ref().is_some_and(|s| s.job_key == key) => {
+            if force {
+                Ok(Finished::No)
+            } else {
+                Ok(Finished::Yes(Box::new(r)))
+            }
+        }
+        _ if force => Ok(Finished::No),
+        _ => Err(Error::param(format!(
+            "{} holds another job's result (other settings, or not a sequence frame); use --force to replace it",
+            dir.display()
+        ))),
+    }
+}
+
+/// The input luminance that maps to the display peak for the whole
+/// sequence: the job's exposure rule on the range's first frame.
+fn reference_peak(cfg: &SequenceConfig, first: &Frame) -> Result<f64> {
+    if let PeakRule::Nits { peak_cd_m2 } = cfg.job.peak {
+        return Ok(peak_cd_m2);
+    }
+    let mut job = cfg.job.clone();
+    job.input = first.path.clone();
+    let prep = pipeline::prepare(&job, false, &mut |_| {}, &mut BTreeMap::new())?;
+    Ok(prep.tgt.reference_peak)
+}
+
+/// The per-frame job of `frame` into `dir`.
+fn frame_job(
+    cfg: &SequenceConfig,
+    frame: &Frame,
+    dir: &Path,
+    reference_peak: f64,
+) -> DecomposeConfig {
+    let mut job = cfg.job.clone();
+    job.input = frame.path.clone();
+    job.output_dir = dir.to_path_buf();
+    job.peak = PeakRule::Nits {
+        peak_cd_m2: reference_peak,
+    };
+    // The folder is the sequence's own: either new, unfinished or forced.
+    job.force = true;
+    job
+}
+
+/// Read a finished frame's solution back from its layers (and its
+/// report's LED levels), and its target from its input.
+fn load_carry(
+    job: &DecomposeConfig,
+    display: &Display,
+    index: usize,
+    number: u64,
+    dir: &Path,
+    record: &FrameRecord,
+    target: Option<Vec<f64>>,
+) -> Result<Carry> {
+    let budget = job.max_memory_mib << 20;
+    let mut planes = Vec::new();
+    let (mut w, mut h) = (0, 0);
+    for k in 0..display.layers.len() {
+        let (lw, lh, t) =
+            io::read::read_exr_channel(&dir.join(format!("layer-{k}.exr")), "Y", budget)?;
+        (w, h) = (lw, lh);
+        planes.push(t.iter().map(|&v| -(v as f64).ln()).collect::<Vec<f64>>());
+    }
+    if let Some(led) = &display.led {
+        let levels = record.led_levels.clone().ok_or_else(|| {
+            Error::bad_input(
+                dir.join("report.json"),
+                "an LED frame's report has no LED levels",
+            )
+        })?;
+        let field = LedField::new(led, w, h, display.pitch_mm)?;
+        let sol = solver::led::LedSolution::of_levels(&field, display.backlight_cd_m2, levels);
+        planes.push(sol.absorbance);
+    }
+    let target = match target {
+        Some(t) => t,
+        None => {
+            pipeline::prepare(job, false, &mut |_| {}, &mut BTreeMap::new())?
+                .tgt
+                .absorbance
+        }
+    };
+    if target.len() != w * h || planes.iter().any(|p| p.len() != w * h) {
+        return Err(Error::bad_input(
+            dir,
+            "the frame's layers do not match its input's size",
+        ));
+    }
+    Ok(Carry {
+        index,
+        number,
+        target,
+        planes,
+        led_levels: record.led_levels.clone(),
+    })
+}
+
+/// Run `cfg`'s chunk: every unfinished frame of it, in order. Writes the
+/// chunk's summary under `chunks/`, and, for a whole-sequence run,
+/// `sequence.json` and `sequence.html` ([`merge::merge`]).
+pub fn run(
+    cfg: &SequenceConfig,
+    progress: &mut dyn FnMut(SequenceProgress),
+) -> Result<ChunkSummary> {
+    let t0 = std::time::Instant::now();
+    cfg.validate()?;
+    let frames = frames::discover(&cfg.input, cfg.frames)?;
+    let display = cfg.job.display.resolve(&cfg.job.overrides)?;
+    let reference_peak = reference_peak(cfg, &frames[0])?;
+    let key = job_key(cfg, reference_peak, frames[0].number);
+    let widest = frames.last().map_or(0, |f| f.number);
+    let range = frames::chunk_frames(frames.len(), cfg.keyframe_interval, cfg.chunk);
+    let dir_of = |i: usize| {
+        cfg.output_dir
+            .join(frames::frame_dir_name(frames[i].number, widest))
+    };
+    std::fs::create_dir_all(&cfg.output_dir).map_err(|e| Error::io(&cfg.output_dir, e))?;
+
+    let mut summary = ChunkSummary {
+        chunk: cfg.chunk,
+        job_key: key.clone(),
+        sequence_frames: frames.iter().map(|f| f.number).collect(),
+        frames: range.clone().map(|i| frames[i].number).collect(),
+        solved: Vec::new(),
+        skipped: Vec::new(),
+        cold_starts: Vec::new(),
+        time_s: 0.0,
+    };
+    let total = range.len();
+    let mut carry: Option<Carry> = None;
+    for (done, i) in range.clone().enumerate() {
+        let frame = &frames[i];
+        let dir = dir_of(i);
+        let job = frame_job(cfg, frame, &dir, reference_peak);
+        if let Finished::Yes(_) = finished(&dir, &key, cfg.force)? {
+            progress(SequenceProgress::Frame {
+                done,
+                total,
+                number: frame.number,
+                skipped: true,
+            });
+            summary.skipped.push(frame.number);
+            carry = None;
+            continue;
+        }
+        progress(SequenceProgress::Frame {
+            done,
+            total,
+            number: frame.number,
+            skipped: false,
+        });
+        let keyframe = frames::is_keyframe(i, cfg.keyframe_interval);
+        // The previous frame's solution: the one just solved, or read back
+        // from its folder when another run finished it.
+        let previous = if keyframe {
+            None
+        } else {
+            match carry.take() {
+                Some(c) if c.index + 1 == i => Some(c),
+                _ => {
+                    let pdir = dir_of(i - 1);
+                    match finished(&pdir, &key, false) {
+                        Ok(Finished::Yes(r)) => {
+                            let record = r.sequence.expect("checked by finished");
+                            let pjob = frame_job(cfg, &frames[i - 1], &pdir, reference_peak);
+                            Some(load_carry(
+                                &pjob,
+                                &display,
+                                i - 1,
+                                frames[i - 1].number,
+                                &pdir,
+                                &record,
+                                None,
+                            )?)
+                        }
+                        _ => None,
+                    }
+                }
+            }
+        };
+        let start = match (&previous, keyframe) {
+            (_, true) if i == 0 => FrameStart {
+                warm: false,
+                continued_from: None,
+                note: "the sequence's first frame: cold start".into(),
+            },
+            (_, true) => FrameStart {
+                warm: false,
+                continued_from: None,
+                note: "keyframe: cold start, no temporal term".into(),
+            },
+            (Some(p), false) => FrameStart {
+                warm: cfg.warm_start && cfg.job.mode == Mode::Tomographic,
+                continued_from: Some(p.number),
+                note: match (cfg.job.mode, cfg.warm_start) {
+                    (Mode::Heuristic, _) => format!("low-pass from frame {}", p.number),
+                    (_, true) => format!("warm start from frame {}", p.number),
+                    (_, false) => format!(
+                        "cold start (warm starts off), continuing frame {}",
+                        p.number
+                    ),
+                },
+            },
+            (None, false) => {
+                summary.cold_starts.push(frame.number);
+                FrameStart {
+                    warm: false,
+                    continued_from: None,
+                    note: format!(
+                        "cold start: the previous frame ({}) was not finished when this frame began",
+                        frames[i - 1].number
+                    ),
+                }
+            }
+        };
+        let nlcd = display.layers.len();
+        let continuation = previous.as_ref().map(|p| Continuation {
+            rear: p.planes[1..nlcd].to_vec(),
+            led_levels: p.led_levels.clone(),
+            warm_start: cfg.warm_start,
+            temporal_weight: cfg.temporal_weight,
+            low_pass: cfg.low_pass,
+        });
+        let mut target_kept: Option<Vec<f64>> = None;
+        let mut record_kept: Option<FrameRecord> = None;
+        let mut hook = |sf: &SolvedFrame| -> Result<Option<FrameRecord>> {
+            let stability = previous.as_ref().map(|p| {
+                let prev = FrameSolution {
+                    target: &p.target,
+                    planes: p.planes.iter().map(|v| v.as_slice()).collect(),
+                    led_levels: p.led_levels.as_deref(),
+                };
+                let cur = FrameSolution {
+                    target: sf.target,
+                    planes: sf.planes.clone(),
+                    led_levels: sf.led_levels,
+                };
+                temporal::stability(sf.display, sf.width, sf.height, &prev, &cur)
+            });
+            let cold_iterations = match &continuation {
+                Some(c)
+                    if cfg.cold_baseline && c.warm_start && cfg.job.mode == Mode::Tomographic =>
+                {
+                    let op = NormalOperator::new(crate::model::Geometry::new(
+                        sf.display, sf.width, sf.height,
+                    ));
+                    let cold = Continuation {
+                        warm_start: false,
+                        ..c.clone()
+                    };
+                    let s = solver::decompose_luminance(
+                        sf.display,
+                        &op,
+                        sf.target,
+                        cfg.job.mode,
+                        &cfg.job.solver,
+                        Some(&cold),
+                        &mut |_| {},
+                    )?;
+                    Some(s.info.iterations)
+                }
+                _ => None,
+            };
+            target_kept = Some(sf.target.to_vec());
+            let record = FrameRecord {
+                job_key: key.clone(),
+                frame: frame.number,
+                index: i,
+                keyframe,
+                start: start.clone(),
+                mode: cfg.job.mode,
+                iterations: sf.info.iterations,
+                cold_iterations,
+                objective_np2: sf.info.objective - sf.info.temporal_term.unwrap_or(0.0),
+                temporal_term_np2: sf.info.temporal_term,
+                temporal_weight: if previous.is_some() {
+                    cfg.temporal_weight
+                } else {
+                    0.0
+                },
+                reference_peak,
+                stability,
+                led_levels: sf.led_levels.map(|l| l.to_vec()),
+            };
+            record_kept = Some(record.clone());
+            Ok(Some(record))
+        };
+        pipeline::decompose_frame(&job, continuation.as_ref(), &mut hook, &mut |p| {
+            progress(SequenceProgress::Job(p))
+        })?;
+        summary.solved.push(frame.number);
+        let record = record_kept.expect("the hook ran");
+        carry = Some(load_carry(
+            &job,
+            &display,
+            i,
+            frame.number,
+            &dir,
+            &record,
+            target_kept,
+        )?);
+    }
+    progress(SequenceProgress::Frame {
+        done: total,
+        total,
+        number: frames[range
+            .end
+            .saturating_sub(1)
+            .max(range.start)
+            .min(frames.len() - 1)]
+        .number,
+        skipped: false,
+    });
+    summary.time_s = t0.elapsed().as_secs_f64();
+    let chunks = cfg.output_dir.join("chunks");
+    std::fs::create_dir_all(&chunks).map_err(|e| Error::io(&chunks, e))?;
+    io::write::write_json(
+        &chunks.join(format!(
+            "chunk-{}-of-{}.json",
+            cfg.chunk.index, cfg.chunk.count
+        )),
+        &summary,
+    )?;
+    if cfg.chunk.count == 1 {
+        merge::merge(&cfg.output_dir)?;
+    }
+    Ok(summary)
+}
