@@ -59,6 +59,10 @@ pub(crate) fn lbfgs(
     let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
     let mut it = 0;
     let mut done = certified(gap0, j0);
+    // After a step that did not lower f: the next direction is the
+    // projected gradient (memory cleared); when that does not lower f
+    // either, the point is stationary to rounding.
+    let mut gradient_step = false;
     while m > tol && !done && it < max_iter {
         it += 1;
         let held = obj.held(x, &g);
@@ -91,7 +95,7 @@ pub(crate) fn lbfgs(
             .map(|(&v, &h)| if h { 0.0 } else { -v })
             .collect();
         let gd = dot(&g, &d);
-        if gd.is_nan() || gd >= 0.0 {
+        if gradient_step || gd.is_nan() || gd >= 0.0 {
             hist.clear();
             d = g.iter().map(|v| -v / m.max(1e-12)).collect();
         }
@@ -101,7 +105,9 @@ pub(crate) fn lbfgs(
             obj.project(&mut t);
             let step: Vec<f64> = t.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
             let (ft, gt, jt) = obj.eval(&t);
-            if ft <= f + 1e-4 * dot(&g, &step) || alpha < 1e-12 {
+            // A step the projection cancels is no step.
+            let moved = step.iter().any(|&v| v != 0.0);
+            if (moved && ft <= f + 1e-4 * dot(&g, &step)) || alpha < 1e-12 {
                 break (t, ft, gt, jt);
             }
             alpha *= 0.5;
@@ -115,7 +121,16 @@ pub(crate) fn lbfgs(
                 hist.pop_front();
             }
         }
-        let stalled = f_new >= f && alpha < 1e-12;
+        let lowered = f_new < f;
+        if !lowered {
+            // Keep the point; stop when even the projected gradient failed.
+            if gradient_step {
+                break;
+            }
+            gradient_step = true;
+            continue;
+        }
+        gradient_step = false;
         *x = x_new;
         f = f_new;
         g = g_new;
@@ -129,9 +144,6 @@ pub(crate) fn lbfgs(
             optimality: m,
             gap,
         });
-        if stalled {
-            break;
-        }
     }
     Outcome { iterations: it }
 }

@@ -30,7 +30,8 @@ impl Kind {
     }
 }
 
-/// Frame size of the generated sequences.
+/// Frame size of the generated sequences (at the default 8x downsampling
+/// of the 1024x512 samples; `640 / d x 384 / d` at `d`).
 pub const WIDTH: usize = 80;
 pub const HEIGHT: usize = 48;
 
@@ -38,41 +39,55 @@ pub const HEIGHT: usize = 48;
 /// in `samples/`) downsampled 8x, as `dir/{kind}.%04d.exr` from frame 1
 /// (half floats, PIZ). Returns the pattern.
 pub fn write(root: &Path, sample: &str, kind: Kind, frames: usize, dir: &Path) -> PathBuf {
+    write_at(root, sample, kind, frames, dir, 8)
+}
+
+/// [`write`] with the sample downsampled `downsample` times (2, 4 or 8),
+/// in frames of `640 / downsample x 384 / downsample`.
+pub fn write_at(
+    root: &Path,
+    sample: &str,
+    kind: Kind,
+    frames: usize,
+    dir: &Path,
+    downsample: usize,
+) -> PathBuf {
+    let (width, height) = (640 / downsample, 384 / downsample);
     std::fs::create_dir_all(dir).unwrap();
     let img = read_image(&root.join("samples").join(sample), &ReadOptions::default())
         .unwrap()
-        .into_downsampled(8);
+        .into_downsampled(downsample);
     let (sw, sh) = (img.width, img.height);
     assert!(
-        sw >= WIDTH + frames.min(sw - WIDTH) && sh >= HEIGHT,
+        sw >= width + frames.min(sw - width) && sh >= height,
         "sample too small"
     );
-    let y0 = (sh - HEIGHT) / 2;
+    let y0 = (sh - height) / 2;
     let crop = |x0: usize| -> Vec<f32> {
-        let mut out = Vec::with_capacity(3 * WIDTH * HEIGHT);
-        for j in 0..HEIGHT {
-            let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * WIDTH];
+        let mut out = Vec::with_capacity(3 * width * height);
+        for j in 0..height {
+            let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * width];
             out.extend(row.iter().map(|v| v.max(0.0)));
         }
         out
     };
-    let still = crop((sw - WIDTH) / 2);
+    let still = crop((sw - width) / 2);
     let peak = still.iter().copied().fold(0.0f32, f32::max);
     for t in 0..frames {
         let mut rgb = match kind {
-            Kind::Pan => crop(t.min(sw - WIDTH)),
+            Kind::Pan => crop(t.min(sw - width)),
             Kind::Highlight | Kind::Fade => still.clone(),
         };
         match kind {
             Kind::Pan => {}
             Kind::Highlight => {
                 let (cx, cy) = (10.0 + 0.5 * t as f32, 8.0 + t as f32 / 3.0);
-                for j in 0..HEIGHT {
-                    for i in 0..WIDTH {
+                for j in 0..height {
+                    for i in 0..width {
                         let d2 = (i as f32 - cx).powi(2) + (j as f32 - cy).powi(2);
                         let g = 20.0 * peak * (-d2 / (2.0 * 1.5 * 1.5)).exp();
                         for c in 0..3 {
-                            rgb[3 * (j * WIDTH + i) + c] += g;
+                            rgb[3 * (j * width + i) + c] += g;
                         }
                     }
                 }
@@ -85,8 +100,8 @@ pub fn write(root: &Path, sample: &str, kind: Kind, frames: usize, dir: &Path) -
         let planar = |c: usize| rgb.iter().skip(c).step_by(3).copied().collect::<Vec<f32>>();
         write_exr(
             &dir.join(format!("{}.{:04}.exr", kind.name(), t + 1)),
-            WIDTH,
-            HEIGHT,
+            width,
+            height,
             vec![("R", planar(0)), ("G", planar(1)), ("B", planar(2))],
             ExrPrecision::Half,
             ExrCompression::Piz,

@@ -1,0 +1,648 @@
+//! Image sequences through the real binary: warm starts and the
+//! iterations they save, flicker per frame, the temporal term, the
+//! heuristic's low-pass, chunks (in order, at once, under GNU Parallel on
+//! one machine and through its ssh path), and a killed run resumed.
+
+mod common;
+
+#[path = "common/sequences.rs"]
+mod sequences;
+
+use assert_cmd::Command;
+use sequences::Kind;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn bin() -> Command {
+    Command::cargo_bin("l3d-hdr").unwrap()
+}
+
+fn bin_path() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("l3d-hdr")
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Run the binary; panics with its stderr on failure. Returns stdout.
+fn ok(args: &[&str]) -> String {
+    let o = bin().args(args).output().unwrap();
+    assert!(
+        o.status.success(),
+        "l3d-hdr {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Every file under `dir` but the reports and the sequence summaries,
+/// with its bytes: what a frame writes.
+fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let e = e.unwrap();
+        let name = e.file_name().to_string_lossy().to_string();
+        if !name.starts_with("frame-") {
+            continue;
+        }
+        for f in std::fs::read_dir(e.path()).unwrap() {
+            let f = f.unwrap();
+            let fname = f.file_name().to_string_lossy().to_string();
+            if fname != "report.json" {
+                out.insert(format!("{name}/{fname}"), std::fs::read(f.path()).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// A report without what depends on the clock or the output folder.
+fn normalised(v: &Value) -> Value {
+    match v {
+        Value::Object(m) => Value::Object(
+            m.iter()
+                .filter(|(k, _)| {
+                    !matches!(
+                        k.as_str(),
+                        "timings_s" | "total_time_s" | "time_s" | "output_dir"
+                    )
+                })
+                .map(|(k, v)| (k.clone(), normalised(v)))
+                .collect(),
+        ),
+        Value::Array(a) => Value::Array(a.iter().map(normalised).collect()),
+        v => v.clone(),
+    }
+}
+
+/// Two sequence folders hold the same frames: the same bytes in every
+/// file, and the same reports but for times and paths.
+fn assert_same_frames(a: &Path, b: &Path) {
+    let (oa, ob) = (outputs(a), outputs(b));
+    assert!(!oa.is_empty());
+    assert_eq!(
+        oa.keys().collect::<Vec<_>>(),
+        ob.keys().collect::<Vec<_>>(),
+        "the same files"
+    );
+    for (k, v) in &oa {
+        assert!(
+            v == &ob[k],
+            "{k} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+    for name in oa
+        .keys()
+        .filter_map(|k| k.split('/').next())
+        .collect::<std::collections::BTreeSet<_>>()
+    {
+        let (ra, rb) = (
+            json(&a.join(name).join("report.json")),
+            json(&b.join(name).join("report.json")),
+        );
+        assert_eq!(normalised(&ra), normalised(&rb), "{name}/report.json");
+    }
+}
+
+fn frames(report: &Value) -> &Vec<Value> {
+    report["frames"].as_array().unwrap()
+}
+
+/// The 48-frame generated sequence (a highlight moving over the studio
+/// sample) in both modes: every frame after the first continues from its
+/// predecessor (a warm start for the optimum, the low-pass for the
+/// heuristic), the warm starts save iterations against cold starts of the
+/// same frames, every optimum is certified, and flicker is reported for
+/// every frame with a predecessor, with its plots.
+#[test]
+fn forty_eight_frames_in_both_modes_warm_started() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        48,
+        &d.path().join("in"),
+    );
+    let out = d.path().join("cmp");
+    let text = ok(&[
+        "compare-sequence",
+        s(&pat),
+        "-o",
+        s(&out),
+        "--cold-baseline",
+    ]);
+    assert!(text.contains("warm starts saved"), "{text}");
+    let both = json(&out.join("compare-sequence.json"));
+    for mode in ["tomographic", "heuristic"] {
+        let r = &both[mode];
+        assert_eq!(r["summary"]["finished"], 48, "{mode}");
+        assert_eq!(r["summary"]["frames"], 48);
+        assert!(r["missing"].as_array().unwrap().is_empty());
+        let fr = frames(r);
+        assert_eq!(fr.len(), 48);
+        for (i, f) in fr.iter().enumerate() {
+            assert_eq!(f["frame"], i as u64 + 1);
+            if i == 0 {
+                assert!(f["start"]["continued_from"].is_null());
+                assert!(f["flicker"].is_null());
+                continue;
+            }
+            assert_eq!(
+                f["start"]["continued_from"],
+                i as u64,
+                "{mode} frame {}",
+                i + 1
+            );
+            assert_eq!(f["start"]["warm"], mode == "tomographic");
+            let fl = &f["flicker"];
+            assert!(fl["rms_np"].as_f64().unwrap() >= 0.0 && fl["count"].as_u64().unwrap() > 0);
+            assert!(fl["p99_np"].as_f64().unwrap() >= 0.0);
+            assert_eq!(f["plane_change"].as_array().unwrap().len(), 2);
+            if mode == "tomographic" {
+                assert!(f["converged"].as_bool().unwrap(), "frame {}", i + 1);
+                assert!(f["relative_gap"].as_f64().unwrap() <= 1e-3);
+                assert!(f["cold_iterations"].as_u64().is_some());
+            }
+        }
+        assert!(out.join(mode).join("sequence.html").is_file());
+    }
+    let saved = &both["tomographic"]["summary"]["iterations_saved"];
+    assert_eq!(saved["frames"], 47);
+    let (warm, cold) = (
+        saved["warm_iterations"].as_u64().unwrap(),
+        saved["cold_iterations"].as_u64().unwrap(),
+    );
+    assert!(warm < cold / 2, "warm {warm} vs cold {cold} iterations");
+    assert_eq!(saved["saved"].as_i64().unwrap(), cold as i64 - warm as i64);
+    // The frames' own reports say the same.
+    let r2 = json(&out.join("tomographic/frame-0002/report.json"));
+    assert_eq!(r2["sequence"]["start"]["warm"], true);
+    assert_eq!(r2["sequence"]["iterations"], r2["solver"]["iterations"]);
+    for stem in ["objective", "flicker", "iterations"] {
+        for ext in ["svg", "png"] {
+            let p = out.join(format!("compare-sequence-{stem}.{ext}"));
+            assert!(
+                p.is_file() && std::fs::metadata(&p).unwrap().len() > 1000,
+                "{}",
+                p.display()
+            );
+        }
+    }
+    let html = std::fs::read_to_string(out.join("compare-sequence.html")).unwrap();
+    assert!(html.contains("compare-sequence-flicker.svg") && html.contains("heuristic"));
+    // One exposure for the whole sequence: the first frame's.
+    let peaks: Vec<f64> = frames(&both["tomographic"])
+        .iter()
+        .map(|f| {
+            json(
+                &out.join("tomographic")
+                    .join(f["dir"].as_str().unwrap())
+                    .join("report.json"),
+            )["sequence"]["reference_peak"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(peaks.iter().all(|p| *p == peaks[0]));
+}
+
+/// On an LED backlight the temporal term trades `J` for stability: with
+/// `W = 10` the flicker and the LED levels' change in the static region
+/// fall to under half of theirs without it, while `J` rises, and each
+/// frame reports the term's value. The heuristic's low-pass lowers its
+/// LED levels' change against no low-pass.
+#[test]
+fn temporal_term_and_low_pass_trade_j_for_stability() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        24,
+        &d.path().join("in"),
+    );
+    let run = |name: &str, extra: &[&str]| -> Value {
+        let out = d.path().join(name);
+        let mut args = vec![
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&out),
+            "-q",
+            "--preset",
+            "led-lcd",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        json(&out.join("sequence.json"))
+    };
+    let mean = |r: &Value, f: &dyn Fn(&Value) -> f64| -> f64 {
+        let fr = &frames(r)[1..];
+        fr.iter().map(f).sum::<f64>() / fr.len() as f64
+    };
+    let led = |f: &Value| f["led_level_change"]["rms_np"].as_f64().unwrap();
+    let flicker = |f: &Value| f["flicker"]["rms_np"].as_f64().unwrap();
+    let plain = run("w0", &[]);
+    let held = run("w10", &["--temporal-weight", "10"]);
+    assert!(frames(&plain)
+        .iter()
+        .all(|f| f["temporal_term_np2"].is_null()));
+    assert!(frames(&held)[1..]
+        .iter()
+        .all(|f| f["temporal_term_np2"].as_f64().unwrap() > 0.0));
+    let (f0, f1) = (mean(&plain, &flicker), mean(&held, &flicker));
+    let (l0, l1) = (mean(&plain, &led), mean(&held, &led));
+    assert!(f1 < 0.5 * f0, "flicker {f0} -> {f1}");
+    assert!(l1 < 0.5 * l0, "LED change {l0} -> {l1}");
+    let j = |r: &Value| r["summary"]["objective_mean_np2"].as_f64().unwrap();
+    assert!(j(&held) > j(&plain), "J {} -> {}", j(&plain), j(&held));
+    let h_none = run("h1", &["--mode", "heuristic", "--low-pass", "1"]);
+    let h_lp = run("h04", &["--mode", "heuristic"]);
+    let (a, b) = (mean(&h_none, &led), mean(&h_lp, &led));
+    assert!(b < a, "low-pass LED change {a} -> {b}");
+}
+
+/// Chunks run one after another write what one run writes; a chunk whose
+/// predecessor has not finished starts cold, says so, and the merged
+/// report lists it.
+#[test]
+fn chunks_in_order_equal_one_run_and_early_chunks_start_cold() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        12,
+        &d.path().join("in"),
+    );
+    let one = d.path().join("one");
+    ok(&["decompose-sequence", s(&pat), "-o", s(&one), "-q"]);
+    let chunked = d.path().join("chunked");
+    for k in 1..=3 {
+        ok(&[
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&chunked),
+            "-q",
+            "--chunk",
+            &format!("{k}/3"),
+        ]);
+    }
+    ok(&["sequence-report", s(&chunked), "-q"]);
+    assert_same_frames(&one, &chunked);
+    let merged = json(&chunked.join("sequence.json"));
+    assert_eq!(merged["summary"]["finished"], 12);
+    assert_eq!(merged["chunks"].as_array().unwrap().len(), 3);
+    assert!(merged["summary"]["unplanned_cold_starts"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+
+    // Chunk 3 first: frame 9 has no finished predecessor.
+    let early = d.path().join("early");
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&early),
+        "-q",
+        "--chunk",
+        "3/3",
+    ]);
+    let c = json(&early.join("chunks/chunk-3-of-3.json"));
+    assert_eq!(c["frames"], serde_json::json!([9, 10, 11, 12]));
+    assert_eq!(c["cold_starts"], serde_json::json!([9]));
+    let r9 = json(&early.join("frame-0009/report.json"));
+    assert!(r9["sequence"]["start"]["note"]
+        .as_str()
+        .unwrap()
+        .contains("not finished"));
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&early),
+        "-q",
+        "--chunk",
+        "1/3",
+    ]);
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&early),
+        "-q",
+        "--chunk",
+        "2/3",
+    ]);
+    let text = ok(&["sequence-report", s(&early)]);
+    assert!(text.contains("[9]"), "{text}");
+    let merged = json(&early.join("sequence.json"));
+    assert_eq!(
+        merged["summary"]["unplanned_cold_starts"],
+        serde_json::json!([9])
+    );
+    // A rerun of the chunk, now that frame 8 is finished, continues it.
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&early),
+        "-q",
+        "--chunk",
+        "3/3",
+        "--force",
+    ]);
+    assert_same_frames(&one, &early);
+}
+
+/// Under GNU Parallel, chunks of whole keyframe segments give the same
+/// files as one run, whether the jobs run on this machine (two at once)
+/// or through GNU Parallel's remote path on two "nodes" (an ssh stand-in
+/// that runs the command here, `tests/data/local-ssh`).
+#[test]
+#[ignore = "needs GNU Parallel (scripts/setup --with-python installs it; scripts/test runs this)"]
+fn chunks_under_gnu_parallel_equal_one_run() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        24,
+        &d.path().join("in"),
+    );
+    let one = d.path().join("one");
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&one),
+        "-q",
+        "--keyframe-interval",
+        "6",
+    ]);
+    let exe = bin_path();
+    for (name, remote) in [("local", false), ("ssh", true)] {
+        let out = d.path().join(name);
+        let mut cmd = std::process::Command::new("parallel");
+        if remote {
+            cmd.arg("--ssh")
+                .arg(common::root().join("tests/data/local-ssh"))
+                .args(["-S", "1/node-a,1/node-b", "--workdir"])
+                .arg(d.path());
+        } else {
+            cmd.arg("-j2");
+        }
+        let st = cmd
+            .arg(&exe)
+            .args(["-q", "decompose-sequence"])
+            .arg(format!("'{}'", s(&pat)))
+            .args([
+                "-o",
+                s(&out),
+                "--keyframe-interval",
+                "6",
+                "--chunk",
+                "{}/4",
+                ":::",
+                "1",
+                "2",
+                "3",
+                "4",
+            ])
+            .output()
+            .expect("GNU Parallel (parallel) is installed");
+        assert!(
+            st.status.success(),
+            "parallel ({name}): {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        ok(&["sequence-report", s(&out), "-q"]);
+        assert_same_frames(&one, &out);
+        let merged = json(&out.join("sequence.json"));
+        assert_eq!(merged["summary"]["finished"], 24);
+        assert_eq!(merged["summary"]["keyframes"], 4);
+        assert_eq!(merged["chunks"].as_array().unwrap().len(), 4);
+    }
+}
+
+/// A run killed part-way through leaves whole frames behind; the rerun
+/// solves only the frames that were not finished, and the folder then
+/// holds what an uninterrupted run writes.
+#[test]
+fn a_killed_run_resumes_with_only_the_missing_frames() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write_at(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        16,
+        &d.path().join("in"),
+        4,
+    );
+    let reference = d.path().join("reference");
+    ok(&["decompose-sequence", s(&pat), "-o", s(&reference), "-q"]);
+    let out = d.path().join("out");
+    let finished = |dir: &Path| -> usize {
+        std::fs::read_dir(dir)
+            .map(|r| {
+                r.filter(|e| e.as_ref().unwrap().path().join("report.json").is_file())
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    let mut child = std::process::Command::new(bin_path())
+        .args(["-q", "decompose-sequence", s(&pat), "-o", s(&out)])
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while finished(&out) < 4 && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let _ = std::process::Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let status = child.wait().unwrap();
+    let before = finished(&out);
+    assert!(before >= 4, "{before} frames finished before the kill");
+    assert!(
+        before < 16 && status.code() == Some(130),
+        "the run was not interrupted ({status:?}, {before} frames): the frames are too fast for this machine"
+    );
+    let no_partials = walk(&out)
+        .iter()
+        .all(|p| !p.to_string_lossy().contains(".partial") && !p.ends_with(".l3d-hdr.lock"));
+    assert!(no_partials, "{:?}", walk(&out));
+    ok(&["decompose-sequence", s(&pat), "-o", s(&out), "-q"]);
+    let c = json(&out.join("chunks/chunk-1-of-1.json"));
+    assert_eq!(c["skipped"].as_array().unwrap().len(), before);
+    assert_eq!(c["solved"].as_array().unwrap().len(), 16 - before);
+    assert_eq!(c["solved"][0], before as u64 + 1);
+    assert_same_frames(&reference, &out);
+    // Nothing left to do: a third run solves nothing.
+    ok(&["decompose-sequence", s(&pat), "-o", s(&out), "-q"]);
+    let c = json(&out.join("chunks/chunk-1-of-1.json"));
+    assert!(c["solved"].as_array().unwrap().is_empty());
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// A frame folder of another job's settings is refused with a clear error
+/// (its files kept) unless --force; missing frames, bad ranges and bad
+/// chunks are errors that write nothing.
+#[test]
+fn other_settings_and_bad_requests_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Fade,
+        4,
+        &d.path().join("in"),
+    );
+    let out = d.path().join("out");
+    ok(&["decompose-sequence", s(&pat), "-o", s(&out), "-q"]);
+    let before = outputs(&out);
+    let o = bin()
+        .args([
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&out),
+            "-q",
+            "--temporal-weight",
+            "0.5",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("another job") && e.contains("--force"), "{e}");
+    assert_eq!(outputs(&out), before, "nothing changed");
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&out),
+        "-q",
+        "--temporal-weight",
+        "0.5",
+        "--force",
+    ]);
+    let r = json(&out.join("frame-0002/report.json"));
+    assert_eq!(r["sequence"]["temporal_weight"], 0.5);
+    let fresh = d.path().join("fresh");
+    for (args, want) in [
+        (
+            vec!["--frames", "1-9"],
+            "frame 5 of the range 1-9 is missing",
+        ),
+        (vec!["--frames", "3-1"], "empty"),
+        (vec!["--chunk", "5/4"], "chunk must be K/N"),
+        (vec!["--keyframe-interval", "0"], "keyframe-interval"),
+        (vec!["--low-pass", "0"], "low-pass"),
+        (vec!["--tile", "64"], "solved whole"),
+    ] {
+        let mut a = vec!["decompose-sequence", s(&pat), "-o", s(&fresh), "-q"];
+        a.extend(args.iter().copied());
+        let o = bin().args(&a).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(want), "{args:?}: {e}");
+        assert!(!fresh.exists(), "{args:?} wrote {}", fresh.display());
+    }
+    let o = bin()
+        .args([
+            "decompose-sequence",
+            s(&d.path().join("in/none.%04d.exr")),
+            "-o",
+            s(&fresh),
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no frames match"));
+    let o = bin()
+        .args(["sequence-report", s(d.path())])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no finished sequence frames"));
+}
+
+/// The Slurm array script runs the chunk its task number names: three
+/// tasks (run here one after another, with the variables Slurm sets) give
+/// the files of one run.
+#[test]
+fn the_slurm_array_script_runs_one_chunk_per_task() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write(
+        &common::root(),
+        "studio.exr",
+        Kind::Fade,
+        12,
+        &d.path().join("in"),
+    );
+    let one = d.path().join("one");
+    ok(&[
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&one),
+        "-q",
+        "--keyframe-interval",
+        "4",
+    ]);
+    let out = d.path().join("slurm");
+    for k in [3, 1, 2] {
+        let st = std::process::Command::new("bash")
+            .arg(common::root().join("scripts/slurm-sequence.sbatch"))
+            .args([s(&pat), s(&out), "--keyframe-interval", "4"])
+            .env("SLURM_ARRAY_TASK_ID", k.to_string())
+            .env("SLURM_ARRAY_TASK_COUNT", "3")
+            .env("SLURM_CPUS_PER_TASK", "2")
+            .env("L3D_HDR", bin_path())
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "task {k}: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let c = json(&out.join(format!("chunks/chunk-{k}-of-3.json")));
+        assert_eq!(c["frames"].as_array().unwrap().len(), 4);
+        assert!(
+            c["cold_starts"].as_array().unwrap().is_empty(),
+            "keyframes: no unplanned cold starts"
+        );
+    }
+    ok(&["sequence-report", s(&out), "-q"]);
+    assert_same_frames(&one, &out);
+    let st = std::process::Command::new("bash")
+        .arg(common::root().join("scripts/slurm-sequence.sbatch"))
+        .args([s(&pat), s(&out)])
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap();
+    assert!(!st.status.success() && String::from_utf8_lossy(&st.stderr).contains("array job"));
+}
