@@ -467,10 +467,10 @@ mod tests {
         };
         let lp = decompose_luminance(&d, &op, &target, Mode::Heuristic, &params, Some(&c), &mut |_| {})
             .unwrap();
-        for k in 1..3 {
-            for p in 0..np {
-                let want = previous[k - 1][p] + 0.25 * (raw.layers[k][p] - previous[k - 1][p]);
-                assert_eq!(lp.layers[k][p], want);
+        for (k, prev) in previous.iter().enumerate() {
+            for (p, &pv) in prev.iter().enumerate() {
+                let want = pv + 0.25 * (raw.layers[k + 1][p] - pv);
+                assert_eq!(lp.layers[k + 1][p], want);
             }
         }
         let front = front::front_channel(&target, &op.rear_view_mean(&lp.layers[1..]), bounds[0]);
