@@ -426,7 +426,6 @@ fn pick_channels(names: &[String]) -> Option<Vec<String>> {
 }
 
 fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
-    use exr::prelude::traits::*;
     guarded(path, || {
         let meta =
             exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
@@ -502,15 +501,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
             .as_ref()
             .map(chromaticities_of);
 
-        let image = exr::prelude::read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .all_channels()
-            .all_layers()
-            .all_attributes()
-            .non_parallel()
-            .from_file(path)
-            .map_err(|e| exr_error(path, e))?;
+        let image = read_all_parts(path)?;
         let layer = image
             .layer_data
             .get(idx)
@@ -741,10 +732,26 @@ fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
     })
 }
 
+/// Every part of an EXR file, every channel as flat samples (after the
+/// header passed the admission check).
+fn read_all_parts(
+    path: &Path,
+) -> Result<exr::image::Image<exr::image::Layers<exr::image::AnyChannels<exr::image::FlatSamples>>>> {
+    use exr::prelude::traits::*;
+    exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .non_parallel()
+        .from_file(path)
+        .map_err(|e| exr_error(path, e))
+}
+
 /// One channel of an EXR this tool wrote (a layer's `Y`): its size and
 /// samples as `f32`, within the memory budget `max_bytes`.
 pub fn read_exr_channel(path: &Path, channel: &str, max_bytes: u64) -> Result<(usize, usize, Vec<f32>)> {
-    use exr::prelude::traits::*;
     guarded(path, || {
         let meta =
             exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
@@ -754,15 +761,7 @@ pub fn read_exr_channel(path: &Path, channel: &str, max_bytes: u64) -> Result<(u
             ..Default::default()
         };
         admit_exr(path, &meta, Some(0), &opts)?;
-        let image = exr::prelude::read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .all_channels()
-            .all_layers()
-            .all_attributes()
-            .non_parallel()
-            .from_file(path)
-            .map_err(|e| exr_error(path, e))?;
+        let image = read_all_parts(path)?;
         let layer = image
             .layer_data
             .first()
