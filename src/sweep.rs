@@ -100,6 +100,9 @@ pub struct SweepRow {
     pub cone: ErrorStats,
     pub power_w: Option<f64>,
     pub time_s: f64,
+    /// Solver iterations (0 for the heuristic).
+    #[serde(default)]
+    pub iterations: usize,
 }
 
 /// `sweep.json`.
@@ -208,6 +211,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                     cone,
                     power_w: s.led.as_ref().map(|l| l.power_w),
                     time_s,
+                    iterations: s.info.iterations,
                 });
                 done += 1;
                 progress(done, total);
@@ -217,11 +221,11 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
 
     let dir = &cfg.job.output_dir;
     // CSV.
-    let mut csv = String::from("image,param,value,mode,objective,optimality,led_optimality,converged,rms_log_error,psnr_log10_db,pu21_psnr_db,pu21_psnr_display_peak_db,fraction_over_threshold,max_abs_error_log10,power_w,time_s\n");
+    let mut csv = String::from("image,param,value,mode,objective,optimality,led_optimality,converged,rms_log_error,psnr_log10_db,pu21_psnr_db,pu21_psnr_display_peak_db,fraction_over_threshold,max_abs_error_log10,power_w,time_s,iterations\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6e}"));
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{:.8e},{:.3e},{},{},{:.6e},{:.4},{:.4},{:.4},{:.6},{:.5},{},{:.3}\n",
+            "{},{},{},{},{:.8e},{:.3e},{},{},{:.6e},{:.4},{:.4},{:.4},{:.6},{:.5},{},{:.3},{}\n",
             r.image.replace(',', "_"),
             serde_json::to_value(cfg.param)
                 .ok()
@@ -240,7 +244,8 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             r.cone.fraction_over_threshold,
             r.cone.max_abs_error_log10,
             opt(r.power_w),
-            r.time_s
+            r.time_s,
+            r.iterations
         ));
     }
     let csv_path = dir.join("sweep.csv");
