@@ -204,12 +204,16 @@ struct Carry {
 
 /// The job's key: a hash of everything that decides a frame's result
 /// (the per-frame job, the temporal settings, the exposure and the
-/// sequence's first frame), not of where or in how many chunks it runs.
+/// sequence's first frame), not of where, on which machine or in how many
+/// chunks it runs.
 pub fn job_key(cfg: &SequenceConfig, reference_peak: f64, first_frame: u64) -> String {
     let mut job = cfg.job.clone();
     job.input = PathBuf::new();
     job.output_dir = PathBuf::new();
     job.force = false;
+    // The memory budget defaults to half of each machine's memory; a
+    // sequence frame is never tiled, so it does not change the result.
+    job.max_memory_mib = 0;
     let text = serde_json::json!({
         "job": job,
         "temporal_weight": cfg.temporal_weight,
@@ -573,4 +577,41 @@ pub fn run(
         merge::merge(&cfg.output_dir)?;
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The key follows what decides a frame's result, and not where or
+    /// how the job runs: output folder, chunking, memory budget, force and
+    /// the cold baseline leave it alone.
+    #[test]
+    fn job_key_follows_the_result() {
+        let base = SequenceConfig::new(
+            "a.%04d.exr".into(),
+            "out".into(),
+            DecomposeConfig::default(),
+        );
+        let k = job_key(&base, 2.0, 1);
+        let mut same = base.clone();
+        same.output_dir = "elsewhere".into();
+        same.chunk = Chunk { index: 2, count: 5 };
+        same.job.max_memory_mib = 123;
+        same.force = true;
+        same.job.force = true;
+        same.cold_baseline = true;
+        assert_eq!(job_key(&same, 2.0, 1), k);
+        let mut other = base.clone();
+        other.temporal_weight = 0.5;
+        assert_ne!(job_key(&other, 2.0, 1), k);
+        let mut other = base.clone();
+        other.keyframe_interval = Some(12);
+        assert_ne!(job_key(&other, 2.0, 1), k);
+        let mut other = base.clone();
+        other.job.mode = Mode::Heuristic;
+        assert_ne!(job_key(&other, 2.0, 1), k);
+        assert_ne!(job_key(&base, 2.5, 1), k);
+        assert_ne!(job_key(&base, 2.0, 7), k);
+    }
 }
