@@ -225,6 +225,11 @@ fn child(exe: &Path, args: &[String]) -> Option<Vec<String>> {
     })
 }
 
+/// The binary's allocator (`src/main.rs`), so that the bench measures
+/// what `l3d-hdr` runs.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--case") {

@@ -5,6 +5,12 @@
 
 mod cli;
 
+/// The solvers allocate and free image-sized buffers on every iteration;
+/// mimalloc keeps them mapped where glibc's malloc returns them to the
+/// kernel (`docs/performance.md`, "Allocator").
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::Parser;
 use cli::args::{Cli, Command, LutCommand};
 use cli::run::{
