@@ -38,6 +38,12 @@ fn ok(args: &[&str]) -> String {
     String::from_utf8_lossy(&o.stdout).to_string()
 }
 
+/// A generated sequence of `frames` frames of `kind` made from the
+/// bundled `studio.exr`, in `dir/in`; its pattern.
+fn studio(kind: Kind, frames: usize, dir: &Path) -> PathBuf {
+    sequences::write(&common::root(), "studio.exr", kind, frames, &dir.join("in"))
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -126,13 +132,7 @@ fn frames(report: &Value) -> &Vec<Value> {
 #[test]
 fn forty_eight_frames_in_both_modes_warm_started() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Highlight,
-        48,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Highlight, 48, d.path());
     let out = d.path().join("cmp");
     let text = ok(&[
         "compare-sequence",
@@ -224,13 +224,7 @@ fn forty_eight_frames_in_both_modes_warm_started() {
 #[test]
 fn temporal_term_and_low_pass_trade_j_for_stability() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Highlight,
-        24,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Highlight, 24, d.path());
     let run = |name: &str, extra: &[&str]| -> Value {
         let out = d.path().join(name);
         let mut args = vec![
@@ -278,13 +272,7 @@ fn temporal_term_and_low_pass_trade_j_for_stability() {
 #[test]
 fn chunks_in_order_equal_one_run_and_early_chunks_start_cold() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Highlight,
-        12,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Highlight, 12, d.path());
     let one = d.path().join("one");
     ok(&["decompose-sequence", s(&pat), "-o", s(&one), "-q"]);
     let chunked = d.path().join("chunked");
@@ -375,13 +363,7 @@ fn chunks_in_order_equal_one_run_and_early_chunks_start_cold() {
 #[ignore = "needs GNU Parallel (scripts/setup --with-python installs it; scripts/test runs this)"]
 fn chunks_under_gnu_parallel_equal_one_run() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Highlight,
-        24,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Highlight, 24, d.path());
     let one = d.path().join("one");
     ok(&[
         "decompose-sequence",
@@ -516,13 +498,7 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
 #[test]
 fn other_settings_and_bad_requests_are_refused() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Fade,
-        4,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Fade, 4, d.path());
     let out = d.path().join("out");
     ok(&["decompose-sequence", s(&pat), "-o", s(&out), "-q"]);
     let before = outputs(&out);
@@ -596,13 +572,7 @@ fn other_settings_and_bad_requests_are_refused() {
 #[test]
 fn the_slurm_array_script_runs_one_chunk_per_task() {
     let d = tempfile::tempdir().unwrap();
-    let pat = sequences::write(
-        &common::root(),
-        "studio.exr",
-        Kind::Fade,
-        12,
-        &d.path().join("in"),
-    );
+    let pat = studio(Kind::Fade, 12, d.path());
     let one = d.path().join("one");
     ok(&[
         "decompose-sequence",

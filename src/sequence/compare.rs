@@ -57,10 +57,7 @@ pub fn run(
     );
     let plots = merge::write_plots(dir, "compare-sequence", &[j, f, it])?;
     let mut html = String::from(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>l3d-hdr compare-sequence</title>\
-         <style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}\
-         td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}img{max-width:48%}</style>\
-         </head><body><h1>Optimum and heuristic over a sequence</h1><table>\
+        "<h1>Optimum and heuristic over a sequence</h1><table>\
          <tr><th>mode</th><th>frames</th><th>mean J (Np&sup2;)</th><th>flicker RMS mean (Np)</th>\
          <th>flicker RMS max</th><th>flicker p99 max</th><th>iterations</th><th>saved by warm starts</th></tr>",
     );
@@ -86,18 +83,15 @@ pub fn run(
         ));
     }
     html.push_str("</table>");
-    for p in &plots {
-        html.push_str(&format!("<img src=\"{p}\" alt=\"{p}\">"));
-    }
+    html.push_str(&merge::images(&plots));
     html.push_str(
         "<p>Per-frame detail: <a href=\"tomographic/sequence.html\">tomographic</a>, \
-         <a href=\"heuristic/sequence.html\">heuristic</a>.</p></body></html>\n",
+         <a href=\"heuristic/sequence.html\">heuristic</a>.</p>",
     );
-    let path = dir.join("compare-sequence.html");
-    write::atomic_write(&path, |f| {
-        use std::io::Write;
-        f.write_all(html.as_bytes())
-            .map_err(|e| Error::io(&path, e))
-    })?;
+    merge::write_page(
+        &dir.join("compare-sequence.html"),
+        "l3d-hdr compare-sequence",
+        &html,
+    )?;
     Ok(out)
 }

@@ -331,16 +331,10 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
     let plots = write_plots(dir, "sequence", &series(report, ""))?;
     let s = &report.summary;
-    let mut html = String::from(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>l3d-hdr sequence</title>\
-         <style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}\
-         td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}img{max-width:48%}</style>\
-         </head><body>",
-    );
-    html.push_str(&format!(
+    let mut html = format!(
         "<h1>Sequence: {} of {} frames finished</h1><p>Mode {:?}, temporal weight {}, {} iterations in all",
         s.finished, s.frames, report.mode, report.temporal_weight, s.iterations
-    ));
+    );
     if let Some(saved) = &s.iterations_saved {
         html.push_str(&format!(
             "; warm starts saved {} of {} cold-start iterations ({:.1} %) over {} frames",
@@ -363,9 +357,7 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
             s.unplanned_cold_starts
         ));
     }
-    for p in &plots {
-        html.push_str(&format!("<img src=\"{p}\" alt=\"{p}\">"));
-    }
+    html.push_str(&images(&plots));
     html.push_str(
         "<table><tr><th>frame</th><th>start</th><th>iterations</th><th>cold</th><th>J</th>\
          <th>temporal term</th><th>flicker RMS</th><th>flicker p99</th><th>static</th></tr>",
@@ -384,11 +376,28 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
             fmt_opt(f.static_fraction, 3),
         ));
     }
-    html.push_str("</table></body></html>\n");
-    let path = dir.join("sequence.html");
-    write::atomic_write(&path, |f| {
+    html.push_str("</table>");
+    write_page(&dir.join("sequence.html"), "l3d-hdr sequence", &html)
+}
+
+/// `<img>` elements for the plots `svgs`.
+pub(crate) fn images(svgs: &[String]) -> String {
+    svgs.iter()
+        .map(|p| format!("<img src=\"{p}\" alt=\"{p}\">"))
+        .collect()
+}
+
+/// Write an HTML page of the sequence reports' style: `body` under the
+/// title `title`, through a temporary name.
+pub(crate) fn write_page(path: &Path, title: &str, body: &str) -> Result<()> {
+    let html = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>{title}</title>\
+         <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\
+         td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}img{{max-width:48%}}</style>\
+         </head><body>{body}</body></html>\n"
+    );
+    write::atomic_write(path, |f| {
         use std::io::Write;
-        f.write_all(html.as_bytes())
-            .map_err(|e| Error::io(&path, e))
+        f.write_all(html.as_bytes()).map_err(|e| Error::io(path, e))
     })
 }
