@@ -27,9 +27,10 @@ fn main() -> ExitCode {
     // report.json, written last, is absent, so the folder does not look
     // finished.
     if let Err(e) = ctrlc::set_handler(|| {
-        l3d_hdr::pipeline::remove_unfinished_outputs();
-        eprintln!("l3d-hdr: interrupted: unfinished outputs removed");
-        std::process::exit(130);
+        l3d_hdr::pipeline::remove_unfinished_outputs_and_exit(
+            "l3d-hdr: interrupted: unfinished outputs removed",
+            130,
+        )
     }) {
         eprintln!("l3d-hdr: warning: cannot install the interrupt handler: {e}");
     }

@@ -26,7 +26,7 @@ use std::time::Instant;
 
 pub use crate::config::{default_max_memory_mib, DecomposeConfig, DisplaySource};
 pub use crate::decomposition::Stage;
-pub use crate::io::write::{remove_unfinished_outputs, LOCK_FILE};
+pub use crate::io::write::{remove_unfinished_outputs_and_exit, LOCK_FILE};
 use crate::memory::check_tile_request;
 pub use crate::memory::{
     bytes_per_pixel, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,

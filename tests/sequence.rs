@@ -379,7 +379,10 @@ fn chunks_under_gnu_parallel_equal_one_run() {
         let out = d.path().join(name);
         let mut cmd = std::process::Command::new("parallel");
         if remote {
-            cmd.arg("--ssh")
+            // Without $SHELL, as under CI or cron: the stand-in must give
+            // the remote side one, as sshd does.
+            cmd.env_remove("SHELL")
+                .arg("--ssh")
                 .arg(common::root().join("tests/data/local-ssh"))
                 .args(["-S", "1/node-a,1/node-b", "--workdir"])
                 .arg(d.path());
@@ -459,9 +462,10 @@ fn a_killed_run_resumes_with_only_the_missing_frames() {
     let status = child.wait().unwrap();
     let before = finished(&out);
     assert!(before >= 4, "{before} frames finished before the kill");
+    assert_eq!(status.code(), Some(130), "an interrupted run exits 130");
     assert!(
-        before < 16 && status.code() == Some(130),
-        "the run was not interrupted ({status:?}, {before} frames): the frames are too fast for this machine"
+        before < 16,
+        "the run finished all {before} frames before the kill: the frames are too fast for this machine"
     );
     let no_partials = walk(&out)
         .iter()
@@ -477,6 +481,67 @@ fn a_killed_run_resumes_with_only_the_missing_frames() {
     ok(&["decompose-sequence", s(&pat), "-o", s(&out), "-q"]);
     let c = json(&out.join("chunks/chunk-1-of-1.json"));
     assert!(c["solved"].as_array().unwrap().is_empty());
+}
+
+/// Interrupted at any moment (while reading, solving, or writing a frame's
+/// files), a run exits 130 at once and leaves no temporary file or lock:
+/// the worker threads are not torn down under their feet by exit handlers.
+#[test]
+fn interrupts_at_any_moment_exit_130_and_leave_no_partial_files() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write_at(
+        &common::root(),
+        "studio.exr",
+        Kind::Highlight,
+        8,
+        &d.path().join("in"),
+        4,
+    );
+    let mut interrupted = 0;
+    for i in 0..24u64 {
+        let out = d.path().join(format!("out-{i}"));
+        let child = std::process::Command::new(bin_path())
+            .args(["-q", "decompose-sequence", s(&pat), "-o", s(&out)])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Spread over the first frames: 40 ms to 500 ms.
+        std::thread::sleep(std::time::Duration::from_millis(40 + 20 * i));
+        let _ = std::process::Command::new("kill")
+            .arg("-TERM")
+            .arg(child.id().to_string())
+            .status();
+        let o = child.wait_with_output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        if o.status.success() {
+            continue;
+        }
+        interrupted += 1;
+        assert_eq!(
+            o.status.code(),
+            Some(130),
+            "kill after {} ms: {e}",
+            40 + 20 * i
+        );
+        assert_eq!(
+            e.trim(),
+            "l3d-hdr: interrupted: unfinished outputs removed",
+            "nothing but the interruption is reported"
+        );
+        if out.exists() {
+            let left: Vec<_> = walk(&out)
+                .into_iter()
+                .filter(|p| {
+                    p.to_string_lossy().contains(".partial") || p.ends_with(".l3d-hdr.lock")
+                })
+                .collect();
+            assert!(left.is_empty(), "left behind: {left:?}");
+        }
+    }
+    assert!(
+        interrupted >= 12,
+        "only {interrupted} of 24 runs were interrupted"
+    );
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {

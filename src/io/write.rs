@@ -13,8 +13,14 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Files this process has started but not finished (temporary outputs and
-/// output-folder locks), for [`remove_unfinished_outputs`]; once that has
-/// run, no new one is started.
+/// output-folder locks), for [`remove_unfinished_outputs_and_exit`]; once
+/// that has run, no new one is started.
+///
+/// A file is created and registered, and later renamed into place, while
+/// this lock is held; the exit path removes the registered files and ends
+/// the process still holding it. A writer can therefore never create or
+/// finish a file after the removal: it waits on the lock until the process
+/// is gone.
 static UNFINISHED: std::sync::Mutex<(bool, Vec<PathBuf>)> =
     std::sync::Mutex::new((false, Vec::new()));
 
@@ -22,35 +28,79 @@ fn unfinished() -> std::sync::MutexGuard<'static, (bool, Vec<PathBuf>)> {
     UNFINISHED.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Record `path` as unfinished; an error once the process is terminating.
-fn register(path: &Path) -> Result<()> {
-    let mut u = unfinished();
-    if u.0 {
-        return Err(Error::Output {
-            path: path.to_path_buf(),
-            reason: "not started: the run was interrupted".into(),
-        });
+fn interrupted(path: &Path) -> Error {
+    Error::Output {
+        path: path.to_path_buf(),
+        reason: "not started: the run was interrupted".into(),
     }
-    u.1.push(path.to_path_buf());
-    Ok(())
 }
 
-fn unregister(path: &Path) {
+/// Open `path` through `open` and record it as unfinished, under the lock;
+/// an error once the process is terminating.
+fn open_registered(
+    path: &Path,
+    open: impl FnOnce(&Path) -> std::io::Result<File>,
+) -> Result<std::io::Result<File>> {
     let mut u = unfinished();
+    if u.0 {
+        return Err(interrupted(path));
+    }
+    let file = open(path);
+    if file.is_ok() {
+        u.1.push(path.to_path_buf());
+    }
+    Ok(file)
+}
+
+fn unregister_locked(u: &mut (bool, Vec<PathBuf>), path: &Path) {
     if let Some(i) = u.1.iter().position(|p| p == path) {
         u.1.swap_remove(i);
     }
 }
 
+fn unregister(path: &Path) {
+    unregister_locked(&mut unfinished(), path);
+}
+
+/// Rename the finished temporary `tmp` to `path` and forget it, under the
+/// lock.
+fn commit(tmp: &Path, path: &Path) -> Result<()> {
+    let mut u = unfinished();
+    if u.0 {
+        return Err(interrupted(path));
+    }
+    std::fs::rename(tmp, path).map_err(|e| Error::io(path, e))?;
+    unregister_locked(&mut u, tmp);
+    Ok(())
+}
+
 /// Remove every temporary output and output-folder lock this process
-/// holds, and refuse to start new ones: what a signal handler runs before
-/// the process exits, so that an interrupted run leaves only complete
+/// holds, print `message` to stderr and end the process with `code`: what
+/// a signal handler runs, so that an interrupted run leaves only complete
 /// files and no `report.json` (which is written last).
-pub fn remove_unfinished_outputs() {
+///
+/// The process ends with `_exit`, which skips the C and C++ exit handlers:
+/// those tear down global state (OpenColorIO's, the allocator's) that the
+/// worker threads, still running, may be using, and crash them.
+pub fn remove_unfinished_outputs_and_exit(message: &str, code: i32) -> ! {
     let mut u = unfinished();
     u.0 = true;
     for p in u.1.drain(..) {
         let _ = std::fs::remove_file(&p);
+    }
+    eprintln!("{message}");
+    // The lock is held on purpose until the process is gone.
+    #[cfg(unix)]
+    #[allow(unsafe_code)]
+    // SAFETY: `_exit` takes no pointers, is async-signal-safe and never
+    // returns; skipping the exit handlers is its purpose here.
+    unsafe {
+        libc::_exit(code)
+    }
+    #[cfg(not(unix))]
+    {
+        drop(u);
+        std::process::exit(code)
     }
 }
 
@@ -58,21 +108,21 @@ pub fn remove_unfinished_outputs() {
 /// removed on failure.
 pub fn atomic_write(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
     let tmp = temp_name(path);
-    register(&tmp)?;
+    let file = open_registered(&tmp, |p| File::create(p))?.map_err(|e| Error::io(&tmp, e))?;
     let result = (|| {
-        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = BufWriter::new(file);
         f(&mut w)?;
         let file = w
             .into_inner()
             .map_err(|e| Error::io(&tmp, e.into_error()))?;
         file.sync_all().map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        drop(file);
+        commit(&tmp, path)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
+        unregister(&tmp);
     }
-    unregister(&tmp);
     result
 }
 
@@ -114,15 +164,21 @@ fn lock_output_dir(dir: &Path) -> Result<OutputLock> {
     let path = dir.join(LOCK_FILE);
     let me = std::process::id();
     for _ in 0..2 {
-        register(&path)?;
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+        let opened = open_registered(&path, |p| {
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(p)
+        })?;
+        match opened {
             Ok(mut f) => {
+                // The lock removes its file when dropped, on error too.
+                let lock = OutputLock { path };
                 f.write_all(me.to_string().as_bytes())
-                    .map_err(|e| Error::io(&path, e))?;
-                return Ok(OutputLock { path });
+                    .map_err(|e| Error::io(&lock.path, e))?;
+                return Ok(lock);
             }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                unregister(&path);
                 let holder = std::fs::read_to_string(&path)
                     .ok()
                     .and_then(|s| s.trim().parse::<u32>().ok());
@@ -142,7 +198,6 @@ fn lock_output_dir(dir: &Path) -> Result<OutputLock> {
                 }
             }
             Err(e) => {
-                unregister(&path);
                 return Err(Error::io(&path, e));
             }
         }
