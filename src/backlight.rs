@@ -415,6 +415,9 @@ pub struct LedField {
     /// Separable fast path (Gaussian PSFs): per grid row, its LEDs' slice
     /// of `sites`, the x kernel over them and the y kernel of the row.
     rows: Option<Vec<RowKernel>>,
+    /// For each pixel row, the grid rows of `rows` reaching it, with
+    /// their y weights.
+    reach: Vec<Vec<(usize, f64)>>,
     /// LEDs sorted by y for the direct path: indices into `sites`.
     by_y: Vec<usize>,
 }
@@ -462,6 +465,12 @@ impl LedField {
             }
             _ => None,
         };
+        let mut reach: Vec<Vec<(usize, f64)>> = vec![Vec::new(); height];
+        for (ri, r) in rows.iter().flatten().enumerate() {
+            for &(j, wv) in &r.y {
+                reach[j].push((ri, wv));
+            }
+        }
         let field = Self {
             led: led.clone(),
             width,
@@ -469,6 +478,7 @@ impl LedField {
             pitch_mm,
             sites,
             rows,
+            reach,
             by_y,
         };
         let all_on = field.synthesize(&vec![1.0; field.num_leds()]);
@@ -496,11 +506,24 @@ impl LedField {
 
     /// Backlight luminance (cd/m^2) at every pixel centre for levels `u`.
     pub fn synthesize(&self, u: &[f64]) -> Vec<f64> {
-        assert_eq!(u.len(), self.num_leds());
-        let Some(rows) = &self.rows else {
+        if self.rows.is_none() {
             return self.synthesize_reference(u);
+        }
+        let mut out = crate::banded::zeroed(self.width * self.height);
+        self.synthesize_into(u, &mut out);
+        out
+    }
+
+    /// [`Self::synthesize`] into `out` (`width x height`), whatever it
+    /// holds.
+    pub fn synthesize_into(&self, u: &[f64], out: &mut [f64]) {
+        assert_eq!(u.len(), self.num_leds());
+        assert_eq!(out.len(), self.width * self.height);
+        let Some(rows) = &self.rows else {
+            out.copy_from_slice(&self.synthesize_reference(u));
+            return;
         };
-        let (w, h) = (self.width, self.height);
+        let w = self.width;
         let l_led = self.led.spec.led_peak_cd_m2;
         // Row profiles R_r(x) = sum_i u_ri g(x - x_ri).
         let profiles: Vec<Vec<f64>> = rows
@@ -517,23 +540,16 @@ impl LedField {
                     .collect()
             })
             .collect();
-        // For each pixel row, the grid rows reaching it.
-        let mut reach: Vec<Vec<(usize, f64)>> = vec![Vec::new(); h];
-        for (ri, r) in rows.iter().enumerate() {
-            for &(j, wv) in &r.y {
-                reach[j].push((ri, wv));
-            }
-        }
-        let mut out = vec![0.0; w * h];
         out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-            for &(ri, wv) in &reach[j] {
+            // Zeroed here, in cache, rather than in a pass of its own.
+            row.iter_mut().for_each(|o| *o = 0.0);
+            for &(ri, wv) in &self.reach[j] {
                 for (o, p) in row.iter_mut().zip(&profiles[ri]) {
                     *o += wv * p;
                 }
             }
             row.iter_mut().for_each(|o| *o *= l_led);
         });
-        out
     }
 
     /// `d/du_i sum_p g_p L_B(p)`: the adjoint of [`Self::synthesize`].
@@ -542,19 +558,45 @@ impl LedField {
         let Some(rows) = &self.rows else {
             return self.adjoint_reference(g);
         };
-        let w = self.width;
+        let (w, h) = (self.width, self.height);
         let l_led = self.led.spec.led_peak_cd_m2;
         let mut out = vec![0.0; self.num_leds()];
-        let per_row: Vec<Vec<f64>> = rows
-            .par_iter()
-            .map(|r| {
-                // T_r(x) = sum_y g_y(y - y_r) G(x, y).
-                let mut t = vec![0.0; w];
-                for &(j, wv) in &r.y {
-                    for (tv, gv) in t.iter_mut().zip(&g[j * w..(j + 1) * w]) {
-                        *tv += wv * gv;
+        // T_r(x) = sum_y g_y(y - y_r) G(x, y) for every grid row r. Each
+        // band of pixel rows is read once, adding into the profiles of
+        // the grid rows reaching it (they fit in cache); the bands'
+        // partial profiles are then summed in band order. The bands are
+        // fixed, so the sums do not depend on the threads.
+        let bands: Vec<(usize, Vec<Vec<f64>>)> = (0..h.div_ceil(ADJOINT_BAND))
+            .into_par_iter()
+            .map(|bi| {
+                let js = bi * ADJOINT_BAND..((bi + 1) * ADJOINT_BAND).min(h);
+                let reach = &self.reach[js.clone()];
+                let first = reach.iter().flatten().map(|&(ri, _)| ri).min().unwrap_or(0);
+                let last = reach.iter().flatten().map(|&(ri, _)| ri + 1).max().unwrap_or(0);
+                let mut t = vec![vec![0.0; w]; last.saturating_sub(first)];
+                for (j, reach) in js.zip(reach) {
+                    let gr = &g[j * w..(j + 1) * w];
+                    for &(ri, wv) in reach {
+                        for (tv, gv) in t[ri - first].iter_mut().zip(gr) {
+                            *tv += wv * gv;
+                        }
                     }
                 }
+                (first, t)
+            })
+            .collect();
+        let mut profiles = vec![vec![0.0; w]; rows.len()];
+        for (first, t) in bands {
+            for (k, tk) in t.into_iter().enumerate() {
+                for (a, b) in profiles[first + k].iter_mut().zip(tk) {
+                    *a += b;
+                }
+            }
+        }
+        let per_row: Vec<Vec<f64>> = rows
+            .par_iter()
+            .zip(profiles.par_iter())
+            .map(|(r, t)| {
                 let n = rows_len(rows, r, self.num_leds());
                 let mut acc = vec![0.0; n];
                 for (x, (s, wts)) in r.x.taps.iter().enumerate() {
@@ -651,6 +693,9 @@ impl LedField {
         Ok(())
     }
 }
+
+/// Pixel rows per task of [`LedField::adjoint`].
+const ADJOINT_BAND: usize = 32;
 
 fn rows_len(rows: &[RowKernel], r: &RowKernel, n_leds: usize) -> usize {
     let idx = rows

@@ -97,6 +97,36 @@ impl LedSolution {
 /// the log LED levels, scaled by `sigma = sqrt(pixels / LEDs)` so that
 /// both blocks have curvature of the same order (an LED's level moves
 /// its whole footprint). `f = J * pixels`.
+/// Pixels per task of the per-pixel passes.
+const CHUNK: usize = 4096;
+
+/// `out = -ln(l / b)`, the backlight plane's absorbance, four lanes at a
+/// time (`wide`'s logarithm, within a few ulp of `f64::ln`; a lane that is
+/// not a positive normal number goes through `f64::ln`). Every lane is
+/// computed alone, the tail padded, so a pixel's bits do not depend on
+/// where the slice starts or ends.
+fn neg_ln_ratio(l: &[f64], b: f64, out: &mut [f64]) {
+    fn lanes(q: [f64; 4]) -> [f64; 4] {
+        let mut r = wide::f64x4::from_array(q).ln().to_array();
+        for (r, q) in r.iter_mut().zip(q) {
+            if !(q.is_normal() && q > 0.0) {
+                *r = q.ln();
+            }
+        }
+        r
+    }
+    assert_eq!(l.len(), out.len());
+    for (lv, ov) in l.chunks(4).zip(out.chunks_mut(4)) {
+        let mut q = [1.0; 4];
+        for (q, lv) in q.iter_mut().zip(lv) {
+            *q = lv / b;
+        }
+        for (o, r) in ov.iter_mut().zip(lanes(q)) {
+            *o = -r;
+        }
+    }
+}
+
 struct Joint<'a> {
     field: &'a LedField,
     b_cd_m2: f64,
@@ -107,6 +137,10 @@ struct Joint<'a> {
     sigma: f64,
     /// Rear layers then the backlight plane, filled per evaluation.
     rear: Vec<Vec<f64>>,
+    /// The backlight's luminance at every pixel (cd/m^2) and the
+    /// adjoint's per-pixel weights, per evaluation.
+    field_cd_m2: Vec<f64>,
+    weights: Vec<f64>,
     /// Augmented-Lagrangian term for the power cap, `(lambda, rho)`: while
     /// it is set, the cap is not part of the projection.
     penalty: Option<(f64, f64)>,
@@ -135,23 +169,28 @@ impl<'a> Joint<'a> {
             self.rear[k].copy_from_slice(&x[k * np..(k + 1) * np]);
         }
         let u = self.levels(x);
-        let l = self.field.synthesize(&u);
+        self.field.synthesize_into(&u, &mut self.field_cd_m2);
+        let b_cd_m2 = self.b_cd_m2;
         self.rear[nr]
-            .par_iter_mut()
-            .zip(l.par_iter())
-            .for_each(|(a, lv)| *a = -(lv / self.b_cd_m2).ln());
+            .par_chunks_mut(CHUNK)
+            .zip(self.field_cd_m2.par_chunks(CHUNK))
+            .for_each(|(a, l)| neg_ln_ratio(l, b_cd_m2, a));
         let j = self.ev.eval(&self.rear);
         let mut g = Vec::with_capacity(x.len());
         for k in 0..nr {
             g.extend_from_slice(&self.ev.grad[k + 1]);
         }
-        let gb = &self.ev.grad[nr + 1];
-        let w: Vec<f64> = gb
-            .par_iter()
-            .zip(l.par_iter())
-            .map(|(g, lv)| -g / lv)
-            .collect();
-        let gu = self.field.adjoint(&w);
+        // d J / d L_B = -g_B / L_B.
+        self.weights
+            .par_chunks_mut(CHUNK)
+            .zip(self.ev.grad[nr + 1].par_chunks(CHUNK))
+            .zip(self.field_cd_m2.par_chunks(CHUNK))
+            .for_each(|((w, g), l)| {
+                for ((w, g), lv) in w.iter_mut().zip(g).zip(l) {
+                    *w = -g / lv;
+                }
+            });
+        let gu = self.field.adjoint(&self.weights);
         // d/dx_v = (1/sigma) u d/du.
         let mut j = j;
         let mut f = j * np as f64;
@@ -488,6 +527,8 @@ fn solve_from(
         np,
         sigma,
         rear: vec![vec![0.0; np]; nlcd],
+        field_cd_m2: vec![0.0; np],
+        weights: vec![0.0; np],
         penalty: None,
         level_prior: match (continuation, levels_prev) {
             (Some(c), Some(levels)) if c.temporal_weight > 0.0 => Some((
@@ -758,6 +799,42 @@ mod tests {
         (d, field, op, target)
     }
 
+    /// The four-lane logarithm against `f64::ln`: within 2 ulp over the
+    /// backlight's range and beyond (1e-9 to 1e3 of the reference), the
+    /// same bits wherever a slice is cut, and `f64::ln`'s answer for zero,
+    /// subnormal, negative and non-finite ratios.
+    #[test]
+    fn four_lane_log_matches_f64_ln() {
+        let b = 2612.0;
+        let l: Vec<f64> = (0..20011)
+            .map(|i| b * 10f64.powf(-9.0 + 12.0 * i as f64 / 20010.0) * (1.0 + 1e-3 * (i % 7) as f64))
+            .collect();
+        let mut out = vec![0.0; l.len()];
+        neg_ln_ratio(&l, b, &mut out);
+        let mut worst = 0.0f64;
+        for (lv, o) in l.iter().zip(&out) {
+            let want = -(lv / b).ln();
+            let ulp = (f64::from_bits(want.abs().to_bits() + 1) - want.abs()).max(f64::MIN_POSITIVE);
+            worst = worst.max((o - want).abs() / ulp);
+        }
+        assert!(worst <= 2.0, "{worst} ulp");
+        // Cut anywhere: the same bits.
+        for cut in [1, 2, 3, 5, 4097] {
+            let mut parts = vec![0.0; l.len()];
+            let (a, bb) = parts.split_at_mut(cut);
+            neg_ln_ratio(&l[..cut], b, a);
+            neg_ln_ratio(&l[cut..], b, bb);
+            assert!(parts.iter().zip(&out).all(|(x, y)| x.to_bits() == y.to_bits()), "cut {cut}");
+        }
+        let odd = [0.0, 1e-320 * b, -1.0, f64::INFINITY, f64::NAN, b];
+        let mut o = [0.0; 6];
+        neg_ln_ratio(&odd, b, &mut o);
+        for (v, o) in odd.iter().zip(o) {
+            let want = -(v / b).ln();
+            assert!(o.to_bits() == want.to_bits() || (o.is_nan() && want.is_nan()), "{v}: {o} vs {want}");
+        }
+    }
+
     /// The gradient of the joint objective against central differences,
     /// without and with a temporal term on the log levels (whose value is
     /// then in `J` too: `W / LEDs sum (v - v')^2` by its definition).
@@ -784,6 +861,8 @@ mod tests {
                 np,
                 sigma,
                 rear: vec![vec![0.0; np]],
+                field_cd_m2: vec![0.0; np],
+                weights: vec![0.0; np],
                 penalty: None,
                 level_prior: level_prior.clone(),
             };

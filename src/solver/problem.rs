@@ -19,8 +19,6 @@ pub(crate) struct Evaluator<'a> {
     diagonal: &'a [f64],
     /// Eliminated front layer at the last evaluated point.
     pub(crate) front: Vec<f64>,
-    /// `H a` per layer at the last point.
-    ha: Vec<Vec<f64>>,
     /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
     pub(crate) grad: Vec<Vec<f64>>,
 }
@@ -143,75 +141,92 @@ impl<'a> Evaluator<'a> {
             c: problem.c,
             diagonal: &problem.diagonal,
             front: vec![0.0; np],
-            ha: vec![vec![0.0; np]; nl],
             grad: vec![vec![0.0; np]; nl],
         }
     }
 
-    /// Objective at (optimal front | rear); fills `front`, `ha`, `grad`.
+    /// Objective at (optimal front | rear); fills `front` and `grad`.
+    ///
+    /// Two passes over the rows, each row finished while it is in cache:
+    /// the first forms `r = sum_{l>=1} H_0l a_l`, the front
+    /// `clamp_0(A* - r / V)`, `(H a)_0 = V a_0 + r` and plane 0's terms;
+    /// the second (which reads the front rows around each row) forms
+    /// `(H a)_k` for the planes behind and their terms. Each value is the
+    /// same sequence of operations as the image-by-image products
+    /// (`Separable::mul_add` is its rows), and `J`'s partial sums are
+    /// per row, added in row order, so nothing depends on the threads.
     pub(crate) fn eval(&mut self, rear: &[Vec<f64>]) -> f64 {
         let op = self.op;
-        let nl = op.geometry.num_layers();
         let nv = op.geometry.num_views() as f64;
-        // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
-        let mut r = std::mem::take(&mut self.ha[0]);
-        r.par_iter_mut().for_each(|v| *v = 0.0);
-        for (l, a) in rear.iter().enumerate() {
-            op.h[0][l + 1].mul_add(a, &mut r);
-        }
+        let w = op.geometry.width;
+        let np = self.target.len();
         let b0 = self.bounds[0];
-        self.front
-            .par_iter_mut()
-            .zip(r.par_iter())
-            .zip(self.target.par_iter())
-            .for_each(|((f, &rv), &t)| *f = b0.clamp(t - rv / nv));
-        // (H a)_0 = V a_0 + r.
-        r.par_iter_mut()
-            .zip(self.front.par_iter())
-            .for_each(|(rv, &f)| *rv += nv * f);
-        self.ha[0] = r;
-        for k in 1..nl {
-            let mut out = std::mem::take(&mut self.ha[k]);
-            out.par_iter_mut().for_each(|v| *v = 0.0);
-            op.h[k][0].mul_add(&self.front, &mut out);
-            for (l, a) in rear.iter().enumerate() {
-                op.h[k][l + 1].mul_add(a, &mut out);
-            }
-            let d = self.diagonal[k];
-            if d != 0.0 {
-                out.par_iter_mut()
-                    .zip(rear[k - 1].par_iter())
-                    .for_each(|(o, &a)| *o += d * a);
-            }
-            self.ha[k] = out;
-        }
+        let (target, b, c, diagonal) = (self.target, self.b, self.c, self.diagonal);
         // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b).
-        let np = self.target.len() as f64;
-        let mut quad = 0.0;
-        for k in 0..nl {
-            let a: &[f64] = if k == 0 { &self.front } else { &rear[k - 1] };
-            quad += a
-                .par_chunks(4096)
-                .zip(self.ha[k].par_chunks(4096))
-                .zip(self.b[k].par_chunks(4096))
-                .map(|((a, h), b)| {
-                    a.iter()
-                        .zip(h)
-                        .zip(b)
-                        .map(|((a, h), b)| a * (h - 2.0 * b))
-                        .sum::<f64>()
-                })
-                .collect::<Vec<f64>>()
-                .iter()
-                .sum::<f64>();
-            let (ha, b) = (&self.ha[k], &self.b[k]);
-            self.grad[k]
-                .par_iter_mut()
-                .zip(ha.par_iter())
-                .zip(b.par_iter())
-                .for_each(|((g, &h), &bv)| *g = 2.0 / nv * (h - bv));
+        let row_terms = |a: &[f64], ha: &[f64], b: &[f64], g: &mut [f64]| -> f64 {
+            let mut quad = 0.0;
+            for (((&a, &h), &b), g) in a.iter().zip(ha).zip(b).zip(g.iter_mut()) {
+                quad += a * (h - 2.0 * b);
+                *g = 2.0 / nv * (h - b);
+            }
+            quad
+        };
+        let (front, grad) = (&mut self.front, &mut self.grad);
+        let (grad0, grad_rear) = grad.split_at_mut(1);
+        let mut quad_rows: Vec<f64> = front
+            .par_chunks_mut(w)
+            .zip(grad0[0].par_chunks_mut(w))
+            .enumerate()
+            .map_init(
+                || (vec![0.0; w], vec![0.0; w]),
+                |(tmp, ha), (p, (f, g))| {
+                    // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
+                    ha.iter_mut().for_each(|v| *v = 0.0);
+                    for (l, a) in rear.iter().enumerate() {
+                        op.h[0][l + 1].mul_add_row(p, |q| &a[q * w..][..w], tmp, ha);
+                    }
+                    let t = &target[p * w..][..w];
+                    for ((fv, hv), &tv) in f.iter_mut().zip(ha.iter_mut()).zip(t) {
+                        *fv = b0.clamp(tv - *hv / nv);
+                        // (H a)_0 = V a_0 + r.
+                        *hv += nv * *fv;
+                    }
+                    row_terms(f, ha, &b[0][p * w..][..w], g)
+                },
+            )
+            .collect();
+        let front: &[f64] = front;
+        for (k1, gk) in grad_rear.iter_mut().enumerate() {
+            let k = k1 + 1;
+            let d = diagonal[k];
+            let a_k = &rear[k - 1];
+            let rows: Vec<f64> = gk
+                .par_chunks_mut(w)
+                .enumerate()
+                .map_init(
+                    || (vec![0.0; w], vec![0.0; w]),
+                    |(tmp, ha), (p, g)| {
+                        ha.iter_mut().for_each(|v| *v = 0.0);
+                        op.h[k][0].mul_add_row(p, |q| &front[q * w..][..w], tmp, ha);
+                        for (l, a) in rear.iter().enumerate() {
+                            op.h[k][l + 1].mul_add_row(p, |q| &a[q * w..][..w], tmp, ha);
+                        }
+                        let a = &a_k[p * w..][..w];
+                        if d != 0.0 {
+                            for (o, &av) in ha.iter_mut().zip(a) {
+                                *o += d * av;
+                            }
+                        }
+                        row_terms(a, ha, &b[k][p * w..][..w], g)
+                    },
+                )
+                .collect();
+            for (q, r) in quad_rows.iter_mut().zip(rows) {
+                *q += r;
+            }
         }
-        ((quad + self.c) / (nv * np)).max(0.0)
+        let quad: f64 = quad_rows.iter().sum();
+        ((quad + c) / (nv * np as f64)).max(0.0)
     }
 }
 
