@@ -9,6 +9,8 @@
 //!     cargo bench --bench scale -- --tiles      # tiled solves: seams, memory
 //!     cargo bench --bench scale -- --huge [N] [MAXIT]  # an N x N print (16384)
 //!                                               # under the default budget
+//!     cargo bench --bench scale -- --roofline   # the machine's bandwidth and
+//!                                               # FMA rate against the sweep's
 //!
 //! Each case runs in a child process (this binary with `--case`), so that
 //! its peak RSS (`VmHWM`) is its own. Under `cargo test` (no `--bench`
@@ -225,6 +227,127 @@ fn child(exe: &Path, args: &[String]) -> Option<Vec<String>> {
     })
 }
 
+/// Best of `reps` timings of `f`, seconds.
+fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The machine's limits, measured on every core rayon uses, beside what
+/// one iteration of the fused sweep asks of them (3 layers, 7x7 views,
+/// `paper-hdr-3`, 1024x512: about 160 multiply-adds and 90 bytes of
+/// memory traffic per pixel; `docs/performance.md`, "Roofline").
+///
+/// - Bandwidth: STREAM's triad `a = b + s c` and a read-only sum over
+///   arrays of 32 Mi `f64` (256 MiB each, far past the caches), best of 5;
+///   the triad counts 24 bytes per element, as STREAM does (the write
+///   allocate makes it 32 in traffic).
+/// - FMA rate: 32 independent `f64` multiply-add chains per thread, in
+///   registers (eight four-lane vectors), two flops each.
+/// - The sweep: the time per iteration from runs of 1 and 51 iterations
+///   (no stop), in child processes.
+fn roofline(exe: &Path) {
+    use rayon::prelude::*;
+    let n = 32 << 20;
+    let threads = rayon::current_num_threads();
+    let mut a = vec![0.0f64; n];
+    let b: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let c: Vec<f64> = (0..n).map(|i| (n - i) as f64).collect();
+    let chunk = n / (8 * threads);
+    let triad = best_of(5, || {
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks(chunk))
+            .zip(c.par_chunks(chunk))
+            .for_each(|((a, b), c)| {
+                for ((a, &b), &c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + 3.0 * c;
+                }
+            })
+    });
+    let mut total = 0.0;
+    let read = best_of(5, || {
+        total = b
+            .par_chunks(chunk)
+            .map(|b| {
+                let mut s = [0.0f64; 8];
+                for v in b.chunks_exact(8) {
+                    for j in 0..8 {
+                        s[j] += v[j];
+                    }
+                }
+                s.iter().sum::<f64>()
+            })
+            .sum::<f64>();
+    });
+    assert!(total > 0.0 && a[1] == b[1] + 3.0 * c[1]);
+    let triad_gb_s = 24.0 * n as f64 / triad / 1e9;
+    let read_gb_s = 8.0 * n as f64 / read / 1e9;
+    const CHAINS: usize = 32;
+    let reps = 50_000_000usize;
+    let fma = best_of(3, || {
+        let acc: f64 = (0..threads)
+            .into_par_iter()
+            .map(|t| {
+                use wide::f64x4;
+                let mut acc = [f64x4::splat(1.0 + t as f64 * 1e-9); CHAINS / 4];
+                let m = f64x4::splat(std::hint::black_box(0.999_999_9));
+                let k = f64x4::splat(std::hint::black_box(1e-7));
+                for _ in 0..reps / CHAINS {
+                    for v in acc.iter_mut() {
+                        *v = v.mul_add(m, k);
+                    }
+                }
+                acc.iter().map(|v| v.reduce_add()).sum::<f64>()
+            })
+            .sum();
+        std::hint::black_box(acc);
+    });
+    let gflop_s = 2.0 * (reps / CHAINS * CHAINS * threads) as f64 / fma / 1e9;
+    let (w, h) = (1024usize, 512usize);
+    let run = |it: usize| -> f64 {
+        let a: Vec<String> = [
+            w.to_string(),
+            h.to_string(),
+            "3".into(),
+            "7".into(),
+            "gap:0".into(),
+            "paper-hdr-3".into(),
+            "fista".into(),
+            "0".into(),
+            it.to_string(),
+        ]
+        .to_vec();
+        let r = child(exe, &a).expect("sweep case");
+        r[5].parse::<f64>().unwrap()
+    };
+    let per_it = (0..3)
+        .map(|_| (run(51) - run(1)) / 50.0)
+        .fold(f64::INFINITY, f64::min);
+    let ns_px = per_it * 1e9 / (w * h) as f64;
+    let (bytes_px, flops_px) = (90.0, 320.0);
+    let sweep_gb_s = bytes_px / ns_px;
+    let sweep_gflop_s = flops_px / ns_px;
+    println!("| quantity | measured | the sweep (3 layers, 1024x512) | share |");
+    println!("|---|---|---|---|");
+    println!(
+        "| memory bandwidth, triad ({threads} threads) | {triad_gb_s:.1} GB/s | {sweep_gb_s:.1} GB/s ({bytes_px} B/px at {ns_px:.2} ns/px) | {:.0} % |",
+        100.0 * sweep_gb_s / triad_gb_s
+    );
+    println!(
+        "| memory bandwidth, read only | {read_gb_s:.1} GB/s | | {:.0} % |",
+        100.0 * sweep_gb_s / read_gb_s
+    );
+    println!(
+        "| f64 multiply-add rate ({threads} threads) | {gflop_s:.1} GFLOP/s | {sweep_gflop_s:.1} GFLOP/s ({flops_px} flop/px) | {:.0} % |",
+        100.0 * sweep_gflop_s / gflop_s
+    );
+}
+
 /// The binary's allocator (`src/main.rs`), so that the bench measures
 /// what `l3d-hdr` runs.
 #[global_allocator]
@@ -242,6 +365,10 @@ fn main() {
     }
     if args.iter().any(|a| a == "--tiles") {
         tiles(&PathBuf::from(&args[0]));
+        return;
+    }
+    if args.iter().any(|a| a == "--roofline") {
+        roofline(&PathBuf::from(&args[0]));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--make-input") {

@@ -416,9 +416,12 @@ fn plane_bounds(bounds: &[Bounds]) -> Vec<Bounds> {
 
 /// Iterations a warm-started LED solve gets before it starts again from
 /// the heuristic: a previous frame's levels can leave the projected
-/// L-BFGS creeping just above the LED measure's tolerance, where the
-/// heuristic start converges in tens of iterations.
-pub const WARM_START_ITERATIONS: usize = 200;
+/// L-BFGS creeping just above the LED measure's tolerance. Measured on
+/// the generated moving-highlight clip at 640x384 (`led-lcd`), warm
+/// frames converge in 5-207 iterations against 1737 for the cold first
+/// frame; at 80x48 every warm frame of the three generated clips
+/// converges well inside it.
+pub const WARM_START_ITERATIONS: usize = 400;
 
 /// The tomographic optimum for an LED display: layer absorbances (front
 /// first), the LED solution, and the solver's report. `op` is the normal
