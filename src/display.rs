@@ -421,6 +421,17 @@ fn resolve_layer(spec: &LayerSpec, ov: &DisplayOverrides) -> Result<(f64, f64)> 
             ..Default::default()
         };
         match (black, t_max, contrast) {
+            // Both bounds from the command line fix the layer; a contrast
+            // there too over-specifies it, and the file's gives way.
+            (Some(_), Some(_), _) if ov.t_max.is_some() && ov.contrast.is_some() => {
+                return Err(Error::param(
+                    "over-specified: give two of --contrast, --black-level and --t-max",
+                ));
+            }
+            (Some(b), Some(t), _) if ov.t_max.is_some() => {
+                s.t_min = Some(b);
+                s.t_max = Some(t);
+            }
             (Some(b), _, Some(c)) => {
                 s.black_level = Some(b);
                 s.contrast = Some(c);
@@ -749,6 +760,44 @@ mod tests {
         assert_eq!(d.num_layers(), 2);
         assert_eq!(d.layers[1].depth_mm, 6.0);
         assert!((d.layers[0].contrast() - 10.0).abs() < 1e-9);
+    }
+
+    /// `--black-level` with `--t-max` fixes both bounds (the file's
+    /// contrast gives way); each alone keeps the file's contrast; all three
+    /// are refused.
+    #[test]
+    fn black_level_with_t_max_sets_both_bounds() {
+        let f = DisplayFile::preset("paper-hdr-3").unwrap();
+        let with = |black_level, t_max, contrast| {
+            f.resolve(&DisplayOverrides {
+                black_level,
+                t_max,
+                contrast,
+                ..Default::default()
+            })
+        };
+        let d = with(Some(0.05), Some(0.8), None).unwrap();
+        for l in &d.layers {
+            assert!(
+                (l.t_min - 0.05).abs() < 1e-15 && (l.t_max - 0.8).abs() < 1e-15,
+                "{l:?}"
+            );
+        }
+        let file = f.resolve(&Default::default()).unwrap();
+        let d = with(Some(0.05), None, None).unwrap();
+        for (l, fl) in d.layers.iter().zip(&file.layers) {
+            assert!((l.t_min - 0.05).abs() < 1e-15, "{l:?}");
+            assert!((l.contrast() - fl.contrast()).abs() < 1e-9, "{l:?}");
+        }
+        let d = with(None, Some(0.8), None).unwrap();
+        for (l, fl) in d.layers.iter().zip(&file.layers) {
+            assert!((l.t_max - 0.8).abs() < 1e-15, "{l:?}");
+            assert!((l.contrast() - fl.contrast()).abs() < 1e-9, "{l:?}");
+        }
+        let e = with(Some(0.05), Some(0.8), Some(10.0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("over-specified"), "{e}");
     }
 
     #[test]
