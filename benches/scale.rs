@@ -150,6 +150,21 @@ impl Case {
     }
 }
 
+/// The bundled captures the bench runs beside its synthetic frames
+/// (1024x512 each), relative to the repository.
+const SAMPLES: [&str; 2] = ["samples/interior.exr", "samples/studio.exr"];
+
+/// The iteration limit of a bench case.
+const DEFAULT_MAX_ITERATIONS: usize = 20_000;
+
+/// A bundled sample's path from the repository root.
+fn sample_path(rel: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(rel)
+        .to_string_lossy()
+        .into_owned()
+}
+
 /// Run one case in this process and print one result line.
 fn run_case(c: &Case) {
     let Case {
@@ -184,12 +199,18 @@ fn run_case(c: &Case) {
             views_per_axis: Some(views),
             ..Default::default()
         },
-        peak: l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 },
+        // The synthetic frame at the 99th percentile; a real capture at the
+        // tool's default exposure.
+        peak: if c.input.is_some() {
+            DecomposeConfig::default().peak
+        } else {
+            l3d_hdr::target::PeakRule::Percentile { percentile: 99.0 }
+        },
         solver: l3d_hdr::solver::SolverParams {
             tolerance: tol,
             gap_tolerance: gap_tol,
             method,
-            max_iterations: max_iterations.unwrap_or(20_000),
+            max_iterations: max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS),
             ..Default::default()
         },
         max_memory_mib: max_memory_mib.unwrap_or_else(pipeline::default_max_memory_mib),
@@ -250,7 +271,8 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
 /// - FMA rate: 32 independent `f64` multiply-add chains per thread, in
 ///   registers (eight four-lane vectors), two flops each.
 /// - The sweep: the time per iteration from runs of 1 and 51 iterations
-///   (no stop), in child processes.
+///   (no stop), in child processes, on the synthetic frame and on the
+///   bundled samples.
 fn roofline(exe: &Path) {
     use rayon::prelude::*;
     let n = 32 << 20;
@@ -309,8 +331,8 @@ fn roofline(exe: &Path) {
     });
     let gflop_s = 2.0 * (reps / CHAINS * CHAINS * threads) as f64 / fma / 1e9;
     let (w, h) = (1024usize, 512usize);
-    let run = |it: usize| -> f64 {
-        let a: Vec<String> = [
+    let run = |it: usize, input: Option<&str>| -> f64 {
+        let mut a: Vec<String> = [
             w.to_string(),
             h.to_string(),
             "3".into(),
@@ -322,13 +344,19 @@ fn roofline(exe: &Path) {
             it.to_string(),
         ]
         .to_vec();
+        a.extend(input.map(sample_path));
         let r = child(exe, &a).expect("sweep case");
         r[5].parse::<f64>().unwrap()
     };
-    let per_it = (0..3)
-        .map(|_| (run(51) - run(1)) / 50.0)
-        .fold(f64::INFINITY, f64::min);
-    let ns_px = per_it * 1e9 / (w * h) as f64;
+    // Nanoseconds per pixel per iteration: the best of three differences
+    // of 51 and 1 iterations.
+    let ns_per_px = |input: Option<&str>| -> f64 {
+        let per_it = (0..3)
+            .map(|_| (run(51, input) - run(1, input)) / 50.0)
+            .fold(f64::INFINITY, f64::min);
+        per_it * 1e9 / (w * h) as f64
+    };
+    let ns_px = ns_per_px(None);
     let (bytes_px, flops_px) = (90.0, 320.0);
     let sweep_gb_s = bytes_px / ns_px;
     let sweep_gflop_s = flops_px / ns_px;
@@ -346,6 +374,13 @@ fn roofline(exe: &Path) {
         "| f64 multiply-add rate ({threads} threads) | {gflop_s:.1} GFLOP/s | {sweep_gflop_s:.1} GFLOP/s ({flops_px} flop/px) | {:.0} % |",
         100.0 * sweep_gflop_s / gflop_s
     );
+    println!();
+    println!("| input (1024x512, 3 layers, default exposure) | ns per pixel per iteration |");
+    println!("|---|---|");
+    println!("| synthetic frame | {ns_px:.2} |");
+    for sample in SAMPLES {
+        println!("| `{sample}` | {:.2} |", ns_per_px(Some(sample)));
+    }
 }
 
 /// The binary's allocator (`src/main.rs`), so that the bench measures
@@ -387,34 +422,51 @@ fn main() {
     }
     let exe = PathBuf::from(&args[0]);
     let bench = args.iter().any(|a| a == "--bench");
-    let mut cases: Vec<(usize, usize, usize, usize, &str, &str)> = Vec::new();
+    // (width, height, layers, views, preset, method, input: None for the
+    // synthetic frame, else a bundled sample of that size).
+    type BenchCase<'s> = (
+        usize,
+        usize,
+        usize,
+        usize,
+        &'s str,
+        &'s str,
+        Option<&'s str>,
+    );
+    let mut cases: Vec<BenchCase> = Vec::new();
     let p3 = "paper-hdr-3";
     if !bench {
-        cases.push((64, 48, 3, 7, p3, "fista"));
-        cases.push((64, 48, 1, 7, "led-lcd", "fista"));
+        cases.push((64, 48, 3, 7, p3, "fista", None));
+        cases.push((64, 48, 1, 7, "led-lcd", "fista", None));
     } else {
         for (w, h) in [(512, 512), (1024, 1024), (1920, 1080)] {
-            cases.push((w, h, 3, 7, p3, "fista"));
+            cases.push((w, h, 3, 7, p3, "fista", None));
         }
         if args.iter().any(|a| a == "--4k") {
-            cases.push((3840, 2160, 3, 7, p3, "fista"));
+            cases.push((3840, 2160, 3, 7, p3, "fista", None));
         }
         for layers in [1, 2, 4, 5] {
-            cases.push((512, 512, layers, 7, p3, "fista"));
+            cases.push((512, 512, layers, 7, p3, "fista", None));
         }
         for views in [3, 11, 15] {
-            cases.push((512, 512, 3, views, p3, "fista"));
+            cases.push((512, 512, 3, views, p3, "fista", None));
         }
-        cases.push((512, 512, 3, 7, p3, "lbfgs"));
-        cases.push((512, 512, 2, 7, p3, "lbfgs"));
-        cases.push((512, 512, 1, 7, "led-lcd", "fista"));
-        cases.push((1024, 1024, 1, 7, "led-lcd", "fista"));
-        cases.push((512, 512, 2, 7, "led-lcd", "fista"));
+        cases.push((512, 512, 3, 7, p3, "lbfgs", None));
+        cases.push((512, 512, 2, 7, p3, "lbfgs", None));
+        cases.push((512, 512, 1, 7, "led-lcd", "fista", None));
+        cases.push((1024, 1024, 1, 7, "led-lcd", "fista", None));
+        cases.push((512, 512, 2, 7, "led-lcd", "fista", None));
+        // The bundled captures, at the tool's default exposure.
+        for sample in SAMPLES {
+            cases.push((1024, 512, 3, 7, p3, "fista", Some(sample)));
+            cases.push((1024, 512, 2, 7, p3, "fista", Some(sample)));
+            cases.push((1024, 512, 1, 7, "led-lcd", "fista", Some(sample)));
+        }
     }
-    println!("| display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | certified within | peak RSS (MiB) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for (w, h, l, v, preset, method) in cases {
-        let a = vec![
+    println!("| input | display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | certified within | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (w, h, l, v, preset, method, input) in cases {
+        let mut a = vec![
             w.to_string(),
             h.to_string(),
             l.to_string(),
@@ -423,15 +475,20 @@ fn main() {
             preset.to_string(),
             method.to_string(),
         ];
+        if let Some(p) = input {
+            a.extend(["0".to_string(), DEFAULT_MAX_ITERATIONS.to_string()]);
+            a.push(sample_path(p));
+        }
         // LED displays solve the LEDs by L-BFGS whatever the method.
         let method = if preset == "led-lcd" {
             "lbfgs (LEDs)"
         } else {
             method
         };
+        let name = input.map_or("synthetic".to_string(), |p| format!("`{p}`"));
         match child(&exe, &a) {
             Some(r) => println!(
-                "| {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {name} | {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[10], r[9]
             ),
             None => {
