@@ -21,6 +21,12 @@ pub(crate) trait Problem {
     fn gap_tolerance(&self) -> f64 {
         0.0
     }
+    /// An estimate of the Hessian's diagonal at the last evaluated point,
+    /// where the problem has one: the initial inverse Hessian becomes
+    /// `gamma D^-1` instead of `gamma I`.
+    fn diagonal(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 pub(crate) struct Outcome {
@@ -63,6 +69,9 @@ pub(crate) fn lbfgs(
     // projected gradient (memory cleared); when that does not lower f
     // either, the point is stationary to rounding.
     let mut gradient_step = false;
+    // The problem's diagonal scales the directions until the method stalls
+    // with it; then the plain scaling takes over from that point.
+    let mut use_diagonal = true;
     while m > tol && !done && it < max_iter {
         it += 1;
         let held = obj.held(x, &g);
@@ -79,10 +88,25 @@ pub(crate) fn lbfgs(
                 .for_each(|(qv, yv)| *qv -= a * yv);
             alphas.push(a);
         }
-        let gamma = hist
-            .back()
-            .map_or(1.0 / m.max(1e-12), |(sk, yk, _)| dot(sk, yk) / dot(yk, yk));
-        q.par_iter_mut().for_each(|v| *v *= gamma);
+        match obj.diagonal().filter(|_| use_diagonal) {
+            Some(d) => {
+                // D^-1, floored at 1e-9 of the largest curvature, scaled so
+                // that the last pair's curvature s.y / y.D^-1 y is met.
+                let top = d.iter().fold(0.0f64, |a, &v| a.max(v));
+                let inv: Vec<f64> = d.iter().map(|&v| 1.0 / v.max(1e-9 * top).max(1e-300)).collect();
+                let gamma = hist.back().map_or(1.0, |(sk, yk, _)| {
+                    let yhy: f64 = yk.iter().zip(&inv).map(|(y, i)| y * y * i).sum();
+                    dot(sk, yk) / yhy
+                });
+                q.iter_mut().zip(&inv).for_each(|(v, i)| *v *= gamma * i);
+            }
+            None => {
+                let gamma = hist
+                    .back()
+                    .map_or(1.0 / m.max(1e-12), |(sk, yk, _)| dot(sk, yk) / dot(yk, yk));
+                q.par_iter_mut().for_each(|v| *v *= gamma);
+            }
+        }
         for ((sk, yk, rho), a) in hist.iter().zip(alphas.iter().rev()) {
             let b = rho * dot(yk, &q);
             q.par_iter_mut()
@@ -123,8 +147,15 @@ pub(crate) fn lbfgs(
         }
         let lowered = f_new < f;
         if !lowered {
-            // Keep the point; stop when even the projected gradient failed.
+            // Keep the point; stop when even the projected gradient failed
+            // (after one more try without the problem's diagonal).
             if gradient_step {
+                if use_diagonal && obj.diagonal().is_some() {
+                    use_diagonal = false;
+                    hist.clear();
+                    gradient_step = false;
+                    continue;
+                }
                 break;
             }
             gradient_step = true;

@@ -141,6 +141,11 @@ struct Joint<'a> {
     /// adjoint's per-pixel weights, per evaluation.
     field_cd_m2: Vec<f64>,
     weights: Vec<f64>,
+    /// The LEDs' curvature estimate for L-BFGS's initial inverse Hessian
+    /// (LED-only problems with a Gaussian PSF; see [`Curvature`]), and its
+    /// value at the last evaluated point.
+    curvature: Option<Curvature>,
+    diagonal: Vec<f64>,
     /// Augmented-Lagrangian term for the power cap, `(lambda, rho)`: while
     /// it is set, the cap is not part of the projection.
     penalty: Option<(f64, f64)>,
@@ -191,6 +196,19 @@ impl<'a> Joint<'a> {
                 }
             });
         let gu = self.field.adjoint(&self.weights);
+        if let Some(c) = &self.curvature {
+            self.diagonal = c.levels(
+                &self.ev.front,
+                self.bounds[0],
+                &self.field_cd_m2,
+                &u,
+                self.sigma,
+            );
+            if let Some((weight, prev)) = &self.level_prior {
+                let extra = 2.0 * weight * np as f64 / prev.len() as f64 / (self.sigma * self.sigma);
+                self.diagonal.iter_mut().for_each(|d| *d += extra);
+            }
+        }
         // d/dx_v = (1/sigma) u d/du.
         let mut j = j;
         let mut f = j * np as f64;
@@ -322,6 +340,85 @@ impl<'a> super::lbfgs::Problem for Joint<'a> {
     }
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         Joint::held(self, x, g)
+    }
+    fn diagonal(&self) -> Option<&[f64]> {
+        (!self.diagonal.is_empty()).then_some(self.diagonal.as_slice())
+    }
+}
+
+/// A Gauss-Newton estimate of `d^2 f / d x_i^2` for the LED variables
+/// `x_i = sigma ln u_i` of a problem whose only plane behind the front is
+/// the backlight's:
+/// `(1/sigma^2) u_i^2 sum_p c_p (L_led psf_i(p) / L_B(p))^2`, with
+/// `c_p = (2/V) (H_BB(p,p) - [front free at p] |H_0B(., p)|^2 / V)`, the
+/// reduced Hessian's diagonal in the backlight's absorbance (the free front
+/// absorbs its view mean). The sum over pixels is the adjoint of a field
+/// whose PSF is the square of the Gaussian (sigma / sqrt 2).
+struct Curvature {
+    squared: LedField,
+    /// Per pixel: `H_BB(p,p)` and `|H_0B(., p)|^2 / V`, times `2 / V`.
+    hbb: Vec<f64>,
+    h0b: Vec<f64>,
+}
+
+impl Curvature {
+    fn new(field: &LedField, op: &NormalOperator) -> Option<Self> {
+        let crate::backlight::PsfSpec::Gaussian { sigma_mm } = field.led.spec.psf else {
+            return None;
+        };
+        let mut led = field.led.clone();
+        led.spec.psf = crate::backlight::PsfSpec::Gaussian {
+            sigma_mm: sigma_mm / std::f64::consts::SQRT_2,
+        };
+        let squared = LedField::new(&led, field.width, field.height, field.pitch_mm).ok()?;
+        let (w, h) = (field.width, field.height);
+        let nl = op.geometry.num_layers();
+        let nv = op.geometry.num_views() as f64;
+        let (bb, ob) = (&op.h[nl - 1][nl - 1], &op.h[0][nl - 1]);
+        let diag = |m: &crate::banded::Banded, n: usize| -> Vec<f64> { (0..n).map(|i| m.get(i, i)).collect() };
+        let colsq = |m: &crate::banded::Banded, n: usize| -> Vec<f64> {
+            let half = m.half();
+            (0..n)
+                .map(|i| {
+                    (i.saturating_sub(half)..(i + half + 1).min(n))
+                        .map(|q| m.get(q, i).powi(2))
+                        .sum()
+                })
+                .collect()
+        };
+        let (bx, by) = (diag(&bb.x, w), diag(&bb.y, h));
+        let (ox, oy) = (colsq(&ob.x, w), colsq(&ob.y, h));
+        let mut hbb = Vec::with_capacity(w * h);
+        let mut h0b = Vec::with_capacity(w * h);
+        for j in 0..h {
+            for i in 0..w {
+                hbb.push(2.0 / nv * bx[i] * by[j]);
+                h0b.push(2.0 / nv * ox[i] * oy[j] / nv);
+            }
+        }
+        Some(Self { squared, hbb, h0b })
+    }
+
+    /// The estimate at the evaluated point: its front, the backlight
+    /// `l` (cd/m^2) and levels `u`.
+    fn levels(&self, front: &[f64], b0: Bounds, l: &[f64], u: &[f64], sigma: f64) -> Vec<f64> {
+        let w: Vec<f64> = front
+            .par_iter()
+            .zip(l.par_iter())
+            .zip(self.hbb.par_iter().zip(self.h0b.par_iter()))
+            .map(|((&f, &lv), (&hb, &ob))| {
+                let free = f > b0.lo && f < b0.hi;
+                let c = if free { (hb - ob).max(0.0) } else { hb };
+                c / (lv * lv)
+            })
+            .collect();
+        let l_led = self.squared.led.spec.led_peak_cd_m2;
+        self.squared
+            .adjoint(&w)
+            .iter()
+            .zip(u)
+            .map(|(s, uv)| uv * uv * l_led * s / (sigma * sigma))
+            .collect()
     }
 }
 
@@ -532,6 +629,10 @@ fn solve_from(
         rear: vec![vec![0.0; np]; nlcd],
         field_cd_m2: vec![0.0; np],
         weights: vec![0.0; np],
+        curvature: (nlcd == 1)
+            .then(|| Curvature::new(field, op))
+            .flatten(),
+        diagonal: Vec::new(),
         penalty: None,
         level_prior: match (continuation, levels_prev) {
             (Some(c), Some(levels)) if c.temporal_weight > 0.0 => Some((
@@ -838,6 +939,125 @@ mod tests {
         }
     }
 
+    /// The LEDs' Gauss-Newton curvature against its definition: the
+    /// second difference of `f` along each LED's linearised change of the
+    /// backlight's absorbance, `d a_B = -(u_i L_led psf_i / L_B) dx_i /
+    /// sigma` (the front re-eliminated at each point), at the heuristic's
+    /// levels and at the optimum, for every LED whose curvature is at
+    /// least a hundredth of the largest. The estimate keeps only each
+    /// pixel's own entry of the reduced Hessian and takes the front's
+    /// clamps per pixel; here it is 0.57-2.27 times the definition, and
+    /// the test allows 0.4-2.5. A wrong power of `u`, of `L_led` or of
+    /// `sigma` is off by orders of magnitude.
+    #[test]
+    fn led_curvature_matches_its_definition() {
+        let (d, field, op, target) = setup(None);
+        let pb = plane_bounds(&Bounds::of_display(&d));
+        let problem = Problem::new(&op, &target, &pb);
+        let np = target.len();
+        let n = field.num_leds();
+        let sigma = (np as f64 / n as f64).sqrt();
+        let mut obj = Joint {
+            field: &field,
+            b_cd_m2: d.backlight_cd_m2,
+            ev: Evaluator::new(&problem),
+            bounds: Bounds::of_display(&d),
+            set: LogLevels::of(&field),
+            np,
+            sigma,
+            rear: vec![vec![0.0; np]],
+            field_cd_m2: vec![0.0; np],
+            weights: vec![0.0; np],
+            curvature: Curvature::new(&field, &op),
+            diagonal: Vec::new(),
+            penalty: None,
+            level_prior: None,
+        };
+        let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
+        let params = SolverParams::default();
+        let (_, led, _) = solve_from(&d, &field, &op, &target, &params, None, &mut |_| {}).unwrap();
+        let mut ev = Evaluator::new(&problem);
+        for u in [h_led.levels, led.levels] {
+            let x: Vec<f64> = u.iter().map(|v| sigma * v.ln()).collect();
+            obj.eval(&x);
+            let diag = obj.diagonal.clone();
+            assert_eq!(diag.len(), n);
+            let top = diag.iter().fold(0.0f64, |a, &v| a.max(v));
+            let l = field.synthesize(&u);
+            let a: Vec<f64> = l.iter().map(|lv| -(lv / d.backlight_cd_m2).ln()).collect();
+            let f = |ev: &mut Evaluator, plane: Vec<f64>| ev.eval(&[plane]) * np as f64;
+            let f0 = f(&mut ev, a.clone());
+            let hstep = 1e-2;
+            let mut checked = 0;
+            for i in 0..n {
+                let mut ui = vec![0.0; n];
+                ui[i] = u[i];
+                let dir: Vec<f64> = field
+                    .synthesize(&ui)
+                    .iter()
+                    .zip(&l)
+                    .map(|(li, lv)| -li / lv / sigma)
+                    .collect();
+                let moved = |s: f64| -> Vec<f64> { a.iter().zip(&dir).map(|(av, dv)| av + s * dv).collect() };
+                let want = (f(&mut ev, moved(hstep)) - 2.0 * f0 + f(&mut ev, moved(-hstep))) / (hstep * hstep);
+                if diag[i] >= 1e-2 * top {
+                    let ratio = diag[i] / want;
+                    assert!((0.4..=2.5).contains(&ratio), "LED {i}: {} vs {want}", diag[i]);
+                    checked += 1;
+                }
+            }
+            assert!(checked >= 5, "{checked} of {n} LEDs checked");
+        }
+    }
+
+    /// The curvature changes L-BFGS's path, not its answer: from the
+    /// heuristic's levels, with and without it, asked for a measure of
+    /// 1e-6, both reach the same `J` (to 1e-12) and backlight (to 0.1 %).
+    /// With the curvature the solve ends at 1.3e-6, where `J` has no
+    /// digits left to lower (it equals the plain solve's to 5e-15).
+    #[test]
+    fn led_curvature_leaves_the_optimum_unchanged() {
+        let (d, field, op, target) = setup(None);
+        let pb = plane_bounds(&Bounds::of_display(&d));
+        let problem = Problem::new(&op, &target, &pb);
+        let np = target.len();
+        let n = field.num_leds();
+        let sigma = (np as f64 / n as f64).sqrt();
+        let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
+        let start: Vec<f64> = h_led.levels.iter().map(|u| sigma * u.ln()).collect();
+        let mut results = Vec::new();
+        for curvature in [None, Curvature::new(&field, &op)] {
+            let with = curvature.is_some();
+            let mut obj = Joint {
+                field: &field,
+                b_cd_m2: d.backlight_cd_m2,
+                ev: Evaluator::new(&problem),
+                bounds: Bounds::of_display(&d),
+                set: LogLevels::of(&field),
+                np,
+                sigma,
+                rear: vec![vec![0.0; np]],
+                field_cd_m2: vec![0.0; np],
+                weights: vec![0.0; np],
+                curvature,
+                diagonal: Vec::new(),
+                penalty: None,
+                level_prior: None,
+            };
+            let mut x = start.clone();
+            let out = lbfgs(&mut obj, &mut x, 1e-6, 20_000, &mut |_| {});
+            let (_, g, j) = obj.eval(&x);
+            let (_, m) = obj.measures(&x, &g);
+            assert!(m <= 1e-5, "curvature {with}: measure {m} after {}", out.iterations);
+            results.push((j, field.synthesize(&obj.levels(&x))));
+        }
+        let ((j0, l0), (j1, l1)) = (&results[0], &results[1]);
+        assert!((j0 - j1).abs() <= 1e-12 * j0, "{j0} vs {j1}");
+        for (a, b) in l0.iter().zip(l1) {
+            assert!((a / b).ln().abs() <= 1e-3, "backlight {a} vs {b} cd/m^2");
+        }
+    }
+
     /// The gradient of the joint objective against central differences,
     /// without and with a temporal term on the log levels (whose value is
     /// then in `J` too: `W / LEDs sum (v - v')^2` by its definition).
@@ -866,6 +1086,8 @@ mod tests {
                 rear: vec![vec![0.0; np]],
                 field_cd_m2: vec![0.0; np],
                 weights: vec![0.0; np],
+                curvature: None,
+                diagonal: Vec::new(),
                 penalty: None,
                 level_prior: level_prior.clone(),
             };
