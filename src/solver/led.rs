@@ -514,10 +514,13 @@ fn plane_bounds(bounds: &[Bounds]) -> Vec<Bounds> {
 /// Iterations a warm-started LED solve gets before it starts again from
 /// the heuristic: a previous frame's levels can leave the projected
 /// L-BFGS creeping just above the LED measure's tolerance. Measured on
-/// the generated moving-highlight clip at 640x384 (`led-lcd`), warm
-/// frames converge in 5-207 iterations against 1737 for the cold first
-/// frame; at 80x48 every warm frame of the three generated clips
-/// converges well inside it.
+/// the generated moving-highlight clip at 640x384 (`led-lcd`): with the
+/// scalar initial Hessian, warm frames converge in 5-207 iterations
+/// against 1737 for the cold first frame (a limit of 200 sent three of
+/// them back to the heuristic); with the LEDs' curvature scaling, in
+/// 14-148 but for one that stalls and starts again (the limits 200 and
+/// 400 give the same iterations). At 80x48 every warm frame of the
+/// three generated clips converges well inside it.
 pub const WARM_START_ITERATIONS: usize = 400;
 
 /// The tomographic optimum for an LED display: layer absorbances (front
