@@ -156,6 +156,37 @@ struct Joint<'a> {
 }
 
 impl<'a> Joint<'a> {
+    /// The joint problem over `problem`'s rear planes (the backlight's
+    /// last) and `field`'s LEDs, with fresh buffers; `sigma` follows from
+    /// the sizes.
+    fn new(
+        field: &'a LedField,
+        b_cd_m2: f64,
+        problem: &'a Problem<'a>,
+        bounds: Vec<Bounds>,
+        curvature: Option<Curvature>,
+        level_prior: Option<(f64, Vec<f64>)>,
+    ) -> Self {
+        let np = problem.target.len();
+        let planes = bounds.len();
+        Self {
+            field,
+            b_cd_m2,
+            ev: Evaluator::new(problem),
+            bounds,
+            set: LogLevels::of(field),
+            np,
+            sigma: (np as f64 / field.num_leds() as f64).sqrt(),
+            rear: vec![vec![0.0; np]; planes],
+            field_cd_m2: vec![0.0; np],
+            weights: vec![0.0; np],
+            curvature,
+            diagonal: Vec::new(),
+            penalty: None,
+            level_prior,
+        }
+    }
+
     pub(crate) fn nrear(&self) -> usize {
         self.bounds.len() - 1
     }
@@ -621,30 +652,20 @@ fn solve_from(
             x
         }
     };
-    let mut obj = Joint {
+    let mut obj = Joint::new(
         field,
-        b_cd_m2: display.backlight_cd_m2,
-        ev: Evaluator::new(&problem),
-        bounds: bounds.clone(),
-        set: LogLevels::of(field),
-        np,
-        sigma,
-        rear: vec![vec![0.0; np]; nlcd],
-        field_cd_m2: vec![0.0; np],
-        weights: vec![0.0; np],
-        curvature: (nlcd == 1)
-            .then(|| Curvature::new(field, op))
-            .flatten(),
-        diagonal: Vec::new(),
-        penalty: None,
-        level_prior: match (continuation, levels_prev) {
+        display.backlight_cd_m2,
+        &problem,
+        bounds.clone(),
+        (nlcd == 1).then(|| Curvature::new(field, op)).flatten(),
+        match (continuation, levels_prev) {
             (Some(c), Some(levels)) if c.temporal_weight > 0.0 => Some((
                 c.temporal_weight,
                 levels.iter().map(|u| u.ln()).collect(),
             )),
             _ => None,
         },
-    };
+    );
     obj.project(&mut x);
     let mut iterations = 0;
     let tol = params.gradient_tolerance();
@@ -960,22 +981,14 @@ mod tests {
         let np = target.len();
         let n = field.num_leds();
         let sigma = (np as f64 / n as f64).sqrt();
-        let mut obj = Joint {
-            field: &field,
-            b_cd_m2: d.backlight_cd_m2,
-            ev: Evaluator::new(&problem),
-            bounds: Bounds::of_display(&d),
-            set: LogLevels::of(&field),
-            np,
-            sigma,
-            rear: vec![vec![0.0; np]],
-            field_cd_m2: vec![0.0; np],
-            weights: vec![0.0; np],
-            curvature: Curvature::new(&field, &op),
-            diagonal: Vec::new(),
-            penalty: None,
-            level_prior: None,
-        };
+        let mut obj = Joint::new(
+                &field,
+                d.backlight_cd_m2,
+                &problem,
+                Bounds::of_display(&d),
+                Curvature::new(&field, &op),
+                None,
+            );
         let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
         let params = SolverParams::default();
         let (_, led, _) = solve_from(&d, &field, &op, &target, &params, None, &mut |_| {}).unwrap();
@@ -1031,22 +1044,14 @@ mod tests {
         let mut results = Vec::new();
         for curvature in [None, Curvature::new(&field, &op)] {
             let with = curvature.is_some();
-            let mut obj = Joint {
-                field: &field,
-                b_cd_m2: d.backlight_cd_m2,
-                ev: Evaluator::new(&problem),
-                bounds: Bounds::of_display(&d),
-                set: LogLevels::of(&field),
-                np,
-                sigma,
-                rear: vec![vec![0.0; np]],
-                field_cd_m2: vec![0.0; np],
-                weights: vec![0.0; np],
+            let mut obj = Joint::new(
+                &field,
+                d.backlight_cd_m2,
+                &problem,
+                Bounds::of_display(&d),
                 curvature,
-                diagonal: Vec::new(),
-                penalty: None,
-                level_prior: None,
-            };
+                None,
+            );
             let mut x = start.clone();
             let out = lbfgs(&mut obj, &mut x, 1e-6, 20_000, &mut |_| {});
             let (_, g, j) = obj.eval(&x);
@@ -1078,22 +1083,14 @@ mod tests {
             .collect();
         let mut j_plain = None;
         for level_prior in [None, Some((0.3, prev.clone()))] {
-            let mut obj = Joint {
-                field: &field,
-                b_cd_m2: d.backlight_cd_m2,
-                ev: Evaluator::new(&problem),
-                bounds: Bounds::of_display(&d),
-                set: LogLevels::of(&field),
-                np,
-                sigma,
-                rear: vec![vec![0.0; np]],
-                field_cd_m2: vec![0.0; np],
-                weights: vec![0.0; np],
-                curvature: None,
-                diagonal: Vec::new(),
-                penalty: None,
-                level_prior: level_prior.clone(),
-            };
+            let mut obj = Joint::new(
+                &field,
+                d.backlight_cd_m2,
+                &problem,
+                Bounds::of_display(&d),
+                None,
+                level_prior.clone(),
+            );
             let (_, g, j) = obj.eval(&x);
             match (&level_prior, j_plain) {
                 (None, _) => j_plain = Some(j),
