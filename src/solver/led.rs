@@ -97,6 +97,12 @@ impl LedSolution {
 /// the log LED levels, scaled by `sigma = sqrt(pixels / LEDs)` so that
 /// both blocks have curvature of the same order (an LED's level moves
 /// its whole footprint). `f = J * pixels`.
+/// `sigma = sqrt(pixels / LEDs)`, the scale of the LED variables
+/// `x = sigma ln u` ([`Joint`]).
+fn level_scale(pixels: usize, leds: usize) -> f64 {
+    (pixels as f64 / leds as f64).sqrt()
+}
+
 /// Pixels per task of the per-pixel passes.
 const CHUNK: usize = 4096;
 
@@ -176,7 +182,7 @@ impl<'a> Joint<'a> {
             bounds,
             set: LogLevels::of(field),
             np,
-            sigma: (np as f64 / field.num_leds() as f64).sqrt(),
+            sigma: level_scale(np, field.num_leds()),
             rear: vec![vec![0.0; np]; planes],
             field_cd_m2: vec![0.0; np],
             weights: vec![0.0; np],
@@ -636,7 +642,7 @@ fn solve_from(
     };
     let prior = continuation.and_then(|c| c.prior(true));
     let problem = Problem::with_prior(op, target, &pb, prior.as_ref());
-    let sigma = (np as f64 / field.num_leds() as f64).sqrt();
+    let sigma = level_scale(np, field.num_leds());
 
     // Start from the previous frame's solution, or from the heuristic.
     let mut x: Vec<f64> = match (continuation, levels_prev) {
@@ -980,7 +986,7 @@ mod tests {
         let problem = Problem::new(&op, &target, &pb);
         let np = target.len();
         let n = field.num_leds();
-        let sigma = (np as f64 / n as f64).sqrt();
+        let sigma = level_scale(np, n);
         let mut obj = Joint::new(
                 &field,
                 d.backlight_cd_m2,
@@ -1038,7 +1044,7 @@ mod tests {
         let problem = Problem::new(&op, &target, &pb);
         let np = target.len();
         let n = field.num_leds();
-        let sigma = (np as f64 / n as f64).sqrt();
+        let sigma = level_scale(np, n);
         let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
         let start: Vec<f64> = h_led.levels.iter().map(|u| sigma * u.ln()).collect();
         let mut results = Vec::new();
@@ -1076,7 +1082,7 @@ mod tests {
         let problem = Problem::new(&op, &target, &pb);
         let np = target.len();
         let n = field.num_leds();
-        let sigma = (np as f64 / n as f64).sqrt();
+        let sigma = level_scale(np, n);
         let prev: Vec<f64> = (0..n).map(|i| -0.1 - 0.02 * (i % 7) as f64).collect();
         let x: Vec<f64> = (0..n)
             .map(|i| sigma * (0.05 + 0.9 * ((i * 37 % 11) as f64 / 10.0)).ln())
