@@ -112,6 +112,9 @@ struct Case {
     gap_tol: f64,
     preset: String,
     method: l3d_hdr::solver::Method,
+    /// Start from a coarse solve (the default; `fista-cold` turns it off,
+    /// so that a run's iterations are all full-size ones).
+    coarse_start: bool,
     max_memory_mib: Option<u64>,
     max_iterations: Option<usize>,
     input: Option<PathBuf>,
@@ -143,6 +146,7 @@ impl Case {
                 "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
                 _ => l3d_hdr::solver::Method::Fista,
             },
+            coarse_start: a[6] != "fista-cold",
             max_memory_mib: a.get(7).and_then(|m| m.parse().ok()).filter(|&m| m > 0),
             max_iterations: a.get(8).and_then(|m| m.parse().ok()),
             input: a.get(9).map(PathBuf::from),
@@ -176,6 +180,7 @@ fn run_case(c: &Case) {
         gap_tol,
         ref preset,
         method,
+        coarse_start,
         max_memory_mib,
         max_iterations,
         ref input,
@@ -210,6 +215,7 @@ fn run_case(c: &Case) {
             tolerance: tol,
             gap_tolerance: gap_tol,
             method,
+            coarse_start,
             max_iterations: max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS),
             ..Default::default()
         },
@@ -217,15 +223,32 @@ fn run_case(c: &Case) {
         ..Default::default()
     };
     let t = Instant::now();
-    let out = pipeline::decompose(&cfg, &mut |_| {}).unwrap();
+    // The time between consecutive iterations' reports: one sweep each.
+    let mut last: Option<Instant> = None;
+    let mut iteration_s = Vec::new();
+    let out = pipeline::decompose(&cfg, &mut |p| {
+        if let pipeline::Progress::Solver(_) = p {
+            let now = Instant::now();
+            if let Some(l) = last {
+                iteration_s.push((now - l).as_secs_f64());
+            }
+            last = Some(now);
+        }
+    })
+    .unwrap();
     let wall = t.elapsed().as_secs_f64();
+    iteration_s.sort_by(f64::total_cmp);
+    let (fastest_s, median_s) = match iteration_s.len() {
+        0 => (f64::NAN, f64::NAN),
+        n => (iteration_s[0], iteration_s[n / 2]),
+    };
     let r = &out.report;
     eprintln!("stages (s): {:?}", r.timings_s);
     // For LED displays the optimality is the larger of the layers' and
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
@@ -270,9 +293,9 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
 ///   allocate makes it 32 in traffic).
 /// - FMA rate: 32 independent `f64` multiply-add chains per thread, in
 ///   registers (eight four-lane vectors), two flops each.
-/// - The sweep: the time per iteration from runs of 1 and 51 iterations
-///   (no stop), in child processes, on the synthetic frame and on the
-///   bundled samples.
+/// - The sweep: the median and the fastest of the single iterations of
+///   runs of 201 iterations (no stop, no coarse start), in child
+///   processes, on the synthetic frame and on the bundled samples.
 fn roofline(exe: &Path) {
     use rayon::prelude::*;
     let n = 32 << 20;
@@ -331,7 +354,13 @@ fn roofline(exe: &Path) {
     });
     let gflop_s = 2.0 * (reps / CHAINS * CHAINS * threads) as f64 / fma / 1e9;
     let (w, h) = (1024usize, 512usize);
-    let run = |it: usize, input: Option<&str>| -> f64 {
+    // One iteration's time: the median and the fastest of the intervals
+    // between consecutive iterations' reports in a run of 201 iterations,
+    // in nanoseconds per pixel (the lower of three runs each). Timing
+    // single iterations leaves out a run's fixed costs, and the median of
+    // 200 is stable where the difference of two runs' totals varied by
+    // 1.4x on a loaded machine.
+    let ns_per_px = |input: Option<&str>| -> (f64, f64) {
         let mut a: Vec<String> = [
             w.to_string(),
             h.to_string(),
@@ -339,24 +368,25 @@ fn roofline(exe: &Path) {
             "7".into(),
             "gap:0".into(),
             "paper-hdr-3".into(),
-            "fista".into(),
+            // No coarse start: its iterations would be timed too.
+            "fista-cold".into(),
             "0".into(),
-            it.to_string(),
+            "201".into(),
         ]
         .to_vec();
         a.extend(input.map(sample_path));
-        let r = child(exe, &a).expect("sweep case");
-        r[5].parse::<f64>().unwrap()
+        let per_px = 1e9 / (w * h) as f64;
+        (0..3)
+            .map(|_| {
+                let r = child(exe, &a).expect("sweep case");
+                let s = |i: usize| r[i].parse::<f64>().unwrap() * per_px;
+                (s(14), s(13))
+            })
+            .fold((f64::INFINITY, f64::INFINITY), |(m, f), (m2, f2)| {
+                (m.min(m2), f.min(f2))
+            })
     };
-    // Nanoseconds per pixel per iteration: the best of three differences
-    // of 51 and 1 iterations.
-    let ns_per_px = |input: Option<&str>| -> f64 {
-        let per_it = (0..3)
-            .map(|_| (run(51, input) - run(1, input)) / 50.0)
-            .fold(f64::INFINITY, f64::min);
-        per_it * 1e9 / (w * h) as f64
-    };
-    let ns_px = ns_per_px(None);
+    let (ns_px, fastest_px) = ns_per_px(None);
     let (bytes_px, flops_px) = (90.0, 320.0);
     let sweep_gb_s = bytes_px / ns_px;
     let sweep_gflop_s = flops_px / ns_px;
@@ -375,11 +405,14 @@ fn roofline(exe: &Path) {
         100.0 * sweep_gflop_s / gflop_s
     );
     println!();
-    println!("| input (1024x512, 3 layers, default exposure) | ns per pixel per iteration |");
-    println!("|---|---|");
-    println!("| synthetic frame | {ns_px:.2} |");
+    println!(
+        "| input (1024x512, 3 layers, default exposure) | ns per pixel per iteration, median | fastest |"
+    );
+    println!("|---|---|---|");
+    println!("| synthetic frame | {ns_px:.2} | {fastest_px:.2} |");
     for sample in SAMPLES {
-        println!("| `{sample}` | {:.2} |", ns_per_px(Some(sample)));
+        let (median, fastest) = ns_per_px(Some(sample));
+        println!("| `{sample}` | {median:.2} | {fastest:.2} |");
     }
 }
 
