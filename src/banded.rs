@@ -151,14 +151,29 @@ impl Banded {
     /// same weights, so every row gets the same bits as
     /// [`Self::mul_add_vec_reference`].
     pub fn mul_add_vec(&self, v: &[f64], dst: &mut [f64]) {
+        self.apply_vec::<true>(v, dst);
+    }
+
+    /// `dst = M v`, each output `0` plus the terms of [`Self::mul_add_vec`]
+    /// in the same order (the same bits as zeroing `dst` and adding),
+    /// without reading `dst`.
+    pub fn mul_vec(&self, v: &[f64], dst: &mut [f64]) {
+        self.apply_vec::<false>(v, dst);
+    }
+
+    /// [`Self::mul_add_vec`] (`ADD`) or [`Self::mul_vec`].
+    #[inline(always)]
+    fn apply_vec<const ADD: bool>(&self, v: &[f64], dst: &mut [f64]) {
         let (lo, hi) = self.interior;
         let border = |p: usize, o: &mut f64| {
+            let mut s = if ADD { *o } else { 0.0 };
             for d in -(self.half as isize)..=self.half as isize {
                 let q = p as isize + d;
                 if q >= 0 && q < self.n as isize {
-                    *o += self.diag[(d + self.half as isize) as usize * self.n + p] * v[q as usize];
+                    s += self.diag[(d + self.half as isize) as usize * self.n + p] * v[q as usize];
                 }
             }
+            *o = s;
         };
         if lo >= hi {
             for (p, o) in dst.iter_mut().enumerate() {
@@ -169,7 +184,7 @@ impl Banded {
         for (p, o) in dst[..lo].iter_mut().enumerate() {
             border(p, o);
         }
-        stencil_add(
+        stencil_add::<ADD>(
             &self.interior_weights,
             &v[lo - self.half..hi + self.half],
             &mut dst[lo..hi],
@@ -226,21 +241,28 @@ impl Banded {
     }
 }
 
-/// Outputs per step of the row kernels (registers of partial sums).
-const LANES: usize = 8;
+/// Outputs per step of the row kernels (registers of partial sums). Each
+/// output's terms are a chain of dependent additions, so the lanes are what
+/// keeps the adders busy: 32 lanes are eight four-wide chains, enough to
+/// cover the addition's latency on both ports; 8 lanes left the kernels
+/// latency bound (one pass over the rows took 1.2-1.4x as long). The lane
+/// count does not change any output's bits: each is summed in the same
+/// order whatever it is.
+const LANES: usize = 32;
 
 /// `dst[i] += sum_d c[d] src[i + d]` (`src.len() = dst.len() + c.len() - 1`),
-/// the terms added in `d` order. Eight outputs at a time are summed in
-/// registers; fixed stencil sizes are unrolled.
-fn stencil_add(c: &[f64], src: &[f64], dst: &mut [f64]) {
+/// the terms added in `d` order (`ADD`; else `dst[i] = 0 + ...`, the same
+/// bits as adding onto zeros, without reading `dst`). Eight outputs at a
+/// time are summed in registers; fixed stencil sizes are unrolled.
+fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
     #[inline(always)]
-    fn fixed<const N: usize>(c: &[f64], src: &[f64], dst: &mut [f64]) {
+    fn fixed<const N: usize, const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
         let c: [f64; N] = c.try_into().expect("stencil size");
         let len = dst.len();
         let full = len / LANES * LANES;
         for i in (0..full).step_by(LANES) {
             let o: &mut [f64; LANES] = (&mut dst[i..i + LANES]).try_into().unwrap();
-            let mut s = *o;
+            let mut s = if ADD { *o } else { [0.0; LANES] };
             for (d, &cd) in c.iter().enumerate() {
                 let v: &[f64; LANES] = src[i + d..i + d + LANES].try_into().unwrap();
                 for j in 0..LANES {
@@ -250,7 +272,7 @@ fn stencil_add(c: &[f64], src: &[f64], dst: &mut [f64]) {
             *o = s;
         }
         for i in full..len {
-            let mut s = dst[i];
+            let mut s = if ADD { dst[i] } else { 0.0 };
             for (d, &cd) in c.iter().enumerate() {
                 s += cd * src[i + d];
             }
@@ -259,18 +281,18 @@ fn stencil_add(c: &[f64], src: &[f64], dst: &mut [f64]) {
     }
     debug_assert_eq!(src.len(), dst.len() + c.len() - 1);
     match c.len() {
-        1 => fixed::<1>(c, src, dst),
-        3 => fixed::<3>(c, src, dst),
-        5 => fixed::<5>(c, src, dst),
-        7 => fixed::<7>(c, src, dst),
-        9 => fixed::<9>(c, src, dst),
-        11 => fixed::<11>(c, src, dst),
-        13 => fixed::<13>(c, src, dst),
-        15 => fixed::<15>(c, src, dst),
-        17 => fixed::<17>(c, src, dst),
+        1 => fixed::<1, ADD>(c, src, dst),
+        3 => fixed::<3, ADD>(c, src, dst),
+        5 => fixed::<5, ADD>(c, src, dst),
+        7 => fixed::<7, ADD>(c, src, dst),
+        9 => fixed::<9, ADD>(c, src, dst),
+        11 => fixed::<11, ADD>(c, src, dst),
+        13 => fixed::<13, ADD>(c, src, dst),
+        15 => fixed::<15, ADD>(c, src, dst),
+        17 => fixed::<17, ADD>(c, src, dst),
         _ => {
             for (i, o) in dst.iter_mut().enumerate() {
-                let mut s = *o;
+                let mut s = if ADD { *o } else { 0.0 };
                 for (d, &cd) in c.iter().enumerate() {
                     s += cd * src[i + d];
                 }
@@ -358,6 +380,30 @@ impl Separable {
         tmp: &mut [f64],
         out: &mut [f64],
     ) {
+        self.apply_row::<true>(p, row, tmp, out);
+    }
+
+    /// Row `p` of `(Mx ⊗ My) src` written to `out`: the same bits as
+    /// zeroing `out` and [`Self::mul_add_row`], without reading `out`.
+    #[inline]
+    pub fn mul_row<'s>(
+        &self,
+        p: usize,
+        row: impl Fn(usize) -> &'s [f64],
+        tmp: &mut [f64],
+        out: &mut [f64],
+    ) {
+        self.apply_row::<false>(p, row, tmp, out);
+    }
+
+    #[inline(always)]
+    fn apply_row<'s, const ADD: bool>(
+        &self,
+        p: usize,
+        row: impl Fn(usize) -> &'s [f64],
+        tmp: &mut [f64],
+        out: &mut [f64],
+    ) {
         let my = &self.y;
         let h = my.n;
         let hy = my.half as isize;
@@ -386,7 +432,7 @@ impl Separable {
             count += 1;
         }
         flush(&weights[..count], &rows[..count], tmp, started);
-        self.x.mul_add_vec(tmp, out);
+        self.x.apply_vec::<ADD>(tmp, out);
     }
 
     /// The rows `p - half ..= p + half` (clipped to the image) that output
@@ -541,6 +587,14 @@ mod tests {
             for (a, b) in fast.iter().zip(&slow) {
                 assert_eq!(a.to_bits(), b.to_bits(), "n {n} half {half}");
             }
+            // The writing form: the bits of adding onto zeros, whatever
+            // the output held (NaN would spread if it were read).
+            let (mut set, mut zero_add) = (vec![f64::NAN; n], vec![0.0; n]);
+            m.mul_vec(&v, &mut set);
+            m.mul_add_vec(&v, &mut zero_add);
+            for (a, b) in set.iter().zip(&zero_add) {
+                assert_eq!(a.to_bits(), b.to_bits(), "n {n} half {half}");
+            }
         }
     }
 
@@ -548,7 +602,8 @@ mod tests {
     /// (`MAX_ROWS`) against the dense Kronecker product.
     #[test]
     fn wide_separable_matches_dense() {
-        let (w, h) = (29, 41);
+        // Two full groups of lanes and a tail along x.
+        let (w, h) = (2 * LANES + 11, 41);
         let mx = toeplitz_with_borders(w, &[0.5, -0.25, 1.0, 0.75, 0.125]);
         let wy: Vec<f64> = (0..23).map(|j| 1.0 / (1.0 + j as f64)).collect();
         let my = toeplitz_with_borders(h, &wy);
@@ -559,6 +614,15 @@ mod tests {
         };
         let src: Vec<f64> = (0..w * h).map(|i| ((i * 7) % 13) as f64 - 6.0).collect();
         let out = s.apply(&src);
+        // Row by row, the writing form gives the same bits.
+        let mut tmp = vec![0.0; w];
+        for p in 0..h {
+            let mut row = vec![f64::NAN; w];
+            s.mul_row(p, |q| &src[q * w..][..w], &mut tmp, &mut row);
+            for (a, b) in row.iter().zip(&out[p * w..][..w]) {
+                assert_eq!(a.to_bits(), b.to_bits(), "row {p}");
+            }
+        }
         for j in 0..h {
             for i in 0..w {
                 let mut want = 0.0;

@@ -311,8 +311,8 @@ impl<'a> FusedStep<'a> {
                     // The front rows of the band and its halo.
                     for p in f0..f1 {
                         let acc = &mut s.acc;
-                        acc.iter_mut().for_each(|v| *v = 0.0);
-                        for l in 0..free {
+                        op.h[0][1].mul_row(p, |q| y_row(0, q), &mut s.tmp, acc);
+                        for l in 1..free {
                             op.h[0][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
                         }
                         let fr = &mut s.front[(p - f0) * w..][..w];
@@ -334,8 +334,7 @@ impl<'a> FusedStep<'a> {
                     for p in j0..j1 {
                         for k in 1..nl {
                             let acc = &mut s.acc;
-                            acc.iter_mut().for_each(|v| *v = 0.0);
-                            op.h[k][0].mul_add_row(
+                            op.h[k][0].mul_row(
                                 p,
                                 |q| &front_band[(q - f0) * w..][..w],
                                 &mut s.tmp,

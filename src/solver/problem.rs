@@ -181,9 +181,16 @@ impl<'a> Evaluator<'a> {
                 || (vec![0.0; w], vec![0.0; w]),
                 |(tmp, ha), (p, (f, g))| {
                     // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
-                    ha.iter_mut().for_each(|v| *v = 0.0);
+                    if rear.is_empty() {
+                        ha.fill(0.0);
+                    }
                     for (l, a) in rear.iter().enumerate() {
-                        op.h[0][l + 1].mul_add_row(p, |q| &a[q * w..][..w], tmp, ha);
+                        let src = |q: usize| &a[q * w..][..w];
+                        if l == 0 {
+                            op.h[0][1].mul_row(p, src, tmp, ha);
+                        } else {
+                            op.h[0][l + 1].mul_add_row(p, src, tmp, ha);
+                        }
                     }
                     let t = &target[p * w..][..w];
                     for ((fv, hv), &tv) in f.iter_mut().zip(ha.iter_mut()).zip(t) {
@@ -206,8 +213,7 @@ impl<'a> Evaluator<'a> {
                 .map_init(
                     || (vec![0.0; w], vec![0.0; w]),
                     |(tmp, ha), (p, g)| {
-                        ha.iter_mut().for_each(|v| *v = 0.0);
-                        op.h[k][0].mul_add_row(p, |q| &front[q * w..][..w], tmp, ha);
+                        op.h[k][0].mul_row(p, |q| &front[q * w..][..w], tmp, ha);
                         for (l, a) in rear.iter().enumerate() {
                             op.h[k][l + 1].mul_add_row(p, |q| &a[q * w..][..w], tmp, ha);
                         }
