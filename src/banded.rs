@@ -244,10 +244,10 @@ impl Banded {
 /// Outputs per step of the row kernels (registers of partial sums). Each
 /// output's terms are a chain of dependent additions, so the lanes are what
 /// keeps the adders busy: 32 lanes are eight four-wide chains, enough to
-/// cover the addition's latency on both ports; 8 lanes left the kernels
-/// latency bound (one pass over the rows took 1.2-1.4x as long). The lane
-/// count does not change any output's bits: each is summed in the same
-/// order whatever it is.
+/// cover the addition's latency on both ports; 8 lanes leave the kernels
+/// latency bound (an iteration takes 1.15-1.4x as long,
+/// `docs/performance.md`). The lane count does not change any output's
+/// bits: each is summed in the same order whatever it is.
 const LANES: usize = 32;
 
 /// `dst[i] += sum_d c[d] src[i + d]` (`src.len() = dst.len() + c.len() - 1`),
