@@ -101,6 +101,10 @@ pub struct FusedStep<'a> {
     /// Multiplies every step (1: the metric's; see
     /// [`super::tomographic::SolverParams::step_gain`]).
     pub(crate) step_gain: f64,
+    /// One set of scratch rows per thread of the pool, reused by every
+    /// band and sweep: fresh ones per band cost a zero-filled front (about
+    /// 8 bytes per pixel of extra stores) and the y rows' allocations.
+    scratch: Vec<std::sync::Mutex<Scratch>>,
 }
 
 /// The diagonal metric of the FISTA step: for rear layer `k` (`0` is the
@@ -179,6 +183,7 @@ impl Metric {
 }
 
 /// Per-band scratch rows.
+#[derive(Default)]
 struct Scratch {
     tmp: Vec<f64>,
     acc: Vec<f64>,
@@ -201,6 +206,9 @@ impl<'a> FusedStep<'a> {
             front: vec![0.0; problem.target.len()],
             metric: Metric::with_diagonal(problem.op, &problem.diagonal),
             step_gain: 1.0,
+            scratch: (0..rayon::current_num_threads())
+                .map(|_| Default::default())
+                .collect(),
         }
     }
 
@@ -252,6 +260,7 @@ impl<'a> FusedStep<'a> {
         let free = nl - 1;
         let (target, b, bounds) = (self.target, self.b, self.bounds);
         let metric = &self.metric;
+        let scratch = &self.scratch;
         let diagonal = self.diagonal;
         let step_gain = self.step_gain;
         let band_px = BAND_ROWS * w;
@@ -279,14 +288,21 @@ impl<'a> FusedStep<'a> {
             .into_par_iter()
             .zip(self.front.par_chunks_mut(band_px))
             .enumerate()
-            .map_init(
-                || Scratch {
-                    tmp: vec![0.0; w],
-                    acc: vec![0.0; w],
-                    front: Vec::new(),
-                    y: vec![Vec::new(); free],
-                },
-                |s, (band, (mut new_rows, front_out))| {
+            .map(|(band, (mut new_rows, front_out))| {
+                    // This thread's scratch rows, kept from band to band and
+                    // from sweep to sweep (every value is written before it
+                    // is read, so what they held does not matter).
+                    let mut own = None;
+                    let mut guard = rayon::current_thread_index()
+                        .and_then(|i| scratch.get(i))
+                        .and_then(|m| m.try_lock().ok());
+                    let s: &mut Scratch = match guard.as_deref_mut() {
+                        Some(s) => s,
+                        None => own.insert(Scratch::default()),
+                    };
+                    s.tmp.resize(w, 0.0);
+                    s.acc.resize(w, 0.0);
+                    s.y.resize(free, Vec::new());
                     let j0 = band * BAND_ROWS;
                     let j1 = (j0 + BAND_ROWS).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
@@ -323,7 +339,7 @@ impl<'a> FusedStep<'a> {
                         if (j0..j1).contains(&p) {
                             // (H a)_0 = V a_0 + r; J's front term.
                             let b0 = &b[0][p * w..][..w];
-                            quad += lane_sum(w, |i| fr[i] * (acc[i] + nv * fr[i] - 2.0 * b0[i]));
+                            quad += front_quad(fr, acc, b0, nv);
                             front_out[(p - j0) * w..][..w].copy_from_slice(fr);
                         }
                     }
@@ -366,8 +382,7 @@ impl<'a> FusedStep<'a> {
                         }
                     }
                     [quad, measure, uphill, gap, optimality]
-                },
-            )
+                })
             .collect();
         let np = target.len() as f64;
         let (mut quad, mut measure, mut uphill, mut gap) = (0.0, 0.0f64, 0.0, 0.0);
@@ -396,20 +411,36 @@ impl<'a> FusedStep<'a> {
 /// the row length.
 const LANES: usize = 8;
 
-/// `sum_i f(i)` over `0..n`, in [`LANES`] partial sums added in order.
+/// The front row's term of `J`, `sum_i f_i ((H a)_i - 2 b_i)` with
+/// `(H a)_0 = r + V f` (`r` the rear layers' sum `acc`): in [`LANES`]
+/// partial sums (pixel `i` into lane `i % LANES`, the tail into lanes
+/// `0..`), added in order. Whole groups come from fixed-size arrays, so
+/// that the loop needs no bounds checks and vectorises.
 #[inline(always)]
-fn lane_sum(n: usize, f: impl Fn(usize) -> f64) -> f64 {
-    let mut acc = [0.0; LANES];
+fn front_quad(f: &[f64], acc: &[f64], b: &[f64], nv: f64) -> f64 {
+    let n = f.len();
+    let (acc, b) = (&acc[..n], &b[..n]);
+    let term = |f: f64, r: f64, b: f64| f * (r + nv * f - 2.0 * b);
+    let mut lanes = [0.0; LANES];
     let full = n / LANES * LANES;
-    for i in (0..full).step_by(LANES) {
-        for (j, a) in acc.iter_mut().enumerate() {
-            *a += f(i + j);
+    for ((fg, rg), bg) in f[..full]
+        .chunks_exact(LANES)
+        .zip(acc[..full].chunks_exact(LANES))
+        .zip(b[..full].chunks_exact(LANES))
+    {
+        let (fg, rg, bg): (&[f64; LANES], &[f64; LANES], &[f64; LANES]) = (
+            fg.try_into().unwrap(),
+            rg.try_into().unwrap(),
+            bg.try_into().unwrap(),
+        );
+        for j in 0..LANES {
+            lanes[j] += term(fg[j], rg[j], bg[j]);
         }
     }
     for (j, i) in (full..n).enumerate() {
-        acc[j] += f(i);
+        lanes[j] += term(f[i], acc[i], b[i]);
     }
-    acc.iter().sum()
+    lanes.iter().sum()
 }
 
 /// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
