@@ -156,7 +156,9 @@ impl Banded {
 
     /// `dst = M v`, each output `0` plus the terms of [`Self::mul_add_vec`]
     /// in the same order (the same bits as zeroing `dst` and adding),
-    /// without reading `dst`.
+    /// without reading `dst` (tests; the solver writes whole rows with
+    /// [`Separable::mul_row`]).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn mul_vec(&self, v: &[f64], dst: &mut [f64]) {
         self.apply_vec::<false>(v, dst);
     }

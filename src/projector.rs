@@ -215,7 +215,9 @@ impl NormalOperator {
         out
     }
 
-    /// `P^T y` for the same image `y` in every view: `sum_v S_kv^T y`.
+    /// `P^T y` for the same image `y` in every view: `sum_v S_kv^T y`
+    /// (the solver forms `b = P^T A*` through `H_k0` instead; tests).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn adjoint_of_constant(&self, y: &[f64]) -> Vec<Vec<f64>> {
         self.fsum_t.iter().map(|f| f.apply(y)).collect()
     }

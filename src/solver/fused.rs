@@ -86,8 +86,10 @@ pub struct StepOutcome {
 pub struct FusedStep<'a> {
     op: &'a NormalOperator,
     target: &'a [f64],
-    /// `P^T A*` per layer.
-    b: &'a [Vec<f64>],
+    /// Per plane, `b` beyond `P^T A*` ([`Problem::extra`]).
+    extra: &'a [Option<Vec<f64>>],
+    /// One row of zeros: `extra` of the planes without a term.
+    zeros: Vec<f64>,
     bounds: &'a [Bounds],
     /// `V sum A*^2`.
     c: f64,
@@ -199,7 +201,8 @@ impl<'a> FusedStep<'a> {
         Self {
             op: problem.op,
             target: problem.target,
-            b: &problem.b,
+            extra: &problem.extra,
+            zeros: vec![0.0; problem.op.geometry.width],
             bounds: problem.bounds,
             c: problem.c,
             diagonal: &problem.diagonal,
@@ -258,7 +261,8 @@ impl<'a> FusedStep<'a> {
         let nl = g.num_layers();
         let nv = g.num_views() as f64;
         let free = nl - 1;
-        let (target, b, bounds) = (self.target, self.b, self.bounds);
+        let (target, extra, bounds) = (self.target, self.extra, self.bounds);
+        let zeros = &self.zeros;
         let metric = &self.metric;
         let scratch = &self.scratch;
         let diagonal = self.diagonal;
@@ -331,16 +335,25 @@ impl<'a> FusedStep<'a> {
                         for l in 1..free {
                             op.h[0][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
                         }
-                        let fr = &mut s.front[(p - f0) * w..][..w];
+                        // The rear rows read the front's residual a_0 - A*
+                        // ([`Problem`]: H_k0 (a_0 - A*) = (H a)_k's front
+                        // part less H_k0 A* = b_k).
+                        let res = &mut s.front[(p - f0) * w..][..w];
                         let t = &target[p * w..][..w];
-                        for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
-                            *f = bounds[0].clamp(tv - r / nv);
-                        }
                         if (j0..j1).contains(&p) {
-                            // (H a)_0 = V a_0 + r; J's front term.
-                            let b0 = &b[0][p * w..][..w];
-                            quad += front_quad(fr, acc, b0, nv);
-                            front_out[(p - j0) * w..][..w].copy_from_slice(fr);
+                            let fr = &mut front_out[(p - j0) * w..][..w];
+                            for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
+                                *f = bounds[0].clamp(tv - r / nv);
+                            }
+                            // J's front term, with the rear planes' A* . r.
+                            quad += front_quad(fr, acc, t, nv);
+                            for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
+                                *e = f - tv;
+                            }
+                        } else {
+                            for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
+                                *e = bounds[0].clamp(tv - r / nv) - tv;
+                            }
                         }
                     }
                     // The rear rows: H a, gradient, J's terms, the step.
@@ -366,13 +379,14 @@ impl<'a> FusedStep<'a> {
                                 }
                             }
                             let row = p * w..(p + 1) * w;
-                            let (bk, yk, xo) =
-                                (&b[k][row.clone()], y_row(k - 1, p), &x[k - 1][row.clone()]);
+                            // b_k beyond H_k0 A* (a temporal term's), if any.
+                            let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
+                            let (yk, xo) = (y_row(k - 1, p), &x[k - 1][row.clone()]);
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row]);
                             let st = metric.row(k - 1, p);
                             let r = rear_step::<CERT>(
-                                acc, bk, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                                acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
                             );
                             quad += r[0];
                             measure = measure.max(r[1]);
@@ -411,34 +425,34 @@ impl<'a> FusedStep<'a> {
 /// the row length.
 const LANES: usize = 8;
 
-/// The front row's term of `J`, `sum_i f_i ((H a)_i - 2 b_i)` with
-/// `(H a)_0 = r + V f` (`r` the rear layers' sum `acc`): in [`LANES`]
-/// partial sums (pixel `i` into lane `i % LANES`, the tail into lanes
-/// `0..`), added in order. Whole groups come from fixed-size arrays, so
-/// that the loop needs no bounds checks and vectorises.
+/// The front row's share of `J` ([`super::problem::front_term`] of each
+/// pixel's front value, rear sum `acc` and target), in [`LANES`] partial
+/// sums (pixel `i` into lane `i % LANES`, the tail into lanes `0..`),
+/// added in order. Whole groups come from fixed-size arrays, so that the
+/// loop needs no bounds checks and vectorises.
 #[inline(always)]
-fn front_quad(f: &[f64], acc: &[f64], b: &[f64], nv: f64) -> f64 {
+fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
+    use super::problem::front_term;
     let n = f.len();
-    let (acc, b) = (&acc[..n], &b[..n]);
-    let term = |f: f64, r: f64, b: f64| f * (r + nv * f - 2.0 * b);
+    let (acc, t) = (&acc[..n], &t[..n]);
     let mut lanes = [0.0; LANES];
     let full = n / LANES * LANES;
-    for ((fg, rg), bg) in f[..full]
+    for ((fg, rg), tg) in f[..full]
         .chunks_exact(LANES)
         .zip(acc[..full].chunks_exact(LANES))
-        .zip(b[..full].chunks_exact(LANES))
+        .zip(t[..full].chunks_exact(LANES))
     {
-        let (fg, rg, bg): (&[f64; LANES], &[f64; LANES], &[f64; LANES]) = (
+        let (fg, rg, tg): (&[f64; LANES], &[f64; LANES], &[f64; LANES]) = (
             fg.try_into().unwrap(),
             rg.try_into().unwrap(),
-            bg.try_into().unwrap(),
+            tg.try_into().unwrap(),
         );
         for j in 0..LANES {
-            lanes[j] += term(fg[j], rg[j], bg[j]);
+            lanes[j] += front_term(fg[j], rg[j], tg[j], nv);
         }
     }
     for (j, i) in (full..n).enumerate() {
-        lanes[j] += term(f[i], acc[i], b[i]);
+        lanes[j] += front_term(f[i], acc[i], t[i], nv);
     }
     lanes.iter().sum()
 }

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 pub(crate) struct Evaluator<'a> {
     op: &'a NormalOperator,
     target: &'a [f64],
-    b: &'a [Vec<f64>],
+    extra: &'a [Option<Vec<f64>>],
     bounds: &'a [Bounds],
     c: f64,
     diagonal: &'a [f64],
@@ -68,20 +68,29 @@ impl Prior {
 }
 
 /// What every evaluation of one stacked problem shares: the operator, the
-/// target and the bounds, and what follows from them once, `b = P^T A*`
-/// (one image per plane) and `c = V sum A*^2`.
+/// target and the bounds, and `c = V sum A*^2`.
+///
+/// The linear term `b = P^T A*` is not stored. The front layer is
+/// unshifted (`S_0v = I`), so `b_0 = V A*` and `b_k = sum_v S_kv^T A* =
+/// H_k0 A*`: a rear row's `(H a - b)_k` is `H_k0 (a_0 - A*) + sum_l H_kl
+/// a_l`, one block on the front's residual, and `sum_k a_k . b_k =
+/// A* . sum_k H_0k a_k` is formed in the front pass. That saves reading
+/// `b` in every iteration.
 ///
 /// A [`Prior`] is folded in as a quadratic of the same form: plane `k`'s
 /// diagonal block of `H` gains `V W I` ([`Problem::diagonal`]), `b_k`
-/// gains `V W a'_k` and `c` gains `V W sum a'^2`, so that
-/// `(a.Ha - 2 a.b + c) / (V P)` is `J` plus the term and the per-pixel gradient
-/// `2/V (Ha - b)` gains `2 W (a - a')`. The front layer is not in the
-/// term, so its closed-form elimination is unchanged.
+/// gains `V W a'_k` (held in [`Problem::extra`]) and `c` gains
+/// `V W sum a'^2`, so that `(a.Ha - 2 a.b + c) / (V P)` is `J` plus the
+/// term and the per-pixel gradient `2/V (Ha - b)` gains `2 W (a - a')`.
+/// The front layer is not in the term, so its closed-form elimination is
+/// unchanged.
 pub(crate) struct Problem<'a> {
     pub(crate) op: &'a NormalOperator,
     pub(crate) target: &'a [f64],
     pub(crate) bounds: &'a [Bounds],
-    pub(crate) b: Vec<Vec<f64>>,
+    /// Per plane (front 0): what `b` holds beyond `P^T A*`, a temporal
+    /// term's `V W a'` (`None`: nothing).
+    pub(crate) extra: Vec<Option<Vec<f64>>>,
     pub(crate) c: f64,
     /// Per plane (front 0): the extra diagonal `V W` of its block of `H`.
     pub(crate) diagonal: Vec<f64>,
@@ -102,7 +111,7 @@ impl<'a> Problem<'a> {
     ) -> Self {
         let nv = op.geometry.num_views() as f64;
         let nl = op.geometry.num_layers();
-        let mut b = op.adjoint_of_constant(target);
+        let mut extra = vec![None; nl];
         let mut c = target.iter().map(|t| t * t).sum::<f64>() * nv;
         let mut diagonal = vec![0.0; nl];
         if let Some(prior) = prior {
@@ -111,10 +120,7 @@ impl<'a> Problem<'a> {
                 assert_eq!(prev.len(), target.len(), "prior plane size");
                 let d = prior.diagonal(k, nv);
                 diagonal[k + 1] = d;
-                b[k + 1]
-                    .par_iter_mut()
-                    .zip(prev.par_iter())
-                    .for_each(|(bv, &pv)| *bv += d * pv);
+                extra[k + 1] = Some(prev.par_iter().map(|&pv| d * pv).collect());
                 c += d * prev.iter().map(|v| v * v).sum::<f64>();
             }
         }
@@ -122,7 +128,7 @@ impl<'a> Problem<'a> {
             op,
             target,
             bounds,
-            b,
+            extra,
             c,
             diagonal,
         }
@@ -136,7 +142,7 @@ impl<'a> Evaluator<'a> {
         Self {
             op: problem.op,
             target: problem.target,
-            b: &problem.b,
+            extra: &problem.extra,
             bounds: problem.bounds,
             c: problem.c,
             diagonal: &problem.diagonal,
@@ -161,59 +167,62 @@ impl<'a> Evaluator<'a> {
         let w = op.geometry.width;
         let np = self.target.len();
         let b0 = self.bounds[0];
-        let (target, b, c, diagonal) = (self.target, self.b, self.c, self.diagonal);
-        // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b).
-        let row_terms = |a: &[f64], ha: &[f64], b: &[f64], g: &mut [f64]| -> f64 {
-            let mut quad = 0.0;
-            for (((&a, &h), &b), g) in a.iter().zip(ha).zip(b).zip(g.iter_mut()) {
-                quad += a * (h - 2.0 * b);
-                *g = 2.0 / nv * (h - b);
-            }
-            quad
-        };
+        let (target, extra, c, diagonal) = (self.target, self.extra, self.c, self.diagonal);
+        // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b), with
+        // b = P^T A* + e ([`Problem`]): the front's terms and A* . r here,
+        // the rear planes' `(Ha)_k - H_k0 A*` and `e_k` below.
         let (front, grad) = (&mut self.front, &mut self.grad);
         let (grad0, grad_rear) = grad.split_at_mut(1);
+        let mut residual = vec![0.0; np];
         let mut quad_rows: Vec<f64> = front
             .par_chunks_mut(w)
             .zip(grad0[0].par_chunks_mut(w))
+            .zip(residual.par_chunks_mut(w))
             .enumerate()
             .map_init(
                 || (vec![0.0; w], vec![0.0; w]),
-                |(tmp, ha), (p, (f, g))| {
-                    // sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
+                |(tmp, r), (p, ((f, g), res))| {
+                    // r = sum_{l>=1} F_l a_l = sum_{l>=1} H_0l a_l  (S_0v = I).
                     if rear.is_empty() {
-                        ha.fill(0.0);
+                        r.fill(0.0);
                     }
                     for (l, a) in rear.iter().enumerate() {
                         let src = |q: usize| &a[q * w..][..w];
                         if l == 0 {
-                            op.h[0][1].mul_row(p, src, tmp, ha);
+                            op.h[0][1].mul_row(p, src, tmp, r);
                         } else {
-                            op.h[0][l + 1].mul_add_row(p, src, tmp, ha);
+                            op.h[0][l + 1].mul_add_row(p, src, tmp, r);
                         }
                     }
                     let t = &target[p * w..][..w];
-                    for ((fv, hv), &tv) in f.iter_mut().zip(ha.iter_mut()).zip(t) {
-                        *fv = b0.clamp(tv - *hv / nv);
-                        // (H a)_0 = V a_0 + r.
-                        *hv += nv * *fv;
+                    let mut quad = 0.0;
+                    for ((((fv, &rv), &tv), gv), e) in
+                        f.iter_mut().zip(r.iter()).zip(t).zip(g.iter_mut()).zip(res)
+                    {
+                        *fv = b0.clamp(tv - rv / nv);
+                        quad += front_term(*fv, rv, tv, nv);
+                        // (H a - b)_0 = V a_0 + r - V A*.
+                        *gv = 2.0 / nv * (rv + nv * *fv - nv * tv);
+                        *e = *fv - tv;
                     }
-                    row_terms(f, ha, &b[0][p * w..][..w], g)
+                    quad
                 },
             )
             .collect();
-        let front: &[f64] = front;
+        let residual: &[f64] = &residual;
         for (k1, gk) in grad_rear.iter_mut().enumerate() {
             let k = k1 + 1;
             let d = diagonal[k];
             let a_k = &rear[k - 1];
+            let e_k = extra[k].as_deref();
             let rows: Vec<f64> = gk
                 .par_chunks_mut(w)
                 .enumerate()
                 .map_init(
                     || (vec![0.0; w], vec![0.0; w]),
                     |(tmp, ha), (p, g)| {
-                        op.h[k][0].mul_row(p, |q| &front[q * w..][..w], tmp, ha);
+                        // (H a)_k - H_k0 A* = H_k0 (a_0 - A*) + sum_l H_kl a_l.
+                        op.h[k][0].mul_row(p, |q| &residual[q * w..][..w], tmp, ha);
                         for (l, a) in rear.iter().enumerate() {
                             op.h[k][l + 1].mul_add_row(p, |q| &a[q * w..][..w], tmp, ha);
                         }
@@ -223,7 +232,14 @@ impl<'a> Evaluator<'a> {
                                 *o += d * av;
                             }
                         }
-                        row_terms(a, ha, &b[k][p * w..][..w], g)
+                        let mut quad = 0.0;
+                        let e_row = e_k.map(|e| &e[p * w..][..w]);
+                        for (i, ((&av, &h), gv)) in a.iter().zip(ha.iter()).zip(g).enumerate() {
+                            let e = e_row.map_or(0.0, |e| e[i]);
+                            quad += av * (h - 2.0 * e);
+                            *gv = 2.0 / nv * (h - e);
+                        }
+                        quad
                     },
                 )
                 .collect();
@@ -234,6 +250,15 @@ impl<'a> Evaluator<'a> {
         let quad: f64 = quad_rows.iter().sum();
         ((quad + c) / (nv * np as f64)).max(0.0)
     }
+}
+
+/// A front pixel's share of `a.Ha - 2 a.b`, with the rear planes' `A* . r`
+/// (their `b` part, [`Problem`]): `f (r + V f - 2 V A*) - A* r` for front
+/// value `f`, rear sum `r` and target `A*`. The fused sweep and the
+/// evaluator both use it.
+#[inline(always)]
+pub(crate) fn front_term(f: f64, r: f64, t: f64, nv: f64) -> f64 {
+    f * (r + nv * f - 2.0 * (nv * t)) - t * r
 }
 
 /// Objective `J`, optimality measure (infinity norm of the projected
