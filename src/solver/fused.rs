@@ -457,8 +457,10 @@ fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
     lanes.iter().sum()
 }
 
-/// One row of a rear layer: `J`'s term `y (Ha - 2 b)`, the step
-/// `x_new = clamp(y - gain step_p 2/V (Ha - b))` (held pixels: `y`), and
+/// One row of a rear layer, `ha` holding `(Ha)_k - H_k0 A*` and `b` the
+/// rest of `b_k` (a temporal term's, else zeros; [`Problem`]): `J`'s term
+/// `y (ha - 2 b)` (the front pass adds `A* . r`), the step
+/// `x_new = clamp(y - gain step_p 2/V (ha - b))` (held pixels: `y`), and
 /// the row's `max |y - x_new| / step_p` and
 /// `sum (y - x_new) / step_p (x_new - x_old)` (the caller divides both by
 /// the gain), gap terms and `max |y - clamp(y - grad)|` (free pixels).

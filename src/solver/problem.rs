@@ -155,9 +155,10 @@ impl<'a> Evaluator<'a> {
     ///
     /// Two passes over the rows, each row finished while it is in cache:
     /// the first forms `r = sum_{l>=1} H_0l a_l`, the front
-    /// `clamp_0(A* - r / V)`, `(H a)_0 = V a_0 + r` and plane 0's terms;
-    /// the second (which reads the front rows around each row) forms
-    /// `(H a)_k` for the planes behind and their terms. Each value is the
+    /// `clamp_0(A* - r / V)`, plane 0's terms with the rear planes' `A* . r`
+    /// ([`front_term`]) and the residual `a_0 - A*`; the second (which reads
+    /// the residual rows around each row) forms `(H a)_k - H_k0 A*` for the
+    /// planes behind and their terms. Each value is the
     /// same sequence of operations as the image-by-image products
     /// (`Separable::mul_add` is its rows), and `J`'s partial sums are
     /// per row, added in row order, so nothing depends on the threads.
