@@ -284,7 +284,7 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
 
 /// The machine's limits, measured on every core rayon uses, beside what
 /// one iteration of the fused sweep asks of them (3 layers, 7x7 views,
-/// `paper-hdr-3`, 1024x512: about 160 multiply-adds and 90 bytes of
+/// `paper-hdr-3`, 1024x512: about 160 multiply-adds and 66 bytes of
 /// memory traffic per pixel; `docs/performance.md`, "Roofline").
 ///
 /// - Bandwidth: STREAM's triad `a = b + s c` and a read-only sum over
@@ -387,7 +387,7 @@ fn roofline(exe: &Path) {
             })
     };
     let (ns_px, fastest_px) = ns_per_px(None);
-    let (bytes_px, flops_px) = (90.0, 320.0);
+    let (bytes_px, flops_px) = (66.0, 320.0);
     let sweep_gb_s = bytes_px / ns_px;
     let sweep_gflop_s = flops_px / ns_px;
     println!("| quantity | measured | the sweep (3 layers, 1024x512) | share |");
