@@ -30,8 +30,11 @@ pub fn tiled_job_bytes_per_pixel(layers: usize) -> u64 {
     (4 * layers + 32) as u64
 }
 
-/// Bytes the tomographic solver's state takes per solved pixel (iterates,
-/// momentum, gradients, `H a`, `P^T A*` for every plane).
+/// Bytes the tomographic solver's state takes per solved pixel: a bound
+/// that also covers L-BFGS's and the evaluator's planes (iterates,
+/// momentum, gradients, `H a`, per plane). FISTA's fused sweep, which
+/// forms `b = P^T A*` on the fly, holds less (3840x2160, 3 layers: 682 MiB
+/// peak for the whole job, against this plan's 1.24 GiB for the solve).
 pub fn solver_bytes_per_pixel(layers: usize) -> u64 {
     (40 * layers + 40) as u64
 }
