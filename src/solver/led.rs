@@ -933,6 +933,15 @@ mod tests {
         (d, field, op, target)
     }
 
+    /// [`setup`] without a power cap, with the planes' bounds of the joint
+    /// problem and the LED variables' scale.
+    fn joint_setup() -> (Display, LedField, NormalOperator, Vec<f64>, Vec<Bounds>, f64) {
+        let (d, field, op, target) = setup(None);
+        let pb = plane_bounds(&Bounds::of_display(&d));
+        let sigma = level_scale(target.len(), field.num_leds());
+        (d, field, op, target, pb, sigma)
+    }
+
     /// The four-lane logarithm against `f64::ln`: within 2 ulp over the
     /// backlight's range and beyond (1e-9 to 1e3 of the reference), the
     /// same bits wherever a slice is cut, and `f64::ln`'s answer for zero,
@@ -981,12 +990,9 @@ mod tests {
     /// `sigma` is off by orders of magnitude.
     #[test]
     fn led_curvature_matches_its_definition() {
-        let (d, field, op, target) = setup(None);
-        let pb = plane_bounds(&Bounds::of_display(&d));
+        let (d, field, op, target, pb, sigma) = joint_setup();
         let problem = Problem::new(&op, &target, &pb);
-        let np = target.len();
-        let n = field.num_leds();
-        let sigma = level_scale(np, n);
+        let (np, n) = (target.len(), field.num_leds());
         let mut obj = Joint::new(
                 &field,
                 d.backlight_cd_m2,
@@ -1039,12 +1045,8 @@ mod tests {
     /// digits left to lower (it equals the plain solve's to 5e-15).
     #[test]
     fn led_curvature_leaves_the_optimum_unchanged() {
-        let (d, field, op, target) = setup(None);
-        let pb = plane_bounds(&Bounds::of_display(&d));
+        let (d, field, op, target, pb, sigma) = joint_setup();
         let problem = Problem::new(&op, &target, &pb);
-        let np = target.len();
-        let n = field.num_leds();
-        let sigma = level_scale(np, n);
         let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
         let start: Vec<f64> = h_led.levels.iter().map(|u| sigma * u.ln()).collect();
         let mut results = Vec::new();
@@ -1077,12 +1079,9 @@ mod tests {
     /// then in `J` too: `W / LEDs sum (v - v')^2` by its definition).
     #[test]
     fn led_gradient_matches_finite_differences() {
-        let (d, field, op, target) = setup(None);
-        let pb = plane_bounds(&Bounds::of_display(&d));
+        let (d, field, op, target, pb, sigma) = joint_setup();
         let problem = Problem::new(&op, &target, &pb);
-        let np = target.len();
         let n = field.num_leds();
-        let sigma = level_scale(np, n);
         let prev: Vec<f64> = (0..n).map(|i| -0.1 - 0.02 * (i % 7) as f64).collect();
         let x: Vec<f64> = (0..n)
             .map(|i| sigma * (0.05 + 0.9 * ((i * 37 % 11) as f64 / 10.0)).ln())

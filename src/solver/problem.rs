@@ -19,6 +19,9 @@ pub(crate) struct Evaluator<'a> {
     diagonal: &'a [f64],
     /// Eliminated front layer at the last evaluated point.
     pub(crate) front: Vec<f64>,
+    /// `front - A*` at the last evaluated point: the rows the rear planes'
+    /// `H_k0` reads ([`Problem`]).
+    residual: Vec<f64>,
     /// Per-pixel gradient `2/V (H a - b)` per layer at the last point.
     pub(crate) grad: Vec<Vec<f64>>,
 }
@@ -147,6 +150,7 @@ impl<'a> Evaluator<'a> {
             c: problem.c,
             diagonal: &problem.diagonal,
             front: vec![0.0; np],
+            residual: vec![0.0; np],
             grad: vec![vec![0.0; np]; nl],
         }
     }
@@ -172,9 +176,8 @@ impl<'a> Evaluator<'a> {
         // J = (a.Ha - 2 a.b + c) / (V P); grad = 2/V (Ha - b), with
         // b = P^T A* + e ([`Problem`]): the front's terms and A* . r here,
         // the rear planes' `(Ha)_k - H_k0 A*` and `e_k` below.
-        let (front, grad) = (&mut self.front, &mut self.grad);
+        let (front, grad, residual) = (&mut self.front, &mut self.grad, &mut self.residual);
         let (grad0, grad_rear) = grad.split_at_mut(1);
-        let mut residual = vec![0.0; np];
         let mut quad_rows: Vec<f64> = front
             .par_chunks_mut(w)
             .zip(grad0[0].par_chunks_mut(w))
@@ -210,7 +213,7 @@ impl<'a> Evaluator<'a> {
                 },
             )
             .collect();
-        let residual: &[f64] = &residual;
+        let residual: &[f64] = residual;
         for (k1, gk) in grad_rear.iter_mut().enumerate() {
             let k = k1 + 1;
             let d = diagonal[k];
