@@ -172,7 +172,7 @@ impl Banded {
             for d in -(self.half as isize)..=self.half as isize {
                 let q = p as isize + d;
                 if q >= 0 && q < self.n as isize {
-                    s += self.diag[(d + self.half as isize) as usize * self.n + p] * v[q as usize];
+                    s = madd(self.diag[(d + self.half as isize) as usize * self.n + p], v[q as usize], s);
                 }
             }
             *o = s;
@@ -206,7 +206,7 @@ impl Banded {
             let (lo, hi) = (r.start, r.end);
             let src = &v[(lo as isize + d) as usize..(hi as isize + d) as usize];
             for ((o, &wi), &s) in dst[lo..hi].iter_mut().zip(&w[lo..hi]).zip(src) {
-                *o += wi * s;
+                *o = madd(wi, s, *o);
             }
         }
     }
@@ -243,6 +243,22 @@ impl Banded {
     }
 }
 
+/// `s + a * b`: one fused multiply-add where the target has FMA
+/// (x86-64-v3, aarch64), which rounds once; else a product and a sum. Every
+/// row kernel and its plain reference adds through this, so within one
+/// build they agree bit for bit, whatever the thread count.
+#[inline(always)]
+pub(crate) fn madd(a: f64, b: f64, s: f64) -> f64 {
+    #[cfg(target_feature = "fma")]
+    {
+        a.mul_add(b, s)
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        s + a * b
+    }
+}
+
 /// Outputs per step of the row kernels (registers of partial sums). Each
 /// output's terms are a chain of dependent additions, so the lanes are what
 /// keeps the adders busy: 32 lanes are eight four-wide chains, enough to
@@ -268,7 +284,7 @@ fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
             for (d, &cd) in c.iter().enumerate() {
                 let v: &[f64; LANES] = src[i + d..i + d + LANES].try_into().unwrap();
                 for j in 0..LANES {
-                    s[j] += cd * v[j];
+                    s[j] = madd(cd, v[j], s[j]);
                 }
             }
             *o = s;
@@ -276,7 +292,7 @@ fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
         for i in full..len {
             let mut s = if ADD { dst[i] } else { 0.0 };
             for (d, &cd) in c.iter().enumerate() {
-                s += cd * src[i + d];
+                s = madd(cd, src[i + d], s);
             }
             dst[i] = s;
         }
@@ -296,7 +312,7 @@ fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
             for (i, o) in dst.iter_mut().enumerate() {
                 let mut s = if ADD { *o } else { 0.0 };
                 for (d, &cd) in c.iter().enumerate() {
-                    s += cd * src[i + d];
+                    s = madd(cd, src[i + d], s);
                 }
                 *o = s;
             }
@@ -314,7 +330,7 @@ fn combine_rows(w: &[f64], rows: &[&[f64]], dst: &mut [f64]) {
         for (&wr, row) in w.iter().zip(rows) {
             let v: &[f64; LANES] = row[i..i + LANES].try_into().unwrap();
             for j in 0..LANES {
-                s[j] += wr * v[j];
+                s[j] = madd(wr, v[j], s[j]);
             }
         }
         dst[i..i + LANES].copy_from_slice(&s);
@@ -322,7 +338,7 @@ fn combine_rows(w: &[f64], rows: &[&[f64]], dst: &mut [f64]) {
     for i in full..len {
         let mut s = 0.0;
         for (&wr, row) in w.iter().zip(rows) {
-            s += wr * row[i];
+            s = madd(wr, row[i], s);
         }
         dst[i] = s;
     }
@@ -334,7 +350,7 @@ fn flush(w: &[f64], rows: &[&[f64]], tmp: &mut [f64], started: bool) {
     if started {
         for (&wr, row) in w.iter().zip(rows) {
             for (o, &v) in tmp.iter_mut().zip(row.iter()) {
-                *o += wr * v;
+                *o = madd(wr, v, *o);
             }
         }
     } else {
