@@ -70,3 +70,84 @@ fn early_error_is_the_parallax_cancelling_rear_combination() {
         "weak eigenvector ratio {v}"
     );
 }
+
+/// `benches/two_grid.py` and `benches/two_grid_inexact.py` (`docs/solver.md`,
+/// "Galerkin coarse corrections"), on the same 64x32 dump: smoothing steps of
+/// the solver's FISTA alternated with an exact, truncated Galerkin coarse
+/// correction (bilinear, factor 2) prove 0.1 % with fewer fine-level
+/// evaluations than FISTA alone, every evaluation counted.
+#[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
+fn a_galerkin_two_grid_cycle_proves_with_fewer_fine_evaluations_than_fista() {
+    let d = tempfile::tempdir().unwrap();
+    let prob = d.path().join("problem.json");
+    let o = Command::cargo_bin("l3d-hdr")
+        .unwrap()
+        .arg("decompose")
+        .arg(common::root().join("samples/interior.exr"))
+        .arg("-o")
+        .arg(d.path().join("out"))
+        .args(["-q", "--downsample", "16", "--peak-percentile", "99"])
+        .arg("--dump-problem")
+        .arg(&prob)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines = |text: &str| -> Vec<serde_json::Value> {
+        text.lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    };
+    let args = |a: &[&str]| -> Vec<std::path::PathBuf> {
+        std::iter::once(prob.clone())
+            .chain(a.iter().map(std::path::PathBuf::from))
+            .collect()
+    };
+    let run = |script: &str, a: &[&str]| {
+        let a = args(a);
+        let refs: Vec<&Path> = a.iter().map(|p| p.as_path()).collect();
+        lines(&common::python_at(script, &refs))
+    };
+    let plain = run(
+        "benches/two_grid.py",
+        &[
+            "cycle",
+            "--long",
+            "1500",
+            "--kinds",
+            "linear",
+            "--factors",
+            "2",
+            "--nus",
+            "5",
+            "--smoothers",
+            "fista",
+        ],
+    );
+    let fista = plain
+        .iter()
+        .find(|r| r["method"] == "fista")
+        .and_then(|r| r["iterations_to_proof"].as_f64())
+        .expect("FISTA's iterations to the proof");
+    let cycles = run(
+        "benches/two_grid_inexact.py",
+        &[
+            "run",
+            "--kinds",
+            "linear",
+            "--nus",
+            "5",
+            "--solvers",
+            "",
+            "--exact",
+        ],
+    );
+    let exact = cycles
+        .iter()
+        .find(|r| r["solver"] == "exact")
+        .expect("the exact two-grid run");
+    assert!(exact["cycles"].as_f64().is_some(), "not proved: {exact}");
+    let cost = exact["cost"].as_f64().unwrap();
+    assert!(fista > 20.0, "FISTA proves at {fista}");
+    assert!(cost < 0.75 * fista, "two-grid {cost} against FISTA {fista}");
+}
