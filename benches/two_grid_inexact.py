@@ -64,6 +64,21 @@ class Counter:
         self.n = [0] * 8  # per level
 
 
+def galerkin_system(pb, x, g, a0, P):
+    """The truncated Galerkin system at `x`: `P_F` (the rows of `P` at the
+    rear pixels strictly inside their bounds, empty columns dropped),
+    `A = P_F^T Q P_F` with `Q` the reduced Hessian of the front's clamp
+    pattern `a0`, and `b = -P_F^T g`; `keep` are the columns of `P` kept."""
+    Q = pb.hessian(a0)
+    F = free_mask(pb, x, g, "inside")
+    PF = sp.diags(F.astype(float)) @ P
+    keep = np.flatnonzero(np.asarray(abs(PF).sum(0)).ravel() > 1e-12)
+    PF = PF[:, keep].tocsc()
+    A = (PF.T @ (Q @ PF)).tocsr()
+    A = 0.5 * (A + A.T)
+    return PF, keep, A, -(PF.T @ g)
+
+
 def q_fista(A, b, k, cnt, lev, c0=None, lo=None, hi=None, metric=None, gain=1.3):
     if metric is None:
         metric = np.asarray(abs(A).sum(1)).ravel() * 1.01
@@ -221,14 +236,7 @@ def run_one(pb, x0, P, solver, k, nu, js, args, Rfull=None, boxmode="mean", vcyc
             break
         if pb.applies + cnt.w > limit:
             break
-        Q = pb.hessian(a0)
-        F = free_mask(pb, x, g, "inside")
-        PF = sp.diags(F.astype(float)) @ P
-        keep = np.flatnonzero(np.asarray(abs(PF).sum(0)).ravel() > 1e-12)
-        PF = PF[:, keep].tocsc()
-        A = (PF.T @ (Q @ PF)).tocsr()
-        A = 0.5 * (A + A.T)
-        b = -(PF.T @ g)
+        PF, keep, A, b = galerkin_system(pb, x, g, a0, P)
         if solver == "exact":
             cc = exact_solve(A, b)
         elif solver == "fista":

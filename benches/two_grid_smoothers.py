@@ -34,7 +34,7 @@ import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from two_grid import Problem, coarse_space, free_mask, reference  # noqa
-from two_grid_inexact import Counter, q_fista, nested_R, exact_solve, TOL  # noqa
+from two_grid_inexact import galerkin_system, Counter, q_fista, nested_R, exact_solve, TOL  # noqa
 
 ASM = {('128x64', 'linear'): (1.0, 0.17), ('256x128', 'linear'): (1.03, 0.16)}
 FISTA = {'128x64': 151, '256x128': 228}
@@ -258,14 +258,7 @@ def run(pb, P, Rfull_all, m_per_layer, spec, js, nu=5, max_cycles=120, cost_limi
             break
         if pb.applies + cnt.w > cost_limit:
             break
-        Q = pb.hessian(a0)
-        F = free_mask(pb, x, g, "inside")
-        PF = sp.diags(F.astype(float)) @ P
-        keep = np.flatnonzero(np.asarray(abs(PF).sum(0)).ravel() > 1e-12)
-        PF = PF[:, keep].tocsc()
-        A = (PF.T @ (Q @ PF)).tocsr()
-        A = 0.5 * (A + A.T)
-        b = -(PF.T @ g)
+        PF, keep, A, b = galerkin_system(pb, x, g, a0, P)
         if solver == "exact":
             cc = exact_solve(A, b)
         elif solver == "cg":

@@ -10,23 +10,30 @@ mod common;
 use assert_cmd::Command;
 use std::path::Path;
 
-#[test]
-#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
-fn early_error_is_the_parallax_cancelling_rear_combination() {
-    let d = tempfile::tempdir().unwrap();
-    let prob = d.path().join("problem.json");
+/// The bundled interior sample at 64x32 with the default 3-layer preset
+/// (`--downsample 16 --peak-percentile 99`), dumped for the Python scripts.
+fn interior_dump_64x32(dir: &Path) -> std::path::PathBuf {
+    let prob = dir.join("problem.json");
     let o = Command::cargo_bin("l3d-hdr")
         .unwrap()
         .arg("decompose")
         .arg(common::root().join("samples/interior.exr"))
         .arg("-o")
-        .arg(d.path().join("out"))
+        .arg(dir.join("out"))
         .args(["-q", "--downsample", "16", "--peak-percentile", "99"])
         .arg("--dump-problem")
         .arg(&prob)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    prob
+}
+
+#[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
+fn early_error_is_the_parallax_cancelling_rear_combination() {
+    let d = tempfile::tempdir().unwrap();
+    let prob = interior_dump_64x32(d.path());
     let text = common::python_at(
         "benches/slow_modes.py",
         &[
@@ -80,19 +87,7 @@ fn early_error_is_the_parallax_cancelling_rear_combination() {
 #[ignore = "needs Python with the reference packages (scripts/test runs it)"]
 fn a_galerkin_two_grid_cycle_proves_with_fewer_fine_evaluations_than_fista() {
     let d = tempfile::tempdir().unwrap();
-    let prob = d.path().join("problem.json");
-    let o = Command::cargo_bin("l3d-hdr")
-        .unwrap()
-        .arg("decompose")
-        .arg(common::root().join("samples/interior.exr"))
-        .arg("-o")
-        .arg(d.path().join("out"))
-        .args(["-q", "--downsample", "16", "--peak-percentile", "99"])
-        .arg("--dump-problem")
-        .arg(&prob)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let prob = interior_dump_64x32(d.path());
     let lines = |text: &str| -> Vec<serde_json::Value> {
         text.lines()
             .filter_map(|l| serde_json::from_str(l).ok())
