@@ -288,6 +288,37 @@ def correction(pb, x, j, g, a0, P, variant="inside", want_cond=False, Q=None, mo
     return xn, d, info
 
 
+def proves(pb, x, tol):
+    """`J`, the gradient and the front at `x`, and whether the gap there
+    proves `(J - J*) / J* <= tol`."""
+    j, g, a0 = pb.evaluate(x)
+    gs, _ = pb.gap(x, g, j)
+    return j, g, a0, gs <= tol * max(j - gs, 1e-10)
+
+
+def smooth(pb, x, nu, tol, pg=False):
+    """Up to `nu` steps of the solver's FISTA from `x` with its momentum
+    restarted (`pg`: projected gradient steps); the last iterate, the steps
+    taken, and whether the gap at a step's point proved `tol`."""
+    y, tk, xprev = x.copy(), 1.0, x.copy()
+    for s in range(nu):
+        j, g, a0 = pb.evaluate(y)
+        gs, _ = pb.gap(y, g, j)
+        if gs <= tol * max(j - gs, 1e-10):
+            return xprev, s + 1, True
+        xn = np.clip(y - 1.3 * g / pb.metric, pb.lo, pb.hi)
+        if pg:
+            y = xprev = xn
+            continue
+        if g @ (xn - xprev) > 0:
+            y, tk = xprev.copy(), 1.0
+            continue
+        tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
+        y = np.clip(xn + (tk - 1) / tn * (xn - xprev), pb.lo, pb.hi)
+        xprev, tk = xn, tn
+    return xprev, nu, False
+
+
 def line_search(pb, x, d, hi=2.0):
     res = minimize_scalar(lambda a: pb.J(np.clip(x + a * d, pb.lo, pb.hi)),
                           bounds=(0.0, hi), method="bounded", options={"xatol": 1e-3})
@@ -391,36 +422,18 @@ def cycle(pb, args, xs, js):
                     t0 = time.time()
                     x = np.clip(x0, pb.lo, pb.hi)
                     pb.applies = 0
-                    smooth = corr = 0
+                    smooth_steps = corr = 0
                     proved = None
                     hist = []
                     for cyc in range(args.max_cycles):
                         # smoothing: nu steps (FISTA restarted, or projected gradient)
-                        y, tk, xprev = x.copy(), 1.0, x.copy()
-                        for s in range(nu):
-                            j, g, a0 = pb.evaluate(y)
-                            smooth += 1
-                            gs, _ = pb.gap(y, g, j)
-                            if gs <= tol * max(j - gs, 1e-10):
-                                proved = ("smooth", cyc)
-                                break
-                            xn = np.clip(y - 1.3 * g / pb.metric, pb.lo, pb.hi)
-                            if smoother == "pg":
-                                y = xn
-                                xprev = xn
-                                continue
-                            if g @ (xn - xprev) > 0:
-                                y, tk = xprev.copy(), 1.0
-                                continue
-                            tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-                            y = np.clip(xn + (tk - 1) / tn * (xn - xprev), pb.lo, pb.hi)
-                            xprev, tk = xn, tn
-                        if proved:
+                        x, steps, done = smooth(pb, x, nu, tol, pg=smoother == "pg")
+                        smooth_steps += steps
+                        if done:
+                            proved = ("smooth", cyc)
                             break
-                        x = xprev
-                        j, g, a0 = pb.evaluate(x)
-                        gs, _ = pb.gap(x, g, j)
-                        if gs <= tol * max(j - gs, 1e-10):
+                        j, g, a0, done = proves(pb, x, tol)
+                        if done:
                             proved = ("pre-correction", cyc)
                             break
                         xn, d, info = correction(pb, x, j, g, a0, P, args.variant, monotone=args.monotone)
@@ -434,8 +447,8 @@ def cycle(pb, args, xs, js):
                         x = xn
                     row = {"method": "twogrid", "start": start, "kind": kind, "c": c,
                            "smoother": smoother, "nu": nu, "monotone": args.monotone, "cycles": cyc + 1 if proved else None,
-                           "proved_at": proved, "smoothing_steps": smooth, "corrections": corr,
-                           "fine_applies": smooth + 2 * corr,  # correction = gradient before it + Galerkin product
+                           "proved_at": proved, "smoothing_steps": smooth_steps, "corrections": corr,
+                           "fine_applies": smooth_steps + 2 * corr,  # correction = gradient before it + Galerkin product
                            "counted_evaluations": pb.applies,  # incl. J after each correction and line searches
                            "excess_history_first10": [f"{v:.2e}" for v in hist[:10]],
                            "secs": time.time() - t0}

@@ -53,7 +53,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from two_grid import Problem, fista, axis_P, coarse_space, free_mask, line_search, reference  # noqa
+from two_grid import Problem, fista, axis_P, coarse_space, free_mask, line_search, proves, reference  # noqa
+from two_grid import smooth as smooth_steps  # noqa
 
 TOL = 1e-3
 
@@ -211,27 +212,13 @@ def run_one(pb, x0, P, solver, k, nu, js, args, Rfull=None, boxmode="mean", vcyc
     limit = args.cost_limit
     t0 = time.time()
     for cyc in range(args.max_cycles):
-        y, tk, xprev = x.copy(), 1.0, x.copy()
-        for s in range(nu):
-            j, g, a0 = pb.evaluate(y)
-            smooth += 1
-            gs, _ = pb.gap(y, g, j)
-            if gs <= TOL * max(j - gs, 1e-10):
-                proved = ("smooth", cyc)
-                break
-            xn = np.clip(y - 1.3 * g / pb.metric, pb.lo, pb.hi)
-            if g @ (xn - xprev) > 0:
-                y, tk = xprev.copy(), 1.0
-                continue
-            tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-            y = np.clip(xn + (tk - 1) / tn * (xn - xprev), pb.lo, pb.hi)
-            xprev, tk = xn, tn
-        if proved:
+        x, steps, done = smooth_steps(pb, x, nu, TOL)
+        smooth += steps
+        if done:
+            proved = ("smooth", cyc)
             break
-        x = xprev
-        j, g, a0 = pb.evaluate(x)
-        gs, _ = pb.gap(x, g, j)
-        if gs <= TOL * max(j - gs, 1e-10):
+        j, g, a0, done = proves(pb, x, TOL)
+        if done:
             proved = ("pre-correction", cyc)
             break
         if pb.applies + cnt.w > limit:

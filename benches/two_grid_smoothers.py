@@ -33,7 +33,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from two_grid import Problem, coarse_space, free_mask, reference  # noqa
+from two_grid import Problem, coarse_space, free_mask, proves, reference  # noqa
 from two_grid_inexact import galerkin_system, Counter, q_fista, nested_R, exact_solve, TOL  # noqa
 
 ASM = {('128x64', 'linear'): (1.0, 0.17), ('256x128', 'linear'): (1.03, 0.16)}
@@ -251,9 +251,8 @@ def run(pb, P, Rfull_all, m_per_layer, spec, js, nu=5, max_cycles=120, cost_limi
         if proved:
             break
         x = xprev
-        j, g, a0 = pb.evaluate(x)
-        gs, _ = pb.gap(x, g, j)
-        if gs <= TOL * max(j - gs, 1e-10):
+        j, g, a0, done = proves(pb, x, TOL)
+        if done:
             proved = ("pre-correction", cyc)
             break
         if pb.applies + cnt.w > cost_limit:
