@@ -115,6 +115,9 @@ struct Case {
     /// Start from a coarse solve (the default; `fista-cold` turns it off,
     /// so that a run's iterations are all full-size ones).
     coarse_start: bool,
+    /// FISTA's metric (the default; a method ending in `-rowsums`, such
+    /// as `fista-cold-rowsums`, steps in the row sums).
+    metric: l3d_hdr::solver::metric::StepMetric,
     max_memory_mib: Option<u64>,
     max_iterations: Option<usize>,
     input: Option<PathBuf>,
@@ -146,7 +149,12 @@ impl Case {
                 "lbfgs" => l3d_hdr::solver::Method::Lbfgs,
                 _ => l3d_hdr::solver::Method::Fista,
             },
-            coarse_start: a[6] != "fista-cold",
+            coarse_start: !a[6].starts_with("fista-cold"),
+            metric: if a[6].ends_with("-rowsums") {
+                l3d_hdr::solver::metric::StepMetric::RowSums
+            } else {
+                l3d_hdr::solver::metric::StepMetric::Blocks
+            },
             max_memory_mib: a.get(7).and_then(|m| m.parse().ok()).filter(|&m| m > 0),
             max_iterations: a.get(8).and_then(|m| m.parse().ok()),
             input: a.get(9).map(PathBuf::from),
@@ -181,6 +189,7 @@ fn run_case(c: &Case) {
         ref preset,
         method,
         coarse_start,
+        metric,
         max_memory_mib,
         max_iterations,
         ref input,
@@ -216,6 +225,7 @@ fn run_case(c: &Case) {
             gap_tolerance: gap_tol,
             method,
             coarse_start,
+            metric,
             max_iterations: max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS),
             ..Default::default()
         },

@@ -951,3 +951,48 @@ fn an_unstable_step_gain_recovers_through_the_stall_rule() {
     let tol = SolverParams::default().gap_tolerance;
     assert!((wild.objective - good.objective).abs() <= 2.0 * tol * good.objective);
 }
+
+/// For three layers the default metric, each pixel's 2x2 block of the
+/// rear Hessian scaled to majorise it, proves the 0.1 % in fewer
+/// iterations than the row sums, and both certificates bracket the same
+/// optimum: each `J - gap` is a lower bound below the other's `J`.
+#[test]
+fn the_block_metric_proves_sooner_than_the_row_sums() {
+    use l3d_hdr::solver::metric::StepMetric;
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    let b = bounds(&d);
+    let (lo, hi) = range(&b);
+    for (w, h, seed) in [(96, 64, 5), (64, 80, 9)] {
+        let t = test_target(w, h, lo, hi, seed);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let run = |metric| {
+            let p = SolverParams {
+                coarse_start: false,
+                metric,
+                ..Default::default()
+            };
+            solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap().1
+        };
+        let (blocks, rows) = (run(StepMetric::Blocks), run(StepMetric::RowSums));
+        assert!(blocks.converged && rows.converged, "{blocks:?} {rows:?}");
+        let (gb, gr) = (blocks.gap.unwrap(), rows.gap.unwrap());
+        assert!(
+            blocks.objective - gb <= rows.objective,
+            "{blocks:?} {rows:?}"
+        );
+        assert!(
+            rows.objective - gr <= blocks.objective,
+            "{blocks:?} {rows:?}"
+        );
+        eprintln!(
+            "{w}x{h}: blocks {} row sums {}",
+            blocks.iterations, rows.iterations
+        );
+        assert!(
+            blocks.iterations * 100 <= rows.iterations * 85,
+            "{w}x{h}: blocks {} row sums {}",
+            blocks.iterations,
+            rows.iterations
+        );
+    }
+}

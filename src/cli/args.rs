@@ -43,6 +43,12 @@ cli_enum!(CliMethod => l3d_hdr::Method {
     /// Projected L-BFGS.
     Lbfgs,
 });
+cli_enum!(CliMetric => l3d_hdr::solver::metric::StepMetric {
+    /// The pixels' 2x2 rear blocks for three layers, row sums otherwise.
+    Blocks,
+    /// Each rear pixel's own row sum of the rear Hessian.
+    RowSums,
+});
 cli_enum!(CliMode => l3d_hdr::Mode {
     /// The optimum of the tomographic objective.
     Tomographic,
@@ -448,6 +454,9 @@ pub(crate) struct SharedArgs {
     /// First-order method for stacked displays.
     #[arg(long, value_enum, default_value = "fista")]
     pub(crate) method: CliMethod,
+    /// FISTA's step metric.
+    #[arg(long, value_enum, default_value = "blocks")]
+    pub(crate) metric: CliMetric,
     /// Start FISTA from the target split evenly over the layers, not from
     /// a solve of the same display at twice the pixel pitch (the default
     /// for frames of 128 px a side and up).
@@ -496,6 +505,7 @@ impl SharedArgs {
         solver.require_convergence = self.require_convergence;
         solver.method = self.method.into();
         solver.coarse_start = !self.no_coarse_start;
+        solver.metric = self.metric.into();
         solver
     }
 }

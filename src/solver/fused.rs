@@ -28,26 +28,19 @@
 //! bits) instead of a separate pass that read two iterates and wrote `y`
 //! (13 % of an iteration at 1920x1080); the iterates are the same.
 //!
-//! The step is a diagonal metric ([`Metric`]): each rear pixel moves by
-//! its own step `1 / c_p`, with `c_p` its row sum of the rear block of the
-//! Hessian, `2/V sum_{l>=1} (H_kl 1)_p` (times 1.01). The block has no
-//! negative entries, so by the Schur test (`D^(1/2) A D^(1/2)` has the
-//! positive eigenvector `D^(-1/2) 1` with eigenvalue 1) the scaled
-//! Hessian's spectrum lies in `[0, 1]`: FISTA's convergence bound holds in
-//! that metric, and the projection onto the box stays a clamp. The reduced
-//! problem's Hessian is no larger than the rear block (eliminating the
-//! front subtracts a positive semi-definite term), so the bound holds for
-//! it too. Away from the borders every block row sums to `V`, so the step
-//! is `1 / (2 (L - 1))` there. A scalar step would come from a bound on
-//! the largest eigenvalue, which the clamp-to-edge borders of the deepest
-//! layers raise (3 layers: 122 against an interior row sum of 98), so every
-//! interior pixel would step shorter than it can (`docs/solver.md`).
+//! The step is in a metric ([`super::metric`]): each rear pixel's own
+//! row sum of the rear Hessian (a clamp), or for two rear layers each
+//! pixel's own 2x2 block of it, scaled to majorise (an exact two-variable
+//! box problem per pixel). With blocks, a rear row's step needs both rear
+//! layers' gradients at its pixels, so the sweep forms every rear layer's
+//! row of `H a` first and then steps the pixels' pairs together.
 //!
 //! The solver multiplies these steps by a gain
 //! ([`super::tomographic::SolverParams::step_gain`], default 1.3, inside
 //! the momentum recurrence's stable range), with a stall rule that falls
 //! back to the metric's own step.
 
+use super::metric::{block_step, BlockRow, Metric, PixelBlock, StepMetric};
 use super::problem::Problem;
 use super::Bounds;
 use crate::projector::NormalOperator;
@@ -98,7 +91,7 @@ pub struct FusedStep<'a> {
     diagonal: &'a [f64],
     /// The eliminated front layer at the last evaluated point.
     pub front: Vec<f64>,
-    /// The per-pixel steps.
+    /// The step's metric.
     pub(crate) metric: Metric,
     /// Multiplies every step (1: the metric's; see
     /// [`super::tomographic::SolverParams::step_gain`]).
@@ -109,86 +102,12 @@ pub struct FusedStep<'a> {
     scratch: Vec<std::sync::Mutex<Scratch>>,
 }
 
-/// The diagonal metric of the FISTA step: for rear layer `k` (`0` is the
-/// first rear layer) and pixel `p`, the curvature bound
-/// `c_p = 1.01 * 2/V * sum_{l>=1} (H_kl 1)_p` and the step `1 / c_p`
-/// (see the module documentation). The blocks are separable, so
-/// `(H_kl 1)_(i, j) = (Mx_kl 1)_i (My_kl 1)_j`; rows `j` whose y factors
-/// are equal share one row of values (all the interior rows do), so the
-/// metric costs a few rows, not an image.
-#[derive(Debug, Clone)]
-pub(crate) struct Metric {
-    /// Per rear layer: its distinct rows of `(step, curvature)`.
-    rows: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
-    /// Per rear layer and image row: the index into `rows`.
-    row_of: Vec<Vec<usize>>,
-}
-
-impl Metric {
-    #[cfg(test)]
-    pub(crate) fn new(op: &NormalOperator) -> Self {
-        Self::with_diagonal(op, &vec![0.0; op.geometry.num_layers()])
-    }
-
-    /// The metric of a rear block with `diagonal[k]` added to plane `k`'s
-    /// diagonal (a temporal term's `V W`, [`Problem::diagonal`]): its row
-    /// sums grow by it, and the Schur test holds as before.
-    pub(crate) fn with_diagonal(op: &NormalOperator, diagonal: &[f64]) -> Self {
-        let g = &op.geometry;
-        let (w, h) = (g.width, g.height);
-        let nl = g.num_layers();
-        let scale = 1.01 * 2.0 / g.num_views() as f64;
-        let mut rows = Vec::new();
-        let mut row_of = Vec::new();
-        for (k, &extra) in diagonal.iter().enumerate().take(nl).skip(1) {
-            let rx: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].x.row_sums()).collect();
-            let ry: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].y.row_sums()).collect();
-            let mut layer_rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
-            let mut keys: Vec<Vec<u64>> = Vec::new();
-            let mut of = Vec::with_capacity(h);
-            for j in 0..h {
-                let key: Vec<u64> = ry.iter().map(|r| r[j].to_bits()).collect();
-                let idx = match keys.iter().position(|k| *k == key) {
-                    Some(i) => i,
-                    None => {
-                        let curv: Vec<f64> = (0..w)
-                            .map(|i| {
-                                scale
-                                    * (rx.iter().zip(&ry).map(|(x, y)| x[i] * y[j]).sum::<f64>()
-                                        + extra)
-                            })
-                            .collect();
-                        // A pixel no view samples has no gradient: it stays.
-                        let step = curv
-                            .iter()
-                            .map(|&c| if c > 0.0 { 1.0 / c } else { 0.0 })
-                            .collect();
-                        layer_rows.push((step, curv));
-                        keys.push(key);
-                        layer_rows.len() - 1
-                    }
-                };
-                of.push(idx);
-            }
-            rows.push(layer_rows);
-            row_of.push(of);
-        }
-        Self { rows, row_of }
-    }
-
-    /// Rear layer `k`'s steps and curvature bounds along image row `j`.
-    #[inline]
-    pub(crate) fn row(&self, k: usize, j: usize) -> (&[f64], &[f64]) {
-        let (s, c) = &self.rows[k][self.row_of[k][j]];
-        (s, c)
-    }
-}
-
 /// Per-band scratch rows.
 #[derive(Default)]
 struct Scratch {
     tmp: Vec<f64>,
-    acc: Vec<f64>,
+    /// Per rear layer, one row of `H a` (the front pass uses the first).
+    acc: Vec<Vec<f64>>,
     /// The band's front rows, its halo included.
     front: Vec<f64>,
     /// Per rear layer, the rows of the extrapolated point `y` that the
@@ -197,7 +116,7 @@ struct Scratch {
 }
 
 impl<'a> FusedStep<'a> {
-    pub(crate) fn new(problem: &'a Problem<'a>) -> Self {
+    pub(crate) fn new(problem: &'a Problem<'a>, metric: StepMetric) -> Self {
         Self {
             op: problem.op,
             target: problem.target,
@@ -207,7 +126,7 @@ impl<'a> FusedStep<'a> {
             c: problem.c,
             diagonal: &problem.diagonal,
             front: vec![0.0; problem.target.len()],
-            metric: Metric::with_diagonal(problem.op, &problem.diagonal),
+            metric: Metric::new(problem.op, &problem.diagonal, metric),
             step_gain: 1.0,
             scratch: (0..rayon::current_num_threads())
                 .map(|_| Default::default())
@@ -218,8 +137,9 @@ impl<'a> FusedStep<'a> {
     /// At the extrapolated point `y = clamp(x + beta (x - x_prev))` (each
     /// rear layer clamped to its bounds; `beta = 0` evaluates at `x`,
     /// which is in the box): eliminate the front layer, evaluate `J` and
-    /// the gradient, and write `x_new = clamp(y - step_p * grad)` with the
-    /// [`Metric`]'s per-pixel steps (held pixels: `y`). `x` is also the
+    /// the gradient, and write `x_new`, the projected step from `y` in the
+    /// [`Metric`] (`clamp(y - step_p * grad)` in the diagonal one; held
+    /// pixels: `y`). `x` is also the
     /// previous iterate of the restart test. `y` is formed band by band
     /// where it is read (the FISTA momentum fused into the sweep, no
     /// image of it). The outcome's `optimality` is left at 0 (see
@@ -305,7 +225,8 @@ impl<'a> FusedStep<'a> {
                         None => own.insert(Scratch::default()),
                     };
                     s.tmp.resize(w, 0.0);
-                    s.acc.resize(w, 0.0);
+                    s.acc.resize(free, Vec::new());
+                    s.acc.iter_mut().for_each(|a| a.resize(w, 0.0));
                     s.y.resize(free, Vec::new());
                     let j0 = band * BAND_ROWS;
                     let j1 = (j0 + BAND_ROWS).min(h);
@@ -330,7 +251,7 @@ impl<'a> FusedStep<'a> {
                     let mut quad = 0.0;
                     // The front rows of the band and its halo.
                     for p in f0..f1 {
-                        let acc = &mut s.acc;
+                        let acc = &mut s.acc[0];
                         op.h[0][1].mul_row(p, |q| y_row(0, q), &mut s.tmp, acc);
                         for l in 1..free {
                             op.h[0][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
@@ -361,8 +282,9 @@ impl<'a> FusedStep<'a> {
                     let mut optimality = 0.0f64;
                     let front_band = &s.front;
                     for p in j0..j1 {
+                        let row = p * w..(p + 1) * w;
                         for k in 1..nl {
-                            let acc = &mut s.acc;
+                            let acc = &mut s.acc[k - 1];
                             op.h[k][0].mul_row(
                                 p,
                                 |q| &front_band[(q - f0) * w..][..w],
@@ -378,15 +300,46 @@ impl<'a> FusedStep<'a> {
                                     *a += d * yv;
                                 }
                             }
-                            let row = p * w..(p + 1) * w;
+                            let Metric::Diagonal(metric) = metric else {
+                                continue;
+                            };
                             // b_k beyond H_k0 A* (a temporal term's), if any.
                             let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
                             let (yk, xo) = (y_row(k - 1, p), &x[k - 1][row.clone()]);
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
-                            let hk = held.map(|hd| &hd[k - 1][row]);
+                            let hk = held.map(|hd| &hd[k - 1][row.clone()]);
                             let st = metric.row(k - 1, p);
                             let r = rear_step::<CERT>(
                                 acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                            );
+                            quad += r[0];
+                            measure = measure.max(r[1]);
+                            uphill += r[2];
+                            gap += r[3];
+                            optimality = optimality.max(r[4]);
+                        }
+                        if let Metric::Blocks(blocks) = metric {
+                            // Both rear layers' rows at once: each pixel's pair.
+                            let ek = |k: usize| {
+                                extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()])
+                            };
+                            let (n0, n1) = new_rows.split_at_mut(1);
+                            let r = rear_step_blocks::<CERT>(
+                                BlockRowStep {
+                                    ha: [&s.acc[0], &s.acc[1]],
+                                    b: [ek(1), ek(2)],
+                                    y: [y_row(0, p), y_row(1, p)],
+                                    x_old: [&x[0][row.clone()], &x[1][row.clone()]],
+                                    held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
+                                    bounds: [bounds[1], bounds[2]],
+                                    blocks: blocks.row(p),
+                                },
+                                [
+                                    &mut n0[0][(p - j0) * w..][..w],
+                                    &mut n1[0][(p - j0) * w..][..w],
+                                ],
+                                nv,
+                                step_gain,
                             );
                             quad += r[0];
                             measure = measure.max(r[1]);
@@ -464,7 +417,8 @@ fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
 /// the row's `max |y - x_new| / step_p` and
 /// `sum (y - x_new) / step_p (x_new - x_old)` (the caller divides both by
 /// the gain), gap terms and `max |y - clamp(y - grad)|` (free pixels).
-/// `metric` is the row's steps and their inverses ([`Metric::row`]).
+/// `metric` is the row's steps and their inverses
+/// ([`super::metric::Diagonal::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn rear_step<const CERT: bool>(
@@ -546,6 +500,159 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     [q, m, up.iter().sum(), gap.iter().sum(), o]
 }
 
+/// One row of both rear layers for [`rear_step_blocks`]: per layer its
+/// `(Ha)_k - H_k0 A*`, the rest of `b_k`, `y`, the previous iterate and the
+/// held pixels, and the row's pixel blocks.
+struct BlockRowStep<'r> {
+    ha: [&'r [f64]; 2],
+    b: [&'r [f64]; 2],
+    y: [&'r [f64]; 2],
+    x_old: [&'r [f64]; 2],
+    held: Option<[&'r [bool]; 2]>,
+    bounds: [Bounds; 2],
+    blocks: &'r BlockRow,
+}
+
+/// [`rear_step`] for two rear layers in the block metric: each pixel's
+/// pair steps together ([`block_step`]; a held pixel's interval is its
+/// value). The row's terms are as [`rear_step`]'s, with the gradient
+/// mapping `B (y - x_new)` (times the gain) in place of `c_p (y - x_new)`:
+/// `max |B (y - x_new)|` over the free pixels and
+/// `sum B (y - x_new) . (x_new - x_old)`, the caller dividing both by the
+/// gain.
+#[inline(always)]
+fn rear_step_blocks<const CERT: bool>(
+    r: BlockRowStep,
+    x_new: [&mut [f64]; 2],
+    nv: f64,
+    gain: f64,
+) -> [f64; 5] {
+    match r.held {
+        None => rear_step_block_lanes::<false, CERT>(r, x_new, nv, gain),
+        Some(_) => rear_step_block_lanes::<true, CERT>(r, x_new, nv, gain),
+    }
+}
+
+#[inline(always)]
+fn rear_step_block_lanes<const HELD: bool, const CERT: bool>(
+    r: BlockRowStep,
+    x_new: [&mut [f64]; 2],
+    nv: f64,
+    gain: f64,
+) -> [f64; 5] {
+    let n = r.ha[0].len();
+    // One length for every row, so that the indexing below needs no checks.
+    let ha = [&r.ha[0][..n], &r.ha[1][..n]];
+    let b = [&r.b[0][..n], &r.b[1][..n]];
+    let y = [&r.y[0][..n], &r.y[1][..n]];
+    let x_old = [&r.x_old[0][..n], &r.x_old[1][..n]];
+    let m = r.blocks;
+    let coef = [
+        &m.m11[..n], &m.m12[..n], &m.m22[..n], &m.i11[..n], &m.i12[..n], &m.i22[..n],
+        &m.r1[..n], &m.r2[..n],
+    ];
+    let [x0, x1] = x_new;
+    let (x0, x1) = (&mut x0[..n], &mut x1[..n]);
+    let no_hold: &[bool] = &[];
+    let held = match r.held {
+        Some([a, b]) if HELD => [&a[..n], &b[..n]],
+        _ => [no_hold, no_hold],
+    };
+    let g = 2.0 / nv;
+    let hold = |i: usize| if HELD { [held[0][i], held[1][i]] } else { [false; 2] };
+    // The steps, pixel by pixel: a straight-line body (the box problem's
+    // candidates selected, not branched to), which the loop vectoriser
+    // takes as it is.
+    for i in 0..n {
+        let hd = hold(i);
+        let yv = [y[0][i], y[1][i]];
+        let gr = [g * (ha[0][i] - b[0][i]), g * (ha[1][i] - b[1][i])];
+        let lo = [
+            if hd[0] { yv[0] } else { r.bounds[0].lo },
+            if hd[1] { yv[1] } else { r.bounds[1].lo },
+        ];
+        let hi = [
+            if hd[0] { yv[0] } else { r.bounds[0].hi },
+            if hd[1] { yv[1] } else { r.bounds[1].hi },
+        ];
+        let block = PixelBlock {
+            m11: coef[0][i],
+            m12: coef[1][i],
+            m22: coef[2][i],
+            i11: coef[3][i],
+            i12: coef[4][i],
+            i22: coef[5][i],
+            r1: coef[6][i],
+            r2: coef[7][i],
+        };
+        let nx = block_step(gr, yv, &block, lo, hi, gain);
+        x0[i] = nx[0];
+        x1[i] = nx[1];
+    }
+    // The row's terms from the steps taken, in lanes.
+    let k = PairConstants {
+        g,
+        bounds: r.bounds,
+    };
+    let (x0, x1) = (&*x0, &*x1);
+    let mut acc = Lanes::default();
+    let full = n / LANES * LANES;
+    let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
+    for i in (0..full).step_by(LANES) {
+        let (h0, h1, b0, b1) = (group(ha[0], i), group(ha[1], i), group(b[0], i), group(b[1], i));
+        let (y0, y1, n0, n1) = (group(y[0], i), group(y[1], i), group(x0, i), group(x1, i));
+        let (o0, o1) = (group(x_old[0], i), group(x_old[1], i));
+        let (m11, m12, m22) = (group(coef[0], i), group(coef[1], i), group(coef[2], i));
+        for j in 0..LANES {
+            acc.add_pair::<CERT>(
+                j,
+                &k,
+                hold(i + j),
+                [h0[j], h1[j]],
+                [b0[j], b1[j]],
+                [y0[j], y1[j]],
+                [n0[j], n1[j]],
+                [o0[j], o1[j]],
+                [m11[j], m12[j], m22[j]],
+            );
+        }
+    }
+    for (j, p) in (full..n).enumerate() {
+        acc.add_pair::<CERT>(
+            j,
+            &k,
+            hold(p),
+            [ha[0][p], ha[1][p]],
+            [b[0][p], b[1][p]],
+            [y[0][p], y[1][p]],
+            [x0[p], x1[p]],
+            [x_old[0][p], x_old[1][p]],
+            [coef[0][p], coef[1][p], coef[2][p]],
+        );
+    }
+    let Lanes {
+        quad,
+        meas,
+        up,
+        gap,
+        opt,
+    } = acc;
+    [
+        quad.iter().sum(),
+        meas.iter().copied().fold(0.0, f64::max),
+        up.iter().sum(),
+        gap.iter().sum(),
+        opt.iter().copied().fold(0.0, f64::max),
+    ]
+}
+
+/// What every pixel pair of a row of [`rear_step_block_lanes`] shares.
+struct PairConstants {
+    /// `2 / V`: the per-pixel gradient's factor.
+    g: f64,
+    bounds: [Bounds; 2],
+}
+
 /// Per-lane partial sums of [`rear_step_lanes`].
 #[derive(Default)]
 struct Lanes {
@@ -604,6 +711,47 @@ impl Lanes {
         self.meas[j] = max(self.meas[j], d.abs() * curv);
         self.up[j] += d * curv * (nx - x_old);
         nx
+    }
+
+    /// One pixel pair of [`rear_step_block_lanes`] in lane `j` (rear
+    /// layers 1 and 2 at one pixel, with the new values `nx` of the step
+    /// taken and the pixel block's `m11, m12, m22`): their terms added to
+    /// the lane's sums in layer order. Branch free, as [`Self::add`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn add_pair<const CERT: bool>(
+        &mut self,
+        j: usize,
+        k: &PairConstants,
+        hold: [bool; 2],
+        h: [f64; 2],
+        bv: [f64; 2],
+        yv: [f64; 2],
+        nx: [f64; 2],
+        x_old: [f64; 2],
+        [m11, m12, m22]: [f64; 3],
+    ) {
+        let max = |a: f64, b: f64| if b > a { b } else { a };
+        let d = [yv[0] - nx[0], yv[1] - nx[1]];
+        let bd = [m11 * d[0] + m12 * d[1], m12 * d[0] + m22 * d[1]];
+        for m in 0..2 {
+            let bound = k.bounds[m];
+            self.quad[j] += yv[m] * (h[m] - 2.0 * bv[m]);
+            let gr = k.g * (h[m] - bv[m]);
+            let term = max(gr, 0.0) * (yv[m] - bound.lo) + gr.min(0.0) * (yv[m] - bound.hi);
+            self.gap[j] += if hold[m] { 0.0 } else { term };
+            if CERT {
+                let o = if hold[m] {
+                    0.0
+                } else {
+                    (yv[m] - bound.clamp(yv[m] - gr)).abs()
+                };
+                self.opt[j] = max(self.opt[j], o);
+            }
+            let a = if hold[m] { 0.0 } else { bd[m].abs() };
+            self.meas[j] = max(self.meas[j], a);
+            self.up[j] += bd[m] * (nx[m] - x_old[m]);
+        }
     }
 }
 
@@ -701,34 +849,80 @@ mod tests {
                 }
             }
             let hd = Some(held.as_slice());
-            for (hold, gain) in [(None, 1.0), (hd, 1.0), (hd, 1.3)] {
-                let mut fused = FusedStep::new(&problem);
+            for (hold, gain, kind) in [
+                (None, 1.0, StepMetric::RowSums),
+                (hd, 1.0, StepMetric::RowSums),
+                (hd, 1.3, StepMetric::RowSums),
+                (None, 1.0, StepMetric::Blocks),
+                (hd, 1.3, StepMetric::Blocks),
+            ] {
+                let mut fused = FusedStep::new(&problem, kind);
                 fused.step_gain = gain;
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
                 let out = fused.step(&x_old, &x_prev, beta, &mut x_new, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                 let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                 let mut optimality = 0.0f64;
+                let is_held = |k: usize, p: usize| hold.is_some_and(|hd| hd[k][p]);
+                // The step the metric takes from y with the evaluator's
+                // gradient, and its gradient mapping (times the gain).
+                let mut want = vec![vec![0.0; np]; layers - 1];
+                let mut mapping = vec![vec![0.0; np]; layers - 1];
+                match &fused.metric {
+                    Metric::Diagonal(m) => {
+                        assert!(kind == StepMetric::RowSums || layers != 3);
+                        for k in 0..layers - 1 {
+                            for p in 0..np {
+                                let (steps, curv) = m.row(k, p / w);
+                                let (step, c) = (steps[p % w], curv[p % w]);
+                                want[k][p] = if is_held(k, p) {
+                                    y[k][p]
+                                } else {
+                                    bounds[k + 1].clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
+                                };
+                                mapping[k][p] = (y[k][p] - want[k][p]) * c;
+                            }
+                        }
+                    }
+                    Metric::Blocks(m) => {
+                        assert!(kind == StepMetric::Blocks && layers == 3);
+                        for p in 0..np {
+                            let b = m.row(p / w).pixel(p % w);
+                            let yv = [y[0][p], y[1][p]];
+                            let (mut lo, mut hi) = ([bounds[1].lo, bounds[2].lo], [bounds[1].hi, bounds[2].hi]);
+                            for k in 0..2 {
+                                if is_held(k, p) {
+                                    (lo[k], hi[k]) = (yv[k], yv[k]);
+                                }
+                            }
+                            let z = block_step([ev.grad[1][p], ev.grad[2][p]], yv, &b, lo, hi, gain);
+                            let d = [yv[0] - z[0], yv[1] - z[1]];
+                            for k in 0..2 {
+                                want[k][p] = z[k];
+                            }
+                            mapping[0][p] = b.m11 * d[0] + b.m12 * d[1];
+                            mapping[1][p] = b.m12 * d[0] + b.m22 * d[1];
+                        }
+                    }
+                }
+                let mut moved = 0;
                 for k in 0..layers - 1 {
                     for p in 0..np {
-                        let (steps, curv) = fused.metric.row(k, p / w);
-                        let (step, c) = (steps[p % w], curv[p % w]);
-                        let want = if hold.is_some_and(|hd| hd[k][p]) {
-                            y[k][p]
-                        } else {
-                            bounds[k + 1].clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
-                        };
-                        assert_eq!(x_new[k][p].to_bits(), want.to_bits(), "layer {k} pixel {p}");
-                        if !hold.is_some_and(|hd| hd[k][p]) {
-                            measure = measure.max((y[k][p] - want).abs() * c);
-                            uphill += (y[k][p] - want) * c * (want - x_old[k][p]);
+                        assert_eq!(x_new[k][p].to_bits(), want[k][p].to_bits(), "layer {k} pixel {p}");
+                        uphill += mapping[k][p] * (want[k][p] - x_old[k][p]);
+                        if !is_held(k, p) {
+                            moved += usize::from(want[k][p] != y[k][p]);
+                            measure = measure.max(mapping[k][p].abs());
                             gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
                             let g = ev.grad[k + 1][p];
                             optimality =
                                 optimality.max((y[k][p] - bounds[k + 1].clamp(y[k][p] - g)).abs());
+                        } else {
+                            assert_eq!(want[k][p], y[k][p], "held");
                         }
                     }
                 }
+                assert!(moved > np / 2, "the step moves the free pixels: {moved}");
                 assert!(
                     (out.objective - j).abs() <= 1e-12 * j,
                     "{} vs {j}",
@@ -741,7 +935,7 @@ mod tests {
                 // unit-step optimality measure added.
                 assert_eq!(out.optimality, 0.0);
                 let mut scratch = vec![vec![f64::NAN; np]; layers - 1];
-                let cert = FusedStep::new(&problem).certificate(&y, &mut scratch, hold);
+                let cert = FusedStep::new(&problem, kind).certificate(&y, &mut scratch, hold);
                 assert_eq!(cert.optimality, optimality);
                 assert!(optimality > 0.0);
                 assert_eq!((cert.objective, cert.gap), (out.objective, out.gap));
@@ -777,7 +971,7 @@ mod tests {
             let op = NormalOperator::new(Geometry::new(&d, w, h));
             let np = w * h;
             let nv = op.geometry.num_views() as f64;
-            let metric = Metric::new(&op);
+            let metric = super::super::metric::Diagonal::new(&op, &vec![0.0; layers]);
             let ones = vec![1.0; np];
             let mut scale = Vec::new();
             for k in 1..layers {

@@ -11,6 +11,7 @@ pub mod fused;
 pub mod heuristic;
 mod lbfgs;
 pub mod led;
+pub mod metric;
 pub mod problem;
 pub mod strips;
 pub mod tiled;

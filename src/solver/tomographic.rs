@@ -40,6 +40,7 @@
 //! for the other combination); the diagonal metric cannot reach it, and coarse
 //! corrections, free-set Newton and FFT-preconditioned CG did not either.
 
+use super::metric::StepMetric;
 use super::problem::{Evaluator, Prior, Problem};
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
@@ -92,6 +93,11 @@ pub struct SolverParams {
     /// and no starting layers given. Default true; the stop is unchanged.
     #[serde(default = "default_coarse_start")]
     pub coarse_start: bool,
+    /// FISTA's metric ([`super::metric`]). Default
+    /// [`StepMetric::Blocks`]: the pixels' 2x2 rear blocks for three
+    /// layers, the row sums otherwise.
+    #[serde(default)]
+    pub metric: StepMetric,
 }
 
 fn default_coarse_start() -> bool {
@@ -227,6 +233,7 @@ impl Default for SolverParams {
             method: Method::default(),
             step_gain: DEFAULT_STEP_GAIN,
             coarse_start: true,
+            metric: StepMetric::default(),
         }
     }
 }
@@ -490,7 +497,7 @@ fn solve_inner(
         (objective, optimality, gap / np as f64, ev.front)
     } else {
         // FISTA, one fused sweep per iteration ([`super::fused`]).
-        let mut fused = super::fused::FusedStep::new(&problem);
+        let mut fused = super::fused::FusedStep::new(&problem, params.metric);
         // The previous iterate (the first step is at x: beta = 0).
         let mut x_prev = x.clone();
         let mut x_new = x.clone();

@@ -1,0 +1,693 @@
+//! The metric of FISTA's projected step.
+//!
+//! FISTA steps `x+ = argmin over the box of (z - v)^T B (z - v)` with
+//! `v = y - gain B^-1 g` (the prox of the box in the metric `B`). Its
+//! convergence bound holds where `B` majorises the reduced problem's
+//! Hessian in per-pixel units; the reduced Hessian is no larger than the
+//! rear block `2/V H_rr` (eliminating the front subtracts a positive
+//! semi-definite term), so a `B >= 2/V H_rr` serves every front clamp
+//! pattern. Two metrics:
+//!
+//! - [`Diagonal`]: each rear pixel's own row sum of the rear block. It
+//!   majorises by the Schur test, and the prox is a clamp. Any number of
+//!   rear layers.
+//! - [`Blocks`]: for two rear layers, each pixel's own 2x2 block of
+//!   `2/V H_rr` (the pair of its two rear layers), scaled by the largest
+//!   eigenvalue of the block-scaled rear Hessian so that it majorises. The
+//!   two rear layers at a pixel are strongly coupled (the parallax of one
+//!   is what the other compensates), which the diagonal metric cannot
+//!   see; the prox is an exact two-variable box problem per pixel
+//!   ([`box_prox2`]). It takes about a quarter fewer iterations
+//!   (`docs/solver.md`, "A metric that couples the rear layers").
+//!
+//! `H_rr` does not depend on the target, only on the display's stencils
+//! and the frame size, so both metrics are formed once per solve, and rows
+//! with equal y factors share one row of values (all the interior rows
+//! do): a metric costs a few rows, not an image.
+
+use crate::model::Geometry;
+use crate::projector::NormalOperator;
+use serde::{Deserialize, Serialize};
+
+/// The metric FISTA steps in ([`super::tomographic::SolverParams::metric`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepMetric {
+    /// The pixels' own 2x2 blocks of the rear Hessian, scaled to majorise
+    /// it, for stacks of three layers (two rear); the row sums for any
+    /// other number of layers.
+    #[default]
+    Blocks,
+    /// Each rear pixel's own row sum of the rear Hessian.
+    RowSums,
+}
+
+/// The metric of one solve.
+#[derive(Debug, Clone)]
+pub(crate) enum Metric {
+    Diagonal(Diagonal),
+    Blocks(Blocks),
+}
+
+impl Metric {
+    /// The metric `kind` of the rear block of `op` with `diagonal[k]` added
+    /// to plane `k`'s diagonal (a temporal term's `V W`,
+    /// [`super::problem::Problem::diagonal`]).
+    pub(crate) fn new(op: &NormalOperator, diagonal: &[f64], kind: StepMetric) -> Self {
+        match kind {
+            StepMetric::Blocks if op.geometry.num_layers() == 3 => {
+                Self::Blocks(Blocks::new(op, diagonal))
+            }
+            _ => Self::Diagonal(Diagonal::new(op, diagonal)),
+        }
+    }
+}
+
+/// The diagonal metric: for rear layer `k` (`0` is the first rear layer)
+/// and pixel `p`, the curvature bound
+/// `c_p = 1.01 * 2/V * sum_{l>=1} (H_kl 1)_p` and the step `1 / c_p`.
+///
+/// The rear block has no negative entries, so by the Schur test
+/// (`D^(1/2) A D^(1/2)` has the positive eigenvector `D^(-1/2) 1` with
+/// eigenvalue 1) the scaled Hessian's spectrum lies in `[0, 1]`, and the
+/// projection onto the box stays a clamp. Away from the borders every
+/// block row sums to `V`, so the step is `1 / (2 (L - 1))` there. A scalar
+/// step would come from a bound on the largest eigenvalue, which the
+/// clamp-to-edge borders of the deepest layers raise (3 layers: 122
+/// against an interior row sum of 98), so every interior pixel would step
+/// shorter than it can (`docs/solver.md`). The blocks are separable, so
+/// `(H_kl 1)_(i, j) = (Mx_kl 1)_i (My_kl 1)_j`.
+#[derive(Debug, Clone)]
+pub(crate) struct Diagonal {
+    /// Per rear layer: its distinct rows of `(step, curvature)`.
+    rows: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// Per rear layer and image row: the index into `rows`.
+    row_of: Vec<Vec<usize>>,
+}
+
+impl Diagonal {
+    /// The metric of a rear block with `diagonal[k]` added to plane `k`'s
+    /// diagonal: its row sums grow by it, and the Schur test holds as
+    /// before.
+    pub(crate) fn new(op: &NormalOperator, diagonal: &[f64]) -> Self {
+        let g = &op.geometry;
+        let (w, h) = (g.width, g.height);
+        let nl = g.num_layers();
+        let scale = 1.01 * 2.0 / g.num_views() as f64;
+        let mut rows = Vec::new();
+        let mut row_of = Vec::new();
+        for (k, &extra) in diagonal.iter().enumerate().take(nl).skip(1) {
+            let rx: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].x.row_sums()).collect();
+            let ry: Vec<Vec<f64>> = (1..nl).map(|l| op.h[k][l].y.row_sums()).collect();
+            let mut layer_rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+            let mut keys: Vec<Vec<u64>> = Vec::new();
+            let mut of = Vec::with_capacity(h);
+            for j in 0..h {
+                let key: Vec<u64> = ry.iter().map(|r| r[j].to_bits()).collect();
+                let idx = match keys.iter().position(|k| *k == key) {
+                    Some(i) => i,
+                    None => {
+                        let curv: Vec<f64> = (0..w)
+                            .map(|i| {
+                                scale
+                                    * (rx.iter().zip(&ry).map(|(x, y)| x[i] * y[j]).sum::<f64>()
+                                        + extra)
+                            })
+                            .collect();
+                        // A pixel no view samples has no gradient: it stays.
+                        let step = curv
+                            .iter()
+                            .map(|&c| if c > 0.0 { 1.0 / c } else { 0.0 })
+                            .collect();
+                        layer_rows.push((step, curv));
+                        keys.push(key);
+                        layer_rows.len() - 1
+                    }
+                };
+                of.push(idx);
+            }
+            rows.push(layer_rows);
+            row_of.push(of);
+        }
+        Self { rows, row_of }
+    }
+
+    /// Rear layer `k`'s steps and curvature bounds along image row `j`.
+    #[inline]
+    pub(crate) fn row(&self, k: usize, j: usize) -> (&[f64], &[f64]) {
+        let (s, c) = &self.rows[k][self.row_of[k][j]];
+        (s, c)
+    }
+}
+
+/// The side of the proxy frame on which [`Blocks`] measures its scale.
+pub const PROXY_SIDE: usize = 96;
+
+/// Lanczos steps of the scale's eigenvalue estimate.
+const LANCZOS_STEPS: usize = 40;
+
+/// The block metric's margin over the measured largest eigenvalue (as the
+/// diagonal metric's 1.01 over its bound).
+pub const BLOCK_MARGIN: f64 = 1.02;
+
+/// One pixel's block of the metric: `B = [[m11, m12], [m12, m22]]` in
+/// per-pixel gradient units, its inverse `[[i11, i12], [i12, i22]]`, and the
+/// conditional-minimiser slopes `r1 = m12 / m22`, `r2 = m12 / m11`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PixelBlock {
+    pub m11: f64,
+    pub m12: f64,
+    pub m22: f64,
+    pub i11: f64,
+    pub i12: f64,
+    pub i22: f64,
+    pub r1: f64,
+    pub r2: f64,
+}
+
+impl PixelBlock {
+    /// The block of the symmetric `[[a, b], [b, c]]`. A block that is not
+    /// positive definite (a pixel that no view samples) drops its coupling
+    /// and steps each of its layers by its own diagonal, not at all where
+    /// that is zero.
+    fn of(a: f64, b: f64, c: f64) -> Self {
+        let det = a * c - b * b;
+        if a > 0.0 && c > 0.0 && det > 1e-12 * a * c {
+            Self {
+                m11: a,
+                m12: b,
+                m22: c,
+                i11: c / det,
+                i12: -b / det,
+                i22: a / det,
+                r1: b / c,
+                r2: b / a,
+            }
+        } else {
+            let inv = |v: f64| if v > 0.0 { 1.0 / v } else { 0.0 };
+            Self {
+                m11: a.max(0.0),
+                m12: 0.0,
+                m22: c.max(0.0),
+                i11: inv(a),
+                i12: 0.0,
+                i22: inv(c),
+                r1: 0.0,
+                r2: 0.0,
+            }
+        }
+    }
+}
+
+/// The block metric of two rear layers: per pixel the 2x2 block
+/// `M_p = 2/V [[H_11, H_12], [H_12, H_22]]_(p, p)` (plus a temporal term's
+/// diagonal), times `s = BLOCK_MARGIN * lambda_max(M^(-1/2) 2/V H_rr
+/// M^(-1/2))`, so that `B = s M >= 2/V H_rr`.
+///
+/// The diagonal entries of a separable block are products of its axes'
+/// diagonals, `H_kl[(i, j), (i, j)] = Mx_kl[i, i] My_kl[j, j]`. The scale is
+/// measured by Lanczos on a proxy frame of the same display (the same
+/// shifts in pixels) at most [`PROXY_SIDE`] pixels a side: the spectrum's
+/// top comes from the interior stencil's symbol and from the borders'
+/// clamp-to-edge rows, both of which the proxy holds, so it costs
+/// milliseconds whatever the frame size (tested against the whole frame).
+#[derive(Debug, Clone)]
+pub(crate) struct Blocks {
+    /// Distinct rows of pixel blocks.
+    rows: Vec<BlockRow>,
+    /// Per image row: the index into `rows`.
+    row_of: Vec<usize>,
+    /// `s / BLOCK_MARGIN`: the measured largest eigenvalue.
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub(crate) lambda: f64,
+}
+
+/// The unscaled own blocks `(a, b, c)` of rows `0..h` of a two-rear-layer
+/// operator: distinct rows and the row index of each image row.
+#[allow(clippy::type_complexity)]
+fn own_blocks(op: &NormalOperator, diagonal: &[f64]) -> (Vec<Vec<(f64, f64, f64)>>, Vec<usize>) {
+    let g = &op.geometry;
+    let (w, h) = (g.width, g.height);
+    let axis = |k: usize, l: usize| -> (Vec<f64>, Vec<f64>) {
+        let s = &op.h[k][l];
+        (
+            (0..w).map(|i| s.x.get(i, i)).collect(),
+            (0..h).map(|j| s.y.get(j, j)).collect(),
+        )
+    };
+    let (x11, y11) = axis(1, 1);
+    let (x12, y12) = axis(1, 2);
+    let (x22, y22) = axis(2, 2);
+    let (d1, d2) = (diagonal[1], diagonal[2]);
+    let mut rows: Vec<Vec<(f64, f64, f64)>> = Vec::new();
+    let mut keys: Vec<[u64; 3]> = Vec::new();
+    let mut row_of = Vec::with_capacity(h);
+    for j in 0..h {
+        let key = [y11[j].to_bits(), y12[j].to_bits(), y22[j].to_bits()];
+        let idx = match keys.iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                rows.push(
+                    (0..w)
+                        .map(|i| (x11[i] * y11[j] + d1, x12[i] * y12[j], x22[i] * y22[j] + d2))
+                        .collect(),
+                );
+                keys.push(key);
+                rows.len() - 1
+            }
+        };
+        row_of.push(idx);
+    }
+    (rows, row_of)
+}
+
+impl Blocks {
+    pub(crate) fn new(op: &NormalOperator, diagonal: &[f64]) -> Self {
+        let g = &op.geometry;
+        assert_eq!(g.num_layers(), 3, "the block metric is for two rear layers");
+        let lambda = block_scaled_lambda_max(&proxy_geometry(g), diagonal);
+        log::debug!(
+            "block metric at {}x{}: scale {lambda:.4} x {BLOCK_MARGIN} of the own blocks",
+            g.width,
+            g.height
+        );
+        let s = BLOCK_MARGIN * lambda * 2.0 / g.num_views() as f64;
+        let (own, row_of) = own_blocks(op, diagonal);
+        let rows = own
+            .iter()
+            .map(|r| {
+                BlockRow::of(
+                    r.iter()
+                        .map(|&(a, b, c)| PixelBlock::of(s * a, s * b, s * c))
+                        .collect(),
+                )
+            })
+            .collect();
+        Self {
+            rows,
+            row_of,
+            lambda,
+        }
+    }
+
+    /// The pixel blocks along image row `j`.
+    #[inline]
+    pub(crate) fn row(&self, j: usize) -> &BlockRow {
+        &self.rows[self.row_of[j]]
+    }
+}
+
+/// One row of pixel blocks, one array per coefficient (so that the step's
+/// lanes load them as vectors).
+#[derive(Debug, Clone)]
+pub(crate) struct BlockRow {
+    pub m11: Vec<f64>,
+    pub m12: Vec<f64>,
+    pub m22: Vec<f64>,
+    pub i11: Vec<f64>,
+    pub i12: Vec<f64>,
+    pub i22: Vec<f64>,
+    pub r1: Vec<f64>,
+    pub r2: Vec<f64>,
+}
+
+impl BlockRow {
+    fn of(blocks: Vec<PixelBlock>) -> Self {
+        let get = |f: fn(&PixelBlock) -> f64| blocks.iter().map(f).collect();
+        Self {
+            m11: get(|b| b.m11),
+            m12: get(|b| b.m12),
+            m22: get(|b| b.m22),
+            i11: get(|b| b.i11),
+            i12: get(|b| b.i12),
+            i22: get(|b| b.i22),
+            r1: get(|b| b.r1),
+            r2: get(|b| b.r2),
+        }
+    }
+
+    /// Pixel `i`'s block.
+    #[cfg_attr(not(test), allow(dead_code))]
+    #[inline(always)]
+    pub(crate) fn pixel(&self, i: usize) -> PixelBlock {
+        PixelBlock {
+            m11: self.m11[i],
+            m12: self.m12[i],
+            m22: self.m22[i],
+            i11: self.i11[i],
+            i12: self.i12[i],
+            i22: self.i22[i],
+            r1: self.r1[i],
+            r2: self.r2[i],
+        }
+    }
+}
+
+/// The geometry of the proxy frame: the same shifts at most
+/// [`PROXY_SIDE`] pixels a side.
+fn proxy_geometry(g: &Geometry) -> Geometry {
+    Geometry {
+        width: g.width.min(PROXY_SIDE),
+        height: g.height.min(PROXY_SIDE),
+        ..g.clone()
+    }
+}
+
+/// `lambda_max(M^(-1/2) (H_rr + D) M^(-1/2))` on the frame `g` with its own
+/// pixel blocks `M` (the `2/V` cancels), by Lanczos with full
+/// reorthogonalisation from a fixed start: deterministic, and within
+/// rounding of the top eigenvalue once the Krylov space holds it (the
+/// extreme Ritz values converge first).
+pub(crate) fn block_scaled_lambda_max(g: &Geometry, diagonal: &[f64]) -> f64 {
+    let op = NormalOperator::new(g.clone());
+    let np = g.num_pixels();
+    let (own, row_of) = own_blocks(&op, diagonal);
+    let w = g.width;
+    // Per pixel, M^(-1/2) = t (M + s I)^(-1) with s = sqrt(det M),
+    // t = sqrt(tr M + 2 s) (the square root of a 2x2 SPD matrix is
+    // (M + s I) / t).
+    let inv_sqrt: Vec<[f64; 3]> = (0..np)
+        .map(|p| {
+            let (a, b, c) = own[row_of[p / w]][p % w];
+            let det = a * c - b * b;
+            if !(a > 0.0 && c > 0.0 && det > 1e-12 * a * c) {
+                let r = |v: f64| if v > 0.0 { v.sqrt().recip() } else { 0.0 };
+                return [r(a), 0.0, r(c)];
+            }
+            let s = det.sqrt();
+            let t = (a + c + 2.0 * s).sqrt();
+            let (a1, c1) = (a + s, c + s);
+            let d1 = a1 * c1 - b * b;
+            [t * c1 / d1, -t * b / d1, t * a1 / d1]
+        })
+        .collect();
+    let scale = |v: &[f64]| -> Vec<f64> {
+        let mut out = vec![0.0; 2 * np];
+        for (p, m) in inv_sqrt.iter().enumerate() {
+            let (v1, v2) = (v[p], v[np + p]);
+            out[p] = m[0] * v1 + m[1] * v2;
+            out[np + p] = m[1] * v1 + m[2] * v2;
+        }
+        out
+    };
+    let apply = |v: &[f64]| -> Vec<f64> {
+        let u = scale(v);
+        let mut hu = vec![0.0; 2 * np];
+        for k in 0..2 {
+            let dst = &mut hu[k * np..(k + 1) * np];
+            for l in 0..2 {
+                op.h[k + 1][l + 1].mul_add(&u[l * np..(l + 1) * np], dst);
+            }
+            for (o, &x) in dst.iter_mut().zip(&u[k * np..(k + 1) * np]) {
+                *o += diagonal[k + 1] * x;
+            }
+        }
+        scale(&hu)
+    };
+    lanczos_lambda_max(2 * np, apply)
+}
+
+/// The largest eigenvalue of the symmetric operator `apply` on vectors of
+/// length `n`: the top Ritz value of [`LANCZOS_STEPS`] (at most `n`)
+/// Lanczos steps with full reorthogonalisation, from a fixed start.
+fn lanczos_lambda_max(n: usize, apply: impl Fn(&[f64]) -> Vec<f64>) -> f64 {
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let m = LANCZOS_STEPS.min(n);
+    let mut q: Vec<f64> = (0..n)
+        .map(|i| 1.0 + 0.37 * ((i * 7919) % 13) as f64)
+        .collect();
+    let norm = dot(&q, &q).sqrt();
+    q.iter_mut().for_each(|x| *x /= norm);
+    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(m);
+    let (mut alpha, mut beta) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    for _ in 0..m {
+        let mut r = apply(&q);
+        let a = dot(&q, &r);
+        basis.push(q);
+        // Full reorthogonalisation against the basis (the top Ritz value
+        // needs no more: lost orthogonality would only repeat it).
+        for b in &basis {
+            let c = dot(b, &r);
+            r.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
+        }
+        alpha.push(a);
+        let b = dot(&r, &r).sqrt();
+        if b <= 1e-12 * a.abs().max(1e-300) {
+            break;
+        }
+        beta.push(b);
+        q = r.into_iter().map(|x| x / b).collect();
+    }
+    let k = alpha.len();
+    let t = nalgebra::DMatrix::from_fn(k, k, |i, j| {
+        if i == j {
+            alpha[i]
+        } else if i + 1 == j || j + 1 == i {
+            beta[i.min(j)]
+        } else {
+            0.0
+        }
+    });
+    t.symmetric_eigenvalues().max()
+}
+
+/// The exact minimiser over the box `[lo, hi]` (per coordinate; `lo = hi`
+/// holds a coordinate) of `(z - v)^T B (z - v)` for the pixel block `B`.
+///
+/// Where `v` lies outside the box, the minimiser lies on the edge of a
+/// bound that `v` violates: at a minimiser on no such edge, every active
+/// bound is one that `v` satisfies, so a short step towards `v` stays in
+/// the box and lowers the (strictly convex) quadratic. Each coordinate
+/// violates at most one of its bounds, `c_i = clamp(v_i)`, and on the edge
+/// `z_1 = c_1` the minimiser is the conditional one,
+/// `z_2 = clamp(v_2 - (m12 / m22) (c_1 - v_1))` (likewise for `z_2 = c_2`).
+/// So the answer is the better of those two candidates: where a
+/// coordinate violates nothing its candidate is still a point of the box
+/// (and inside the box both are `v`). Ties go to the first. Branch free,
+/// so that the step's loop vectorises.
+#[inline(always)]
+pub(crate) fn box_prox2(v: [f64; 2], b: &PixelBlock, lo: [f64; 2], hi: [f64; 2]) -> [f64; 2] {
+    let [v1, v2] = v;
+    let clamp = |x: f64, lo: f64, hi: f64| {
+        let t = if x < lo { lo } else { x };
+        if t > hi {
+            hi
+        } else {
+            t
+        }
+    };
+    let q = |z1: f64, z2: f64| {
+        let (d1, d2) = (z1 - v1, z2 - v2);
+        b.m11 * d1 * d1 + 2.0 * b.m12 * d1 * d2 + b.m22 * d2 * d2
+    };
+    let (c1, c2) = (clamp(v1, lo[0], hi[0]), clamp(v2, lo[1], hi[1]));
+    let a2 = clamp(v2 - b.r1 * (c1 - v1), lo[1], hi[1]);
+    let b1 = clamp(v1 - b.r2 * (c2 - v2), lo[0], hi[0]);
+    if q(b1, c2) < q(c1, a2) {
+        [b1, c2]
+    } else {
+        [c1, a2]
+    }
+}
+
+/// One pixel's step in the block metric: `v = y - gain B^-1 g`, then
+/// [`box_prox2`] of `v` over `[lo, hi]`.
+#[inline(always)]
+pub(crate) fn block_step(
+    g: [f64; 2],
+    y: [f64; 2],
+    b: &PixelBlock,
+    lo: [f64; 2],
+    hi: [f64; 2],
+    gain: f64,
+) -> [f64; 2] {
+    let v = [
+        y[0] - gain * (b.i11 * g[0] + b.i12 * g[1]),
+        y[1] - gain * (b.i12 * g[0] + b.i22 * g[1]),
+    ];
+    box_prox2(v, b, lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::display::{DisplayFile, DisplayOverrides};
+
+    fn block(a: f64, b: f64, c: f64) -> PixelBlock {
+        PixelBlock::of(a, b, c)
+    }
+
+    /// [`box_prox2`] against the KKT conditions of the box problem and
+    /// against a fine grid search, on blocks from weakly to strongly
+    /// coupled (either sign), points inside, beside and diagonal to the
+    /// box, and held (degenerate) intervals.
+    #[test]
+    fn box_prox_is_the_exact_minimiser() {
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut on_boundary = 0;
+        for case in 0..4000 {
+            let (a, c) = (0.2 + 3.0 * rnd(), 0.2 + 3.0 * rnd());
+            let rho = 0.98 * (2.0 * rnd() - 1.0);
+            let b = block(a, rho * (a * c).sqrt(), c);
+            let lo = [-1.0 + rnd(), 0.5 * rnd()];
+            let mut hi = [lo[0] + 0.1 + 2.0 * rnd(), lo[1] + 0.1 + 2.0 * rnd()];
+            let v = [-3.0 + 6.0 * rnd(), -3.0 + 6.0 * rnd()];
+            let mut lo = lo;
+            if case % 7 == 0 {
+                // Coordinate 0 held at a point of its interval.
+                lo[0] = lo[0] + 0.3 * (hi[0] - lo[0]);
+                hi[0] = lo[0];
+            }
+            let z = box_prox2(v, &b, lo, hi);
+            for i in 0..2 {
+                assert!(z[i] >= lo[i] && z[i] <= hi[i], "case {case}: {z:?} outside");
+            }
+            // Gradient of the quadratic at z, over 2.
+            let gz = [
+                b.m11 * (z[0] - v[0]) + b.m12 * (z[1] - v[1]),
+                b.m12 * (z[0] - v[0]) + b.m22 * (z[1] - v[1]),
+            ];
+            for i in 0..2 {
+                let tol = 1e-12 * (1.0 + gz[i].abs());
+                if lo[i] == hi[i] {
+                    continue;
+                }
+                if z[i] > lo[i] && z[i] < hi[i] {
+                    assert!(gz[i].abs() <= 1e-10, "case {case}: free coordinate {i} gradient {}", gz[i]);
+                } else if z[i] == lo[i] {
+                    assert!(gz[i] >= -tol, "case {case}: at lo, gradient {}", gz[i]);
+                    on_boundary += 1;
+                } else {
+                    assert!(gz[i] <= tol, "case {case}: at hi, gradient {}", gz[i]);
+                    on_boundary += 1;
+                }
+            }
+            // No grid point of the box does better.
+            let q = |z1: f64, z2: f64| {
+                let (d1, d2) = (z1 - v[0], z2 - v[1]);
+                b.m11 * d1 * d1 + 2.0 * b.m12 * d1 * d2 + b.m22 * d2 * d2
+            };
+            let qz = q(z[0], z[1]);
+            if case % 40 == 0 {
+                let n = 200;
+                for s in 0..=n {
+                    for t in 0..=n {
+                        let z1 = lo[0] + (hi[0] - lo[0]) * s as f64 / n as f64;
+                        let z2 = lo[1] + (hi[1] - lo[1]) * t as f64 / n as f64;
+                        assert!(q(z1, z2) >= qz - 1e-12, "case {case}: grid beats the prox");
+                    }
+                }
+            }
+        }
+        assert!(on_boundary > 2000, "the cases reach the bounds: {on_boundary}");
+        // Inside: the point itself.
+        let b = block(1.0, 0.5, 1.0);
+        assert_eq!(box_prox2([0.2, 0.3], &b, [0.0, 0.0], [1.0, 1.0]), [0.2, 0.3]);
+    }
+
+    /// With one coordinate held, the step is the other coordinate's own
+    /// step in its diagonal entry (`y - gain g / m`, clamped): what FISTA
+    /// restricted to the free pixels takes.
+    #[test]
+    fn a_held_coordinate_leaves_the_other_its_own_step() {
+        let b = block(2.0, 0.9, 1.5);
+        let (y, g, gain) = ([0.4, 0.7], [0.3, -0.8], 1.3);
+        let z = block_step(g, y, &b, [0.4, 0.0], [0.4, 5.0], gain);
+        assert_eq!(z[0], 0.4);
+        let want = y[1] - gain * g[1] / b.m22;
+        assert!((z[1] - want).abs() <= 1e-14, "{} vs {want}", z[1]);
+        let z = block_step(g, y, &b, [0.4, 0.0], [0.4, 0.8], gain);
+        assert_eq!(z, [0.4, 0.8], "clamped to its interval");
+    }
+
+    /// The block metric majorises the rear Hessian on the whole frame: the
+    /// largest eigenvalue of `B^(-1/2) 2/V H_rr B^(-1/2)` measured on
+    /// frames larger than the proxy (and with a temporal term's diagonal)
+    /// is at most 1, and the proxy's scale is within a few per cent of the
+    /// frame's own (the metric is tight). The Lanczos estimate itself is
+    /// checked against power iteration on a small frame.
+    #[test]
+    fn block_scale_from_the_proxy_majorises_the_frame() {
+        for (gap_mm, diag) in [(None, 0.0), (Some(1.5), 0.0), (None, 3.0)] {
+            let d = DisplayFile::preset("paper-hdr-3")
+                .unwrap()
+                .resolve(&DisplayOverrides {
+                    gap_mm,
+                    ..Default::default()
+                })
+                .unwrap();
+            let diagonal = [0.0, diag, 0.0];
+            for (w, h) in [(240, 150), (97, 300)] {
+                let g = Geometry::new(&d, w, h);
+                let nv = g.num_views() as f64;
+                let op = NormalOperator::new(g.clone());
+                let m = Blocks::new(&op, &diagonal);
+                let frame = block_scaled_lambda_max(&g, &diagonal);
+                assert!(
+                    frame <= m.lambda * BLOCK_MARGIN,
+                    "{w}x{h} gap {gap_mm:?}: frame {frame} proxy {}",
+                    m.lambda
+                );
+                assert!(
+                    frame >= 0.97 * m.lambda,
+                    "{w}x{h}: frame {frame} proxy {}",
+                    m.lambda
+                );
+                // B against the blocks: B = s M with M the own blocks.
+                let (own, row_of) = own_blocks(&op, &diagonal);
+                let s = BLOCK_MARGIN * m.lambda * 2.0 / nv;
+                for j in [0, 1, h / 2, h - 1] {
+                    for i in [0, 2, w / 2, w - 1] {
+                        let (a, b, c) = own[row_of[j]][i];
+                        let p = m.row(j).pixel(i);
+                        assert_eq!((p.m11, p.m12, p.m22), (s * a, s * b, s * c));
+                        let det = p.m11 * p.m22 - p.m12 * p.m12;
+                        assert!((p.i11 * det / p.m22 - 1.0).abs() < 1e-12);
+                        assert!(p.m12 > 0.0, "the rear layers are coupled");
+                    }
+                }
+            }
+        }
+        // Lanczos against power iteration (60x40, no temporal term).
+        let d = DisplayFile::preset("paper-hdr-3").unwrap().resolve(&Default::default()).unwrap();
+        let g = Geometry::new(&d, 60, 40);
+        let lz = block_scaled_lambda_max(&g, &[0.0; 3]);
+        let op = NormalOperator::new(g.clone());
+        let m = Blocks::new(&op, &[0.0; 3]);
+        let np = g.num_pixels();
+        let nv = g.num_views() as f64;
+        // Power iteration on B^-1 2/V H_rr (similar to the symmetric form).
+        let mut v: Vec<f64> = (0..2 * np).map(|i| 1.0 + ((i * 31) % 17) as f64 / 17.0).collect();
+        let mut lambda = 0.0;
+        for _ in 0..3000 {
+            let mut hv = vec![0.0; 2 * np];
+            for k in 0..2 {
+                for l in 0..2 {
+                    op.h[k + 1][l + 1].mul_add(&v[l * np..(l + 1) * np], &mut hv[k * np..(k + 1) * np]);
+                }
+            }
+            // B-inner-product Rayleigh quotient: v.Hv / v.Bv.
+            let (mut num, mut den) = (0.0, 0.0);
+            let mut next = vec![0.0; 2 * np];
+            for p in 0..np {
+                let b = m.row(p / g.width).pixel(p % g.width);
+                let (v1, v2) = (v[p], v[np + p]);
+                let (h1, h2) = (2.0 / nv * hv[p], 2.0 / nv * hv[np + p]);
+                num += v1 * h1 + v2 * h2;
+                den += v1 * (b.m11 * v1 + b.m12 * v2) + v2 * (b.m12 * v1 + b.m22 * v2);
+                next[p] = b.i11 * h1 + b.i12 * h2;
+                next[np + p] = b.i12 * h1 + b.i22 * h2;
+            }
+            lambda = num / den;
+            let norm = next.iter().map(|x| x * x).sum::<f64>().sqrt();
+            v = next.into_iter().map(|x| x / norm).collect();
+        }
+        let scaled = lz / (m.lambda * BLOCK_MARGIN);
+        assert!((lambda - scaled).abs() <= 1e-3 * scaled, "power {lambda} Lanczos {scaled}");
+        assert!(lambda <= 1.0 / BLOCK_MARGIN * (1.0 + 1e-9));
+    }
+}
