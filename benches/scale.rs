@@ -258,7 +258,7 @@ fn run_case(c: &Case) {
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e} {}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
@@ -268,7 +268,8 @@ fn run_case(c: &Case) {
             .relative_gap
             .map_or("-".to_string(), |g| format!("{g:.2e}")),
         r.solver.tiles.as_ref().map_or(1, |t| t.count),
-        cfg.max_memory_mib
+        cfg.max_memory_mib,
+        r.solver.coarse.as_ref().map_or(0, |c| c.iterations),
     );
 }
 

@@ -40,7 +40,7 @@
 //! the momentum recurrence's stable range), with a stall rule that falls
 //! back to the metric's own step.
 
-use super::metric::{block_step, BlockRow, Metric, PixelBlock, StepMetric};
+use super::metric::{block_step, BlockRow, BlockSource, Metric, StepMetric};
 use super::problem::Problem;
 use super::Bounds;
 use crate::projector::NormalOperator;
@@ -519,7 +519,10 @@ struct BlockRowStep<'r> {
 /// mapping `B (y - x_new)` (times the gain) in place of `c_p (y - x_new)`:
 /// `max |B (y - x_new)|` over the free pixels and
 /// `sum B (y - x_new) . (x_new - x_old)`, the caller dividing both by the
-/// gain.
+/// gain. The row goes in three runs: the pixels before the row's uniform
+/// blocks, the uniform ones (one block for all, no coefficient loads), and
+/// those after ([`BlockRow`]); each run's sums go into the lanes from lane
+/// 0, in run order.
 #[inline(always)]
 fn rear_step_blocks<const CERT: bool>(
     r: BlockRowStep,
@@ -527,108 +530,39 @@ fn rear_step_blocks<const CERT: bool>(
     nv: f64,
     gain: f64,
 ) -> [f64; 5] {
-    match r.held {
-        None => rear_step_block_lanes::<false, CERT>(r, x_new, nv, gain),
-        Some(_) => rear_step_block_lanes::<true, CERT>(r, x_new, nv, gain),
-    }
-}
-
-#[inline(always)]
-fn rear_step_block_lanes<const HELD: bool, const CERT: bool>(
-    r: BlockRowStep,
-    x_new: [&mut [f64]; 2],
-    nv: f64,
-    gain: f64,
-) -> [f64; 5] {
     let n = r.ha[0].len();
-    // One length for every row, so that the indexing below needs no checks.
-    let ha = [&r.ha[0][..n], &r.ha[1][..n]];
-    let b = [&r.b[0][..n], &r.b[1][..n]];
-    let y = [&r.y[0][..n], &r.y[1][..n]];
-    let x_old = [&r.x_old[0][..n], &r.x_old[1][..n]];
-    let m = r.blocks;
-    let coef = [
-        &m.m11[..n], &m.m12[..n], &m.m22[..n], &m.i11[..n], &m.i12[..n], &m.i22[..n],
-        &m.r1[..n], &m.r2[..n],
-    ];
+    let (lo, hi) = r.blocks.interior;
+    let (lo, hi) = (lo.min(n), hi.min(n).max(lo.min(n)));
+    let mut acc = Lanes::default();
     let [x0, x1] = x_new;
-    let (x0, x1) = (&mut x0[..n], &mut x1[..n]);
-    let no_hold: &[bool] = &[];
-    let held = match r.held {
-        Some([a, b]) if HELD => [&a[..n], &b[..n]],
-        _ => [no_hold, no_hold],
-    };
-    let g = 2.0 / nv;
-    let hold = |i: usize| if HELD { [held[0][i], held[1][i]] } else { [false; 2] };
-    // The steps, pixel by pixel: a straight-line body (the box problem's
-    // candidates selected, not branched to), which the loop vectoriser
-    // takes as it is.
-    for i in 0..n {
-        let hd = hold(i);
-        let yv = [y[0][i], y[1][i]];
-        let gr = [g * (ha[0][i] - b[0][i]), g * (ha[1][i] - b[1][i])];
-        let lo = [
-            if hd[0] { yv[0] } else { r.bounds[0].lo },
-            if hd[1] { yv[1] } else { r.bounds[1].lo },
-        ];
-        let hi = [
-            if hd[0] { yv[0] } else { r.bounds[0].hi },
-            if hd[1] { yv[1] } else { r.bounds[1].hi },
-        ];
-        let block = PixelBlock {
-            m11: coef[0][i],
-            m12: coef[1][i],
-            m22: coef[2][i],
-            i11: coef[3][i],
-            i12: coef[4][i],
-            i22: coef[5][i],
-            r1: coef[6][i],
-            r2: coef[7][i],
-        };
-        let nx = block_step(gr, yv, &block, lo, hi, gain);
-        x0[i] = nx[0];
-        x1[i] = nx[1];
-    }
-    // The row's terms from the steps taken, in lanes.
     let k = PairConstants {
-        g,
+        g: 2.0 / nv,
+        gain,
         bounds: r.bounds,
     };
-    let (x0, x1) = (&*x0, &*x1);
-    let mut acc = Lanes::default();
-    let full = n / LANES * LANES;
-    let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
-    for i in (0..full).step_by(LANES) {
-        let (h0, h1, b0, b1) = (group(ha[0], i), group(ha[1], i), group(b[0], i), group(b[1], i));
-        let (y0, y1, n0, n1) = (group(y[0], i), group(y[1], i), group(x0, i), group(x1, i));
-        let (o0, o1) = (group(x_old[0], i), group(x_old[1], i));
-        let (m11, m12, m22) = (group(coef[0], i), group(coef[1], i), group(coef[2], i));
-        for j in 0..LANES {
-            acc.add_pair::<CERT>(
-                j,
-                &k,
-                hold(i + j),
-                [h0[j], h1[j]],
-                [b0[j], b1[j]],
-                [y0[j], y1[j]],
-                [n0[j], n1[j]],
-                [o0[j], o1[j]],
-                [m11[j], m12[j], m22[j]],
-            );
+    let view = r.blocks.view();
+    for (run, (a, b)) in [(0, lo), (lo, hi), (hi, n)].into_iter().enumerate() {
+        if a == b {
+            continue;
         }
-    }
-    for (j, p) in (full..n).enumerate() {
-        acc.add_pair::<CERT>(
-            j,
-            &k,
-            hold(p),
-            [ha[0][p], ha[1][p]],
-            [b[0][p], b[1][p]],
-            [y[0][p], y[1][p]],
-            [x0[p], x1[p]],
-            [x_old[0][p], x_old[1][p]],
-            [coef[0][p], coef[1][p], coef[2][p]],
-        );
+        let part = RunRows {
+            ha: [&r.ha[0][a..b], &r.ha[1][a..b]],
+            b: [&r.b[0][a..b], &r.b[1][a..b]],
+            y: [&r.y[0][a..b], &r.y[1][a..b]],
+            x_old: [&r.x_old[0][a..b], &r.x_old[1][a..b]],
+            held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
+        };
+        let out = [&mut x0[a..b], &mut x1[a..b]];
+        match (run == 1, part.held.is_some()) {
+            (true, false) => block_run::<false, CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc),
+            (true, true) => block_run::<true, CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc),
+            (false, false) => {
+                block_run::<false, CERT, _>(&part, view.range(a, b), out, &k, &mut acc)
+            }
+            (false, true) => {
+                block_run::<true, CERT, _>(&part, view.range(a, b), out, &k, &mut acc)
+            }
+        }
     }
     let Lanes {
         quad,
@@ -646,10 +580,143 @@ fn rear_step_block_lanes<const HELD: bool, const CERT: bool>(
     ]
 }
 
-/// What every pixel pair of a row of [`rear_step_block_lanes`] shares.
+/// One run of a [`BlockRowStep`]'s pixels.
+struct RunRows<'r> {
+    ha: [&'r [f64]; 2],
+    b: [&'r [f64]; 2],
+    y: [&'r [f64]; 2],
+    x_old: [&'r [f64]; 2],
+    held: Option<[&'r [bool]; 2]>,
+}
+
+/// Pixels per chunk of [`block_run`] (a multiple of [`LANES`]): the
+/// chunk's ten rows of values stay in the first-level cache between the
+/// steps and the sums.
+const BLOCK_CHUNK: usize = 256;
+
+/// The steps and the sums of one run of pixels whose blocks come from
+/// `blocks`, chunk by chunk ([`BLOCK_CHUNK`]; the chunks start on lane
+/// boundaries, so pixel `i` of the run goes into lane `i % LANES`
+/// whatever the chunking).
+#[inline(always)]
+fn block_run<const HELD: bool, const CERT: bool, S: BlockSource>(
+    r: &RunRows,
+    blocks: S,
+    x_new: [&mut [f64]; 2],
+    k: &PairConstants,
+    acc: &mut Lanes,
+) {
+    let n = r.ha[0].len();
+    let [x0, x1] = x_new;
+    let mut a = 0;
+    while a < n {
+        let b = (a + BLOCK_CHUNK).min(n);
+        let part = RunRows {
+            ha: [&r.ha[0][a..b], &r.ha[1][a..b]],
+            b: [&r.b[0][a..b], &r.b[1][a..b]],
+            y: [&r.y[0][a..b], &r.y[1][a..b]],
+            x_old: [&r.x_old[0][a..b], &r.x_old[1][a..b]],
+            held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
+        };
+        block_chunk::<HELD, CERT, S>(
+            &part,
+            blocks.range(a, b),
+            [&mut x0[a..b], &mut x1[a..b]],
+            k,
+            acc,
+        );
+        a = b;
+    }
+}
+
+/// One chunk of [`block_run`].
+#[inline(always)]
+fn block_chunk<const HELD: bool, const CERT: bool, S: BlockSource>(
+    r: &RunRows,
+    blocks: S,
+    x_new: [&mut [f64]; 2],
+    k: &PairConstants,
+    acc: &mut Lanes,
+) {
+    let n = r.ha[0].len();
+    // One length for every row, so that the indexing below needs no checks.
+    let ha = [&r.ha[0][..n], &r.ha[1][..n]];
+    let b = [&r.b[0][..n], &r.b[1][..n]];
+    let y = [&r.y[0][..n], &r.y[1][..n]];
+    let x_old = [&r.x_old[0][..n], &r.x_old[1][..n]];
+    let blocks = blocks.range(0, n);
+    let [x0, x1] = x_new;
+    let (x0, x1) = (&mut x0[..n], &mut x1[..n]);
+    let no_hold: &[bool] = &[];
+    let held = match r.held {
+        Some([a, b]) if HELD => [&a[..n], &b[..n]],
+        _ => [no_hold, no_hold],
+    };
+    let g = k.g;
+    let hold = |i: usize| if HELD { [held[0][i], held[1][i]] } else { [false; 2] };
+    // The steps, pixel by pixel: a straight-line body (the box problem's
+    // candidates selected, not branched to), which the loop vectoriser
+    // takes as it is.
+    for i in 0..n {
+        let hd = hold(i);
+        let yv = [y[0][i], y[1][i]];
+        let gr = [g * (ha[0][i] - b[0][i]), g * (ha[1][i] - b[1][i])];
+        let lo = [
+            if hd[0] { yv[0] } else { k.bounds[0].lo },
+            if hd[1] { yv[1] } else { k.bounds[1].lo },
+        ];
+        let hi = [
+            if hd[0] { yv[0] } else { k.bounds[0].hi },
+            if hd[1] { yv[1] } else { k.bounds[1].hi },
+        ];
+        let nx = block_step(gr, yv, &blocks.at(i), lo, hi, k.gain);
+        x0[i] = nx[0];
+        x1[i] = nx[1];
+    }
+    // The run's terms from the steps taken, in lanes.
+    let (x0, x1) = (&*x0, &*x1);
+    let full = n / LANES * LANES;
+    let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
+    for i in (0..full).step_by(LANES) {
+        let (h0, h1, b0, b1) = (group(ha[0], i), group(ha[1], i), group(b[0], i), group(b[1], i));
+        let (y0, y1, n0, n1) = (group(y[0], i), group(y[1], i), group(x0, i), group(x1, i));
+        let (o0, o1) = (group(x_old[0], i), group(x_old[1], i));
+        for j in 0..LANES {
+            let m = blocks.at(i + j);
+            acc.add_pair::<CERT>(
+                j,
+                k,
+                hold(i + j),
+                [h0[j], h1[j]],
+                [b0[j], b1[j]],
+                [y0[j], y1[j]],
+                [n0[j], n1[j]],
+                [o0[j], o1[j]],
+                [m.m11, m.m12, m.m22],
+            );
+        }
+    }
+    for (j, p) in (full..n).enumerate() {
+        let m = blocks.at(p);
+        acc.add_pair::<CERT>(
+            j,
+            k,
+            hold(p),
+            [ha[0][p], ha[1][p]],
+            [b[0][p], b[1][p]],
+            [y[0][p], y[1][p]],
+            [x0[p], x1[p]],
+            [x_old[0][p], x_old[1][p]],
+            [m.m11, m.m12, m.m22],
+        );
+    }
+}
+
+/// What every pixel pair of a row of [`rear_step_blocks`] shares.
 struct PairConstants {
     /// `2 / V`: the per-pixel gradient's factor.
     g: f64,
+    gain: f64,
     bounds: [Bounds; 2],
 }
 
@@ -713,7 +780,7 @@ impl Lanes {
         nx
     }
 
-    /// One pixel pair of [`rear_step_block_lanes`] in lane `j` (rear
+    /// One pixel pair of [`block_run`] in lane `j` (rear
     /// layers 1 and 2 at one pixel, with the new values `nx` of the step
     /// taken and the pixel block's `m11, m12, m22`): their terms added to
     /// the lane's sums in layer order. Branch free, as [`Self::add`].

@@ -298,7 +298,12 @@ impl Blocks {
 }
 
 /// One row of pixel blocks, one array per coefficient (so that the step's
-/// lanes load them as vectors).
+/// lanes load them as vectors), and the range of pixels where every block
+/// is the row's middle one: away from the left and right borders the x
+/// stencils are shift invariant, so a row's blocks differ only within a
+/// few pixels of its ends, and the step reads the arrays only there (at
+/// 3840 pixels a row of arrays is 240 KiB, which with the sweep's rows
+/// would not stay in a core's cache).
 #[derive(Debug, Clone)]
 pub(crate) struct BlockRow {
     pub m11: Vec<f64>,
@@ -309,11 +314,36 @@ pub(crate) struct BlockRow {
     pub i22: Vec<f64>,
     pub r1: Vec<f64>,
     pub r2: Vec<f64>,
+    /// Pixels `interior.0..interior.1` all have the block `uniform`.
+    pub interior: (usize, usize),
+    pub uniform: PixelBlock,
 }
 
 impl BlockRow {
     fn of(blocks: Vec<PixelBlock>) -> Self {
         let get = |f: fn(&PixelBlock) -> f64| blocks.iter().map(f).collect();
+        let n = blocks.len();
+        let mid = n / 2;
+        let (mut lo, mut hi) = (mid, mid.min(n));
+        let uniform = blocks.get(mid).copied().unwrap_or(PixelBlock::of(0.0, 0.0, 0.0));
+        let same = |b: &PixelBlock| {
+            [b.m11, b.m12, b.m22, b.i11, b.i12, b.i22, b.r1, b.r2]
+                .map(f64::to_bits)
+                == [
+                    uniform.m11, uniform.m12, uniform.m22, uniform.i11, uniform.i12, uniform.i22,
+                    uniform.r1, uniform.r2,
+                ]
+                .map(f64::to_bits)
+        };
+        if n > 0 {
+            hi = mid + 1;
+            while lo > 0 && same(&blocks[lo - 1]) {
+                lo -= 1;
+            }
+            while hi < n && same(&blocks[hi]) {
+                hi += 1;
+            }
+        }
         Self {
             m11: get(|b| b.m11),
             m12: get(|b| b.m12),
@@ -323,6 +353,8 @@ impl BlockRow {
             i22: get(|b| b.i22),
             r1: get(|b| b.r1),
             r2: get(|b| b.r2),
+            interior: (lo, hi),
+            uniform,
         }
     }
 
@@ -330,15 +362,66 @@ impl BlockRow {
     #[cfg_attr(not(test), allow(dead_code))]
     #[inline(always)]
     pub(crate) fn pixel(&self, i: usize) -> PixelBlock {
+        self.view().at(i)
+    }
+
+    /// The row as slices.
+    pub(crate) fn view(&self) -> BlockSlice<'_> {
+        BlockSlice {
+            c: [
+                &self.m11, &self.m12, &self.m22, &self.i11, &self.i12, &self.i22, &self.r1,
+                &self.r2,
+            ],
+        }
+    }
+}
+
+/// Pixel blocks as one slice per coefficient (`m11, m12, m22, i11, i12,
+/// i22, r1, r2`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BlockSlice<'a> {
+    c: [&'a [f64]; 8],
+}
+
+/// Where a run of pixels takes its blocks from: one block for all of them
+/// ([`PixelBlock`] itself) or one each ([`BlockSlice`]).
+pub(crate) trait BlockSource: Copy {
+    /// Pixel `i`'s block.
+    fn at(&self, i: usize) -> PixelBlock;
+    /// The pixels `a..b`.
+    fn range(self, a: usize, b: usize) -> Self;
+}
+
+impl BlockSource for PixelBlock {
+    #[inline(always)]
+    fn at(&self, _: usize) -> PixelBlock {
+        *self
+    }
+    #[inline(always)]
+    fn range(self, _: usize, _: usize) -> Self {
+        self
+    }
+}
+
+impl BlockSource for BlockSlice<'_> {
+    #[inline(always)]
+    fn at(&self, i: usize) -> PixelBlock {
+        let c = &self.c;
         PixelBlock {
-            m11: self.m11[i],
-            m12: self.m12[i],
-            m22: self.m22[i],
-            i11: self.i11[i],
-            i12: self.i12[i],
-            i22: self.i22[i],
-            r1: self.r1[i],
-            r2: self.r2[i],
+            m11: c[0][i],
+            m12: c[1][i],
+            m22: c[2][i],
+            i11: c[3][i],
+            i12: c[4][i],
+            i22: c[5][i],
+            r1: c[6][i],
+            r2: c[7][i],
+        }
+    }
+    #[inline(always)]
+    fn range(self, a: usize, b: usize) -> Self {
+        Self {
+            c: self.c.map(|s| &s[a..b]),
         }
     }
 }
@@ -649,6 +732,21 @@ mod tests {
                         assert!((p.i11 * det / p.m22 - 1.0).abs() < 1e-12);
                         assert!(p.m12 > 0.0, "the rear layers are coupled");
                     }
+                }
+                // The uniform run: every block in it is the run's, the
+                // blocks just outside it differ, and it spans all but the
+                // borders.
+                for j in 0..h {
+                    let row = m.row(j);
+                    let (lo, hi) = row.interior;
+                    for i in 0..w {
+                        if (lo..hi).contains(&i) {
+                            assert_eq!(row.pixel(i), row.uniform, "row {j} pixel {i}");
+                        }
+                    }
+                    assert!(lo == 0 || row.pixel(lo - 1) != row.uniform);
+                    assert!(hi == w || row.pixel(hi) != row.uniform);
+                    assert!(lo <= 8 && hi + 8 >= w, "row {j}: {lo}..{hi} of {w}");
                 }
             }
         }

@@ -7,9 +7,11 @@
 //! quadratic over a box), whose gradient is `2/V (H a - b)` evaluated at
 //! the eliminated front layer. We minimise it with FISTA (Beck and
 //! Teboulle 2009) with gradient-based adaptive restart (O'Donoghue and
-//! Candès 2015), in a diagonal metric: each rear pixel's step is the
-//! inverse of its row sum of the rear block of the Hessian, which bounds
-//! the spectrum by the Schur test ([`super::fused::Metric`]). Each FISTA
+//! Candès 2015), in a metric that majorises the rear block of the Hessian
+//! ([`super::metric`]): for three layers each pixel's own 2x2 block of it
+//! (the pixel's two rear layers together), scaled by the block-scaled
+//! block's largest eigenvalue; otherwise each rear pixel's own row sum,
+//! which bounds the spectrum by the Schur test. Each FISTA
 //! iteration is one fused sweep ([`super::fused`]), and so is the final
 //! certificate; the block-by-block [`super::problem::Evaluator`] serves
 //! L-BFGS and the fused sweep's test.
@@ -37,8 +39,11 @@
 //! combination cancels every view's first-order parallax, and a free front
 //! pixel absorbs its mean, so its curvature grows as the fourth power of
 //! spatial frequency (16x per octave in the interior symbol, against 4x
-//! for the other combination); the diagonal metric cannot reach it, and coarse
-//! corrections, free-set Newton and FFT-preconditioned CG did not either.
+//! for the other combination). The diagonal metric cannot reach it; the
+//! pixels' 2x2 blocks see its combination of the layers but not its
+//! smoothness (they take a quarter to a third fewer iterations, not a
+//! tenth), and coarse corrections, free-set Newton and FFT-preconditioned
+//! CG did not reach it either.
 
 use super::metric::StepMetric;
 use super::problem::{Evaluator, Prior, Problem};
@@ -76,7 +81,7 @@ pub struct SolverParams {
     /// The first-order method for stacked displays.
     #[serde(default)]
     pub method: Method,
-    /// FISTA's step as a multiple of the diagonal metric's (which alone
+    /// FISTA's step as a multiple of the metric's (which alone
     /// gives FISTA's `O(1/k^2)` bound). Default [`DEFAULT_STEP_GAIN`]:
     /// below 4/3, where the momentum recurrence
     /// `x+ = (1 - s l) (x + beta (x - x-))` is stable for every
