@@ -111,6 +111,7 @@ pub use io::write::ExrCompression;
 pub use io::SampleRule;
 pub use print::PrintOptions;
 pub use simulate::{ConeMetrics, ViewMetrics};
+pub use solver::metric::StepMetric;
 pub use solver::{relative_gap, Continuation, Method, Mode, SolveInfo, SolverParams};
 pub use target::PeakRule;
 

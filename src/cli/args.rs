@@ -43,7 +43,7 @@ cli_enum!(CliMethod => l3d_hdr::Method {
     /// Projected L-BFGS.
     Lbfgs,
 });
-cli_enum!(CliMetric => l3d_hdr::solver::metric::StepMetric {
+cli_enum!(CliMetric => l3d_hdr::StepMetric {
     /// The pixels' 2x2 rear blocks for three layers, row sums otherwise.
     Blocks,
     /// Each rear pixel's own row sum of the rear Hessian.

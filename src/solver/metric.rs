@@ -21,7 +21,8 @@
 //!   (`docs/solver.md`, "A metric that couples the rear layers").
 //!
 //! `H_rr` does not depend on the target, only on the display's stencils
-//! and the frame size, so both metrics are formed once per solve, and rows
+//! and the frame size, so both metrics are formed once per solve (the
+//! block metric's scale once per process and proxy frame), and rows
 //! with equal y factors share one row of values (all the interior rows
 //! do): a metric costs a few rows, not an image.
 
@@ -209,8 +210,8 @@ impl PixelBlock {
 /// measured by Lanczos on a proxy frame of the same display (the same
 /// shifts in pixels) at most [`PROXY_SIDE`] pixels a side: the spectrum's
 /// top comes from the interior stencil's symbol and from the borders'
-/// clamp-to-edge rows, both of which the proxy holds, so it costs
-/// milliseconds whatever the frame size (tested against the whole frame).
+/// clamp-to-edge rows, both of which the proxy holds, so it costs the same
+/// whatever the frame size (tested against the whole frame).
 #[derive(Debug, Clone)]
 pub(crate) struct Blocks {
     /// Distinct rows of pixel blocks.
@@ -265,7 +266,7 @@ impl Blocks {
     pub(crate) fn new(op: &NormalOperator, diagonal: &[f64]) -> Self {
         let g = &op.geometry;
         assert_eq!(g.num_layers(), 3, "the block metric is for two rear layers");
-        let lambda = block_scaled_lambda_max(&proxy_geometry(g), diagonal);
+        let lambda = proxy_lambda_max(&proxy_geometry(g), diagonal);
         log::debug!(
             "block metric at {}x{}: scale {lambda:.4} x {BLOCK_MARGIN} of the own blocks",
             g.width,
@@ -434,6 +435,37 @@ fn proxy_geometry(g: &Geometry) -> Geometry {
         height: g.height.min(PROXY_SIDE),
         ..g.clone()
     }
+}
+
+/// [`block_scaled_lambda_max`] of a proxy frame, computed once per process
+/// for each proxy geometry and diagonal (a sequence's frames and a sweep's
+/// values solve the same display again and again): the same value, so
+/// the same bits, whichever solve computes it first.
+fn proxy_lambda_max(g: &Geometry, diagonal: &[f64]) -> f64 {
+    use std::sync::{Mutex, OnceLock};
+    type Key = (usize, usize, Vec<u64>);
+    static CACHE: OnceLock<Mutex<Vec<(Key, f64)>>> = OnceLock::new();
+    let key: Key = (
+        g.width,
+        g.height,
+        g.shifts_px
+            .iter()
+            .flatten()
+            .chain(diagonal)
+            .map(|v| v.to_bits())
+            .collect(),
+    );
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Some(&(_, l)) = cache.lock().unwrap().iter().find(|(k, _)| *k == key) {
+        return l;
+    }
+    let l = block_scaled_lambda_max(g, diagonal);
+    let mut c = cache.lock().unwrap();
+    if c.len() >= 64 {
+        c.remove(0);
+    }
+    c.push((key, l));
+    l
 }
 
 /// `lambda_max(M^(-1/2) (H_rr + D) M^(-1/2))` on the frame `g` with its own
