@@ -333,6 +333,7 @@ impl<'a> FusedStep<'a> {
                                     held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
                                     bounds: [bounds[1], bounds[2]],
                                     blocks: blocks.row(p),
+                                    extra: extra[1].is_some() || extra[2].is_some(),
                                 },
                                 [
                                     &mut n0[0][(p - j0) * w..][..w],
@@ -511,6 +512,10 @@ struct BlockRowStep<'r> {
     held: Option<[&'r [bool]; 2]>,
     bounds: [Bounds; 2],
     blocks: &'r BlockRow,
+    /// Whether either `b` row holds anything (a temporal term); else both
+    /// are zeros and the step leaves them out (the same values: `h - 0`
+    /// is `h`).
+    extra: bool,
 }
 
 /// [`rear_step`] for two rear layers in the block metric: each pixel's
@@ -553,15 +558,10 @@ fn rear_step_blocks<const CERT: bool>(
             held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
         };
         let out = [&mut x0[a..b], &mut x1[a..b]];
-        match (run == 1, part.held.is_some()) {
-            (true, false) => block_run::<false, CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc),
-            (true, true) => block_run::<true, CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc),
-            (false, false) => {
-                block_run::<false, CERT, _>(&part, view.range(a, b), out, &k, &mut acc)
-            }
-            (false, true) => {
-                block_run::<true, CERT, _>(&part, view.range(a, b), out, &k, &mut acc)
-            }
+        if run == 1 {
+            block_run_of::<CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
+        } else {
+            block_run_of::<CERT, _>(&part, view.range(a, b), out, &k, &mut acc, r.extra);
         }
     }
     let Lanes {
@@ -589,6 +589,24 @@ struct RunRows<'r> {
     held: Option<[&'r [bool]; 2]>,
 }
 
+/// [`block_run`] of a run, with or without held pixels and `b` terms.
+#[inline(always)]
+fn block_run_of<const CERT: bool, S: BlockSource>(
+    r: &RunRows,
+    blocks: S,
+    x_new: [&mut [f64]; 2],
+    k: &PairConstants,
+    acc: &mut Lanes,
+    extra: bool,
+) {
+    match (r.held.is_some(), extra) {
+        (false, false) => block_run::<false, false, CERT, S>(r, blocks, x_new, k, acc),
+        (false, true) => block_run::<false, true, CERT, S>(r, blocks, x_new, k, acc),
+        (true, false) => block_run::<true, false, CERT, S>(r, blocks, x_new, k, acc),
+        (true, true) => block_run::<true, true, CERT, S>(r, blocks, x_new, k, acc),
+    }
+}
+
 /// Pixels per chunk of [`block_run`] (a multiple of [`LANES`]): the
 /// chunk's ten rows of values stay in the first-level cache between the
 /// steps and the sums.
@@ -599,7 +617,7 @@ const BLOCK_CHUNK: usize = 256;
 /// boundaries, so pixel `i` of the run goes into lane `i % LANES`
 /// whatever the chunking).
 #[inline(always)]
-fn block_run<const HELD: bool, const CERT: bool, S: BlockSource>(
+fn block_run<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSource>(
     r: &RunRows,
     blocks: S,
     x_new: [&mut [f64]; 2],
@@ -618,7 +636,7 @@ fn block_run<const HELD: bool, const CERT: bool, S: BlockSource>(
             x_old: [&r.x_old[0][a..b], &r.x_old[1][a..b]],
             held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
         };
-        block_chunk::<HELD, CERT, S>(
+        block_chunk::<HELD, EXTRA, CERT, S>(
             &part,
             blocks.range(a, b),
             [&mut x0[a..b], &mut x1[a..b]],
@@ -631,7 +649,7 @@ fn block_run<const HELD: bool, const CERT: bool, S: BlockSource>(
 
 /// One chunk of [`block_run`].
 #[inline(always)]
-fn block_chunk<const HELD: bool, const CERT: bool, S: BlockSource>(
+fn block_chunk<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSource>(
     r: &RunRows,
     blocks: S,
     x_new: [&mut [f64]; 2],
@@ -660,7 +678,8 @@ fn block_chunk<const HELD: bool, const CERT: bool, S: BlockSource>(
     for i in 0..n {
         let hd = hold(i);
         let yv = [y[0][i], y[1][i]];
-        let gr = [g * (ha[0][i] - b[0][i]), g * (ha[1][i] - b[1][i])];
+        let bv = if EXTRA { [b[0][i], b[1][i]] } else { [0.0; 2] };
+        let gr = [g * (ha[0][i] - bv[0]), g * (ha[1][i] - bv[1])];
         let lo = [
             if hd[0] { yv[0] } else { k.bounds[0].lo },
             if hd[1] { yv[1] } else { k.bounds[1].lo },
@@ -678,7 +697,13 @@ fn block_chunk<const HELD: bool, const CERT: bool, S: BlockSource>(
     let full = n / LANES * LANES;
     let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
     for i in (0..full).step_by(LANES) {
-        let (h0, h1, b0, b1) = (group(ha[0], i), group(ha[1], i), group(b[0], i), group(b[1], i));
+        let zero = [0.0; LANES];
+        let (h0, h1) = (group(ha[0], i), group(ha[1], i));
+        let (b0, b1) = if EXTRA {
+            (group(b[0], i), group(b[1], i))
+        } else {
+            (zero, zero)
+        };
         let (y0, y1, n0, n1) = (group(y[0], i), group(y[1], i), group(x0, i), group(x1, i));
         let (o0, o1) = (group(x_old[0], i), group(x_old[1], i));
         for j in 0..LANES {
@@ -703,7 +728,7 @@ fn block_chunk<const HELD: bool, const CERT: bool, S: BlockSource>(
             k,
             hold(p),
             [ha[0][p], ha[1][p]],
-            [b[0][p], b[1][p]],
+            if EXTRA { [b[0][p], b[1][p]] } else { [0.0; 2] },
             [y[0][p], y[1][p]],
             [x0[p], x1[p]],
             [x_old[0][p], x_old[1][p]],
