@@ -208,7 +208,7 @@ impl PixelBlock {
 /// The diagonal entries of a separable block are products of its axes'
 /// diagonals, `H_kl[(i, j), (i, j)] = Mx_kl[i, i] My_kl[j, j]`. The scale is
 /// measured by Lanczos on a proxy frame of the same display (the same
-/// shifts in pixels) at most [`PROXY_SIDE`] pixels a side: the spectrum's
+/// shifts in pixels) at most [`proxy_side`] pixels a side: the spectrum's
 /// top comes from the interior stencil's symbol and from the borders'
 /// clamp-to-edge rows, both of which the proxy holds, so it costs the same
 /// whatever the frame size (tested against the whole frame).
@@ -427,14 +427,27 @@ impl BlockSource for BlockSlice<'_> {
     }
 }
 
-/// The geometry of the proxy frame: the same shifts at most
-/// [`PROXY_SIDE`] pixels a side.
+/// The geometry of the proxy frame: the same shifts, at most
+/// [`proxy_side`] pixels a side.
 fn proxy_geometry(g: &Geometry) -> Geometry {
+    let side = proxy_side(g);
     Geometry {
-        width: g.width.min(PROXY_SIDE),
-        height: g.height.min(PROXY_SIDE),
+        width: g.width.min(side),
+        height: g.height.min(side),
         ..g.clone()
     }
+}
+
+/// The proxy frame's side: [`PROXY_SIDE`], or for deep stacks sixteen
+/// times the largest shift in pixels, so that the proxy's interior is
+/// always many stencils wide.
+pub(crate) fn proxy_side(g: &Geometry) -> usize {
+    let shift = g
+        .shifts_px
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, s| m.max(s.abs()));
+    PROXY_SIDE.max((16.0 * shift).ceil() as usize)
 }
 
 /// [`block_scaled_lambda_max`] of a proxy frame, computed once per process
@@ -727,7 +740,15 @@ mod tests {
     /// checked against power iteration on a small frame.
     #[test]
     fn block_scale_from_the_proxy_majorises_the_frame() {
-        for (gap_mm, diag) in [(None, 0.0), (Some(1.5), 0.0), (None, 3.0)] {
+        // The default stack, a wider gap, a temporal term, and a deep
+        // stack (a 20 mm gap: shifts of up to 16 px, a proxy of 253 px).
+        let frames = [(240, 150), (97, 300)];
+        for (gap_mm, diag, frames) in [
+            (None, 0.0, &frames[..]),
+            (Some(1.5), 0.0, &frames[..]),
+            (None, 3.0, &frames[..]),
+            (Some(20.0), 0.0, &[(400, 300)][..]),
+        ] {
             let d = DisplayFile::preset("paper-hdr-3")
                 .unwrap()
                 .resolve(&DisplayOverrides {
@@ -736,8 +757,12 @@ mod tests {
                 })
                 .unwrap();
             let diagonal = [0.0, diag, 0.0];
-            for (w, h) in [(240, 150), (97, 300)] {
+            for &(w, h) in frames {
                 let g = Geometry::new(&d, w, h);
+                eprintln!("gap {gap_mm:?}: proxy side {}", proxy_side(&g));
+                if gap_mm == Some(20.0) {
+                    assert!(proxy_side(&g) > 2 * PROXY_SIDE && proxy_side(&g) < w.min(h));
+                }
                 let nv = g.num_views() as f64;
                 let op = NormalOperator::new(g.clone());
                 let m = Blocks::new(&op, &diagonal);
@@ -778,7 +803,11 @@ mod tests {
                     }
                     assert!(lo == 0 || row.pixel(lo - 1) != row.uniform);
                     assert!(hi == w || row.pixel(hi) != row.uniform);
-                    assert!(lo <= 8 && hi + 8 >= w, "row {j}: {lo}..{hi} of {w}");
+                    // The x stencils reach the largest shift (rounded up) and
+                    // one more pixel of bilinear support on each side.
+                    let reach = g.shifts_px.iter().flatten().fold(0.0f64, |m, s| m.max(s.abs()));
+                    let border = 2 * reach.ceil() as usize + 1;
+                    assert!(lo <= border && hi + border >= w, "row {j}: {lo}..{hi} of {w}, border {border}");
                 }
             }
         }
