@@ -326,11 +326,13 @@ impl<'a> FusedStep<'a> {
                             let (n0, n1) = new_rows.split_at_mut(1);
                             let r = rear_step_blocks::<CERT>(
                                 BlockRowStep {
-                                    ha: [&s.acc[0], &s.acc[1]],
-                                    b: [ek(1), ek(2)],
-                                    y: [y_row(0, p), y_row(1, p)],
-                                    x_old: [&x[0][row.clone()], &x[1][row.clone()]],
-                                    held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
+                                    rows: RunRows {
+                                        ha: [&s.acc[0], &s.acc[1]],
+                                        b: [ek(1), ek(2)],
+                                        y: [y_row(0, p), y_row(1, p)],
+                                        x_old: [&x[0][row.clone()], &x[1][row.clone()]],
+                                        held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
+                                    },
                                     bounds: [bounds[1], bounds[2]],
                                     blocks: blocks.row(p),
                                     extra: extra[1].is_some() || extra[2].is_some(),
@@ -501,15 +503,10 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     [q, m, up.iter().sum(), gap.iter().sum(), o]
 }
 
-/// One row of both rear layers for [`rear_step_blocks`]: per layer its
-/// `(Ha)_k - H_k0 A*`, the rest of `b_k`, `y`, the previous iterate and the
-/// held pixels, and the row's pixel blocks.
+/// One row of both rear layers for [`rear_step_blocks`]: the rows' values
+/// ([`RunRows`]), the bounds and the row's pixel blocks.
 struct BlockRowStep<'r> {
-    ha: [&'r [f64]; 2],
-    b: [&'r [f64]; 2],
-    y: [&'r [f64]; 2],
-    x_old: [&'r [f64]; 2],
-    held: Option<[&'r [bool]; 2]>,
+    rows: RunRows<'r>,
     bounds: [Bounds; 2],
     blocks: &'r BlockRow,
     /// Whether either `b` row holds anything (a temporal term); else both
@@ -535,7 +532,7 @@ fn rear_step_blocks<const CERT: bool>(
     nv: f64,
     gain: f64,
 ) -> [f64; 5] {
-    let n = r.ha[0].len();
+    let n = r.rows.ha[0].len();
     let (lo, hi) = r.blocks.interior;
     let (lo, hi) = (lo.min(n), hi.min(n).max(lo.min(n)));
     let mut acc = Lanes::default();
@@ -550,13 +547,7 @@ fn rear_step_blocks<const CERT: bool>(
         if a == b {
             continue;
         }
-        let part = RunRows {
-            ha: [&r.ha[0][a..b], &r.ha[1][a..b]],
-            b: [&r.b[0][a..b], &r.b[1][a..b]],
-            y: [&r.y[0][a..b], &r.y[1][a..b]],
-            x_old: [&r.x_old[0][a..b], &r.x_old[1][a..b]],
-            held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
-        };
+        let part = r.rows.range(a, b);
         let out = [&mut x0[a..b], &mut x1[a..b]];
         if run == 1 {
             block_run_of::<CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
@@ -580,13 +571,29 @@ fn rear_step_blocks<const CERT: bool>(
     ]
 }
 
-/// One run of a [`BlockRowStep`]'s pixels.
+/// Both rear layers' values along a run of pixels: per layer its
+/// `(Ha)_k - H_k0 A*`, the rest of `b_k`, `y`, the previous iterate and the
+/// held pixels.
 struct RunRows<'r> {
     ha: [&'r [f64]; 2],
     b: [&'r [f64]; 2],
     y: [&'r [f64]; 2],
     x_old: [&'r [f64]; 2],
     held: Option<[&'r [bool]; 2]>,
+}
+
+impl<'r> RunRows<'r> {
+    /// The pixels `a..b`.
+    fn range(&self, a: usize, b: usize) -> Self {
+        let cut = |v: [&'r [f64]; 2]| [&v[0][a..b], &v[1][a..b]];
+        RunRows {
+            ha: cut(self.ha),
+            b: cut(self.b),
+            y: cut(self.y),
+            x_old: cut(self.x_old),
+            held: self.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
+        }
+    }
 }
 
 /// [`block_run`] of a run, with or without held pixels and `b` terms.
@@ -629,13 +636,7 @@ fn block_run<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSour
     let mut a = 0;
     while a < n {
         let b = (a + BLOCK_CHUNK).min(n);
-        let part = RunRows {
-            ha: [&r.ha[0][a..b], &r.ha[1][a..b]],
-            b: [&r.b[0][a..b], &r.b[1][a..b]],
-            y: [&r.y[0][a..b], &r.y[1][a..b]],
-            x_old: [&r.x_old[0][a..b], &r.x_old[1][a..b]],
-            held: r.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
-        };
+        let part = r.range(a, b);
         block_chunk::<HELD, EXTRA, CERT, S>(
             &part,
             blocks.range(a, b),
