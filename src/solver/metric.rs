@@ -141,7 +141,8 @@ impl Diagonal {
     }
 }
 
-/// The side of the proxy frame on which [`Blocks`] measures its scale.
+/// The side of the proxy frame on which [`Blocks`] measures its scale
+/// (sixteen times the largest shift where that is more).
 pub const PROXY_SIDE: usize = 96;
 
 /// Lanczos steps of the scale's eigenvalue estimate.
