@@ -550,9 +550,9 @@ fn rear_step_blocks<const CERT: bool>(
         let part = r.rows.range(a, b);
         let out = [&mut x0[a..b], &mut x1[a..b]];
         if run == 1 {
-            block_run_of::<CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
+            block_run::<CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
         } else {
-            block_run_of::<CERT, _>(&part, view.range(a, b), out, &k, &mut acc, r.extra);
+            block_run::<CERT, _>(&part, view.range(a, b), out, &k, &mut acc, r.extra);
         }
     }
     let Lanes {
@@ -596,24 +596,6 @@ impl<'r> RunRows<'r> {
     }
 }
 
-/// [`block_run`] of a run, with or without held pixels and `b` terms.
-#[inline(always)]
-fn block_run_of<const CERT: bool, S: BlockSource>(
-    r: &RunRows,
-    blocks: S,
-    x_new: [&mut [f64]; 2],
-    k: &PairConstants,
-    acc: &mut Lanes,
-    extra: bool,
-) {
-    match (r.held.is_some(), extra) {
-        (false, false) => block_run::<false, false, CERT, S>(r, blocks, x_new, k, acc),
-        (false, true) => block_run::<false, true, CERT, S>(r, blocks, x_new, k, acc),
-        (true, false) => block_run::<true, false, CERT, S>(r, blocks, x_new, k, acc),
-        (true, true) => block_run::<true, true, CERT, S>(r, blocks, x_new, k, acc),
-    }
-}
-
 /// Pixels per chunk of [`block_run`] (a multiple of [`LANES`]): the
 /// chunk's ten rows of values stay in the first-level cache between the
 /// steps and the sums.
@@ -622,28 +604,30 @@ const BLOCK_CHUNK: usize = 256;
 /// The steps and the sums of one run of pixels whose blocks come from
 /// `blocks`, chunk by chunk ([`BLOCK_CHUNK`]; the chunks start on lane
 /// boundaries, so pixel `i` of the run goes into lane `i % LANES`
-/// whatever the chunking).
+/// whatever the chunking), each chunk by the [`block_chunk`] for the
+/// run's held pixels and `b` terms.
 #[inline(always)]
-fn block_run<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSource>(
+fn block_run<const CERT: bool, S: BlockSource>(
     r: &RunRows,
     blocks: S,
     x_new: [&mut [f64]; 2],
     k: &PairConstants,
     acc: &mut Lanes,
+    extra: bool,
 ) {
     let n = r.ha[0].len();
     let [x0, x1] = x_new;
     let mut a = 0;
     while a < n {
         let b = (a + BLOCK_CHUNK).min(n);
-        let part = r.range(a, b);
-        block_chunk::<HELD, EXTRA, CERT, S>(
-            &part,
-            blocks.range(a, b),
-            [&mut x0[a..b], &mut x1[a..b]],
-            k,
-            acc,
-        );
+        let (part, src) = (&r.range(a, b), blocks.range(a, b));
+        let out = [&mut x0[a..b], &mut x1[a..b]];
+        match (r.held.is_some(), extra) {
+            (false, false) => block_chunk::<false, false, CERT, S>(part, src, out, k, acc),
+            (false, true) => block_chunk::<false, true, CERT, S>(part, src, out, k, acc),
+            (true, false) => block_chunk::<true, false, CERT, S>(part, src, out, k, acc),
+            (true, true) => block_chunk::<true, true, CERT, S>(part, src, out, k, acc),
+        }
         a = b;
     }
 }
