@@ -7,7 +7,7 @@
 //! pixel and iteration for 3 layers, which made the solver memory bound
 //! (about 14 GB/s at 43 ns per pixel on this project's 2-core machine).
 //!
-//! Here the image is cut into bands of [`BAND_ROWS`] rows. For each band,
+//! Here the image is cut into bands of rows ([`band_rows`]). For each band,
 //! the eliminated front layer is formed row by row over the band and the
 //! rows around it that the rear blocks read (recomputed by neighbouring
 //! bands: the same operations, so the same bits), then each rear row's
@@ -46,11 +46,34 @@ use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
 
-/// Rows per band. The front rows recomputed around a band are twice the
-/// largest half-bandwidth of the `H_k0` blocks along y (6 rows for
-/// `paper-hdr-3`, whose deepest layer shifts by up to 2.5 px), so bands of
-/// 64 rows redo about a tenth of the front's two blocks out of eight.
-pub const BAND_ROWS: usize = 64;
+/// Pixels per band: rows of up to [`MAX_BAND_ROWS`], fewer on wide
+/// frames. A band's working set (its rows of `y` with their halo, its
+/// front rows, the iterates it reads and the rows it writes) is about 100
+/// bytes per band pixel for 3 layers, 6 MiB at this size, so two threads'
+/// bands stay well inside a 32 MiB L3. At 3840x2160, bands of 64 rows
+/// (24 MiB each) took about 1.4x as long per iteration as bands of 16-24
+/// (`docs/solver.md`, "Cost of one iteration").
+pub const BAND_PX: usize = 65_536;
+
+/// The most rows per band. The front rows recomputed around a band are
+/// twice the largest half-bandwidth of the `H_k0` blocks along y (6 rows
+/// for `paper-hdr-3`, whose deepest layer shifts by up to 2.5 px), so
+/// bands of 64 rows redo about a tenth of the front's two blocks out of
+/// eight.
+pub const MAX_BAND_ROWS: usize = 64;
+
+/// The fewest rows per band: below this the recomputed halo rows would
+/// cost more than the cache saves.
+pub const MIN_BAND_ROWS: usize = 16;
+
+/// Rows per band for a frame `width` pixels wide: [`BAND_PX`] pixels,
+/// within [`MIN_BAND_ROWS`]..=[`MAX_BAND_ROWS`] (64 rows up to 1024 px
+/// wide, 34 at 1920, 17 at 3840). It depends on the width alone, so the
+/// bands, and with them every sum's order, do not depend on the thread
+/// count.
+pub fn band_rows(width: usize) -> usize {
+    (BAND_PX / width.max(1)).clamp(MIN_BAND_ROWS, MAX_BAND_ROWS)
+}
 
 /// What one fused step measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,6 +119,8 @@ pub struct FusedStep<'a> {
     /// Multiplies every step (1: the metric's; see
     /// [`super::tomographic::SolverParams::step_gain`]).
     pub(crate) step_gain: f64,
+    /// Rows per band ([`band_rows`] of the width).
+    pub(crate) band_rows: usize,
     /// One set of scratch rows per thread of the pool, reused by every
     /// band and sweep: fresh ones per band cost a zero-filled front (about
     /// 8 bytes per pixel of extra stores) and the y rows' allocations.
@@ -128,6 +153,7 @@ impl<'a> FusedStep<'a> {
             front: vec![0.0; problem.target.len()],
             metric: Metric::new(problem.op, &problem.diagonal, metric),
             step_gain: 1.0,
+            band_rows: band_rows(problem.op.geometry.width),
             scratch: (0..rayon::current_num_threads())
                 .map(|_| Default::default())
                 .collect(),
@@ -187,7 +213,8 @@ impl<'a> FusedStep<'a> {
         let scratch = &self.scratch;
         let diagonal = self.diagonal;
         let step_gain = self.step_gain;
-        let band_px = BAND_ROWS * w;
+        let band_rows = self.band_rows;
+        let band_px = band_rows * w;
         // Front rows that rear row p reads: within the union of H_k0's
         // source rows.
         let halo = (1..nl).map(|k| op.h[k][0].y.half()).max().unwrap_or(0);
@@ -200,7 +227,7 @@ impl<'a> FusedStep<'a> {
             .unwrap_or(0);
 
         // Each band's slices of the outputs.
-        let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(BAND_ROWS))
+        let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(band_rows))
             .map(|_| Vec::with_capacity(free))
             .collect();
         for xk in x_new.iter_mut() {
@@ -228,8 +255,8 @@ impl<'a> FusedStep<'a> {
                     s.acc.resize(free, Vec::new());
                     s.acc.iter_mut().for_each(|a| a.resize(w, 0.0));
                     s.y.resize(free, Vec::new());
-                    let j0 = band * BAND_ROWS;
-                    let j1 = (j0 + BAND_ROWS).min(h);
+                    let j0 = band * band_rows;
+                    let j1 = (j0 + band_rows).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
                     // y over the rows the band reads, the same operations
                     // per pixel in every band that forms it.
@@ -1025,6 +1052,58 @@ mod tests {
                 );
             }
         }
+        }
+    }
+
+    /// The band height changes no iterate: every value is the same bits
+    /// with bands of 16, 23, 64 and all 150 rows (one band), and the sums
+    /// taken band by band agree to rounding. The rule itself: 64 rows up
+    /// to 1024 px wide, fewer on wider frames, never under 16.
+    #[test]
+    fn the_band_height_changes_no_iterate() {
+        assert_eq!(
+            [band_rows(37), band_rows(1024), band_rows(1920), band_rows(3840), band_rows(100_000)],
+            [64, 64, 34, 17, 16]
+        );
+        for (layers, kind) in [(3, StepMetric::Blocks), (3, StepMetric::RowSums), (2, StepMetric::RowSums)] {
+            let d = DisplayFile::preset("paper-hdr-3")
+                .unwrap()
+                .resolve(&DisplayOverrides {
+                    layers: Some(layers),
+                    ..Default::default()
+                })
+                .unwrap();
+            let (w, h) = (41, 150);
+            let op = NormalOperator::new(Geometry::new(&d, w, h));
+            let bounds = Bounds::of_display(&d);
+            let np = w * h;
+            let wave = |p: usize, f: f64| ((p as f64) * f).sin();
+            let target: Vec<f64> = (0..np).map(|p| 1.5 + 1.4 * wave(p, 0.37)).collect();
+            let problem = Problem::new(&op, &target, &bounds);
+            let rear = |s: f64| -> Vec<Vec<f64>> {
+                (1..layers)
+                    .map(|k| (0..np).map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64))).collect())
+                    .collect()
+            };
+            let (x_old, x_prev) = (rear(0.11), rear(0.53));
+            let run = |rows: usize| {
+                let mut fused = FusedStep::new(&problem, kind);
+                fused.step_gain = 1.3;
+                fused.band_rows = rows;
+                let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
+                let out = fused.step(&x_old, &x_prev, 0.8, &mut x_new, None);
+                (out, x_new, fused.front)
+            };
+            let (out, x_new, front) = run(64);
+            assert!(out.gap > 0.0 && out.objective > 0.0);
+            for rows in [16, 23, h] {
+                let (o, x, f) = run(rows);
+                assert!(x == x_new && f == front, "{layers} layers, {rows} rows a band");
+                for (a, b) in [(o.objective, out.objective), (o.gap, out.gap), (o.uphill, out.uphill)] {
+                    assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-12), "{a} vs {b} at {rows} rows");
+                }
+                assert_eq!(o.measure, out.measure);
+            }
         }
     }
 
