@@ -47,6 +47,7 @@
 //! | stage | module |
 //! |---|---|
 //! | read the input image | `io::read` |
+//! | box-mean downsampling (`--downsample`, the coarse start's target) | `resample` |
 //! | colour management (OpenColorIO) | [`colour`] |
 //! | luminance target, exposure, clipping | `target` |
 //! | display description and presets | [`display`] |
@@ -86,8 +87,8 @@ macro_rules! internal_mods {
 }
 
 internal_mods!(
-    backlight, banded, chroma, io, memory, metrics, model, plot, print, projector, simulate,
-    solver, target,
+    backlight, banded, chroma, io, memory, metrics, model, plot, print, projector, resample,
+    simulate, solver, target,
 );
 
 pub mod calibrate;

@@ -118,30 +118,13 @@ impl InputImage {
         if factor <= 1 {
             return self.clone();
         }
-        let w = self.width.div_ceil(factor);
-        let h = self.height.div_ceil(factor);
-        let mut rgb = vec![0f32; 3 * w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = [0f64; 3];
-                let mut n = 0usize;
-                for sy in y * factor..((y + 1) * factor).min(self.height) {
-                    for sx in x * factor..((x + 1) * factor).min(self.width) {
-                        let o = 3 * (sy * self.width + sx);
-                        for (a, v) in acc.iter_mut().zip(&self.rgb[o..o + 3]) {
-                            *a += *v as f64;
-                        }
-                        n += 1;
-                    }
-                }
-                for (dst, a) in rgb[3 * (y * w + x)..][..3].iter_mut().zip(acc) {
-                    *dst = (a / n as f64) as f32;
-                }
-            }
-        }
+        let rgb = crate::resample::box_mean(&self.rgb, self.width, self.height, 3, factor)
+            .into_iter()
+            .map(|v| v as f32)
+            .collect();
         InputImage {
-            width: w,
-            height: h,
+            width: self.width.div_ceil(factor),
+            height: self.height.div_ceil(factor),
             rgb,
             info: self.info.clone(),
         }

@@ -52,21 +52,7 @@ pub fn coarse_geometry(g: &Geometry) -> Geometry {
 /// The mean of `img` (`w x h`) over 2x2 blocks (the last row and column
 /// of an odd size average what they hold).
 pub fn downsample(img: &[f64], w: usize, h: usize) -> Vec<f64> {
-    let (wc, hc) = (w.div_ceil(2), h.div_ceil(2));
-    let mut out = Vec::with_capacity(wc * hc);
-    for jc in 0..hc {
-        for ic in 0..wc {
-            let (mut s, mut n) = (0.0, 0.0);
-            for j in 2 * jc..(2 * jc + 2).min(h) {
-                for i in 2 * ic..(2 * ic + 2).min(w) {
-                    s += img[j * w + i];
-                    n += 1.0;
-                }
-            }
-            out.push(s / n);
-        }
-    }
-    out
+    crate::resample::box_mean(img, w, h, 1, 2)
 }
 
 /// Bilinear interpolation of the coarse image `c` (`wc x hc`) onto the
