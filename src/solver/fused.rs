@@ -7,12 +7,14 @@
 //! pixel and iteration for 3 layers, which made the solver memory bound
 //! (about 14 GB/s at 43 ns per pixel on this project's 2-core machine).
 //!
-//! Here the image is cut into bands of rows ([`band_rows`]). For each band,
-//! the eliminated front layer is formed row by row over the band and the
-//! rows around it that the rear blocks read (recomputed by neighbouring
-//! bands: the same operations, so the same bits), then each rear row's
-//! `H a`, gradient, objective term and projected-gradient step are formed
-//! while the rows are in cache. Every output value is computed by the same
+//! Here the image is cut into bands of [`BAND_ROWS`] rows. Each band walks
+//! its rear rows in order; before each, it forms the eliminated front
+//! layer's rows that the rear blocks read next and the rows of the
+//! momentum point `y` that those read, into rings that hold only the rows
+//! still to be read (rows near the band's edges are formed again by the
+//! neighbouring band: the same operations, so the same bits). Then the
+//! rear row's `H a`, gradient, objective term and projected-gradient step
+//! are formed while its rows are in cache, whatever the frame's width. Every output value is computed by the same
 //! operations as in the [`super::problem::Evaluator`] (both go through
 //! [`crate::banded::Separable::mul_add_row`]), so the iterates are the
 //! same; only the objective's and the restart test's sums are taken in
@@ -46,34 +48,16 @@ use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
 
-/// Pixels per band: rows of up to [`MAX_BAND_ROWS`], fewer on wide
-/// frames. A band's working set (its rows of `y` with their halo, its
-/// front rows, the iterates it reads and the rows it writes) is about 100
-/// bytes per band pixel for 3 layers, 6 MiB at this size, so two threads'
-/// bands stay well inside a 32 MiB L3. At 3840x2160, bands of 64 rows
-/// (24 MiB each) took about 1.4x as long per iteration as bands of 16-24
-/// (`docs/solver.md`, "Cost of one iteration").
-pub const BAND_PX: usize = 65_536;
-
-/// The most rows per band. The front rows recomputed around a band are
-/// twice the largest half-bandwidth of the `H_k0` blocks along y (6 rows
-/// for `paper-hdr-3`, whose deepest layer shifts by up to 2.5 px), so
-/// bands of 64 rows redo about a tenth of the front's two blocks out of
-/// eight.
-pub const MAX_BAND_ROWS: usize = 64;
-
-/// The fewest rows per band: below this the recomputed halo rows would
-/// cost more than the cache saves.
-pub const MIN_BAND_ROWS: usize = 16;
-
-/// Rows per band for a frame `width` pixels wide: [`BAND_PX`] pixels,
-/// within [`MIN_BAND_ROWS`]..=[`MAX_BAND_ROWS`] (64 rows up to 1024 px
-/// wide, 34 at 1920, 17 at 3840). It depends on the width alone, so the
-/// bands, and with them every sum's order, do not depend on the thread
-/// count.
-pub fn band_rows(width: usize) -> usize {
-    (BAND_PX / width.max(1)).clamp(MIN_BAND_ROWS, MAX_BAND_ROWS)
-}
+/// Rows per band. A band streams its rows of `y` and of the front's
+/// residual through rings of the rows that the row being formed reads
+/// (`2 y_halo + 1` and `2 halo + 1` rows, whatever the band's height), so
+/// the height sets only how many rows a band forms twice: the front rows
+/// within twice the largest half-bandwidth of the `H_k0` blocks along y
+/// of its edges (6 rows for `paper-hdr-3`, whose deepest layer shifts by
+/// up to 2.5 px) and the `y` rows those read. Bands of 64 rows redo about
+/// a tenth of the front's two blocks out of eight, and a 1920x1080 frame
+/// makes 17 of them to share between threads.
+pub const BAND_ROWS: usize = 64;
 
 /// What one fused step measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,7 +103,7 @@ pub struct FusedStep<'a> {
     /// Multiplies every step (1: the metric's; see
     /// [`super::tomographic::SolverParams::step_gain`]).
     pub(crate) step_gain: f64,
-    /// Rows per band ([`band_rows`] of the width).
+    /// Rows per band ([`BAND_ROWS`]; tests vary it).
     pub(crate) band_rows: usize,
     /// One set of scratch rows per thread of the pool, reused by every
     /// band and sweep: fresh ones per band cost a zero-filled front (about
@@ -133,10 +117,11 @@ struct Scratch {
     tmp: Vec<f64>,
     /// Per rear layer, one row of `H a` (the front pass uses the first).
     acc: Vec<Vec<f64>>,
-    /// The band's front rows, its halo included.
+    /// A ring of the front's residual rows `a_0 - A*`: those within the
+    /// rear rows' reach of the rear row being formed.
     front: Vec<f64>,
-    /// Per rear layer, the rows of the extrapolated point `y` that the
-    /// band reads (its front halo's sources included).
+    /// Per rear layer, a ring of rows of the extrapolated point `y`: those
+    /// the front rows and the rear row being formed read.
     y: Vec<Vec<f64>>,
 }
 
@@ -153,7 +138,7 @@ impl<'a> FusedStep<'a> {
             front: vec![0.0; problem.target.len()],
             metric: Metric::new(problem.op, &problem.diagonal, metric),
             step_gain: 1.0,
-            band_rows: band_rows(problem.op.geometry.width),
+            band_rows: BAND_ROWS,
             scratch: (0..rayon::current_num_threads())
                 .map(|_| Default::default())
                 .collect(),
@@ -220,11 +205,12 @@ impl<'a> FusedStep<'a> {
         let halo = (1..nl).map(|k| op.h[k][0].y.half()).max().unwrap_or(0);
         // Rows of y that the band reads: the front rows' sources (H_0l)
         // and the rear rows' (H_kl).
-        let y_halo = (1..nl)
-            .map(|l| halo + op.h[0][l].y.half())
-            .chain((1..nl).flat_map(|k| (1..nl).map(move |l| op.h[k][l].y.half())))
+        let front_y_half = (1..nl).map(|l| op.h[0][l].y.half()).max().unwrap_or(0);
+        let rear_y_half = (1..nl)
+            .flat_map(|k| (1..nl).map(move |l| op.h[k][l].y.half()))
             .max()
             .unwrap_or(0);
+        let y_halo = (halo + front_y_half).max(rear_y_half);
 
         // Each band's slices of the outputs.
         let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(band_rows))
@@ -258,68 +244,80 @@ impl<'a> FusedStep<'a> {
                     let j0 = band * band_rows;
                     let j1 = (j0 + band_rows).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
-                    // y over the rows the band reads, the same operations
-                    // per pixel in every band that forms it.
                     let (y0, y1) = (j0.saturating_sub(y_halo), (j1 + y_halo).min(h));
-                    for (l, yb) in s.y.iter_mut().enumerate() {
-                        let rows = y0 * w..y1 * w;
-                        let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
-                        let bl = bounds[l + 1];
-                        yb.clear();
-                        yb.extend(
-                            xl.iter()
-                                .zip(pl)
-                                .map(|(&xv, &pv)| bl.clamp(xv + beta * (xv - pv))),
-                        );
-                    }
-                    let y_band = &s.y;
-                    let y_row = |l: usize, q: usize| &y_band[l][(q - y0) * w..][..w];
-                    s.front.resize((f1 - f0) * w, 0.0);
+                    // The rows of y and of the front's residual stream
+                    // through rings: rear row p reads front rows within
+                    // `halo` of it and y rows within `y_halo`, so rings of
+                    // 2 halo + 1 and 2 y_halo + 1 rows hold all it needs,
+                    // in cache whatever the band's height. Each row is
+                    // formed once per band by the same operations as in
+                    // every band that forms it.
+                    let (ry, rf) = ((2 * y_halo + 1).min(y1 - y0), (2 * halo + 1).min(f1 - f0));
+                    let Scratch { tmp, acc, front: front_ring, y: y_ring } = s;
+                    y_ring.iter_mut().for_each(|r| r.resize(ry * w, 0.0));
+                    front_ring.resize(rf * w, 0.0);
+                    let (mut y_next, mut f_next) = (y0, f0);
                     let mut quad = 0.0;
-                    // The front rows of the band and its halo.
-                    for p in f0..f1 {
-                        let acc = &mut s.acc[0];
-                        op.h[0][1].mul_row(p, |q| y_row(0, q), &mut s.tmp, acc);
-                        for l in 1..free {
-                            op.h[0][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
-                        }
-                        // The rear rows read the front's residual a_0 - A*
-                        // ([`Problem`]: H_k0 (a_0 - A*) = (H a)_k's front
-                        // part less H_k0 A* = b_k).
-                        let res = &mut s.front[(p - f0) * w..][..w];
-                        let t = &target[p * w..][..w];
-                        if (j0..j1).contains(&p) {
-                            let fr = &mut front_out[(p - j0) * w..][..w];
-                            for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
-                                *f = bounds[0].clamp(tv - r / nv);
-                            }
-                            // J's front term, with the rear planes' A* . r.
-                            quad += front_quad(fr, acc, t, nv);
-                            for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
-                                *e = f - tv;
-                            }
-                        } else {
-                            for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
-                                *e = bounds[0].clamp(tv - r / nv) - tv;
-                            }
-                        }
-                    }
-                    // The rear rows: H a, gradient, J's terms, the step.
                     let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                     let mut optimality = 0.0f64;
-                    let front_band = &s.front;
+                    // y = clamp(x + beta (x - x_prev)) on rows up to `end`.
+                    let fill_y = |y_ring: &mut Vec<Vec<f64>>, y_next: &mut usize, end: usize| {
+                        for q in *y_next..end {
+                            for (l, yr) in y_ring.iter_mut().enumerate() {
+                                let rows = q * w..(q + 1) * w;
+                                let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
+                                let bl = bounds[l + 1];
+                                for ((o, &xv), &pv) in yr[(q % ry) * w..][..w].iter_mut().zip(xl).zip(pl) {
+                                    *o = bl.clamp(xv + beta * (xv - pv));
+                                }
+                            }
+                        }
+                        *y_next = (*y_next).max(end);
+                    };
                     for p in j0..j1 {
+                        // The front rows through p + halo, each with the y
+                        // rows it reads.
+                        while f_next < (p + halo + 1).min(f1) {
+                            let pf = f_next;
+                            fill_y(y_ring, &mut y_next, (pf + front_y_half + 1).min(y1));
+                            let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
+                            let acc = &mut acc[0];
+                            op.h[0][1].mul_row(pf, |q| y_row(0, q), tmp, acc);
+                            for l in 1..free {
+                                op.h[0][l + 1].mul_add_row(pf, |q| y_row(l, q), tmp, acc);
+                            }
+                            // The rear rows read the front's residual
+                            // a_0 - A* ([`Problem`]: H_k0 (a_0 - A*) = (H a)_k's
+                            // front part less H_k0 A* = b_k).
+                            let res = &mut front_ring[(pf % rf) * w..][..w];
+                            let t = &target[pf * w..][..w];
+                            if (j0..j1).contains(&pf) {
+                                let fr = &mut front_out[(pf - j0) * w..][..w];
+                                for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
+                                    *f = bounds[0].clamp(tv - r / nv);
+                                }
+                                // J's front term, with the rear planes' A* . r.
+                                quad += front_quad(fr, acc, t, nv);
+                                for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
+                                    *e = f - tv;
+                                }
+                            } else {
+                                for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
+                                    *e = bounds[0].clamp(tv - r / nv) - tv;
+                                }
+                            }
+                            f_next += 1;
+                        }
+                        // The rear rows: H a, gradient, J's terms, the step.
+                        fill_y(y_ring, &mut y_next, (p + rear_y_half + 1).min(y1));
+                        let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
+                        let front_row = |q: usize| &front_ring[(q % rf) * w..][..w];
                         let row = p * w..(p + 1) * w;
                         for k in 1..nl {
-                            let acc = &mut s.acc[k - 1];
-                            op.h[k][0].mul_row(
-                                p,
-                                |q| &front_band[(q - f0) * w..][..w],
-                                &mut s.tmp,
-                                acc,
-                            );
+                            let acc = &mut acc[k - 1];
+                            op.h[k][0].mul_row(p, front_row, tmp, acc);
                             for l in 0..free {
-                                op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), &mut s.tmp, acc);
+                                op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), tmp, acc);
                             }
                             let d = diagonal[k];
                             if d != 0.0 {
@@ -354,7 +352,7 @@ impl<'a> FusedStep<'a> {
                             let r = rear_step_blocks::<CERT>(
                                 BlockRowStep {
                                     rows: RunRows {
-                                        ha: [&s.acc[0], &s.acc[1]],
+                                        ha: [&acc[0], &acc[1]],
                                         b: [ek(1), ek(2)],
                                         y: [y_row(0, p), y_row(1, p)],
                                         x_old: [&x[0][row.clone()], &x[1][row.clone()]],
@@ -1055,16 +1053,12 @@ mod tests {
         }
     }
 
-    /// The band height changes no iterate: every value is the same bits
-    /// with bands of 16, 23, 64 and all 150 rows (one band), and the sums
-    /// taken band by band agree to rounding. The rule itself: 64 rows up
-    /// to 1024 px wide, fewer on wider frames, never under 16.
+    /// The band height changes no iterate: every value is the same with
+    /// bands of 16, 23, 64 and all 150 rows (one band; the rings then
+    /// wrap many times), and the sums taken band by band agree to
+    /// rounding.
     #[test]
     fn the_band_height_changes_no_iterate() {
-        assert_eq!(
-            [band_rows(37), band_rows(1024), band_rows(1920), band_rows(3840), band_rows(100_000)],
-            [64, 64, 34, 17, 16]
-        );
         for (layers, kind) in [(3, StepMetric::Blocks), (3, StepMetric::RowSums), (2, StepMetric::RowSums)] {
             let d = DisplayFile::preset("paper-hdr-3")
                 .unwrap()
