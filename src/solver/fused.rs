@@ -864,6 +864,18 @@ mod tests {
     use crate::model::Geometry;
     use crate::solver::problem::Evaluator;
 
+    /// `paper-hdr-3` with `layers` layers (and a gap override).
+    fn paper(layers: usize, gap_mm: Option<f64>) -> crate::display::Display {
+        DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&DisplayOverrides {
+                layers: Some(layers),
+                gap_mm,
+                ..Default::default()
+            })
+            .unwrap()
+    }
+
     /// The fused step against the block-by-block evaluator at the
     /// extrapolated point `y = clamp(x + beta (x - x_prev))` formed here
     /// image-wide: the same front, the same steps bit for bit (held pixels
@@ -873,14 +885,7 @@ mod tests {
     #[test]
     fn fused_step_equals_the_evaluator() {
         for (layers, w, h) in [(3, 37, 150), (2, 20, 64), (4, 9, 7)] {
-            let d = DisplayFile::preset("paper-hdr-3")
-                .unwrap()
-                .resolve(&DisplayOverrides {
-                    layers: Some(layers),
-                    gap_mm: Some(1.5),
-                    ..Default::default()
-                })
-                .unwrap();
+            let d = paper(layers, Some(1.5));
             let op = NormalOperator::new(Geometry::new(&d, w, h));
             let bounds = Bounds::of_display(&d);
             let np = w * h;
@@ -1060,13 +1065,7 @@ mod tests {
     #[test]
     fn the_band_height_changes_no_iterate() {
         for (layers, kind) in [(3, StepMetric::Blocks), (3, StepMetric::RowSums), (2, StepMetric::RowSums)] {
-            let d = DisplayFile::preset("paper-hdr-3")
-                .unwrap()
-                .resolve(&DisplayOverrides {
-                    layers: Some(layers),
-                    ..Default::default()
-                })
-                .unwrap();
+            let d = paper(layers, None);
             let (w, h) = (41, 150);
             let op = NormalOperator::new(Geometry::new(&d, w, h));
             let bounds = Bounds::of_display(&d);
@@ -1110,13 +1109,7 @@ mod tests {
     #[test]
     fn metric_is_the_rear_row_sums_and_bounds_the_spectrum() {
         for layers in [2, 3, 5] {
-            let d = DisplayFile::preset("paper-hdr-3")
-                .unwrap()
-                .resolve(&DisplayOverrides {
-                    layers: Some(layers),
-                    ..Default::default()
-                })
-                .unwrap();
+            let d = paper(layers, None);
             let (w, h) = (40, 31);
             let op = NormalOperator::new(Geometry::new(&d, w, h));
             let np = w * h;
