@@ -115,9 +115,12 @@ struct Case {
     /// Start from a coarse solve (the default; `fista-cold` turns it off,
     /// so that a run's iterations are all full-size ones).
     coarse_start: bool,
-    /// FISTA's metric (the default; a method ending in `-rowsums`, such
+    /// FISTA's metric (the default; a method with `-rowsums`, such
     /// as `fista-cold-rowsums`, steps in the row sums).
     metric: l3d_hdr::solver::metric::StepMetric,
+    /// FISTA's sweeps (the default, mixed; a method with `-f64`, such as
+    /// `fista-cold-f64`, runs every sweep in `f64`).
+    precision: l3d_hdr::Precision,
     max_memory_mib: Option<u64>,
     max_iterations: Option<usize>,
     input: Option<PathBuf>,
@@ -150,10 +153,15 @@ impl Case {
                 _ => l3d_hdr::solver::Method::Fista,
             },
             coarse_start: !a[6].starts_with("fista-cold"),
-            metric: if a[6].ends_with("-rowsums") {
+            metric: if a[6].contains("-rowsums") {
                 l3d_hdr::solver::metric::StepMetric::RowSums
             } else {
                 l3d_hdr::solver::metric::StepMetric::Blocks
+            },
+            precision: if a[6].contains("-f64") {
+                l3d_hdr::Precision::Double
+            } else {
+                l3d_hdr::Precision::Mixed
             },
             max_memory_mib: a.get(7).and_then(|m| m.parse().ok()).filter(|&m| m > 0),
             max_iterations: a.get(8).and_then(|m| m.parse().ok()),
@@ -190,6 +198,7 @@ fn run_case(c: &Case) {
         method,
         coarse_start,
         metric,
+        precision,
         max_memory_mib,
         max_iterations,
         ref input,
@@ -226,6 +235,7 @@ fn run_case(c: &Case) {
             method,
             coarse_start,
             metric,
+            precision,
             max_iterations: max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS),
             ..Default::default()
         },
@@ -258,7 +268,7 @@ fn run_case(c: &Case) {
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e} {}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e} {} {}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
@@ -270,6 +280,7 @@ fn run_case(c: &Case) {
         r.solver.tiles.as_ref().map_or(1, |t| t.count),
         cfg.max_memory_mib,
         r.solver.coarse.as_ref().map_or(0, |c| c.iterations),
+        r.solver.single_precision_iterations.unwrap_or(0),
     );
 }
 

@@ -20,6 +20,88 @@ pub fn zeroed(n: usize) -> Vec<f64> {
     v
 }
 
+/// The arithmetic type of the row kernels: `f64`, and `f32` for the
+/// solver's single-precision sweeps (twice the lanes per vector register).
+/// Weights are stored in `f64` and rounded to `Self` as they are read;
+/// with `f64` the kernels compute exactly what they would without the
+/// parameter.
+pub trait Real:
+    Copy
+    + Default
+    + PartialEq
+    + PartialOrd
+    + Send
+    + Sync
+    + std::fmt::Debug
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + 'static
+{
+    /// Zero.
+    const ZERO: Self;
+    /// Whether this is `f64` (a value of it is the `f64` itself).
+    const IS_F64: bool;
+    /// `v` rounded to this type.
+    fn of(v: f64) -> Self;
+    /// The value as an `f64` (exact).
+    fn f64(self) -> f64;
+    /// `s + a * b`, one fused multiply-add where the target has FMA
+    /// ([`madd`]).
+    fn madd(a: Self, b: Self, s: Self) -> Self;
+    /// The slice itself when this is `f64`.
+    fn as_f64s(v: &[Self]) -> Option<&[f64]>;
+}
+
+impl Real for f64 {
+    const ZERO: Self = 0.0;
+    const IS_F64: bool = true;
+    #[inline(always)]
+    fn of(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn madd(a: Self, b: Self, s: Self) -> Self {
+        madd(a, b, s)
+    }
+    #[inline(always)]
+    fn as_f64s(v: &[Self]) -> Option<&[f64]> {
+        Some(v)
+    }
+}
+
+impl Real for f32 {
+    const ZERO: Self = 0.0;
+    const IS_F64: bool = false;
+    #[inline(always)]
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        self as f64
+    }
+    #[inline(always)]
+    fn madd(a: Self, b: Self, s: Self) -> Self {
+        #[cfg(target_feature = "fma")]
+        {
+            a.mul_add(b, s)
+        }
+        #[cfg(not(target_feature = "fma"))]
+        {
+            s + a * b
+        }
+    }
+    #[inline(always)]
+    fn as_f64s(_: &[Self]) -> Option<&[f64]> {
+        None
+    }
+}
+
 /// An `n x n` banded matrix with half-bandwidth `half`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Banded {
@@ -150,8 +232,8 @@ impl Banded {
     /// the matrix); the interior uses the constant stencil, which holds the
     /// same weights, so every row gets the same bits as
     /// [`Self::mul_add_vec_reference`].
-    pub fn mul_add_vec(&self, v: &[f64], dst: &mut [f64]) {
-        self.apply_vec::<true>(v, dst);
+    pub fn mul_add_vec<T: Real>(&self, v: &[T], dst: &mut [T]) {
+        self.apply_vec::<T, true>(v, dst);
     }
 
     /// `dst = M v`, each output `0` plus the terms of [`Self::mul_add_vec`]
@@ -159,20 +241,21 @@ impl Banded {
     /// without reading `dst` (tests; the solver writes whole rows with
     /// [`Separable::mul_row`]).
     #[cfg_attr(not(feature = "internals"), allow(dead_code))]
-    pub fn mul_vec(&self, v: &[f64], dst: &mut [f64]) {
-        self.apply_vec::<false>(v, dst);
+    pub fn mul_vec<T: Real>(&self, v: &[T], dst: &mut [T]) {
+        self.apply_vec::<T, false>(v, dst);
     }
 
     /// [`Self::mul_add_vec`] (`ADD`) or [`Self::mul_vec`].
     #[inline(always)]
-    fn apply_vec<const ADD: bool>(&self, v: &[f64], dst: &mut [f64]) {
+    fn apply_vec<T: Real, const ADD: bool>(&self, v: &[T], dst: &mut [T]) {
         let (lo, hi) = self.interior;
-        let border = |p: usize, o: &mut f64| {
-            let mut s = if ADD { *o } else { 0.0 };
+        let border = |p: usize, o: &mut T| {
+            let mut s = if ADD { *o } else { T::ZERO };
             for d in -(self.half as isize)..=self.half as isize {
                 let q = p as isize + d;
                 if q >= 0 && q < self.n as isize {
-                    s = madd(self.diag[(d + self.half as isize) as usize * self.n + p], v[q as usize], s);
+                    let wgt = T::of(self.diag[(d + self.half as isize) as usize * self.n + p]);
+                    s = T::madd(wgt, v[q as usize], s);
                 }
             }
             *o = s;
@@ -186,7 +269,7 @@ impl Banded {
         for (p, o) in dst[..lo].iter_mut().enumerate() {
             border(p, o);
         }
-        stencil_add::<ADD>(
+        stencil_add::<T, ADD>(
             &self.interior_weights,
             &v[lo - self.half..hi + self.half],
             &mut dst[lo..hi],
@@ -268,51 +351,69 @@ pub(crate) fn madd(a: f64, b: f64, s: f64) -> f64 {
 /// bits: each is summed in the same order whatever it is.
 const LANES: usize = 32;
 
+/// [`LANES`] for `f32`: the same eight registers of partial sums hold
+/// twice the outputs, and the per-group work of walking the rows and
+/// taps is spread over twice as many of them.
+const LANES_F32: usize = 64;
+
 /// `dst[i] += sum_d c[d] src[i + d]` (`src.len() = dst.len() + c.len() - 1`),
 /// the terms added in `d` order (`ADD`; else `dst[i] = 0 + ...`, the same
 /// bits as adding onto zeros, without reading `dst`). Eight outputs at a
 /// time are summed in registers; fixed stencil sizes are unrolled.
-fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
+fn stencil_add<T: Real, const ADD: bool>(c: &[f64], src: &[T], dst: &mut [T]) {
     #[inline(always)]
-    fn fixed<const N: usize, const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
+    fn fixed<T: Real, const N: usize, const ADD: bool>(c: &[f64], src: &[T], dst: &mut [T]) {
+        if T::IS_F64 {
+            lanes::<T, N, ADD, LANES>(c, src, dst)
+        } else {
+            lanes::<T, N, ADD, LANES_F32>(c, src, dst)
+        }
+    }
+    #[inline(always)]
+    fn lanes<T: Real, const N: usize, const ADD: bool, const L: usize>(
+        c: &[f64],
+        src: &[T],
+        dst: &mut [T],
+    ) {
         let c: [f64; N] = c.try_into().expect("stencil size");
+        let c: [T; N] = c.map(T::of);
         let len = dst.len();
-        let full = len / LANES * LANES;
-        for i in (0..full).step_by(LANES) {
-            let o: &mut [f64; LANES] = (&mut dst[i..i + LANES]).try_into().unwrap();
-            let mut s = if ADD { *o } else { [0.0; LANES] };
+        let full = len / L * L;
+        for i in (0..full).step_by(L) {
+            let o: &mut [T; L] = (&mut dst[i..i + L]).try_into().unwrap();
+            let mut s = if ADD { *o } else { [T::ZERO; L] };
             for (d, &cd) in c.iter().enumerate() {
-                let v: &[f64; LANES] = src[i + d..i + d + LANES].try_into().unwrap();
-                for j in 0..LANES {
-                    s[j] = madd(cd, v[j], s[j]);
+                let v: &[T; L] = src[i + d..i + d + L].try_into().unwrap();
+                for j in 0..L {
+                    s[j] = T::madd(cd, v[j], s[j]);
                 }
             }
             *o = s;
         }
         for i in full..len {
-            let mut s = if ADD { dst[i] } else { 0.0 };
+            let mut s = if ADD { dst[i] } else { T::ZERO };
             for (d, &cd) in c.iter().enumerate() {
-                s = madd(cd, src[i + d], s);
+                s = T::madd(cd, src[i + d], s);
             }
             dst[i] = s;
         }
     }
     debug_assert_eq!(src.len(), dst.len() + c.len() - 1);
     match c.len() {
-        1 => fixed::<1, ADD>(c, src, dst),
-        3 => fixed::<3, ADD>(c, src, dst),
-        5 => fixed::<5, ADD>(c, src, dst),
-        7 => fixed::<7, ADD>(c, src, dst),
-        9 => fixed::<9, ADD>(c, src, dst),
-        11 => fixed::<11, ADD>(c, src, dst),
-        13 => fixed::<13, ADD>(c, src, dst),
-        15 => fixed::<15, ADD>(c, src, dst),
-        17 => fixed::<17, ADD>(c, src, dst),
+        1 => fixed::<T, 1, ADD>(c, src, dst),
+        3 => fixed::<T, 3, ADD>(c, src, dst),
+        5 => fixed::<T, 5, ADD>(c, src, dst),
+        7 => fixed::<T, 7, ADD>(c, src, dst),
+        9 => fixed::<T, 9, ADD>(c, src, dst),
+        11 => fixed::<T, 11, ADD>(c, src, dst),
+        13 => fixed::<T, 13, ADD>(c, src, dst),
+        15 => fixed::<T, 15, ADD>(c, src, dst),
+        17 => fixed::<T, 17, ADD>(c, src, dst),
         _ => {
             for (i, o) in dst.iter_mut().enumerate() {
-                let mut s = if ADD { *o } else { 0.0 };
+                let mut s = if ADD { *o } else { T::ZERO };
                 for (d, &cd) in c.iter().enumerate() {
-                    s = madd(cd, src[i + d], s);
+                    s = T::madd(T::of(cd), src[i + d], s);
                 }
                 *o = s;
             }
@@ -322,23 +423,37 @@ fn stencil_add<const ADD: bool>(c: &[f64], src: &[f64], dst: &mut [f64]) {
 
 /// `dst[i] = 0 + sum_r w[r] rows[r][i]`, the rows added in order, eight
 /// outputs at a time in registers.
-fn combine_rows(w: &[f64], rows: &[&[f64]], dst: &mut [f64]) {
+fn combine_rows<T: Real>(w: &[f64], rows: &[&[T]], dst: &mut [T]) {
+    if T::IS_F64 {
+        combine_lanes::<T, LANES>(w, rows, dst)
+    } else {
+        combine_lanes::<T, LANES_F32>(w, rows, dst)
+    }
+}
+
+#[inline(always)]
+fn combine_lanes<T: Real, const L: usize>(w: &[f64], rows: &[&[T]], dst: &mut [T]) {
     let len = dst.len();
-    let full = len / LANES * LANES;
-    for i in (0..full).step_by(LANES) {
-        let mut s = [0.0; LANES];
-        for (&wr, row) in w.iter().zip(rows) {
-            let v: &[f64; LANES] = row[i..i + LANES].try_into().unwrap();
-            for j in 0..LANES {
-                s[j] = madd(wr, v[j], s[j]);
+    let full = len / L * L;
+    let mut wt = [T::ZERO; MAX_ROWS];
+    for (o, &v) in wt.iter_mut().zip(w) {
+        *o = T::of(v);
+    }
+    let wt = &wt[..w.len()];
+    for i in (0..full).step_by(L) {
+        let mut s = [T::ZERO; L];
+        for (&wr, row) in wt.iter().zip(rows) {
+            let v: &[T; L] = row[i..i + L].try_into().unwrap();
+            for j in 0..L {
+                s[j] = T::madd(wr, v[j], s[j]);
             }
         }
-        dst[i..i + LANES].copy_from_slice(&s);
+        dst[i..i + L].copy_from_slice(&s);
     }
     for i in full..len {
-        let mut s = 0.0;
-        for (&wr, row) in w.iter().zip(rows) {
-            s = madd(wr, row[i], s);
+        let mut s = T::ZERO;
+        for (&wr, row) in wt.iter().zip(rows) {
+            s = T::madd(wr, row[i], s);
         }
         dst[i] = s;
     }
@@ -346,11 +461,12 @@ fn combine_rows(w: &[f64], rows: &[&[f64]], dst: &mut [f64]) {
 
 /// Gather `rows` into `tmp` (`started`: add them to what `tmp` holds, in
 /// order, as the plain sum would).
-fn flush(w: &[f64], rows: &[&[f64]], tmp: &mut [f64], started: bool) {
+fn flush<T: Real>(w: &[f64], rows: &[&[T]], tmp: &mut [T], started: bool) {
     if started {
         for (&wr, row) in w.iter().zip(rows) {
+            let wr = T::of(wr);
             for (o, &v) in tmp.iter_mut().zip(row.iter()) {
-                *o = madd(wr, v, *o);
+                *o = T::madd(wr, v, *o);
             }
         }
     } else {
@@ -391,36 +507,36 @@ impl Separable {
     /// the source rows, then the x band. [`Self::mul_add`] is this for
     /// every row, so fused kernels that call it get the same bits.
     #[inline]
-    pub fn mul_add_row<'s>(
+    pub fn mul_add_row<'s, T: Real>(
         &self,
         p: usize,
-        row: impl Fn(usize) -> &'s [f64],
-        tmp: &mut [f64],
-        out: &mut [f64],
+        row: impl Fn(usize) -> &'s [T],
+        tmp: &mut [T],
+        out: &mut [T],
     ) {
-        self.apply_row::<true>(p, row, tmp, out);
+        self.apply_row::<T, true>(p, row, tmp, out);
     }
 
     /// Row `p` of `(Mx ⊗ My) src` written to `out`: the same bits as
     /// zeroing `out` and [`Self::mul_add_row`], without reading `out`.
     #[inline]
-    pub fn mul_row<'s>(
+    pub fn mul_row<'s, T: Real>(
         &self,
         p: usize,
-        row: impl Fn(usize) -> &'s [f64],
-        tmp: &mut [f64],
-        out: &mut [f64],
+        row: impl Fn(usize) -> &'s [T],
+        tmp: &mut [T],
+        out: &mut [T],
     ) {
-        self.apply_row::<false>(p, row, tmp, out);
+        self.apply_row::<T, false>(p, row, tmp, out);
     }
 
     #[inline(always)]
-    fn apply_row<'s, const ADD: bool>(
+    fn apply_row<'s, T: Real, const ADD: bool>(
         &self,
         p: usize,
-        row: impl Fn(usize) -> &'s [f64],
-        tmp: &mut [f64],
-        out: &mut [f64],
+        row: impl Fn(usize) -> &'s [T],
+        tmp: &mut [T],
+        out: &mut [T],
     ) {
         let my = &self.y;
         let h = my.n;
@@ -428,7 +544,7 @@ impl Separable {
         // tmp = 0 + sum_d wy_d src[p + d] over the rows inside the image
         // with non-zero weight, in diagonal order.
         let mut weights = [0.0; MAX_ROWS];
-        let mut rows: [&[f64]; MAX_ROWS] = [&[]; MAX_ROWS];
+        let mut rows: [&[T]; MAX_ROWS] = [&[]; MAX_ROWS];
         let mut count = 0;
         let mut started = false;
         for d in -hy..=hy {
@@ -450,7 +566,7 @@ impl Separable {
             count += 1;
         }
         flush(&weights[..count], &rows[..count], tmp, started);
-        self.x.apply_vec::<ADD>(tmp, out);
+        self.x.apply_vec::<T, ADD>(tmp, out);
     }
 
     /// The rows `p - half ..= p + half` (clipped to the image) that output
@@ -654,6 +770,51 @@ mod tests {
                     "({i},{j})"
                 );
             }
+        }
+    }
+
+    /// The `f32` rows against the dense `f64` sum (the same reference as
+    /// above): each output within a few `f32` roundings of the sum of its
+    /// terms' magnitudes, with a narrow band (the interior stencil, its
+    /// borders) and a wide one (more source rows than one register pass).
+    #[test]
+    fn single_precision_rows_match_dense_to_their_rounding() {
+        let (w, h) = (2 * LANES + 11, 41);
+        let mx = toeplitz_with_borders(w, &[0.5, -0.25, 1.0, 0.75, 0.125]);
+        for ny in [7, 23] {
+            let wy: Vec<f64> = (0..ny).map(|j| 1.0 / (1.0 + j as f64)).collect();
+            let my = toeplitz_with_borders(h, &wy);
+            let s = Separable {
+                x: mx.clone(),
+                y: my.clone(),
+            };
+            // Values exact in f32, so that only the arithmetic rounds.
+            let src: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 13) as f32 * 0.37 - 2.1).collect();
+            let mut tmp = vec![0.0f32; w];
+            let mut worst = 0.0f64;
+            for p in 0..h {
+                let mut row = vec![f32::NAN; w];
+                s.mul_row(p, |q| &src[q * w..][..w], &mut tmp, &mut row);
+                let mut added = vec![1.0f32; w];
+                s.mul_add_row(p, |q| &src[q * w..][..w], &mut tmp, &mut added);
+                for i in 0..w {
+                    let (mut want, mut size) = (0.0, 0.0);
+                    for jj in 0..h {
+                        for ii in 0..w {
+                            let t = my.get(p, jj) * mx.get(i, ii) * src[jj * w + ii] as f64;
+                            want += t;
+                            size += t.abs();
+                        }
+                    }
+                    let err = (row[i] as f64 - want).abs() / size.max(1e-30);
+                    worst = worst.max(err);
+                    assert!(err < 2e-6, "rows {ny}, ({i},{p}): {} vs {want}", row[i]);
+                    let err = (added[i] as f64 - 1.0 - want).abs() / (size + 1.0);
+                    assert!(err < 2e-6, "rows {ny}, ({i},{p}) added");
+                }
+            }
+            // Single precision indeed: the rounding is there to be bounded.
+            assert!(worst > 1e-9, "rows {ny}: worst {worst}");
         }
     }
 

@@ -113,7 +113,7 @@ pub use io::SampleRule;
 pub use print::PrintOptions;
 pub use simulate::{ConeMetrics, ViewMetrics};
 pub use solver::metric::StepMetric;
-pub use solver::{relative_gap, Continuation, Method, Mode, SolveInfo, SolverParams};
+pub use solver::{relative_gap, Continuation, Method, Mode, Precision, SolveInfo, SolverParams};
 pub use target::PeakRule;
 
 /// Version of this tool, as written into reports.

@@ -996,3 +996,59 @@ fn the_block_metric_proves_sooner_than_the_row_sums() {
         );
     }
 }
+
+/// Mixed precision (the default) sweeps in `f32` until its estimates
+/// meet the stop, then proves it in `f64`: the same optimum as `f64`
+/// sweeps throughout (each certificate's lower bound below the other's
+/// `J`), a certificate that is the returned layers' own in `f64` (the
+/// block-by-block evaluator's), and most iterations in `f32`.
+#[test]
+fn mixed_precision_proves_the_optimum_that_f64_sweeps_prove() {
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    let b = bounds(&d);
+    let (lo, hi) = range(&b);
+    for (w, h, seed, coarse_start) in [(96, 64, 5, false), (160, 128, 7, true)] {
+        let t = test_target(w, h, lo, hi, seed);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let run = |precision| {
+            let p = SolverParams {
+                coarse_start,
+                precision,
+                ..Default::default()
+            };
+            solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap()
+        };
+        let (mixed_layers, mixed) = run(solver::Precision::Mixed);
+        let (_, double) = run(solver::Precision::Double);
+        let what = format!("{w}x{h}: mixed {mixed:?} double {double:?}");
+        assert!(mixed.converged && double.converged, "{what}");
+        let tol = SolverParams::default().gap_tolerance;
+        assert!(mixed.relative_gap.unwrap() <= tol, "{what}");
+        let (gm, gd) = (mixed.gap.unwrap(), double.gap.unwrap());
+        assert!(mixed.objective - gm <= double.objective, "{what}");
+        assert!(double.objective - gd <= mixed.objective, "{what}");
+        // The proof is f64's: the evaluator's J and gap at the layers.
+        let (j, _, gap) = solver::problem::evaluate(&op, &t, &b, &mixed_layers);
+        assert!((mixed.objective / j - 1.0).abs() < 1e-10, "{what}");
+        assert!(gm <= gap.unwrap() * (1.0 + 1e-9) + 1e-18, "{what}");
+        assert!(
+            solver::gap_certifies(j, gap.unwrap().min(gm), tol),
+            "{what}"
+        );
+        let single = mixed.single_precision_iterations.unwrap();
+        eprintln!(
+            "{w}x{h}: mixed {} ({single} in f32), f64 {}",
+            mixed.iterations, double.iterations
+        );
+        assert_eq!(double.single_precision_iterations, Some(0), "{what}");
+        assert!(
+            single * 10 >= mixed.iterations * 8 && single < mixed.iterations,
+            "{what}"
+        );
+        // f32's rounding costs the proof a few iterations at most.
+        assert!(
+            mixed.iterations <= double.iterations + double.iterations / 10 + 3,
+            "{what}"
+        );
+    }
+}

@@ -49,6 +49,12 @@ cli_enum!(CliMetric => l3d_hdr::StepMetric {
     /// Each rear pixel's own row sum of the rear Hessian.
     RowSums,
 });
+cli_enum!(CliPrecision => l3d_hdr::Precision {
+    /// f32 products until their estimates meet the stop, then f64 to prove it.
+    Mixed,
+    /// f64 products in every sweep.
+    Double,
+});
 cli_enum!(CliMode => l3d_hdr::Mode {
     /// The optimum of the tomographic objective.
     Tomographic,
@@ -457,6 +463,10 @@ pub(crate) struct SharedArgs {
     /// FISTA's step metric.
     #[arg(long, value_enum, default_value = "blocks")]
     pub(crate) metric: CliMetric,
+    /// The arithmetic of FISTA's sweeps (the stop is proven in f64 either
+    /// way).
+    #[arg(long, value_enum, default_value = "mixed")]
+    pub(crate) precision: CliPrecision,
     /// Start FISTA from the target split evenly over the layers, not from
     /// a solve of the same display at twice the pixel pitch (the default
     /// for frames of 128 px a side and up).
@@ -506,6 +516,7 @@ impl SharedArgs {
         solver.method = self.method.into();
         solver.coarse_start = !self.no_coarse_start;
         solver.metric = self.metric.into();
+        solver.precision = self.precision.into();
         solver
     }
 }

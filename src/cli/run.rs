@@ -228,8 +228,12 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
             100.0 * r.target.zero_fraction
         );
         println!(
-            "  solver     {} iterations, objective {:.6e}, optimality {:.2e} ({})",
+            "  solver     {} iterations{}, objective {:.6e}, optimality {:.2e} ({})",
             r.solver.iterations,
+            match r.solver.single_precision_iterations {
+                Some(n) if n > 0 => format!(" ({n} with f32 products, then f64)"),
+                _ => String::new(),
+            },
             r.objective,
             r.optimality,
             if r.config.mode == l3d_hdr::Mode::Heuristic {

@@ -45,8 +45,10 @@
 use super::metric::{block_step, BlockRow, BlockSource, Metric, StepMetric};
 use super::problem::Problem;
 use super::Bounds;
+use crate::banded::Real;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 /// Rows per band. A band streams its rows of `y` and of the front's
 /// residual through rings of the rows that the row being formed reads
@@ -105,24 +107,63 @@ pub struct FusedStep<'a> {
     pub(crate) step_gain: f64,
     /// Rows per band ([`BAND_ROWS`]; tests vary it).
     pub(crate) band_rows: usize,
-    /// One set of scratch rows per thread of the pool, reused by every
-    /// band and sweep: fresh ones per band cost a zero-filled front (about
-    /// 8 bytes per pixel of extra stores) and the y rows' allocations.
-    scratch: Vec<std::sync::Mutex<Scratch>>,
+    /// One set of scratch rows per thread of the pool and precision,
+    /// reused by every band and sweep: fresh ones per band cost a
+    /// zero-filled front (about 8 bytes per pixel of extra stores) and the
+    /// y rows' allocations.
+    scratch: Pools,
 }
 
-/// Per-band scratch rows.
+/// Per-band scratch rows (the sweep's own), in the products' precision `T`.
 #[derive(Default)]
-struct Scratch {
-    tmp: Vec<f64>,
+pub struct Scratch<T> {
+    tmp: Vec<T>,
     /// Per rear layer, one row of `H a` (the front pass uses the first).
-    acc: Vec<Vec<f64>>,
+    acc: Vec<Vec<T>>,
     /// A ring of the front's residual rows `a_0 - A*`: those within the
     /// rear rows' reach of the rear row being formed.
-    front: Vec<f64>,
+    front: Vec<T>,
     /// Per rear layer, a ring of rows of the extrapolated point `y`: those
     /// the front rows and the rear row being formed read.
-    y: Vec<Vec<f64>>,
+    y: Vec<Vec<T>>,
+    /// Per rear layer, the rear row's `y` in `f64` for its step (single
+    /// precision only: in `f64` the ring's row is that row).
+    y_step: Vec<Vec<f64>>,
+}
+
+/// Each thread's scratch rows, one set per precision.
+pub struct Pools {
+    double: Vec<Mutex<Scratch<f64>>>,
+    single: Vec<Mutex<Scratch<f32>>>,
+}
+
+impl Pools {
+    fn new() -> Self {
+        let n = rayon::current_num_threads();
+        Self {
+            double: (0..n).map(|_| Default::default()).collect(),
+            single: (0..n).map(|_| Default::default()).collect(),
+        }
+    }
+}
+
+/// The precisions a sweep's products run in: [`Real`] with its pool of
+/// scratch rows.
+pub trait SweepReal: Real {
+    #[doc(hidden)]
+    fn pool(pools: &Pools) -> &[Mutex<Scratch<Self>>];
+}
+
+impl SweepReal for f64 {
+    fn pool(pools: &Pools) -> &[Mutex<Scratch<Self>>] {
+        &pools.double
+    }
+}
+
+impl SweepReal for f32 {
+    fn pool(pools: &Pools) -> &[Mutex<Scratch<Self>>] {
+        &pools.single
+    }
 }
 
 impl<'a> FusedStep<'a> {
@@ -139,9 +180,7 @@ impl<'a> FusedStep<'a> {
             metric: Metric::new(problem.op, &problem.diagonal, metric),
             step_gain: 1.0,
             band_rows: BAND_ROWS,
-            scratch: (0..rayon::current_num_threads())
-                .map(|_| Default::default())
-                .collect(),
+            scratch: Pools::new(),
         }
     }
 
@@ -155,7 +194,14 @@ impl<'a> FusedStep<'a> {
     /// where it is read (the FISTA momentum fused into the sweep, no
     /// image of it). The outcome's `optimality` is left at 0 (see
     /// [`Self::certificate`]).
-    pub fn step(
+    ///
+    /// `T` is the precision of the normal operator's products (the rows of
+    /// `y`, the front's residual and `H a`); the iterates, the step and
+    /// every sum are `f64` either way. In `f32` the gradient carries a
+    /// rounding error of about `1e-7` of the products' terms, so its `J`
+    /// and gap are estimates, not a proof: the solver proves its stop with
+    /// `f64` sweeps.
+    pub fn step<T: SweepReal>(
         &mut self,
         x: &[Vec<f64>],
         x_prev: &[Vec<f64>],
@@ -163,7 +209,7 @@ impl<'a> FusedStep<'a> {
         x_new: &mut [Vec<f64>],
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
-        self.sweep::<false>(x, x_prev, beta, x_new, held)
+        self.sweep::<T, false>(x, x_prev, beta, x_new, held)
     }
 
     /// [`Self::step`] at `x` itself (`beta = 0`; its step written into
@@ -175,10 +221,10 @@ impl<'a> FusedStep<'a> {
         scratch: &mut [Vec<f64>],
         held: Option<&[Vec<bool>]>,
     ) -> StepOutcome {
-        self.sweep::<true>(x, x, 0.0, scratch, held)
+        self.sweep::<f64, true>(x, x, 0.0, scratch, held)
     }
 
-    fn sweep<const CERT: bool>(
+    fn sweep<T: SweepReal, const CERT: bool>(
         &mut self,
         x: &[Vec<f64>],
         x_prev: &[Vec<f64>],
@@ -195,7 +241,7 @@ impl<'a> FusedStep<'a> {
         let (target, extra, bounds) = (self.target, self.extra, self.bounds);
         let zeros = &self.zeros;
         let metric = &self.metric;
-        let scratch = &self.scratch;
+        let scratch = T::pool(&self.scratch);
         let diagonal = self.diagonal;
         let step_gain = self.step_gain;
         let band_rows = self.band_rows;
@@ -233,14 +279,18 @@ impl<'a> FusedStep<'a> {
                     let mut guard = rayon::current_thread_index()
                         .and_then(|i| scratch.get(i))
                         .and_then(|m| m.try_lock().ok());
-                    let s: &mut Scratch = match guard.as_deref_mut() {
+                    let s: &mut Scratch<T> = match guard.as_deref_mut() {
                         Some(s) => s,
                         None => own.insert(Scratch::default()),
                     };
-                    s.tmp.resize(w, 0.0);
+                    s.tmp.resize(w, T::ZERO);
                     s.acc.resize(free, Vec::new());
-                    s.acc.iter_mut().for_each(|a| a.resize(w, 0.0));
+                    s.acc.iter_mut().for_each(|a| a.resize(w, T::ZERO));
                     s.y.resize(free, Vec::new());
+                    if !T::IS_F64 {
+                        s.y_step.resize(free, Vec::new());
+                        s.y_step.iter_mut().for_each(|a| a.resize(w, 0.0));
+                    }
                     let j0 = band * band_rows;
                     let j1 = (j0 + band_rows).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
@@ -253,22 +303,22 @@ impl<'a> FusedStep<'a> {
                     // formed once per band by the same operations as in
                     // every band that forms it.
                     let (ry, rf) = ((2 * y_halo + 1).min(y1 - y0), (2 * halo + 1).min(f1 - f0));
-                    let Scratch { tmp, acc, front: front_ring, y: y_ring } = s;
-                    y_ring.iter_mut().for_each(|r| r.resize(ry * w, 0.0));
-                    front_ring.resize(rf * w, 0.0);
+                    let Scratch { tmp, acc, front: front_ring, y: y_ring, y_step } = s;
+                    y_ring.iter_mut().for_each(|r| r.resize(ry * w, T::ZERO));
+                    front_ring.resize(rf * w, T::ZERO);
                     let (mut y_next, mut f_next) = (y0, f0);
                     let mut quad = 0.0;
                     let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                     let mut optimality = 0.0f64;
                     // y = clamp(x + beta (x - x_prev)) on rows up to `end`.
-                    let fill_y = |y_ring: &mut Vec<Vec<f64>>, y_next: &mut usize, end: usize| {
+                    let fill_y = |y_ring: &mut Vec<Vec<T>>, y_next: &mut usize, end: usize| {
                         for q in *y_next..end {
                             for (l, yr) in y_ring.iter_mut().enumerate() {
                                 let rows = q * w..(q + 1) * w;
                                 let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
                                 let bl = bounds[l + 1];
                                 for ((o, &xv), &pv) in yr[(q % ry) * w..][..w].iter_mut().zip(xl).zip(pl) {
-                                    *o = bl.clamp(xv + beta * (xv - pv));
+                                    *o = T::of(bl.clamp(xv + beta * (xv - pv)));
                                 }
                             }
                         }
@@ -294,16 +344,16 @@ impl<'a> FusedStep<'a> {
                             if (j0..j1).contains(&pf) {
                                 let fr = &mut front_out[(pf - j0) * w..][..w];
                                 for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
-                                    *f = bounds[0].clamp(tv - r / nv);
+                                    *f = bounds[0].clamp(tv - r.f64() / nv);
                                 }
                                 // J's front term, with the rear planes' A* . r.
                                 quad += front_quad(fr, acc, t, nv);
                                 for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
-                                    *e = f - tv;
+                                    *e = T::of(f - tv);
                                 }
                             } else {
                                 for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
-                                    *e = bounds[0].clamp(tv - r / nv) - tv;
+                                    *e = T::of(bounds[0].clamp(tv - r.f64() / nv) - tv);
                                 }
                             }
                             f_next += 1;
@@ -313,6 +363,20 @@ impl<'a> FusedStep<'a> {
                         let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
                         let front_row = |q: usize| &front_ring[(q % rf) * w..][..w];
                         let row = p * w..(p + 1) * w;
+                        // The rear row's y for its step, in f64: the ring's
+                        // row, or in single precision the same value formed
+                        // again from the iterates.
+                        if !T::IS_F64 {
+                            for (l, ys) in y_step.iter_mut().enumerate() {
+                                let (xl, pl) = (&x[l][row.clone()], &x_prev[l][row.clone()]);
+                                let bl = bounds[l + 1];
+                                for ((o, &xv), &pv) in ys.iter_mut().zip(xl).zip(pl) {
+                                    *o = bl.clamp(xv + beta * (xv - pv));
+                                }
+                            }
+                        }
+                        let y_own =
+                            |l: usize| -> &[f64] { T::as_f64s(y_row(l, p)).unwrap_or_else(|| &y_step[l]) };
                         for k in 1..nl {
                             let acc = &mut acc[k - 1];
                             op.h[k][0].mul_row(p, front_row, tmp, acc);
@@ -321,8 +385,9 @@ impl<'a> FusedStep<'a> {
                             }
                             let d = diagonal[k];
                             if d != 0.0 {
+                                let d = T::of(d);
                                 for (a, &yv) in acc.iter_mut().zip(y_row(k - 1, p)) {
-                                    *a += d * yv;
+                                    *a = *a + d * yv;
                                 }
                             }
                             let Metric::Diagonal(metric) = metric else {
@@ -330,11 +395,11 @@ impl<'a> FusedStep<'a> {
                             };
                             // b_k beyond H_k0 A* (a temporal term's), if any.
                             let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
-                            let (yk, xo) = (y_row(k - 1, p), &x[k - 1][row.clone()]);
+                            let (yk, xo) = (y_own(k - 1), &x[k - 1][row.clone()]);
                             let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                             let hk = held.map(|hd| &hd[k - 1][row.clone()]);
                             let st = metric.row(k - 1, p);
-                            let r = rear_step::<CERT>(
+                            let r = rear_step::<T, CERT>(
                                 acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
                             );
                             quad += r[0];
@@ -349,12 +414,12 @@ impl<'a> FusedStep<'a> {
                                 extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()])
                             };
                             let (n0, n1) = new_rows.split_at_mut(1);
-                            let r = rear_step_blocks::<CERT>(
+                            let r = rear_step_blocks::<T, CERT>(
                                 BlockRowStep {
                                     rows: RunRows {
                                         ha: [&acc[0], &acc[1]],
                                         b: [ek(1), ek(2)],
-                                        y: [y_row(0, p), y_row(1, p)],
+                                        y: [y_own(0), y_own(1)],
                                         x_old: [&x[0][row.clone()], &x[1][row.clone()]],
                                         held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
                                     },
@@ -406,13 +471,20 @@ impl<'a> FusedStep<'a> {
 /// the row length.
 const LANES: usize = 8;
 
+/// Lanes `i..i + LANES` of `v` as `f64`s (exact).
+#[inline(always)]
+fn group_f64<T: Real>(v: &[T], i: usize) -> [f64; LANES] {
+    let g: &[T; LANES] = v[i..i + LANES].try_into().unwrap();
+    g.map(T::f64)
+}
+
 /// The front row's share of `J` ([`super::problem::front_term`] of each
 /// pixel's front value, rear sum `acc` and target), in [`LANES`] partial
 /// sums (pixel `i` into lane `i % LANES`, the tail into lanes `0..`),
 /// added in order. Whole groups come from fixed-size arrays, so that the
 /// loop needs no bounds checks and vectorises.
 #[inline(always)]
-fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
+fn front_quad<T: Real>(f: &[f64], acc: &[T], t: &[f64], nv: f64) -> f64 {
     use super::problem::front_term;
     let n = f.len();
     let (acc, t) = (&acc[..n], &t[..n]);
@@ -423,17 +495,17 @@ fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
         .zip(acc[..full].chunks_exact(LANES))
         .zip(t[..full].chunks_exact(LANES))
     {
-        let (fg, rg, tg): (&[f64; LANES], &[f64; LANES], &[f64; LANES]) = (
+        let (fg, rg, tg): (&[f64; LANES], &[T; LANES], &[f64; LANES]) = (
             fg.try_into().unwrap(),
             rg.try_into().unwrap(),
             tg.try_into().unwrap(),
         );
         for j in 0..LANES {
-            lanes[j] += front_term(fg[j], rg[j], tg[j], nv);
+            lanes[j] += front_term(fg[j], rg[j].f64(), tg[j], nv);
         }
     }
     for (j, i) in (full..n).enumerate() {
-        lanes[j] += front_term(f[i], acc[i], t[i], nv);
+        lanes[j] += front_term(f[i], acc[i].f64(), t[i], nv);
     }
     lanes.iter().sum()
 }
@@ -449,8 +521,8 @@ fn front_quad(f: &[f64], acc: &[f64], t: &[f64], nv: f64) -> f64 {
 /// ([`super::metric::Diagonal::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step<const CERT: bool>(
-    ha: &[f64],
+fn rear_step<T: Real, const CERT: bool>(
+    ha: &[T],
     b: &[f64],
     y: &[f64],
     x_old: &[f64],
@@ -463,18 +535,18 @@ fn rear_step<const CERT: bool>(
 ) -> [f64; 5] {
     match held {
         None => {
-            rear_step_lanes::<false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv, gain)
+            rear_step_lanes::<T, false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv, gain)
         }
         Some(hd) => {
-            rear_step_lanes::<true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv, gain)
+            rear_step_lanes::<T, true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv, gain)
         }
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step_lanes<const HELD: bool, const CERT: bool>(
-    ha: &[f64],
+fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
+    ha: &[T],
     b: &[f64],
     y: &[f64],
     x_old: &[f64],
@@ -502,7 +574,7 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     let full = n / LANES * LANES;
     let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
     for i in (0..full).step_by(LANES) {
-        let (h, bv, yv) = (group(ha, i), group(b, i), group(y, i));
+        let (h, bv, yv) = (group_f64(ha, i), group(b, i), group(y, i));
         let (xo, st, cv) = (group(x_old, i), group(step, i), group(curv, i));
         let mut nx = [0.0; LANES];
         for j in 0..LANES {
@@ -513,7 +585,7 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
     }
     for (j, p) in (full..n).enumerate() {
         let hold = HELD && held[p];
-        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p], b[p], y[p], x_old[p], step[p], curv[p]);
+        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p].f64(), b[p], y[p], x_old[p], step[p], curv[p]);
     }
     let Lanes {
         quad,
@@ -530,8 +602,8 @@ fn rear_step_lanes<const HELD: bool, const CERT: bool>(
 
 /// One row of both rear layers for [`rear_step_blocks`]: the rows' values
 /// ([`RunRows`]), the bounds and the row's pixel blocks.
-struct BlockRowStep<'r> {
-    rows: RunRows<'r>,
+struct BlockRowStep<'r, T> {
+    rows: RunRows<'r, T>,
     bounds: [Bounds; 2],
     blocks: &'r BlockRow,
     /// Whether either `b` row holds anything (a temporal term); else both
@@ -551,8 +623,8 @@ struct BlockRowStep<'r> {
 /// those after ([`BlockRow`]); each run's sums go into the lanes from lane
 /// 0, in run order.
 #[inline(always)]
-fn rear_step_blocks<const CERT: bool>(
-    r: BlockRowStep,
+fn rear_step_blocks<T: Real, const CERT: bool>(
+    r: BlockRowStep<T>,
     x_new: [&mut [f64]; 2],
     nv: f64,
     gain: f64,
@@ -575,9 +647,9 @@ fn rear_step_blocks<const CERT: bool>(
         let part = r.rows.range(a, b);
         let out = [&mut x0[a..b], &mut x1[a..b]];
         if run == 1 {
-            block_run::<CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
+            block_run::<T, CERT, _>(&part, r.blocks.uniform, out, &k, &mut acc, r.extra);
         } else {
-            block_run::<CERT, _>(&part, view.range(a, b), out, &k, &mut acc, r.extra);
+            block_run::<T, CERT, _>(&part, view.range(a, b), out, &k, &mut acc, r.extra);
         }
     }
     let Lanes {
@@ -599,20 +671,20 @@ fn rear_step_blocks<const CERT: bool>(
 /// Both rear layers' values along a run of pixels: per layer its
 /// `(Ha)_k - H_k0 A*`, the rest of `b_k`, `y`, the previous iterate and the
 /// held pixels.
-struct RunRows<'r> {
-    ha: [&'r [f64]; 2],
+struct RunRows<'r, T> {
+    ha: [&'r [T]; 2],
     b: [&'r [f64]; 2],
     y: [&'r [f64]; 2],
     x_old: [&'r [f64]; 2],
     held: Option<[&'r [bool]; 2]>,
 }
 
-impl<'r> RunRows<'r> {
+impl<'r, T> RunRows<'r, T> {
     /// The pixels `a..b`.
     fn range(&self, a: usize, b: usize) -> Self {
         let cut = |v: [&'r [f64]; 2]| [&v[0][a..b], &v[1][a..b]];
         RunRows {
-            ha: cut(self.ha),
+            ha: [&self.ha[0][a..b], &self.ha[1][a..b]],
             b: cut(self.b),
             y: cut(self.y),
             x_old: cut(self.x_old),
@@ -632,8 +704,8 @@ const BLOCK_CHUNK: usize = 256;
 /// whatever the chunking), each chunk by the [`block_chunk`] for the
 /// run's held pixels and `b` terms.
 #[inline(always)]
-fn block_run<const CERT: bool, S: BlockSource>(
-    r: &RunRows,
+fn block_run<T: Real, const CERT: bool, S: BlockSource>(
+    r: &RunRows<T>,
     blocks: S,
     x_new: [&mut [f64]; 2],
     k: &PairConstants,
@@ -648,10 +720,10 @@ fn block_run<const CERT: bool, S: BlockSource>(
         let (part, src) = (&r.range(a, b), blocks.range(a, b));
         let out = [&mut x0[a..b], &mut x1[a..b]];
         match (r.held.is_some(), extra) {
-            (false, false) => block_chunk::<false, false, CERT, S>(part, src, out, k, acc),
-            (false, true) => block_chunk::<false, true, CERT, S>(part, src, out, k, acc),
-            (true, false) => block_chunk::<true, false, CERT, S>(part, src, out, k, acc),
-            (true, true) => block_chunk::<true, true, CERT, S>(part, src, out, k, acc),
+            (false, false) => block_chunk::<T, false, false, CERT, S>(part, src, out, k, acc),
+            (false, true) => block_chunk::<T, false, true, CERT, S>(part, src, out, k, acc),
+            (true, false) => block_chunk::<T, true, false, CERT, S>(part, src, out, k, acc),
+            (true, true) => block_chunk::<T, true, true, CERT, S>(part, src, out, k, acc),
         }
         a = b;
     }
@@ -659,8 +731,8 @@ fn block_run<const CERT: bool, S: BlockSource>(
 
 /// One chunk of [`block_run`].
 #[inline(always)]
-fn block_chunk<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSource>(
-    r: &RunRows,
+fn block_chunk<T: Real, const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSource>(
+    r: &RunRows<T>,
     blocks: S,
     x_new: [&mut [f64]; 2],
     k: &PairConstants,
@@ -689,7 +761,7 @@ fn block_chunk<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSo
         let hd = hold(i);
         let yv = [y[0][i], y[1][i]];
         let bv = if EXTRA { [b[0][i], b[1][i]] } else { [0.0; 2] };
-        let gr = [g * (ha[0][i] - bv[0]), g * (ha[1][i] - bv[1])];
+        let gr = [g * (ha[0][i].f64() - bv[0]), g * (ha[1][i].f64() - bv[1])];
         let lo = [
             if hd[0] { yv[0] } else { k.bounds[0].lo },
             if hd[1] { yv[1] } else { k.bounds[1].lo },
@@ -708,7 +780,7 @@ fn block_chunk<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSo
     let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
     for i in (0..full).step_by(LANES) {
         let zero = [0.0; LANES];
-        let (h0, h1) = (group(ha[0], i), group(ha[1], i));
+        let (h0, h1) = (group_f64(ha[0], i), group_f64(ha[1], i));
         let (b0, b1) = if EXTRA {
             (group(b[0], i), group(b[1], i))
         } else {
@@ -737,7 +809,7 @@ fn block_chunk<const HELD: bool, const EXTRA: bool, const CERT: bool, S: BlockSo
             j,
             k,
             hold(p),
-            [ha[0][p], ha[1][p]],
+            [ha[0][p].f64(), ha[1][p].f64()],
             if EXTRA { [b[0][p], b[1][p]] } else { [0.0; 2] },
             [y[0][p], y[1][p]],
             [x0[p], x1[p]],
@@ -966,7 +1038,7 @@ mod tests {
                 let mut fused = FusedStep::new(&problem, kind);
                 fused.step_gain = gain;
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
-                let out = fused.step(&x_old, &x_prev, beta, &mut x_new, hold);
+                let out = fused.step::<f64>(&x_old, &x_prev, beta, &mut x_new, hold);
                 assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                 let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
                 let mut optimality = 0.0f64;
@@ -1053,6 +1125,27 @@ mod tests {
                     "{} vs {gap}",
                     out.gap
                 );
+                // In single precision: the same step to the products'
+                // rounding (measured here: front 3.3e-7, step 1.5e-7, J
+                // 1.1e-7 and gap 8e-8 relative; bounds about ten times
+                // that), held pixels exactly where they were.
+                let mut x32 = vec![vec![f64::NAN; np]; layers - 1];
+                let single = fused.step::<f32>(&x_old, &x_prev, beta, &mut x32, hold);
+                let worst = |a: &[f64], b: &[f64]| {
+                    a.iter().zip(b).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max)
+                };
+                let front_err = worst(&fused.front, &ev.front);
+                let step_err = (0..layers - 1).map(|k| worst(&x32[k], &x_new[k])).fold(0.0, f64::max);
+                assert!(front_err > 0.0 && front_err < 3e-6, "front {front_err}");
+                assert!(step_err < 2e-6, "step {step_err}");
+                for k in 0..layers - 1 {
+                    for p in (0..np).filter(|&p| is_held(k, p)) {
+                        assert_eq!(x32[k][p], y[k][p], "held");
+                    }
+                }
+                assert!((single.objective / j - 1.0).abs() < 1e-6, "{} vs {j}", single.objective);
+                assert!((single.gap / out.gap - 1.0).abs() < 1e-5, "{} vs {}", single.gap, out.gap);
+                assert!((single.measure / out.measure - 1.0).abs() < 1e-5);
             }
         }
         }
@@ -1079,23 +1172,29 @@ mod tests {
                     .collect()
             };
             let (x_old, x_prev) = (rear(0.11), rear(0.53));
-            let run = |rows: usize| {
+            let run = |rows: usize, single: bool| {
                 let mut fused = FusedStep::new(&problem, kind);
                 fused.step_gain = 1.3;
                 fused.band_rows = rows;
                 let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
-                let out = fused.step(&x_old, &x_prev, 0.8, &mut x_new, None);
+                let out = if single {
+                    fused.step::<f32>(&x_old, &x_prev, 0.8, &mut x_new, None)
+                } else {
+                    fused.step::<f64>(&x_old, &x_prev, 0.8, &mut x_new, None)
+                };
                 (out, x_new, fused.front)
             };
-            let (out, x_new, front) = run(64);
-            assert!(out.gap > 0.0 && out.objective > 0.0);
-            for rows in [16, 23, h] {
-                let (o, x, f) = run(rows);
-                assert!(x == x_new && f == front, "{layers} layers, {rows} rows a band");
-                for (a, b) in [(o.objective, out.objective), (o.gap, out.gap), (o.uphill, out.uphill)] {
-                    assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-12), "{a} vs {b} at {rows} rows");
+            for single in [false, true] {
+                let (out, x_new, front) = run(64, single);
+                assert!(out.gap > 0.0 && out.objective > 0.0);
+                for rows in [16, 23, h] {
+                    let (o, x, f) = run(rows, single);
+                    assert!(x == x_new && f == front, "{layers} layers, {rows} rows a band, f32: {single}");
+                    for (a, b) in [(o.objective, out.objective), (o.gap, out.gap), (o.uphill, out.uphill)] {
+                        assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-12), "{a} vs {b} at {rows} rows");
+                    }
+                    assert_eq!(o.measure, out.measure);
                 }
-                assert_eq!(o.measure, out.measure);
             }
         }
     }

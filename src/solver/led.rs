@@ -761,6 +761,7 @@ fn solve_from(
         tiles: None,
         coarse: None,
         temporal_term,
+        single_precision_iterations: None,
     };
     Ok((layers, led, info))
 }

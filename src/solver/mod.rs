@@ -17,7 +17,7 @@ pub mod strips;
 pub mod tiled;
 pub mod tomographic;
 
-pub use tomographic::{solve, Method, SolveInfo, SolverParams};
+pub use tomographic::{solve, Method, Precision, SolveInfo, SolverParams};
 
 /// Name of the fast method, as written into reports.
 pub const METHOD: &str = "FISTA with adaptive restart on the rear layers, front layer eliminated in closed form, exact separable normal operator";
@@ -320,6 +320,7 @@ fn heuristic_info(
         tiles: None,
         coarse: None,
         temporal_term: None,
+        single_precision_iterations: None,
     }
 }
 

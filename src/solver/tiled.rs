@@ -359,6 +359,7 @@ pub fn solve(
         tiles: Some(info.clone()),
         coarse: None,
         temporal_term: None,
+        single_precision_iterations: None,
     };
     Ok(TiledSolution {
         layers,

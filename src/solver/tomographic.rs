@@ -103,6 +103,25 @@ pub struct SolverParams {
     /// layers, the row sums otherwise.
     #[serde(default)]
     pub metric: StepMetric,
+    /// The precision of FISTA's sweeps ([`Precision`]). Default
+    /// [`Precision::Mixed`]; the stop is proven in `f64` either way.
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+/// The arithmetic of FISTA's normal-operator products
+/// ([`super::fused::FusedStep::step`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// `f32` products (twice the lanes per vector register) until their
+    /// gap estimate meets the stop rule, then `f64` sweeps until the
+    /// `f64` gap proves it. The iterates, steps and sums are `f64`
+    /// throughout.
+    #[default]
+    Mixed,
+    /// `f64` products in every sweep.
+    Double,
 }
 
 fn default_coarse_start() -> bool {
@@ -132,6 +151,72 @@ pub enum Method {
     Fista,
     /// Projected L-BFGS (memory 10) with an Armijo line search.
     Lbfgs,
+}
+
+/// When [`Precision::Mixed`] FISTA moves from `f32` to `f64` sweeps.
+///
+/// The `f32` products round each term (about `1e-7` of it), and the
+/// reduced gradient is a small difference of large terms, so the `f32`
+/// gap carries noise that `|g|` turns into a positive bias: on the
+/// synthetic 1920x1080 frame about 4 % of the 0.1 % stop's threshold
+/// (`docs/solver.md`). Once the `f32` gap is within [`Self::NEAR`] of the
+/// threshold, one iteration runs both precisions at the same point and
+/// measures the bias; from then on `f32` sweeps run while the gap less
+/// that bias is above the threshold. The `f64` sweeps after the switch
+/// prove the stop (or go on until they do).
+#[derive(Debug, Default)]
+struct MixedStop {
+    /// The next iteration measures the bias.
+    calibrating: bool,
+    /// `f32` gap less `f64` gap at the same point (per pixel).
+    bias: Option<f64>,
+    /// The lowest `f32` gap and `J`, and the last iteration that lowered
+    /// either.
+    best: Option<(f64, f64, usize)>,
+}
+
+impl MixedStop {
+    /// Within this factor of the stop's threshold, the bias is measured.
+    const NEAR: f64 = 1.3;
+
+    /// Whether neither the `f32` gap nor the `f32` `J` has reached a new
+    /// low in [`STALL_ITERATIONS`] (after recording this iteration's).
+    /// Both, because each alone misleads: the gap rises for tens of
+    /// iterations at a time on the way to the optimum (the 512x512 bench
+    /// frame: from 2.07 to 2.99 times the threshold over iterations
+    /// 190-220), and `J`'s rounding outgrows its fall near the optimum.
+    fn stalled(&mut self, gap: f64, objective: f64, iteration: usize) -> bool {
+        self.best = Some(match self.best {
+            Some((g, j, at)) if gap >= g && objective >= j => (g, j, at),
+            Some((g, j, _)) => (g.min(gap), j.min(objective), iteration),
+            None => (gap, objective, iteration),
+        });
+        self.best.is_some_and(|(_, _, at)| iteration - at >= STALL_ITERATIONS)
+    }
+
+    /// Record the measured bias.
+    fn calibrated(&mut self, bias: f64) {
+        self.bias = Some(bias.max(0.0));
+    }
+
+    /// After an `f32` sweep with outcome `out` (`stop`: its estimates met
+    /// the rule as they are): whether to sweep in `f64` from now on.
+    /// May schedule the bias measurement for the next iteration.
+    fn switch(&mut self, out: &super::fused::StepOutcome, gap_tolerance: f64, stop: bool) -> bool {
+        if gap_tolerance <= 0.0 {
+            // The gradient rule alone: its measure is a maximum, which the
+            // rounding moves by its own size only.
+            return stop;
+        }
+        match self.bias {
+            Some(bias) => stop || super::gap_certifies(out.objective, out.gap - bias, gap_tolerance),
+            None if super::gap_certifies(out.objective, out.gap / Self::NEAR, gap_tolerance) => {
+                self.calibrating = true;
+                false
+            }
+            None => stop,
+        }
+    }
 }
 
 /// The stacked problem over the flattened rear layers, for L-BFGS.
@@ -239,6 +324,7 @@ impl Default for SolverParams {
             step_gain: DEFAULT_STEP_GAIN,
             coarse_start: true,
             metric: StepMetric::default(),
+            precision: Precision::default(),
         }
     }
 }
@@ -331,6 +417,11 @@ pub struct SolveInfo {
     /// `objective` includes, as does the certificate.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temporal_term: Option<f64>,
+    /// FISTA solves: how many of `iterations` swept with `f32` products
+    /// ([`Precision::Mixed`]); the rest, and the final certificate, were
+    /// `f64`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub single_precision_iterations: Option<usize>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -429,6 +520,7 @@ fn solve_inner(
             tiles: None,
             coarse: None,
             temporal_term: None,
+            single_precision_iterations: None,
         };
         return Ok((vec![a0], info));
     }
@@ -463,8 +555,11 @@ fn solve_inner(
     // (J, gap) at FISTA's last evaluated point y.
     let mut last_y = None;
     // Each method ends with the certificate of its final point x:
-    // (J, optimality measure, gap over the pixel count, the front layer).
-    let (objective, optimality, gap, front) = if params.method == Method::Lbfgs {
+    // (J, optimality measure, gap over the pixel count, the front layer,
+    // FISTA's f32 sweeps).
+    let (objective, optimality, gap, front, single_precision_iterations) = if params.method
+        == Method::Lbfgs
+    {
         let np = target.len();
         let mut flat: Vec<f64> = x.iter().flatten().copied().collect();
         let mut prob = Stacked {
@@ -499,7 +594,7 @@ fn solve_inner(
             optimality = optimality.max(m);
             gap += gp;
         }
-        (objective, optimality, gap / np as f64, ev.front)
+        (objective, optimality, gap / np as f64, ev.front, None)
     } else {
         // FISTA, one fused sweep per iteration ([`super::fused`]).
         let mut fused = super::fused::FusedStep::new(&problem, params.metric);
@@ -511,14 +606,38 @@ fn solve_inner(
         fused.step_gain = params.step_gain;
         // The lowest J(y) so far and when it fell (the stall rule).
         let (mut best_j, mut best_at) = (f64::INFINITY, 0);
+        // Single-precision products until their estimates meet the stop
+        // rule; from then on f64, whose J, gap and measure are the proof.
+        // The first sweep is f64, so that a start that is already optimal
+        // (a still frame's warm start, a target the display reproduces
+        // exactly) stops there: f32's rounding would move it off the
+        // optimum, and its slow modes take long to return. A start whose
+        // gap is already within `MixedStop::NEAR` of the stop stays f64.
+        let mut single = false;
+        let mut precision = MixedStop::default();
+        let mut single_iterations = 0;
         loop {
             // At y = clamp(x + beta (x - x_prev)), formed inside the sweep:
             // x_new = clamp(y - gain step_p grad(y)) with the metric's
             // per-pixel steps; measure = max |y - x_new| / (gain step_p).
-            let out = fused.step(&x, &x_prev, beta, &mut x_new, fixed);
+            let out = if !single {
+                fused.step::<f64>(&x, &x_prev, beta, &mut x_new, fixed)
+            } else if precision.calibrating {
+                // Both precisions at the same point: the f32 gap's bias.
+                // The f64 sweep's step is the one taken.
+                let estimate = fused.step::<f32>(&x, &x_prev, beta, &mut x_new, fixed);
+                let out = fused.step::<f64>(&x, &x_prev, beta, &mut x_new, fixed);
+                precision.calibrated(estimate.gap - out.gap);
+                out
+            } else {
+                fused.step::<f32>(&x, &x_prev, beta, &mut x_new, fixed)
+            };
+            let exact = !single || precision.calibrating;
+            precision.calibrating = false;
             iterations += 1;
-            last_opt = out.measure;
-            last_y = Some((out.objective, out.gap));
+            single_iterations += usize::from(!exact);
+            last_opt = if exact { out.measure } else { f64::INFINITY };
+            last_y = exact.then_some((out.objective, out.gap));
             callback(&IterationState {
                 iteration: iterations,
                 max_iterations: params.max_iterations,
@@ -530,15 +649,46 @@ fn solve_inner(
             // no worse than y (a projected step shorter than 2/L in the
             // metric: gain < 2) and the final certificate is
             // measured there.
-            if out.measure <= grad_tol
-                || super::gap_certifies(out.objective, out.gap, params.gap_tolerance)
-                || iterations >= params.max_iterations
-            {
+            let stop = out.measure <= grad_tol
+                || super::gap_certifies(out.objective, out.gap, params.gap_tolerance);
+            if iterations >= params.max_iterations || (stop && exact) {
                 x = x_new;
                 break;
             }
-            if out.objective < best_j {
-                (best_j, best_at) = (out.objective, iterations);
+            if iterations == 1 && params.precision == Precision::Mixed {
+                // f32 pays for its calibration and its f64 finish only
+                // when the proof is some way off (not for a warm start
+                // already near the stop).
+                single = !super::gap_certifies(
+                    out.objective,
+                    out.gap / MixedStop::NEAR,
+                    params.gap_tolerance,
+                );
+            }
+            if single && precision.switch(&out, params.gap_tolerance, stop) {
+                // The estimates say stop: prove it in f64 from here on,
+                // along the same trajectory (the momentum is kept).
+                log::debug!(
+                    "FISTA: f32 estimates meet the stop rule at iteration {iterations} (f32 gap bias {:.3e}); f64 sweeps from here",
+                    precision.bias.unwrap_or(0.0)
+                );
+                single = false;
+                (best_j, best_at) = (f64::INFINITY, iterations);
+            }
+            // The stall rule reads exact J only: the f32 J's rounding
+            // (about 1e-4 of J) is far above its fall per iteration near
+            // the optimum. f32 sweeps whose gap stops falling hand over to
+            // f64 ones, where the rule applies.
+            if exact {
+                if out.objective < best_j {
+                    (best_j, best_at) = (out.objective, iterations);
+                }
+            } else if precision.stalled(out.gap, out.objective, iterations) {
+                log::debug!(
+                    "FISTA: no lower f32 gap or J in {STALL_ITERATIONS} iterations; f64 sweeps from iteration {iterations}"
+                );
+                single = false;
+                (best_j, best_at) = (f64::INFINITY, iterations);
             }
             // Adaptive restart: momentum points uphill.
             if out.uphill > 0.0 {
@@ -546,7 +696,7 @@ fn solve_inner(
                 restarts += 1;
             }
             // A stall under a step gain above 1: back to the metric's step.
-            if fused.step_gain > 1.0 && iterations - best_at >= STALL_ITERATIONS {
+            if exact && fused.step_gain > 1.0 && iterations - best_at >= STALL_ITERATIONS {
                 log::debug!(
                     "FISTA: no lower J in {STALL_ITERATIONS} iterations at step gain {}; gain 1 from iteration {iterations}",
                     fused.step_gain
@@ -571,7 +721,7 @@ fn solve_inner(
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
         let out = fused.certificate(&x, &mut scratch, fixed);
-        (out.objective, out.optimality, out.gap, fused.front)
+        (out.objective, out.optimality, out.gap, fused.front, Some(single_iterations))
     };
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
     // past y): the smaller of the two certificates.
@@ -618,7 +768,73 @@ fn solve_inner(
         tiles: None,
         coarse,
         temporal_term,
+        single_precision_iterations,
     };
     Ok((layers, info))
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(objective: f64, gap: f64) -> super::super::fused::StepOutcome {
+        super::super::fused::StepOutcome {
+            objective,
+            measure: 1.0,
+            optimality: 0.0,
+            uphill: 0.0,
+            gap,
+        }
+    }
+
+    /// The switch from `f32` to `f64` sweeps: the bias is measured once the
+    /// gap is within `NEAR` of the threshold, and the switch comes when
+    /// the gap less the bias meets it; a gap that stops falling switches
+    /// too, and the gradient rule alone switches on its own test.
+    #[test]
+    fn mixed_precision_switches_when_the_debiased_gap_meets_the_rule() {
+        let (j, tol) = (1.0, 1e-3);
+        let threshold = |gap: f64| tol * (j - gap);
+        let mut m = MixedStop::default();
+        assert!(!m.switch(&outcome(j, 2.0 * tol), tol, false));
+        assert!(!m.calibrating && m.bias.is_none());
+        // Within 1.3 of the threshold: measure first.
+        assert!(!m.switch(&outcome(j, 1.2 * tol), tol, false));
+        assert!(m.calibrating);
+        m.calibrating = false;
+        m.calibrated(0.05 * tol);
+        let g = 1.06 * threshold(1.06 * tol);
+        assert!(!m.switch(&outcome(j, g), tol, false), "1.06 less 0.05 is above 1");
+        let g = 1.04 * threshold(1.04 * tol);
+        assert!(m.switch(&outcome(j, g), tol, false), "1.04 less 0.05 is below 1");
+        // A negative measured bias counts as none.
+        let mut m = MixedStop::default();
+        m.calibrated(-1.0);
+        assert_eq!(m.bias, Some(0.0));
+        assert!(!m.switch(&outcome(j, 1.01 * threshold(1.01 * tol)), tol, false));
+        assert!(m.switch(&outcome(j, 0.99 * threshold(0.99 * tol)), tol, false));
+        // The gradient rule alone.
+        let mut m = MixedStop::default();
+        assert!(!m.switch(&outcome(j, 0.0), 0.0, false));
+        assert!(m.switch(&outcome(j, 0.5), 0.0, true));
+        assert!(!m.calibrating);
+        // A stalled f32 gap and J.
+        let mut m = MixedStop::default();
+        assert!(!m.stalled(1.0, 1.0, 1));
+        for i in 2..=STALL_ITERATIONS {
+            let up = 1.0 + 1e-3 * (i % 3) as f64;
+            assert!(!m.stalled(up, up, i), "{i}");
+        }
+        assert!(m.stalled(1.0, 1.0, STALL_ITERATIONS + 1));
+        // Either one falling is progress.
+        for rising in [false, true] {
+            let mut m = MixedStop::default();
+            for i in 1..=3 * STALL_ITERATIONS {
+                let (falling, up) = (1.0 / i as f64, 1.0 + i as f64);
+                let (gap, j) = if rising { (up, falling) } else { (falling, up) };
+                assert!(!m.stalled(gap, j, i), "{i}");
+            }
+        }
+    }
+}
