@@ -316,10 +316,7 @@ impl<'a> FusedStep<'a> {
                             for (l, yr) in y_ring.iter_mut().enumerate() {
                                 let rows = q * w..(q + 1) * w;
                                 let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
-                                let bl = bounds[l + 1];
-                                for ((o, &xv), &pv) in yr[(q % ry) * w..][..w].iter_mut().zip(xl).zip(pl) {
-                                    *o = T::of(bl.clamp(xv + beta * (xv - pv)));
-                                }
+                                momentum_row(xl, pl, beta, bounds[l + 1], &mut yr[(q % ry) * w..][..w]);
                             }
                         }
                         *y_next = (*y_next).max(end);
@@ -369,10 +366,7 @@ impl<'a> FusedStep<'a> {
                         if !T::IS_F64 {
                             for (l, ys) in y_step.iter_mut().enumerate() {
                                 let (xl, pl) = (&x[l][row.clone()], &x_prev[l][row.clone()]);
-                                let bl = bounds[l + 1];
-                                for ((o, &xv), &pv) in ys.iter_mut().zip(xl).zip(pl) {
-                                    *o = bl.clamp(xv + beta * (xv - pv));
-                                }
+                                momentum_row(xl, pl, beta, bounds[l + 1], ys);
                             }
                         }
                         let y_own =
@@ -470,6 +464,16 @@ impl<'a> FusedStep<'a> {
 /// so the sums vectorise and their order does not depend on anything but
 /// the row length.
 const LANES: usize = 8;
+
+/// One row of the momentum point, `y = clamp(x + beta (x - x_prev))`,
+/// rounded to `T` (the ring's rows) or not (the step's `f64` row): the
+/// same `f64` value either way.
+#[inline(always)]
+fn momentum_row<T: Real>(x: &[f64], x_prev: &[f64], beta: f64, bound: Bounds, out: &mut [T]) {
+    for ((o, &xv), &pv) in out.iter_mut().zip(x).zip(x_prev) {
+        *o = T::of(bound.clamp(xv + beta * (xv - pv)));
+    }
+}
 
 /// Lanes `i..i + LANES` of `v` as `f64`s (exact).
 #[inline(always)]
