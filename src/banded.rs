@@ -49,8 +49,6 @@ pub trait Real:
     /// `s + a * b`, one fused multiply-add where the target has FMA
     /// ([`madd`]).
     fn madd(a: Self, b: Self, s: Self) -> Self;
-    /// The slice itself when this is `f64`.
-    fn as_f64s(v: &[Self]) -> Option<&[f64]>;
 }
 
 impl Real for f64 {
@@ -67,10 +65,6 @@ impl Real for f64 {
     #[inline(always)]
     fn madd(a: Self, b: Self, s: Self) -> Self {
         madd(a, b, s)
-    }
-    #[inline(always)]
-    fn as_f64s(v: &[Self]) -> Option<&[f64]> {
-        Some(v)
     }
 }
 
@@ -95,10 +89,6 @@ impl Real for f32 {
         {
             s + a * b
         }
-    }
-    #[inline(always)]
-    fn as_f64s(_: &[Self]) -> Option<&[f64]> {
-        None
     }
 }
 

@@ -126,9 +126,6 @@ pub struct Scratch<T> {
     /// Per rear layer, a ring of rows of the extrapolated point `y`: those
     /// the front rows and the rear row being formed read.
     y: Vec<Vec<T>>,
-    /// Per rear layer, the rear row's `y` in `f64` for its step (single
-    /// precision only: in `f64` the ring's row is that row).
-    y_step: Vec<Vec<f64>>,
 }
 
 /// Each thread's scratch rows, one set per precision.
@@ -188,16 +185,20 @@ impl<'a> FusedStep<'a> {
     /// rear layer clamped to its bounds; `beta = 0` evaluates at `x`,
     /// which is in the box): eliminate the front layer, evaluate `J` and
     /// the gradient, and write `x_new`, the projected step from `y` in the
-    /// [`Metric`] (`clamp(y - step_p * grad)` in the diagonal one; held
-    /// pixels: `y`). `x` is also the
+    /// [`Metric`] (`clamp(y - step_p * grad)` in the diagonal one). Held
+    /// pixels keep their value in `x` and add nothing to the gap or the
+    /// step's measures; the
+    /// solver holds them with `x_prev == x`, so that `y` is `x` there too.
+    /// `x` is also the
     /// previous iterate of the restart test. `y` is formed band by band
     /// where it is read (the FISTA momentum fused into the sweep, no
     /// image of it). The outcome's `optimality` is left at 0 (see
     /// [`Self::certificate`]).
     ///
     /// `T` is the precision of the normal operator's products (the rows of
-    /// `y`, the front's residual and `H a`); the iterates, the step and
-    /// every sum are `f64` either way. In `f32` the gradient carries a
+    /// `y`, the front's residual and `H a`); the iterates and every sum
+    /// are `f64` either way, and the step is taken in `f64` from `y` as
+    /// the products read it (in `f32`, `y` rounded). In `f32` the gradient carries a
     /// rounding error of about `1e-7` of the products' terms, so its `J`
     /// and gap are estimates, not a proof: the solver proves its stop with
     /// `f64` sweeps.
@@ -287,10 +288,6 @@ impl<'a> FusedStep<'a> {
                     s.acc.resize(free, Vec::new());
                     s.acc.iter_mut().for_each(|a| a.resize(w, T::ZERO));
                     s.y.resize(free, Vec::new());
-                    if !T::IS_F64 {
-                        s.y_step.resize(free, Vec::new());
-                        s.y_step.iter_mut().for_each(|a| a.resize(w, 0.0));
-                    }
                     let j0 = band * band_rows;
                     let j1 = (j0 + band_rows).min(h);
                     let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
@@ -303,7 +300,7 @@ impl<'a> FusedStep<'a> {
                     // formed once per band by the same operations as in
                     // every band that forms it.
                     let (ry, rf) = ((2 * y_halo + 1).min(y1 - y0), (2 * halo + 1).min(f1 - f0));
-                    let Scratch { tmp, acc, front: front_ring, y: y_ring, y_step } = s;
+                    let Scratch { tmp, acc, front: front_ring, y: y_ring } = s;
                     y_ring.iter_mut().for_each(|r| r.resize(ry * w, T::ZERO));
                     front_ring.resize(rf * w, T::ZERO);
                     let (mut y_next, mut f_next) = (y0, f0);
@@ -360,17 +357,9 @@ impl<'a> FusedStep<'a> {
                         let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
                         let front_row = |q: usize| &front_ring[(q % rf) * w..][..w];
                         let row = p * w..(p + 1) * w;
-                        // The rear row's y for its step, in f64: the ring's
-                        // row, or in single precision the same value formed
-                        // again from the iterates.
-                        if !T::IS_F64 {
-                            for (l, ys) in y_step.iter_mut().enumerate() {
-                                let (xl, pl) = (&x[l][row.clone()], &x_prev[l][row.clone()]);
-                                momentum_row(xl, pl, beta, bounds[l + 1], ys);
-                            }
-                        }
-                        let y_own =
-                            |l: usize| -> &[f64] { T::as_f64s(y_row(l, p)).unwrap_or_else(|| &y_step[l]) };
+                        // The rear row's step starts from the ring's row
+                        // of y, in T: the point whose products these are.
+                        let y_own = |l: usize| y_row(l, p);
                         for k in 1..nl {
                             let acc = &mut acc[k - 1];
                             op.h[k][0].mul_row(p, front_row, tmp, acc);
@@ -466,8 +455,7 @@ impl<'a> FusedStep<'a> {
 const LANES: usize = 8;
 
 /// One row of the momentum point, `y = clamp(x + beta (x - x_prev))`,
-/// rounded to `T` (the ring's rows) or not (the step's `f64` row): the
-/// same `f64` value either way.
+/// formed in `f64` and rounded to `T` (the ring's rows).
 #[inline(always)]
 fn momentum_row<T: Real>(x: &[f64], x_prev: &[f64], beta: f64, bound: Bounds, out: &mut [T]) {
     for ((o, &xv), &pv) in out.iter_mut().zip(x).zip(x_prev) {
@@ -517,7 +505,7 @@ fn front_quad<T: Real>(f: &[f64], acc: &[T], t: &[f64], nv: f64) -> f64 {
 /// One row of a rear layer, `ha` holding `(Ha)_k - H_k0 A*` and `b` the
 /// rest of `b_k` (a temporal term's, else zeros; [`Problem`]): `J`'s term
 /// `y (ha - 2 b)` (the front pass adds `A* . r`), the step
-/// `x_new = clamp(y - gain step_p 2/V (ha - b))` (held pixels: `y`), and
+/// `x_new = clamp(y - gain step_p 2/V (ha - b))` (held pixels: `x_old`), and
 /// the row's `max |y - x_new| / step_p` and
 /// `sum (y - x_new) / step_p (x_new - x_old)` (the caller divides both by
 /// the gain), gap terms and `max |y - clamp(y - grad)|` (free pixels).
@@ -528,7 +516,7 @@ fn front_quad<T: Real>(f: &[f64], acc: &[T], t: &[f64], nv: f64) -> f64 {
 fn rear_step<T: Real, const CERT: bool>(
     ha: &[T],
     b: &[f64],
-    y: &[f64],
+    y: &[T],
     x_old: &[f64],
     x_new: &mut [f64],
     held: Option<&[bool]>,
@@ -552,7 +540,7 @@ fn rear_step<T: Real, const CERT: bool>(
 fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     ha: &[T],
     b: &[f64],
-    y: &[f64],
+    y: &[T],
     x_old: &[f64],
     x_new: &mut [f64],
     held: &[bool],
@@ -578,7 +566,7 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     let full = n / LANES * LANES;
     let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
     for i in (0..full).step_by(LANES) {
-        let (h, bv, yv) = (group_f64(ha, i), group(b, i), group(y, i));
+        let (h, bv, yv) = (group_f64(ha, i), group(b, i), group_f64(y, i));
         let (xo, st, cv) = (group(x_old, i), group(step, i), group(curv, i));
         let mut nx = [0.0; LANES];
         for j in 0..LANES {
@@ -589,7 +577,7 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     }
     for (j, p) in (full..n).enumerate() {
         let hold = HELD && held[p];
-        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p].f64(), b[p], y[p], x_old[p], step[p], curv[p]);
+        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p].f64(), b[p], y[p].f64(), x_old[p], step[p], curv[p]);
     }
     let Lanes {
         quad,
@@ -678,7 +666,7 @@ fn rear_step_blocks<T: Real, const CERT: bool>(
 struct RunRows<'r, T> {
     ha: [&'r [T]; 2],
     b: [&'r [f64]; 2],
-    y: [&'r [f64]; 2],
+    y: [&'r [T]; 2],
     x_old: [&'r [f64]; 2],
     held: Option<[&'r [bool]; 2]>,
 }
@@ -690,7 +678,7 @@ impl<'r, T> RunRows<'r, T> {
         RunRows {
             ha: [&self.ha[0][a..b], &self.ha[1][a..b]],
             b: cut(self.b),
-            y: cut(self.y),
+            y: [&self.y[0][a..b], &self.y[1][a..b]],
             x_old: cut(self.x_old),
             held: self.held.map(|[h0, h1]| [&h0[a..b], &h1[a..b]]),
         }
@@ -763,16 +751,17 @@ fn block_chunk<T: Real, const HELD: bool, const EXTRA: bool, const CERT: bool, S
     // takes as it is.
     for i in 0..n {
         let hd = hold(i);
-        let yv = [y[0][i], y[1][i]];
+        let yv = [y[0][i].f64(), y[1][i].f64()];
+        let xo = [x_old[0][i], x_old[1][i]];
         let bv = if EXTRA { [b[0][i], b[1][i]] } else { [0.0; 2] };
         let gr = [g * (ha[0][i].f64() - bv[0]), g * (ha[1][i].f64() - bv[1])];
         let lo = [
-            if hd[0] { yv[0] } else { k.bounds[0].lo },
-            if hd[1] { yv[1] } else { k.bounds[1].lo },
+            if hd[0] { xo[0] } else { k.bounds[0].lo },
+            if hd[1] { xo[1] } else { k.bounds[1].lo },
         ];
         let hi = [
-            if hd[0] { yv[0] } else { k.bounds[0].hi },
-            if hd[1] { yv[1] } else { k.bounds[1].hi },
+            if hd[0] { xo[0] } else { k.bounds[0].hi },
+            if hd[1] { xo[1] } else { k.bounds[1].hi },
         ];
         let nx = block_step(gr, yv, &blocks.at(i), lo, hi, k.gain);
         x0[i] = nx[0];
@@ -790,7 +779,8 @@ fn block_chunk<T: Real, const HELD: bool, const EXTRA: bool, const CERT: bool, S
         } else {
             (zero, zero)
         };
-        let (y0, y1, n0, n1) = (group(y[0], i), group(y[1], i), group(x0, i), group(x1, i));
+        let (y0, y1) = (group_f64(y[0], i), group_f64(y[1], i));
+        let (n0, n1) = (group(x0, i), group(x1, i));
         let (o0, o1) = (group(x_old[0], i), group(x_old[1], i));
         for j in 0..LANES {
             let m = blocks.at(i + j);
@@ -815,7 +805,7 @@ fn block_chunk<T: Real, const HELD: bool, const EXTRA: bool, const CERT: bool, S
             hold(p),
             [ha[0][p].f64(), ha[1][p].f64()],
             if EXTRA { [b[0][p], b[1][p]] } else { [0.0; 2] },
-            [y[0][p], y[1][p]],
+            [y[0][p].f64(), y[1][p].f64()],
             [x0[p], x1[p]],
             [x_old[0][p], x_old[1][p]],
             [m.m11, m.m12, m.m22],
@@ -874,7 +864,7 @@ impl Lanes {
         self.quad[j] += yv * (h - 2.0 * bv);
         let gr = k.g * (h - bv);
         let free = bound.clamp(yv - k.gain * step * gr);
-        let nx = if hold { yv } else { free };
+        let nx = if hold { x_old } else { free };
         let term = max(gr, 0.0) * (yv - bound.lo) + gr.min(0.0) * (yv - bound.hi);
         self.gap[j] += if hold { 0.0 } else { term };
         if CERT {
@@ -885,7 +875,7 @@ impl Lanes {
             };
             self.opt[j] = max(self.opt[j], o);
         }
-        let d = yv - nx;
+        let d = if hold { 0.0 } else { yv - nx };
         self.meas[j] = max(self.meas[j], d.abs() * curv);
         self.up[j] += d * curv * (nx - x_old);
         nx
@@ -910,7 +900,10 @@ impl Lanes {
         [m11, m12, m22]: [f64; 3],
     ) {
         let max = |a: f64, b: f64| if b > a { b } else { a };
-        let d = [yv[0] - nx[0], yv[1] - nx[1]];
+        let d = [
+            if hold[0] { 0.0 } else { yv[0] - nx[0] },
+            if hold[1] { 0.0 } else { yv[1] - nx[1] },
+        ];
         let bd = [m11 * d[0] + m12 * d[1], m12 * d[0] + m22 * d[1]];
         for m in 0..2 {
             let bound = k.bounds[m];
@@ -1059,11 +1052,12 @@ mod tests {
                                 let (steps, curv) = m.row(k, p / w);
                                 let (step, c) = (steps[p % w], curv[p % w]);
                                 want[k][p] = if is_held(k, p) {
-                                    y[k][p]
+                                    x_old[k][p]
                                 } else {
                                     bounds[k + 1].clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
                                 };
-                                mapping[k][p] = (y[k][p] - want[k][p]) * c;
+                                let d = if is_held(k, p) { 0.0 } else { y[k][p] - want[k][p] };
+                                mapping[k][p] = d * c;
                             }
                         }
                     }
@@ -1075,11 +1069,12 @@ mod tests {
                             let (mut lo, mut hi) = ([bounds[1].lo, bounds[2].lo], [bounds[1].hi, bounds[2].hi]);
                             for k in 0..2 {
                                 if is_held(k, p) {
-                                    (lo[k], hi[k]) = (yv[k], yv[k]);
+                                    (lo[k], hi[k]) = (x_old[k][p], x_old[k][p]);
                                 }
                             }
                             let z = block_step([ev.grad[1][p], ev.grad[2][p]], yv, &b, lo, hi, gain);
-                            let d = [yv[0] - z[0], yv[1] - z[1]];
+                            let d: [f64; 2] =
+                                std::array::from_fn(|k| if is_held(k, p) { 0.0 } else { yv[k] - z[k] });
                             for k in 0..2 {
                                 want[k][p] = z[k];
                             }
@@ -1101,7 +1096,7 @@ mod tests {
                             optimality =
                                 optimality.max((y[k][p] - bounds[k + 1].clamp(y[k][p] - g)).abs());
                         } else {
-                            assert_eq!(want[k][p], y[k][p], "held");
+                            assert_eq!(want[k][p], x_old[k][p], "held");
                         }
                     }
                 }
@@ -1144,7 +1139,7 @@ mod tests {
                 assert!(step_err < 2e-6, "step {step_err}");
                 for k in 0..layers - 1 {
                     for p in (0..np).filter(|&p| is_held(k, p)) {
-                        assert_eq!(x32[k][p], y[k][p], "held");
+                        assert_eq!(x32[k][p], x_old[k][p], "held");
                     }
                 }
                 assert!((single.objective / j - 1.0).abs() < 1e-6, "{} vs {j}", single.objective);
