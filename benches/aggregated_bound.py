@@ -19,7 +19,8 @@ so far:
     min over the box of max_k (f_k + g_k . (z - y_k)), which by duality is
     the best weighting on the simplex (solved as a linear programme);
   - and the iteration after which the true excess is below TOL (J* from a
-    LONG-iteration run).
+    LONG-iteration run), and for each bound its largest value over J*, which
+    a valid bound keeps at most 1 (to J*'s own accuracy).
 
 usage: aggregated_bound.py PROBLEM.json [--tol 1e-3] [--window K] [--long LONG]
        [--max-iterations N] [--bundle-every M]
@@ -91,11 +92,13 @@ def main():
     j_star, _ = evaluate(fista(args.long))
     tol = args.tol
     proved = {}
+    largest = {}
     state = {"j": math.inf, "best_gap": -math.inf, "true": None}
     agg = {"s": 0.0, "a": 0.0, "g": None}
     window = []
 
     def note(name, k, bound):
+        largest[name] = max(largest.get(name, -math.inf), bound)
         if name not in proved and state["j"] - bound <= tol * bound:
             proved[name] = k
 
@@ -152,6 +155,7 @@ def main():
         "window": args.window,
         "true excess below tol after": state["true"],
         "proved at": proved,
+        "largest bound over J*": {k: v / j_star for k, v in largest.items()},
     }
     print(json.dumps(out, indent=1))
 

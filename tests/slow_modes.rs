@@ -146,3 +146,38 @@ fn a_galerkin_two_grid_cycle_proves_with_fewer_fine_evaluations_than_fista() {
     assert!(fista > 20.0, "FISTA proves at {fista}");
     assert!(cost < 0.75 * fista, "two-grid {cost} against FISTA {fista}");
 }
+
+/// `benches/aggregated_bound.py` (`docs/solver.md`, "Bounds away from the
+/// iterate"): every bound it combines from the iterates' linearisations
+/// stays below `J*`, and the bundle of the last 20, which holds the
+/// current point's own linearisation, proves no later than the gap.
+#[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
+fn combined_linearisations_bound_the_optimum_and_prove_no_later_than_the_gap() {
+    let d = tempfile::tempdir().unwrap();
+    let prob = interior_dump_64x32(d.path());
+    let args = [
+        "--long",
+        "1500",
+        "--bundle-every",
+        "1",
+        "--max-iterations",
+        "300",
+    ];
+    let mut all: Vec<&Path> = vec![&prob];
+    all.extend(args.iter().map(Path::new));
+    let text = common::python_at("benches/aggregated_bound.py", &all);
+    eprintln!("{text}");
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let largest = r["largest bound over J*"].as_object().unwrap();
+    assert!(largest.len() >= 5, "{text}");
+    for (name, v) in largest {
+        let v = v.as_f64().unwrap();
+        assert!(v > 0.5 && v <= 1.0 + 1e-9, "{name}: {v}");
+    }
+    let proved = |k: &str| r["proved at"][k].as_u64();
+    let (gap, bundle) = (proved("gap").unwrap(), proved("bundle").unwrap());
+    assert!(bundle <= gap, "{text}");
+    let truth = r["true excess below tol after"].as_u64().unwrap();
+    assert!(truth < gap, "{text}");
+}
