@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Lower bounds from several iterates' linearisations against the gap.
 
-On a `decompose --dump-problem` dump (small: it builds the explicit matrix of
-tests/reference/solver_reference.py), run the eliminated-front FISTA of
-src/solver/tomographic.rs in numpy (diagonal metric of row sums, step gain
-1.3, gradient restart, as benches/slow_modes.py) and report the iteration at
+On a `decompose --dump-problem` dump of a 3-layer display (small: it builds
+the explicit matrix of tests/reference/solver_reference.py through
+two_grid.Problem), run the eliminated-front FISTA of src/solver/tomographic.rs
+in numpy (coarse_start.box_fista: diagonal metric of row sums, step gain 1.3,
+gradient restart) and report the iteration at
 which each lower bound on J* proves (J - J*) / J* <= TOL, J the lowest J(y)
 so far:
 
@@ -34,8 +35,11 @@ import sys
 import numpy as np
 from scipy.optimize import linprog
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "reference"))
-from solver_reference import build_matrix  # noqa: E402
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(HERE, "..", "tests", "reference"))
+from coarse_start import box_fista  # noqa: E402
+from two_grid import Problem  # noqa: E402
 
 
 def main():
@@ -47,49 +51,23 @@ def main():
     ap.add_argument("--max-iterations", type=int, default=600)
     ap.add_argument("--bundle-every", type=int, default=5)
     args = ap.parse_args()
-    p = json.load(open(args.problem))
-    w, h = p["width"], p["height"]
-    n = w * h
-    views = p["views_per_axis"] ** 2
-    rear_layers = len(p["depths_mm"]) - 1
-    mat = build_matrix(p).tocsc()
-    rows = mat.shape[0]
-    pr = mat[:, n:].tocsr()
-    prt = pr.T.tocsr()
-    t = np.asarray(p["target_absorbance"], float)
-    lo0, hi0 = p["bounds"][0]
-    lo = np.repeat([b[0] for b in p["bounds"][1:]], n)
-    hi = np.repeat([b[1] for b in p["bounds"][1:]], n)
+    pb = Problem(args.problem)
+    lo, hi = pb.lo, pb.hi
+    last = {}
 
-    def evaluate(r):
-        s = (pr @ r).reshape(views, n)
-        a0 = np.clip(t - s.mean(0), lo0, hi0)
-        e = (a0[None, :] + s - t[None, :]).ravel()
-        return e @ e / rows, 2.0 / rows * (prt @ e)
+    def grad(r):
+        last["f"], g, _ = pb.evaluate(r)
+        return g
 
     def box_min(g):
         """min over the box of g . z"""
         return float(np.minimum(g * lo, g * hi).sum())
 
-    metric = np.asarray(abs((prt @ pr) * (2.0 / rows)).sum(1)).ravel() * 1.01
+    def fista(iterations, visit=None):
+        wrapped = None if visit is None else (lambda k, y, g, tk: visit(k, y, last["f"], g, tk))
+        return box_fista(grad, np.zeros(lo.size), lo, hi, pb.metric, iterations, visit=wrapped)
 
-    def fista(iterations, visit=None, gain=1.3):
-        x = np.clip(np.zeros(rear_layers * n), lo, hi)
-        y, tk = x.copy(), 1.0
-        for k in range(iterations):
-            f, g = evaluate(y)
-            if visit is not None and visit(k + 1, y, f, g, tk):
-                break
-            xn = np.clip(y - gain * g / metric, lo, hi)
-            if g @ (xn - x) > 0:
-                y, tk = x.copy(), 1.0
-                continue
-            tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-            y = np.clip(xn + (tk - 1) / tn * (xn - x), lo, hi)
-            x, tk = xn, tn
-        return x
-
-    j_star, _ = evaluate(fista(args.long))
+    j_star = pb.evaluate(fista(args.long))[0]
     tol = args.tol
     proved = {}
     largest = {}
@@ -150,7 +128,7 @@ def main():
 
     fista(args.max_iterations, visit)
     out = {
-        "size": f"{w}x{h}",
+        "size": f"{pb.w}x{pb.h}",
         "tol": tol,
         "window": args.window,
         "true excess below tol after": state["true"],

@@ -55,12 +55,16 @@ def interpolation(n, nc):
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, nc))
 
 
-def box_fista(grad, z0, lo, hi, metric, iterations, gain=1.3):
-    """Projected FISTA with gradient restart on `grad` (as two_grid.fista)."""
+def box_fista(grad, z0, lo, hi, metric, iterations, gain=1.3, visit=None):
+    """Projected FISTA with gradient restart on `grad` (as two_grid.fista).
+    `visit(k, y, g, tk)`, if given, sees each evaluated point (k from 1) and
+    stops the run by returning True."""
     z = np.clip(z0, lo, hi)
     y, tk = z.copy(), 1.0
-    for _ in range(iterations):
+    for k in range(iterations):
         g = grad(y)
+        if visit is not None and visit(k + 1, y, g, tk):
+            break
         zn = np.clip(y - gain * g / metric, lo, hi)
         if g @ (zn - z) > 0:
             y, tk = z.copy(), 1.0
