@@ -187,19 +187,17 @@ impl<'a> FusedStep<'a> {
     /// the gradient, and write `x_new`, the projected step from `y` in the
     /// [`Metric`] (`clamp(y - step_p * grad)` in the diagonal one). Held
     /// pixels keep their value in `x` and add nothing to the gap or the
-    /// step's measures; the
-    /// solver holds them with `x_prev == x`, so that `y` is `x` there too.
-    /// `x` is also the
-    /// previous iterate of the restart test. `y` is formed band by band
-    /// where it is read (the FISTA momentum fused into the sweep, no
-    /// image of it). The outcome's `optimality` is left at 0 (see
-    /// [`Self::certificate`]).
+    /// step's measures; the solver holds them with `x_prev == x`, so that
+    /// `y` is `x` there too. `x` is also the previous iterate of the
+    /// restart test. `y` is formed band by band where it is read (the
+    /// FISTA momentum fused into the sweep, no image of it). The outcome's
+    /// `optimality` is left at 0 (see [`Self::certificate`]).
     ///
     /// `T` is the precision of the normal operator's products (the rows of
     /// `y`, the front's residual and `H a`); the iterates and every sum
     /// are `f64` either way, and the step is taken in `f64` from `y` as
-    /// the products read it (in `f32`, `y` rounded). In `f32` the gradient carries a
-    /// rounding error of about `1e-7` of the products' terms, so its `J`
+    /// the products read it (in `f32`, `y` rounded). In `f32` the gradient
+    /// carries a rounding error of about `1e-7` of the products' terms, so its `J`
     /// and gap are estimates, not a proof: the solver proves its stop with
     /// `f64` sweeps.
     pub fn step<T: SweepReal>(
