@@ -181,3 +181,60 @@ fn combined_linearisations_bound_the_optimum_and_prove_no_later_than_the_gap() {
     let truth = r["true excess below tol after"].as_u64().unwrap();
     assert!(truth < gap, "{text}");
 }
+
+/// `benches/galerkin_cost.py` (`docs/solver.md`, "Galerkin coarse
+/// corrections"): the level-1 matrix it forms without the reduced Hessian
+/// is the one `two_grid_inexact.py` forms through it; a level-1 row couples
+/// a node with dozens of others, so that assembling the level costs more
+/// multiply-adds per fine pixel than three of the solver's sweeps; and a
+/// cycle is re-priced from the level's own printed figures.
+#[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
+fn a_galerkin_level_costs_several_sweeps_to_assemble() {
+    let d = tempfile::tempdir().unwrap();
+    let prob = interior_dump_64x32(d.path());
+    let log = d.path().join("cycles.log");
+    std::fs::write(
+        &log,
+        r#"{"size": "64x32", "spec": "vc-bsgs:1:4:1:restart", "cycles": 3, "fine_evals": 10, "corr": 2, "coarse_mv_per_level": [0, 5, 5, 0], "cost_asm": 0}"#,
+    )
+    .unwrap();
+    let args = [
+        prob.as_path(),
+        Path::new("--iterate"),
+        Path::new("20"),
+        Path::new("--repeat"),
+        Path::new("3"),
+        Path::new("--check"),
+        Path::new("--cycles"),
+        log.as_path(),
+    ];
+    let text = common::python_at("benches/galerkin_cost.py", &args);
+    eprintln!("{text}");
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    let (cost, cycle) = (&lines[0], &lines[1]);
+    let diff = cost["level1_routes_max_rel_diff"].as_f64().unwrap();
+    assert!(diff < 1e-9, "{diff}");
+    let sweep = cost["sweep_madds_per_px"].as_f64().unwrap();
+    let levels = cost["levels"].as_array().unwrap();
+    let f = |l: usize, k: &str| levels[l][k].as_f64().unwrap();
+    assert!(f(0, "nnz_per_row") > 50.0, "{text}");
+    assert!(f(0, "assembly_madds_per_px") > 3.0 * sweep, "{text}");
+    for l in 1..levels.len() {
+        assert!(f(l, "unknowns") < f(l - 1, "unknowns"), "{text}");
+    }
+    let assembly: f64 = (0..levels.len())
+        .map(|l| f(l, "assembly_madds_per_px"))
+        .sum();
+    let want = 10.0
+        + (5.0 * f(0, "product_madds_per_px")
+            + 5.0 * f(1, "product_madds_per_px")
+            + 2.0 * assembly)
+            / sweep;
+    let got = cycle["cost_in_sweeps_by_madds"].as_f64().unwrap();
+    assert!((got - want).abs() < 0.1, "{got} against {want}");
+}
