@@ -34,9 +34,9 @@ On a `--dump-problem` dump this script:
     bound); the products by their CSR bytes against the sweep's (out of
     cache); both as timed against `--sweep-ns` (the solver's measured
     sweep at the dump's size, one thread); the products as timed and the
-    assembly by its multiply-adds. The coarsest level's exact solve,
-    which that script does not count, is left out here too and reported
-    apart.
+    assembly by its multiply-adds. The exact solve at a run's coarsest
+    level, which that script does not count, is left out here too; the
+    LU of this hierarchy's coarsest level (level 4) is timed apart.
 
 `--check` compares the level-1 matrix formed without `Q` with the one
 two_grid_inexact.py forms through it.

@@ -268,7 +268,7 @@ fn run_case(c: &Case) {
     // the LEDs' measures.
     let opt = r.optimality.max(r.solver.led_optimality.unwrap_or(0.0));
     println!(
-        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e} {} {}",
+        "RESULT {w} {h} {layers} {views} {wall:.3} {:.3} {} {:.9e} {:.3e} {:.1} {} {} {} {fastest_s:.6e} {median_s:.6e} {} {} {:.1}",
         r.timings_s["solve"],
         r.solver.iterations,
         r.objective,
@@ -281,6 +281,11 @@ fn run_case(c: &Case) {
         cfg.max_memory_mib,
         r.solver.coarse.as_ref().map_or(0, |c| c.iterations),
         r.solver.single_precision_iterations.unwrap_or(0),
+        // Every coarse grid's iterations in full-size ones.
+        r.solver
+            .coarse
+            .as_ref()
+            .map_or(0.0, |c| c.full_size_equivalent(w * h)),
     );
 }
 
@@ -518,8 +523,8 @@ fn main() {
             cases.push((1024, 512, 1, 7, "led-lcd", "fista", Some(sample)));
         }
     }
-    println!("| input | display | method | size | layers | views | wall (s) | solve (s) | iterations | objective | optimality | certified within | peak RSS (MiB) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| input | display | method | size | layers | views | wall (s) | solve (s) | iterations | coarse, in full-size iterations | objective | optimality | certified within | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (w, h, l, v, preset, method, input) in cases {
         let mut a = vec![
             w.to_string(),
@@ -543,8 +548,8 @@ fn main() {
         let name = input.map_or("synthetic".to_string(), |p| format!("`{p}`"));
         match child(&exe, &a) {
             Some(r) => println!(
-                "| {name} | {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[10], r[9]
+                "| {name} | {preset} | {method} | {}x{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[17], r[7], r[8], r[10], r[9]
             ),
             None => {
                 eprintln!("case {w}x{h} {l} layers {v} views failed");

@@ -244,11 +244,15 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
                 "NOT converged"
             }
         );
-        if let Some(c) = &r.solver.coarse {
+        let mut start = r.solver.coarse.as_ref();
+        let mut label = "start      coarse solve";
+        while let Some(c) = start {
             println!(
-                "  start      coarse solve at {}x{}: {} iterations, {:.2} s",
+                "  {label} at {}x{}: {} iterations, {:.2} s",
                 c.width, c.height, c.iterations, c.time_s
             );
+            start = c.start.as_deref();
+            label = "           its start";
         }
         if let Some(rel) = r.solver.relative_gap {
             println!(

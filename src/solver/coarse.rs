@@ -8,8 +8,16 @@
 //! theta' / p`), solved to ten times the gap tolerance, and its rear layers
 //! interpolated bilinearly onto the full grid and clamped to their bounds.
 //! Only the start changes: the full-size solve stops on its own
-//! certificate. One level: a coarse start of its own (a third grid) was
-//! measured to give a worse start for the full grid (`docs/solver.md`).
+//! certificate.
+//!
+//! The coarse solve gets a coarse start of its own when the grid below it
+//! would still be at least [`NESTED_MIN_SIDE`] pixels on its short side
+//! (3840x2160 frames: 1920x1080, then 960x540). It is then solved to
+//! [`NESTED_TOLERANCE_FACTOR`] times its parent's tolerance rather than
+//! [`TOLERANCE_FACTOR`] times: a coarse-started solve's proof lags its
+//! true excess less than a cold one's, so its bound has to be tighter to
+//! give as good a start. On smaller frames the third grid measured worse
+//! (`docs/solver.md`, "Coarse start").
 
 use super::tomographic::{solve, SolverParams};
 use super::Bounds;
@@ -20,8 +28,16 @@ use serde::{Deserialize, Serialize};
 /// The smallest frame side (pixels) that gets a coarse start.
 pub const MIN_SIDE: usize = 128;
 
-/// The coarse solve's gap tolerance over the full-size one's.
+/// A cold coarse solve's gap tolerance over its parent's.
 pub const TOLERANCE_FACTOR: f64 = 10.0;
+
+/// A coarse solve that has a coarse start of its own: its gap tolerance
+/// over its parent's.
+pub const NESTED_TOLERANCE_FACTOR: f64 = 2.0;
+
+/// The coarse solve gets a coarse start of its own when the grid below it
+/// is at least this many pixels on its short side.
+pub const NESTED_MIN_SIDE: usize = 512;
 
 /// What the coarse solve did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -32,6 +48,22 @@ pub struct CoarseInfo {
     pub objective: f64,
     pub relative_gap: Option<f64>,
     pub time_s: f64,
+    /// The coarse solve's own coarse start, where it had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Box<CoarseInfo>>,
+}
+
+impl CoarseInfo {
+    /// The coarse solves' iterations in full-size ones: each grid's
+    /// iterations times its share of the full grid's pixels.
+    pub fn full_size_equivalent(&self, full_pixels: usize) -> f64 {
+        let share = (self.width * self.height) as f64 / full_pixels as f64;
+        self.iterations as f64 * share
+            + self
+                .start
+                .as_ref()
+                .map_or(0.0, |s| s.full_size_equivalent(full_pixels))
+    }
 }
 
 /// The geometry of the same display at twice the pitch: half the size
@@ -91,6 +123,26 @@ pub fn start(
     bounds: &[Bounds],
     params: &SolverParams,
 ) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
+    start_nested_from(g, target, bounds, params, NESTED_MIN_SIDE)
+}
+
+/// Whether the coarse solve for a frame of geometry `g` gets a coarse
+/// start of its own: the grid below the coarse one is at least
+/// `nested_min_side` pixels on its short side.
+pub fn nests(g: &Geometry, nested_min_side: usize) -> bool {
+    let below = coarse_geometry(&coarse_geometry(g));
+    below.width.min(below.height) >= nested_min_side
+}
+
+/// [`start`] with the side from which a coarse solve is itself
+/// coarse-started.
+fn start_nested_from(
+    g: &Geometry,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    nested_min_side: usize,
+) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
     let (w, h) = (g.width, g.height);
     if w.min(h) < MIN_SIDE || g.num_layers() < 2 {
         return None;
@@ -98,19 +150,32 @@ pub fn start(
     let cg = coarse_geometry(g);
     let (wc, hc) = (cg.width, cg.height);
     let coarse_target = downsample(target, w, h);
-    let op = NormalOperator::new(cg);
+    let nested = nests(g, nested_min_side);
+    let factor = if nested {
+        NESTED_TOLERANCE_FACTOR
+    } else {
+        TOLERANCE_FACTOR
+    };
     let coarse_params = SolverParams {
-        gap_tolerance: params.gap_tolerance * TOLERANCE_FACTOR,
+        gap_tolerance: params.gap_tolerance * factor,
         require_convergence: false,
         coarse_start: false,
         ..*params
     };
+    let (init, inner) = match nested {
+        true => match start_nested_from(&cg, &coarse_target, bounds, &coarse_params, nested_min_side) {
+            Some((r, i)) => (Some(r), Some(Box::new(i))),
+            None => (None, None),
+        },
+        false => (None, None),
+    };
+    let op = NormalOperator::new(cg);
     let (layers, info) = solve(
         &op,
         &coarse_target,
         bounds,
         &coarse_params,
-        None,
+        init,
         &mut |_| {},
     )
     .ok()?;
@@ -138,6 +203,7 @@ pub fn start(
             objective: info.objective,
             relative_gap: info.relative_gap,
             time_s: info.time_s,
+            start: inner,
         },
     ))
 }
@@ -206,6 +272,82 @@ mod tests {
         assert!((down[wc - 1] - (f(36.0, 0.0) + f(36.0, 1.0)) / 2.0).abs() < 1e-12);
     }
 
+    /// The third grid is for frames whose second coarse grid is still at
+    /// least [`NESTED_MIN_SIDE`] a side: 3840x2160 (either way round),
+    /// not 1920x1080 or the bundled 1024x512 captures.
+    #[test]
+    fn only_frames_of_4k_class_nest_their_coarse_solve() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let at = |w, h| nests(&Geometry::new(&d, w, h), NESTED_MIN_SIDE);
+        assert!(at(3840, 2160) && at(2160, 3840) && at(2048, 2048));
+        assert!(!at(1920, 1080) && !at(1024, 512) && !at(2040, 4000));
+    }
+
+    /// With the third grid (here from 64 px, so that a 320x260 frame
+    /// nests): the coarse solve starts from its own coarse solve, is
+    /// proven to [`NESTED_TOLERANCE_FACTOR`] times the full tolerance, the
+    /// innermost to [`TOLERANCE_FACTOR`] times that, and the full-size
+    /// solve from the start reaches the cold solve's certified optimum.
+    #[test]
+    fn a_nested_coarse_start_reaches_the_same_certified_optimum() {
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let (w, h) = (320, 260);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let bounds = Bounds::of_display(&d);
+        let target = test_target(&bounds, w, h);
+        let params = SolverParams {
+            require_convergence: true,
+            ..Default::default()
+        };
+        let (rear, info) = start_nested_from(&op.geometry, &target, &bounds, &params, 64).unwrap();
+        let inner = info.start.as_deref().expect("a nested start");
+        assert_eq!((info.width, info.height), (160, 130));
+        assert_eq!((inner.width, inner.height), (80, 65));
+        assert!(inner.start.is_none());
+        let tol = params.gap_tolerance * NESTED_TOLERANCE_FACTOR;
+        assert!(info.relative_gap.unwrap() <= tol, "{info:?}");
+        assert!(inner.relative_gap.unwrap() <= tol * TOLERANCE_FACTOR, "{inner:?}");
+        assert!(inner.relative_gap.unwrap() > tol, "{inner:?}");
+        let eq = info.full_size_equivalent(w * h);
+        let want = (info.iterations as f64 + inner.iterations as f64 / 4.0) / 4.0;
+        assert!((eq - want).abs() < 1e-12, "{eq} vs {want}");
+        let solve_from = |init| {
+            let p = SolverParams {
+                coarse_start: false,
+                ..params
+            };
+            solve(&op, &target, &bounds, &p, init, &mut |_| {}).unwrap().1
+        };
+        let (cold, warm) = (solve_from(None), solve_from(Some(rear)));
+        for i in [&cold, &warm] {
+            assert!(i.converged && i.relative_gap.unwrap() <= 1e-3);
+        }
+        let rel = (warm.objective - cold.objective).abs() / cold.objective;
+        assert!(rel <= 1e-3, "{} vs {}", warm.objective, cold.objective);
+    }
+
+    /// A smooth test target inside the stack's range, with a pixel-scale
+    /// texture.
+    fn test_target(bounds: &[Bounds], w: usize, h: usize) -> Vec<f64> {
+        let (lo, hi) = (
+            bounds.iter().map(|b| b.lo).sum::<f64>(),
+            bounds.iter().map(|b| b.hi).sum::<f64>(),
+        );
+        (0..w * h)
+            .map(|p| {
+                let (x, y) = ((p % w) as f64 / w as f64, (p / w) as f64 / h as f64);
+                let v = 0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos();
+                (lo + (hi - lo) * v + 0.3 * ((p * 7919) % 13) as f64 / 13.0).clamp(lo, hi)
+            })
+            .collect()
+    }
+
     /// A coarse-started solve reaches the cold solve's certified optimum:
     /// both proven within the gap tolerance, so their objectives agree to
     /// within it, and the start lies inside the bounds.
@@ -218,18 +360,9 @@ mod tests {
         let (w, h) = (160, 130);
         let op = NormalOperator::new(Geometry::new(&d, w, h));
         let bounds = Bounds::of_display(&d);
-        let (lo, hi) = (
-            bounds.iter().map(|b| b.lo).sum::<f64>(),
-            bounds.iter().map(|b| b.hi).sum::<f64>(),
-        );
-        let target: Vec<f64> = (0..w * h)
-            .map(|p| {
-                let (x, y) = ((p % w) as f64 / w as f64, (p / w) as f64 / h as f64);
-                let v = 0.5 + 0.5 * (9.0 * x).sin() * (7.0 * y).cos();
-                (lo + (hi - lo) * v + 0.3 * ((p * 7919) % 13) as f64 / 13.0).clamp(lo, hi)
-            })
-            .collect();
+        let target = test_target(&bounds, w, h);
         let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default()).unwrap();
+        assert!(info.start.is_none());
         assert_eq!((info.width, info.height), (80, 65));
         for (r, b) in rear.iter().zip(&bounds[1..]) {
             assert!(r.iter().all(|&v| v >= b.lo && v <= b.hi));
