@@ -162,12 +162,14 @@ fn start_nested_from(
         coarse_start: false,
         ..*params
     };
-    let (init, inner) = match nested {
-        true => match start_nested_from(&cg, &coarse_target, bounds, &coarse_params, nested_min_side) {
-            Some((r, i)) => (Some(r), Some(Box::new(i))),
-            None => (None, None),
-        },
-        false => (None, None),
+    let inner = if nested {
+        start_nested_from(&cg, &coarse_target, bounds, &coarse_params, nested_min_side)
+    } else {
+        None
+    };
+    let (init, inner) = match inner {
+        Some((r, i)) => (Some(r), Some(Box::new(i))),
+        None => (None, None),
     };
     let op = NormalOperator::new(cg);
     let (layers, info) = solve(
@@ -277,10 +279,7 @@ mod tests {
     /// not 1920x1080 or the bundled 1024x512 captures.
     #[test]
     fn only_frames_of_4k_class_nest_their_coarse_solve() {
-        let d = DisplayFile::preset("paper-hdr-3")
-            .unwrap()
-            .resolve(&Default::default())
-            .unwrap();
+        let d = paper_hdr_3();
         let at = |w, h| nests(&Geometry::new(&d, w, h), NESTED_MIN_SIDE);
         assert!(at(3840, 2160) && at(2160, 3840) && at(2048, 2048));
         assert!(!at(1920, 1080) && !at(1024, 512) && !at(2040, 4000));
@@ -293,10 +292,7 @@ mod tests {
     /// solve from the start reaches the cold solve's certified optimum.
     #[test]
     fn a_nested_coarse_start_reaches_the_same_certified_optimum() {
-        let d = DisplayFile::preset("paper-hdr-3")
-            .unwrap()
-            .resolve(&Default::default())
-            .unwrap();
+        let d = paper_hdr_3();
         let (w, h) = (320, 260);
         let op = NormalOperator::new(Geometry::new(&d, w, h));
         let bounds = Bounds::of_display(&d);
@@ -332,6 +328,14 @@ mod tests {
         assert!(rel <= 1e-3, "{} vs {}", warm.objective, cold.objective);
     }
 
+    /// The default 3-layer preset as it resolves without overrides.
+    fn paper_hdr_3() -> crate::display::Display {
+        DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap()
+    }
+
     /// A smooth test target inside the stack's range, with a pixel-scale
     /// texture.
     fn test_target(bounds: &[Bounds], w: usize, h: usize) -> Vec<f64> {
@@ -353,10 +357,7 @@ mod tests {
     /// within it, and the start lies inside the bounds.
     #[test]
     fn a_coarse_start_reaches_the_same_certified_optimum() {
-        let d = DisplayFile::preset("paper-hdr-3")
-            .unwrap()
-            .resolve(&Default::default())
-            .unwrap();
+        let d = paper_hdr_3();
         let (w, h) = (160, 130);
         let op = NormalOperator::new(Geometry::new(&d, w, h));
         let bounds = Bounds::of_display(&d);
