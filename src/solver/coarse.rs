@@ -292,11 +292,8 @@ mod tests {
     /// solve from the start reaches the cold solve's certified optimum.
     #[test]
     fn a_nested_coarse_start_reaches_the_same_certified_optimum() {
-        let d = paper_hdr_3();
         let (w, h) = (320, 260);
-        let op = NormalOperator::new(Geometry::new(&d, w, h));
-        let bounds = Bounds::of_display(&d);
-        let target = test_target(&bounds, w, h);
+        let (op, bounds, target) = test_problem(w, h);
         let params = SolverParams {
             require_convergence: true,
             ..Default::default()
@@ -336,6 +333,15 @@ mod tests {
             .unwrap()
     }
 
+    /// The default preset's operator and bounds at `w x h`, with
+    /// [`test_target`].
+    fn test_problem(w: usize, h: usize) -> (NormalOperator, Vec<Bounds>, Vec<f64>) {
+        let d = paper_hdr_3();
+        let bounds = Bounds::of_display(&d);
+        let target = test_target(&bounds, w, h);
+        (NormalOperator::new(Geometry::new(&d, w, h)), bounds, target)
+    }
+
     /// A smooth test target inside the stack's range, with a pixel-scale
     /// texture.
     fn test_target(bounds: &[Bounds], w: usize, h: usize) -> Vec<f64> {
@@ -357,11 +363,8 @@ mod tests {
     /// within it, and the start lies inside the bounds.
     #[test]
     fn a_coarse_start_reaches_the_same_certified_optimum() {
-        let d = paper_hdr_3();
         let (w, h) = (160, 130);
-        let op = NormalOperator::new(Geometry::new(&d, w, h));
-        let bounds = Bounds::of_display(&d);
-        let target = test_target(&bounds, w, h);
+        let (op, bounds, target) = test_problem(w, h);
         let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default()).unwrap();
         assert!(info.start.is_none());
         assert_eq!((info.width, info.height), (80, 65));
