@@ -113,7 +113,10 @@ pub use io::SampleRule;
 pub use print::PrintOptions;
 pub use simulate::{ConeMetrics, ViewMetrics};
 pub use solver::metric::StepMetric;
-pub use solver::{relative_gap, Continuation, Method, Mode, Precision, SolveInfo, SolverParams};
+pub use solver::{
+    relative_gap, Continuation, GapRule, IterationState, Method, Mode, Precision, SolveInfo,
+    SolverParams, StopRule,
+};
 pub use target::PeakRule;
 
 /// Version of this tool, as written into reports.

@@ -43,10 +43,17 @@ fn main() -> ExitCode {
             _ => log::LevelFilter::Debug,
         }
     };
-    env_logger::Builder::new()
+    let logger = env_logger::Builder::new()
         .filter_level(level)
         .format_timestamp(None)
-        .init();
+        .build();
+    // Log lines go above the progress bars, not through them.
+    if indicatif_log_bridge::LogWrapper::new(cli::bars().clone(), logger)
+        .try_init()
+        .is_ok()
+    {
+        log::set_max_level(level);
+    }
     let result = match &cli.command {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
         Command::Mtf(a) => run_mtf(a, cli.quiet),

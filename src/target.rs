@@ -87,7 +87,9 @@ pub fn auto_log_scale(ln_y: &mut [f64], ln_black: f64, ln_peak: f64) -> Option<(
                 None => ln_peak - l_max,
             };
         }
-        if derivative(m) < 0.0 {
+        // On a plateau (E' = 0) move right: the search then ends at the
+        // plateau's upper edge, the brightest scale that clips nothing.
+        if derivative(m) <= 0.0 {
             a = m;
         } else {
             b = m;
@@ -487,6 +489,37 @@ mod tests {
         assert_eq!(err, 0.0);
         assert!((s - (lp - 0.5)).abs() < 1e-12);
         assert!(auto_log_scale(&mut [], lb, lp).is_none());
+    }
+
+    /// Whatever the values and the range, a plateau's search ends at its
+    /// upper edge: the image's maximum maps to the peak exactly, not its
+    /// minimum to black (which floating-point rounding of the bisection's
+    /// last midpoint would otherwise decide).
+    #[test]
+    fn auto_exposure_of_any_narrow_image_maps_the_maximum_to_the_peak() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(34);
+        for case in 0..400 {
+            // A display range of 3-12 nepers at an arbitrary offset, and
+            // an image range of 5-95 % of it.
+            let lb = rng.gen_range(-8.0..2.0);
+            let lp = lb + rng.gen_range(3.0..12.0);
+            let width = (lp - lb) * rng.gen_range(0.05..0.95);
+            let offset = rng.gen_range(-20.0..20.0);
+            let n = rng.gen_range(2..300);
+            let mut l: Vec<f64> = (0..n).map(|_| offset + width * rng.gen::<f64>()).collect();
+            let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let (s, err) = auto_log_scale(&mut l, lb, lp).unwrap();
+            // Nothing clips but by the rounding of `max + s` (an ulp).
+            assert!(err <= 1e-24, "case {case}: clipping error {err}");
+            assert!(
+                (s - (lp - max)).abs() <= 1e-12 * (1.0 + lp.abs() + max.abs()),
+                "case {case}: scale {s}, want {} (the plateau is [{}, {}])",
+                lp - max,
+                lb - l[0],
+                lp - max
+            );
+        }
     }
 
     /// On an image of dim content with a few bright sources (a captured

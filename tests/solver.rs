@@ -1032,7 +1032,9 @@ fn mixed_precision_proves_the_optimum_that_f64_sweeps_prove() {
         assert!((mixed.objective / j - 1.0).abs() < 1e-10, "{what}");
         assert!(gm <= gap.unwrap() * (1.0 + 1e-9) + 1e-18, "{what}");
         assert!(
-            solver::gap_certifies(j, gap.unwrap().min(gm), tol),
+            SolverParams::default()
+                .gap_rule()
+                .certifies(j, gap.unwrap().min(gm)),
             "{what}"
         );
         let single = mixed.single_precision_iterations.unwrap();

@@ -451,6 +451,12 @@ pub(crate) struct SharedArgs {
     /// of the optimum (default 1e-3, i.e. 0.1 %; 0 turns the rule off).
     #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
     pub(crate) gap_tolerance: Option<f64>,
+    /// The gap rule's absolute floor: also stop once the duality gap
+    /// proves every view within this RMS log error of the optimum's
+    /// (nepers; default 1e-3, a 0.1 % luminance error, a tenth of a 1 %
+    /// Weber step; 0 turns the floor off).
+    #[arg(long, value_name = "NEPERS", allow_negative_numbers = true)]
+    pub(crate) rms_tolerance: Option<f64>,
     /// Solver iteration limit.
     #[arg(long)]
     pub(crate) max_iterations: Option<usize>,
@@ -508,6 +514,9 @@ impl SharedArgs {
         }
         if let Some(g) = self.gap_tolerance {
             solver.gap_tolerance = g;
+        }
+        if let Some(r) = self.rms_tolerance {
+            solver.rms_tolerance_np = r;
         }
         if let Some(m) = self.max_iterations {
             solver.max_iterations = m;

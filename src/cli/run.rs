@@ -27,7 +27,7 @@ pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(0).with_style(
+        super::shown(ProgressBar::new(0)).with_style(
             ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs")
                 .expect("template")
                 .progress_chars("=> "),
@@ -71,7 +71,7 @@ pub(crate) fn stage_spinner(quiet: bool) -> ProgressBar {
     if quiet {
         ProgressBar::hidden()
     } else {
-        let b = ProgressBar::new_spinner();
+        let b = super::shown(ProgressBar::new_spinner());
         b.enable_steady_tick(Duration::from_millis(120));
         b
     }
@@ -129,14 +129,15 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        let b = ProgressBar::new_spinner();
+        let b = super::shown(ProgressBar::new_spinner());
         b.enable_steady_tick(Duration::from_millis(120));
         b
     };
-    let solve_style =
-        ProgressStyle::with_template("{spinner} solve   [{bar:30}] iter {pos}/{len}  {msg}")
-            .expect("template")
-            .progress_chars("=> ");
+    // The solve's bar measures progress towards the certificate: the
+    // log of the gap over the gap that stops it, from the first iteration's.
+    let solve_style = ProgressStyle::with_template("{spinner} solve   [{bar:30}] {msg}")
+        .expect("template")
+        .progress_chars("=> ");
     let write_style =
         ProgressStyle::with_template("{spinner} write   [{bar:30}] {pos}/{len} files")
             .expect("template")
@@ -147,6 +148,7 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
     .expect("template")
     .progress_chars("=> ");
     let mut mode = None;
+    let mut certificate = CertificateProgress::default();
     let outcome = pipeline::decompose(&cfg, &mut |p| match p {
         Progress::Stage(s) => {
             if s != Stage::Solve && s != Stage::Write {
@@ -158,17 +160,21 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
         Progress::Solver(st) => {
             if mode == Some(Stage::Solve) && st.iteration == 1 {
                 bar.set_style(solve_style.clone());
-                bar.set_length(st.max_iterations as u64);
+                bar.set_length(CertificateProgress::STEPS);
+                certificate = CertificateProgress::default();
             }
+            let position = certificate.update(&st);
             if st.iteration % 16 == 1 {
-                bar.set_position(st.iteration as u64);
-                bar.set_message(match st.gap {
-                    Some(g) => format!(
-                        "optimality {:.2e}, within {:.1e}",
-                        st.optimality,
-                        l3d_hdr::relative_gap(st.objective, g)
+                bar.set_position(position);
+                bar.set_message(match (st.gap, st.stop_gap) {
+                    (Some(g), Some(stop)) => format!(
+                        "iter {}  gap {:.1e}, stops at {:.1e}",
+                        st.iteration, g, stop
                     ),
-                    None => format!("optimality {:.2e}", st.optimality),
+                    _ => format!(
+                        "iter {}/{}  optimality {:.2e}",
+                        st.iteration, st.max_iterations, st.optimality
+                    ),
                 });
             }
         }
@@ -254,11 +260,16 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
             start = c.start.as_deref();
             label = "           its start";
         }
-        if let Some(rel) = r.solver.relative_gap {
+        if let (Some(rel), Some(rms)) = (r.solver.relative_gap, r.solver.rms_excess_np) {
             println!(
-                "  certified  objective within {:.2e} of the optimum (duality gap {:.2e})",
+                "  certified  objective within {:.2e} of the optimum, views within {:.1e} nepers RMS of the optimum's (duality gap {:.2e}{})",
                 rel,
-                r.solver.gap.unwrap_or(f64::NAN)
+                rms,
+                r.solver.gap.unwrap_or(f64::NAN),
+                match r.solver.stop_rule {
+                    Some(rule) => format!("; stopped by the {} rule", rule.name()),
+                    None => String::new(),
+                }
             );
         }
         println!(
@@ -348,7 +359,7 @@ pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(0).with_style(
+        super::shown(ProgressBar::new(0)).with_style(
             ProgressStyle::with_template("{spinner} mtf     [{bar:30}] curve {pos}/{len}")
                 .expect("template")
                 .progress_chars("=> "),
@@ -394,7 +405,7 @@ fn frame_bar(quiet: bool, label: &str) -> ProgressBar {
     if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(0).with_style(
+        super::shown(ProgressBar::new(0)).with_style(
             ProgressStyle::with_template(&format!(
                 "{{spinner}} {label} [{{bar:30}}] frame {{pos}}/{{len}}  {{msg}}  {{elapsed}} (eta {{eta}})"
             ))
@@ -520,4 +531,71 @@ pub(crate) fn run_compare_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), 
         );
     }
     Ok(())
+}
+
+/// Progress of a solve towards its stop, for a bar of [`Self::STEPS`]:
+/// with a gap rule, `ln(gap_1 / gap) / ln(gap_1 / stop_gap)` from the
+/// first iteration's gap `gap_1` (the gap falls roughly geometrically, so
+/// the log is what moves evenly); else the iteration count over the limit.
+/// The bar never moves back: the gap rises for a few iterations at a time.
+#[derive(Debug, Default)]
+pub(crate) struct CertificateProgress {
+    first_gap: Option<f64>,
+    best: u64,
+}
+
+impl CertificateProgress {
+    pub(crate) const STEPS: u64 = 1000;
+
+    /// The bar's position after iteration `st`.
+    pub(crate) fn update(&mut self, st: &l3d_hdr::IterationState) -> u64 {
+        let fraction = match (st.gap, st.stop_gap) {
+            (Some(gap), Some(stop)) if stop > 0.0 && gap.is_finite() => {
+                let first = *self.first_gap.get_or_insert(gap.max(stop));
+                if gap <= stop {
+                    1.0
+                } else if first <= stop {
+                    0.0
+                } else {
+                    (first / gap).ln() / (first / stop).ln()
+                }
+            }
+            _ => st.iteration as f64 / st.max_iterations.max(1) as f64,
+        };
+        let position = (fraction.clamp(0.0, 1.0) * Self::STEPS as f64) as u64;
+        self.best = self.best.max(position);
+        self.best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use l3d_hdr::IterationState;
+
+    fn state(iteration: usize, gap: f64, stop_gap: Option<f64>) -> IterationState {
+        IterationState {
+            iteration,
+            max_iterations: 20000,
+            objective: 1.0,
+            optimality: 1.0,
+            gap: Some(gap),
+            stop_gap,
+        }
+    }
+
+    /// The bar moves by the log of the gap between the first iteration's
+    /// and the stop's, reaches the end at the stop, and never moves back;
+    /// without a gap rule it counts iterations against the limit.
+    #[test]
+    fn the_solve_bar_measures_the_gap_against_its_stop() {
+        let mut p = CertificateProgress::default();
+        assert_eq!(p.update(&state(1, 1e-2, Some(1e-6))), 0);
+        assert_eq!(p.update(&state(2, 1e-4, Some(1e-6))), 500);
+        assert_eq!(p.update(&state(3, 1e-3, Some(1e-6))), 500, "never back");
+        assert_eq!(p.update(&state(4, 1e-5, Some(1e-6))), 750);
+        assert_eq!(p.update(&state(5, 9e-7, Some(1e-6))), 1000);
+        let mut p = CertificateProgress::default();
+        assert_eq!(p.update(&state(5000, 1e-2, None)), 250);
+    }
 }

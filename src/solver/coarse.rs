@@ -19,7 +19,8 @@
 //! give as good a start. On smaller frames the third grid measured worse
 //! (`docs/solver.md`, "Coarse start").
 
-use super::tomographic::{solve, SolverParams};
+use super::params::SolverParams;
+use super::tomographic::solve;
 use super::Bounds;
 use crate::model::Geometry;
 use crate::projector::NormalOperator;
@@ -156,8 +157,10 @@ fn start_nested_from(
     } else {
         TOLERANCE_FACTOR
     };
+    let loose = params.gap_rule().loosened(factor);
     let coarse_params = SolverParams {
-        gap_tolerance: params.gap_tolerance * factor,
+        gap_tolerance: loose.relative,
+        rms_tolerance_np: loose.rms_np,
         require_convergence: false,
         coarse_start: false,
         ..*params
@@ -294,8 +297,11 @@ mod tests {
     fn a_nested_coarse_start_reaches_the_same_certified_optimum() {
         let (w, h) = (320, 260);
         let (op, bounds, target) = test_problem(w, h);
+        // The relative rule alone, whose tolerances the levels nest (this
+        // frame's J, about 5e-4, is below where the RMS floor meets first).
         let params = SolverParams {
             require_convergence: true,
+            rms_tolerance_np: 0.0,
             ..Default::default()
         };
         let (rear, info) = start_nested_from(&op.geometry, &target, &bounds, &params, 64).unwrap();

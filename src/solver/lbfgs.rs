@@ -17,9 +17,12 @@ pub(crate) trait Problem {
     fn measure(&self, x: &[f64], g: &[f64]) -> (f64, Option<f64>);
     /// Variables held at a bound by the gradient (left out of the step).
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool>;
-    /// The gap rule's tolerance ([`super::gap_certifies`]); 0: no gap rule.
-    fn gap_tolerance(&self) -> f64 {
-        0.0
+    /// The gap rule ([`super::GapRule`]); by default none.
+    fn gap_rule(&self) -> super::GapRule {
+        super::GapRule {
+            relative: 0.0,
+            rms_np: 0.0,
+        }
     }
     /// An estimate of the Hessian's diagonal at the last evaluated point,
     /// where the problem has one: the initial inverse Hessian becomes
@@ -47,7 +50,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// (Armijo) line search, and a projected-gradient step whenever the
 /// quasi-Newton direction does not descend. Stops when the problem's
 /// stationarity measure is at most `tol` or the problem's gap proves its
-/// objective within [`Problem::gap_tolerance`] of the optimum.
+/// objective within [`Problem::gap_rule`] of the optimum.
 pub(crate) fn lbfgs(
     obj: &mut dyn Problem,
     x: &mut Vec<f64>,
@@ -58,9 +61,8 @@ pub(crate) fn lbfgs(
     const MEMORY: usize = 10;
     obj.project(x);
     let (mut f, mut g, j0) = obj.eval(x);
-    let gap_tol = obj.gap_tolerance();
-    let certified =
-        |gap: Option<f64>, j: f64| gap.is_some_and(|gp| super::gap_certifies(j, gp, gap_tol));
+    let rule = obj.gap_rule();
+    let certified = |gap: Option<f64>, j: f64| gap.is_some_and(|gp| rule.certifies(j, gp));
     let (mut m, gap0) = obj.measure(x, &g);
     let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
     let mut it = 0;
@@ -174,6 +176,7 @@ pub(crate) fn lbfgs(
             objective: j_new,
             optimality: m,
             gap,
+            stop_gap: (rule.relative > 0.0).then(|| rule.threshold(j_new)),
         });
     }
     Outcome { iterations: it }

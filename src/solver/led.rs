@@ -44,7 +44,7 @@
 
 use super::lbfgs::lbfgs;
 use super::problem::{Evaluator, Problem};
-use super::tomographic::{SolveInfo, SolverParams};
+use super::params::{SolveInfo, SolverParams};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
 use crate::display::Display;
@@ -745,23 +745,19 @@ fn solve_from(
     for k in 0..nlcd - 1 {
         layers.push(x[k * np..(k + 1) * np].to_vec());
     }
-    let info = SolveInfo {
-        iterations: out.iterations,
-        objective,
-        optimality,
-        converged,
+    // The LED levels' problem stops on the measure alone.
+    let gradient_rule = SolverParams {
         tolerance: Some(tol),
-        gap: None,
-        relative_gap: None,
-        // The LED levels' problem stops on the measure alone.
         gap_tolerance: 0.0,
-        restarts: 0,
+        ..*params
+    };
+    let info = SolveInfo {
+        converged,
+        stop_rule: converged.then_some(super::StopRule::Gradient),
         time_s: start.elapsed().as_secs_f64(),
         led_optimality: Some(led_opt),
-        tiles: None,
-        coarse: None,
         temporal_term,
-        single_precision_iterations: None,
+        ..SolveInfo::measured(&gradient_rule, out.iterations, objective, optimality, None)
     };
     Ok((layers, led, info))
 }

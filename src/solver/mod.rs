@@ -17,7 +17,9 @@ pub mod strips;
 pub mod tiled;
 pub mod tomographic;
 
-pub use tomographic::{solve, Method, Precision, SolveInfo, SolverParams};
+pub mod params;
+pub use params::{relative_gap, GapRule, Method, Precision, SolveInfo, SolverParams, StopRule};
+pub use tomographic::solve;
 
 /// Name of the fast method, as written into reports.
 pub const METHOD: &str = "FISTA with adaptive restart on the rear layers, front layer eliminated in closed form, exact separable normal operator";
@@ -39,33 +41,6 @@ pub enum Mode {
 /// from.
 pub use crate::display::Bounds;
 
-/// The smallest optimum the gap rule scales with (nepers^2, an RMS error
-/// of 1e-5 nepers, far below anything visible): below it the rule is
-/// absolute, so that targets the display reproduces exactly (`J* = 0`,
-/// where `J - gap` may never turn positive) stop too.
-pub const GAP_FLOOR: f64 = 1e-10;
-
-/// The gap rule: `gap <= gap_tolerance * max(J - gap, GAP_FLOOR)`, which
-/// proves `(J - J*) / J* <= gap_tolerance` when `J* >= GAP_FLOOR` (and
-/// `J - J* <= gap_tolerance GAP_FLOOR` otherwise). Off when
-/// `gap_tolerance` is 0.
-pub fn gap_certifies(objective: f64, gap: f64, gap_tolerance: f64) -> bool {
-    gap_tolerance > 0.0 && gap <= gap_tolerance * (objective - gap).max(GAP_FLOOR)
-}
-
-/// `gap / (J - gap)`: with `J* >= J - gap`, a certified bound on the
-/// relative excess `(J - J*) / J*` (infinite when `J - gap <= 0` and
-/// `gap > 0`, zero when the gap is).
-pub fn relative_gap(objective: f64, gap: f64) -> f64 {
-    if gap <= 0.0 {
-        0.0
-    } else if objective - gap <= 0.0 {
-        f64::INFINITY
-    } else {
-        gap / (objective - gap)
-    }
-}
-
 /// One iteration's state, passed to the progress callback.
 #[derive(Debug, Clone, Copy)]
 pub struct IterationState {
@@ -78,6 +53,10 @@ pub struct IterationState {
     /// Duality gap at the current point, an upper bound on
     /// `objective - optimum` (nepers^2), where the method computes one.
     pub gap: Option<f64>,
+    /// The gap at which the gap rule is met at this objective
+    /// ([`GapRule::threshold`], nepers^2), where the solve has the rule:
+    /// progress towards the certificate is `gap` against it.
+    pub stop_gap: Option<f64>,
 }
 
 /// What a frame of a sequence takes from the previous frame's solution:
@@ -306,21 +285,10 @@ fn heuristic_info(
 ) -> SolveInfo {
     let (objective, optimality, gap) = problem::evaluate(op, target, bounds, planes);
     SolveInfo {
-        iterations: 0,
-        objective,
-        optimality,
         converged: false,
-        tolerance: params.stacked_gradient_rule(),
-        gap,
-        relative_gap: gap.map(|g| relative_gap(objective, g)),
-        gap_tolerance: params.gap_tolerance,
-        restarts: 0,
+        stop_rule: None,
         time_s: start.elapsed().as_secs_f64(),
-        led_optimality: None,
-        tiles: None,
-        coarse: None,
-        temporal_term: None,
-        single_precision_iterations: None,
+        ..SolveInfo::measured(params, 0, objective, optimality, gap)
     }
 }
 
@@ -344,19 +312,6 @@ mod tests {
             hi: f64::INFINITY,
         };
         assert_eq!(open.gap_term(0.0, 1.0), f64::INFINITY);
-        assert!(gap_certifies(1.0, 9.9e-4, 1e-3));
-        assert!(
-            !gap_certifies(1.0, 1e-3, 1e-3),
-            "relative to J - gap, not J"
-        );
-        assert!(!gap_certifies(1.0, 2e-3, 1e-3));
-        assert!(!gap_certifies(1.0, 0.0, 0.0), "0 turns the rule off");
-        // J* = 0: J - gap never turns positive, the floor decides.
-        assert!(gap_certifies(1e-14, 1e-14, 1e-3));
-        assert!(!gap_certifies(1e-9, 1e-9, 1e-3));
-        assert_eq!(relative_gap(1.0, 0.5), 1.0);
-        assert_eq!(relative_gap(1.0, 1.0), f64::INFINITY);
-        assert_eq!(relative_gap(1.0, 0.0), 0.0);
     }
 
     fn stacked(w: usize, h: usize) -> (crate::display::Display, crate::projector::NormalOperator, Vec<f64>) {

@@ -344,22 +344,13 @@ pub fn solve(
     let mut layers = Vec::with_capacity(nl);
     layers.push(strips.front);
     layers.extend(rear);
+    let measured = SolveInfo::measured(params, info.max_tile_iterations, objective, optimality, gap);
     let solve_info = SolveInfo {
-        iterations: info.max_tile_iterations,
-        objective,
-        optimality,
         converged: info.all_tiles_converged,
-        tolerance: params.stacked_gradient_rule(),
-        gap,
-        relative_gap: gap.map(|g| super::relative_gap(objective, g)),
-        gap_tolerance: params.gap_tolerance,
-        restarts: 0,
+        stop_rule: measured.stop_rule.filter(|_| info.all_tiles_converged),
         time_s: start.elapsed().as_secs_f64(),
-        led_optimality: None,
         tiles: Some(info.clone()),
-        coarse: None,
-        temporal_term: None,
-        single_precision_iterations: None,
+        ..measured
     };
     Ok(TiledSolution {
         layers,

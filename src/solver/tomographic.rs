@@ -45,113 +45,13 @@
 //! tenth), and coarse corrections, free-set Newton and FFT-preconditioned
 //! CG did not reach it either.
 
-use super::metric::StepMetric;
+use super::params::{GapRule, Method, Precision, SolveInfo, SolverParams, STALL_ITERATIONS};
 use super::problem::{Evaluator, Prior, Problem};
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::time::Instant;
-
-/// Solver parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SolverParams {
-    /// The gradient rule: stop when the projected-gradient infinity norm
-    /// (per-pixel gradient, nepers) falls below this. `None` (the
-    /// default): [`DEFAULT_TOLERANCE`] where the rule applies, which is for
-    /// LED backlights (their only rule) and for stacked displays only when
-    /// the gap rule is off ([`SolverParams::stacked_gradient_rule`]).
-    #[serde(default)]
-    pub tolerance: Option<f64>,
-    /// The gap rule, for stacked displays: stop as soon as the duality gap
-    /// proves `J` within this fraction of the optimum
-    /// ([`super::gap_certifies`]: `gap <= gap_tolerance (J - gap)`, so
-    /// `(J - J*) / J* <= gap_tolerance`). 0 turns the rule off. Default
-    /// 1e-3, 0.1 %; the true excess is far smaller (`docs/performance.md`,
-    /// the certificate table).
-    #[serde(default = "default_gap_tolerance")]
-    pub gap_tolerance: f64,
-    /// Iteration limit. Default 20000.
-    pub max_iterations: usize,
-    /// Fail with [`Error::NotConverged`] instead of returning the last
-    /// iterate when the limit is reached. Default false (the report then
-    /// carries the measured optimality).
-    pub require_convergence: bool,
-    /// The first-order method for stacked displays.
-    #[serde(default)]
-    pub method: Method,
-    /// FISTA's step as a multiple of the metric's (which alone
-    /// gives FISTA's `O(1/k^2)` bound). Default [`DEFAULT_STEP_GAIN`]:
-    /// below 4/3, where the momentum recurrence
-    /// `x+ = (1 - s l) (x + beta (x - x-))` is stable for every
-    /// curvature `l <= 1` of the metric and every `beta` in `[0, 1]`
-    /// (`1 - s l > -1 / (1 + 2 beta)`). Outside that proof the stop is
-    /// still the duality gap, and a stall (no lower `J` in
-    /// [`STALL_ITERATIONS`]) drops the gain to 1. `(0, 2)`.
-    #[serde(default = "default_step_gain")]
-    pub step_gain: f64,
-    /// Start FISTA from a coarse solve ([`super::coarse`]): the same
-    /// display at twice the pixel pitch, solved to ten times the gap
-    /// tolerance, its rear layers interpolated onto the full grid. Only
-    /// for frames of at least [`super::coarse::MIN_SIDE`] pixels a side
-    /// and no starting layers given. Default true; the stop is unchanged.
-    #[serde(default = "default_coarse_start")]
-    pub coarse_start: bool,
-    /// FISTA's metric ([`super::metric`]). Default
-    /// [`StepMetric::Blocks`]: the pixels' 2x2 rear blocks for three
-    /// layers, the row sums otherwise.
-    #[serde(default)]
-    pub metric: StepMetric,
-    /// The precision of FISTA's sweeps ([`Precision`]). Default
-    /// [`Precision::Mixed`]; the stop is proven in `f64` either way.
-    #[serde(default)]
-    pub precision: Precision,
-}
-
-/// The arithmetic of FISTA's normal-operator products
-/// ([`super::fused::FusedStep::step`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    /// `f32` products (twice the lanes per vector register) until their
-    /// gap estimate meets the stop rule, then `f64` sweeps until the
-    /// `f64` gap proves it. The iterates, steps and sums are `f64`
-    /// throughout.
-    #[default]
-    Mixed,
-    /// `f64` products in every sweep.
-    Double,
-}
-
-fn default_coarse_start() -> bool {
-    true
-}
-
-/// The default [`SolverParams::step_gain`]: it takes 13-16 % fewer
-/// iterations than the metric's own step on 2 to 5 layers, where 1.6
-/// stalls a 2-layer solve above the optimum (`docs/solver.md`).
-pub const DEFAULT_STEP_GAIN: f64 = 1.3;
-
-/// Iterations without a lower `J` after which FISTA drops its step gain
-/// to 1 ([`SolverParams::step_gain`]).
-pub const STALL_ITERATIONS: usize = 50;
-
-fn default_step_gain() -> f64 {
-    DEFAULT_STEP_GAIN
-}
-
-/// The method [`solve`] uses on the rear layers.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// FISTA with adaptive restart, per-pixel steps from the rear block's
-    /// row sums.
-    #[default]
-    Fista,
-    /// Projected L-BFGS (memory 10) with an Armijo line search.
-    Lbfgs,
-}
 
 /// When [`Precision::Mixed`] FISTA moves from `f32` to `f64` sweeps.
 ///
@@ -202,15 +102,15 @@ impl MixedStop {
     /// After an `f32` sweep with outcome `out` (`stop`: its estimates met
     /// the rule as they are): whether to sweep in `f64` from now on.
     /// May schedule the bias measurement for the next iteration.
-    fn switch(&mut self, out: &super::fused::StepOutcome, gap_tolerance: f64, stop: bool) -> bool {
-        if gap_tolerance <= 0.0 {
+    fn switch(&mut self, out: &super::fused::StepOutcome, rule: GapRule, stop: bool) -> bool {
+        if rule.relative <= 0.0 {
             // The gradient rule alone: its measure is a maximum, which the
             // rounding moves by its own size only.
             return stop;
         }
         match self.bias {
-            Some(bias) => stop || super::gap_certifies(out.objective, out.gap - bias, gap_tolerance),
-            None if super::gap_certifies(out.objective, out.gap / Self::NEAR, gap_tolerance) => {
+            Some(bias) => stop || rule.certifies(out.objective, out.gap - bias),
+            None if rule.certifies(out.objective, out.gap / Self::NEAR) => {
                 self.calibrating = true;
                 false
             }
@@ -224,7 +124,7 @@ struct Stacked<'a> {
     ev: Evaluator<'a>,
     bounds: Vec<Bounds>,
     np: usize,
-    gap_tolerance: f64,
+    rule: GapRule,
     rear: Vec<Vec<f64>>,
 }
 
@@ -260,8 +160,8 @@ impl<'a> super::lbfgs::Problem for Stacked<'a> {
             .fold((0.0f64, 0.0), |(m, gap), (pm, pg)| (m.max(pm), gap + pg));
         (m, Some(gap / np as f64))
     }
-    fn gap_tolerance(&self) -> f64 {
-        self.gap_tolerance
+    fn gap_rule(&self) -> GapRule {
+        self.rule
     }
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         x.par_iter()
@@ -304,124 +204,6 @@ fn measure_and_gap(
     parts
         .into_iter()
         .fold((0.0f64, 0.0), |(m, gap), (pm, pg)| (m.max(pm), gap + pg))
-}
-
-fn default_gap_tolerance() -> f64 {
-    1e-3
-}
-
-/// The gradient rule's tolerance where none is given (nepers).
-pub const DEFAULT_TOLERANCE: f64 = 1e-5;
-
-impl Default for SolverParams {
-    fn default() -> Self {
-        Self {
-            tolerance: None,
-            gap_tolerance: default_gap_tolerance(),
-            max_iterations: 20000,
-            require_convergence: false,
-            method: Method::default(),
-            step_gain: DEFAULT_STEP_GAIN,
-            coarse_start: true,
-            metric: StepMetric::default(),
-            precision: Precision::default(),
-        }
-    }
-}
-
-impl SolverParams {
-    /// The gradient rule's tolerance, given or default.
-    pub fn gradient_tolerance(&self) -> f64 {
-        self.tolerance.unwrap_or(DEFAULT_TOLERANCE)
-    }
-
-    /// The gradient rule of a stacked display: when a tolerance is given,
-    /// or when the gap rule is off; else `None` (the gap rule alone).
-    pub fn stacked_gradient_rule(&self) -> Option<f64> {
-        (self.tolerance.is_some() || self.gap_tolerance == 0.0).then(|| self.gradient_tolerance())
-    }
-
-    /// Check ranges.
-    pub fn validate(&self) -> Result<()> {
-        if let Some(t) = self.tolerance {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(Error::param(format!(
-                    "solver tolerance must be > 0, got {t}"
-                )));
-            }
-        }
-        if !(self.gap_tolerance.is_finite() && self.gap_tolerance >= 0.0) {
-            return Err(Error::param(format!(
-                "solver gap tolerance must be >= 0 (0: off), got {}",
-                self.gap_tolerance
-            )));
-        }
-        if self.max_iterations == 0 {
-            return Err(Error::param("solver iterations must be >= 1, got 0"));
-        }
-        if !(self.step_gain > 0.0 && self.step_gain < 2.0) {
-            return Err(Error::param(format!(
-                "solver step gain must lie in (0, 2), got {}",
-                self.step_gain
-            )));
-        }
-        Ok(())
-    }
-}
-
-/// What the solver reports on success.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SolveInfo {
-    pub iterations: usize,
-    /// `J` at the returned layers (nepers^2), from the normal equations.
-    pub objective: f64,
-    /// Infinity norm of the projected per-pixel gradient (nepers) at the
-    /// returned layers: zero exactly at the optimum.
-    pub optimality: f64,
-    /// Whether a stopping rule was met: the gap rule, or the gradient rule
-    /// `optimality <= tolerance`.
-    pub converged: bool,
-    /// The gradient rule's tolerance, where it applied.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tolerance: Option<f64>,
-    /// Duality gap at the returned layers over every layer
-    /// ([`super::Bounds::gap_term`]): a certificate `J - J* <= gap`
-    /// (nepers^2). `None` for LED backlights, whose levels' problem is not
-    /// a box-constrained convex one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub gap: Option<f64>,
-    /// `gap / (J - gap)`, a certified bound on `(J - J*) / J*`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub relative_gap: Option<f64>,
-    #[serde(default)]
-    pub gap_tolerance: f64,
-    pub restarts: usize,
-    pub time_s: f64,
-    /// LED backlights: the LED levels' stationarity measure
-    /// ([`super::led`]); `converged` then needs it below `tolerance` too.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub led_optimality: Option<f64>,
-    /// Tiled solves ([`super::tiled`]): the plan and the tiles' outcome;
-    /// `iterations` is then the slowest tile's, `converged` whether every
-    /// tile converged, and `objective` and `optimality` are measured on
-    /// the assembled layers over the whole image.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tiles: Option<super::tiled::TiledInfo>,
-    /// The coarse solve FISTA started from, where it did
-    /// ([`SolverParams::coarse_start`]); `iterations` and `time_s` above
-    /// count the full-size solve and the coarse one together in time only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub coarse: Option<super::coarse::CoarseInfo>,
-    /// A sequence's temporal term ([`super::problem::Prior`]), where the
-    /// solve had one: its value at the returned layers (nepers^2), which
-    /// `objective` includes, as does the certificate.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub temporal_term: Option<f64>,
-    /// FISTA solves: how many of `iterations` swept with `f32` products
-    /// ([`Precision::Mixed`]); the rest, and the final certificate, were
-    /// `f64`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub single_precision_iterations: Option<usize>,
 }
 
 /// Minimise `J` for target absorbance `target` (one value per pixel) under
@@ -506,21 +288,8 @@ fn solve_inner(
             .sum::<f64>()
             / np as f64;
         let info = SolveInfo {
-            iterations: 0,
-            objective,
-            optimality: 0.0,
-            converged: true,
-            tolerance: params.stacked_gradient_rule(),
-            gap: Some(0.0),
-            relative_gap: Some(0.0),
-            gap_tolerance: params.gap_tolerance,
-            restarts: 0,
             time_s: start.elapsed().as_secs_f64(),
-            led_optimality: None,
-            tiles: None,
-            coarse: None,
-            temporal_term: None,
-            single_precision_iterations: None,
+            ..SolveInfo::measured(params, 0, objective, 0.0, Some(0.0))
         };
         return Ok((vec![a0], info));
     }
@@ -566,7 +335,7 @@ fn solve_inner(
             ev: Evaluator::new(&problem),
             bounds: rear_bounds.to_vec(),
             np,
-            gap_tolerance: params.gap_tolerance,
+            rule: params.gap_rule(),
             rear: x.clone(),
         };
         let out = super::lbfgs::lbfgs(
@@ -616,6 +385,7 @@ fn solve_inner(
         let mut single = false;
         let mut precision = MixedStop::default();
         let mut single_iterations = 0;
+        let rule = params.gap_rule();
         loop {
             // At y = clamp(x + beta (x - x_prev)), formed inside the sweep:
             // x_new = clamp(y - gain step_p grad(y)) with the metric's
@@ -644,13 +414,13 @@ fn solve_inner(
                 objective: out.objective,
                 optimality: out.measure,
                 gap: Some(out.gap),
+                stop_gap: (rule.relative > 0.0).then(|| rule.threshold(out.objective)),
             });
             // The point returned is x_new, one projected step past y: it is
             // no worse than y (a projected step shorter than 2/L in the
             // metric: gain < 2) and the final certificate is
             // measured there.
-            let stop = out.measure <= grad_tol
-                || super::gap_certifies(out.objective, out.gap, params.gap_tolerance);
+            let stop = out.measure <= grad_tol || rule.certifies(out.objective, out.gap);
             if iterations >= params.max_iterations || (stop && exact) {
                 x = x_new;
                 break;
@@ -659,13 +429,9 @@ fn solve_inner(
                 // f32 pays for its calibration and its f64 finish only
                 // when the proof is some way off (not for a warm start
                 // already near the stop).
-                single = !super::gap_certifies(
-                    out.objective,
-                    out.gap / MixedStop::NEAR,
-                    params.gap_tolerance,
-                );
+                single = !rule.certifies(out.objective, out.gap / MixedStop::NEAR);
             }
-            if single && precision.switch(&out, params.gap_tolerance, stop) {
+            if single && precision.switch(&out, rule, stop) {
                 // The estimates say stop: prove it in f64 from here on,
                 // along the same trajectory (the momentum is kept).
                 log::debug!(
@@ -730,45 +496,41 @@ fn solve_inner(
         None => gap,
     }
     .max(0.0);
-    let relative_gap = super::relative_gap(objective, gap);
+    let temporal_term = prior.map(|p| {
+        let planes: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+        p.value(&planes)
+    });
     // The final gap is no larger than y's, so y's certificate carries over.
-    let certified = super::gap_certifies(objective, gap, params.gap_tolerance);
-    let converged = optimality <= grad_tol || last_opt <= grad_tol || certified;
-    if params.require_convergence && !converged {
+    let mut info = SolveInfo::measured(params, iterations, objective, optimality, Some(gap));
+    if info.stop_rule.is_none() && last_opt <= grad_tol {
+        info.stop_rule = Some(super::StopRule::Gradient);
+        info.converged = true;
+    }
+    if params.require_convergence && !info.converged {
         return Err(Error::NotConverged {
             iterations,
             reason: match params.stacked_gradient_rule() {
                 Some(t) => format!("optimality {optimality:.3e} > tolerance {t:.3e}"),
                 None => format!(
-                    "the duality gap proves J only within {relative_gap:.3e} of the optimum, > gap tolerance {:.3e}",
-                    params.gap_tolerance
+                    "the duality gap proves J only within {:.3e} of the optimum (views within {:.3e} Np RMS), > gap tolerance {:.3e} (RMS tolerance {:.3e} Np)",
+                    info.relative_gap.unwrap_or(f64::INFINITY),
+                    info.rms_excess_np.unwrap_or(f64::INFINITY),
+                    params.gap_tolerance,
+                    params.rms_tolerance_np
                 ),
             },
         });
     }
-    let temporal_term = prior.map(|p| {
-        let planes: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
-        p.value(&planes)
-    });
     let mut layers = Vec::with_capacity(nl);
     layers.push(front);
     layers.extend(x);
     let info = SolveInfo {
-        iterations,
-        objective,
-        optimality,
-        converged,
-        tolerance: params.stacked_gradient_rule(),
-        gap: Some(gap),
-        relative_gap: Some(relative_gap),
-        gap_tolerance: params.gap_tolerance,
         restarts,
         time_s: start.elapsed().as_secs_f64(),
-        led_optimality: None,
-        tiles: None,
         coarse,
         temporal_term,
         single_precision_iterations,
+        ..info
     };
     Ok((layers, info))
 }
@@ -796,28 +558,32 @@ mod tests {
     fn mixed_precision_switches_when_the_debiased_gap_meets_the_rule() {
         let (j, tol) = (1.0, 1e-3);
         let threshold = |gap: f64| tol * (j - gap);
+        let rule = |tol: f64| GapRule {
+            relative: tol,
+            rms_np: 0.0,
+        };
         let mut m = MixedStop::default();
-        assert!(!m.switch(&outcome(j, 2.0 * tol), tol, false));
+        assert!(!m.switch(&outcome(j, 2.0 * tol), rule(tol), false));
         assert!(!m.calibrating && m.bias.is_none());
         // Within 1.3 of the threshold: measure first.
-        assert!(!m.switch(&outcome(j, 1.2 * tol), tol, false));
+        assert!(!m.switch(&outcome(j, 1.2 * tol), rule(tol), false));
         assert!(m.calibrating);
         m.calibrating = false;
         m.calibrated(0.05 * tol);
         let g = 1.06 * threshold(1.06 * tol);
-        assert!(!m.switch(&outcome(j, g), tol, false), "1.06 less 0.05 is above 1");
+        assert!(!m.switch(&outcome(j, g), rule(tol), false), "1.06 less 0.05 is above 1");
         let g = 1.04 * threshold(1.04 * tol);
-        assert!(m.switch(&outcome(j, g), tol, false), "1.04 less 0.05 is below 1");
+        assert!(m.switch(&outcome(j, g), rule(tol), false), "1.04 less 0.05 is below 1");
         // A negative measured bias counts as none.
         let mut m = MixedStop::default();
         m.calibrated(-1.0);
         assert_eq!(m.bias, Some(0.0));
-        assert!(!m.switch(&outcome(j, 1.01 * threshold(1.01 * tol)), tol, false));
-        assert!(m.switch(&outcome(j, 0.99 * threshold(0.99 * tol)), tol, false));
+        assert!(!m.switch(&outcome(j, 1.01 * threshold(1.01 * tol)), rule(tol), false));
+        assert!(m.switch(&outcome(j, 0.99 * threshold(0.99 * tol)), rule(tol), false));
         // The gradient rule alone.
         let mut m = MixedStop::default();
-        assert!(!m.switch(&outcome(j, 0.0), 0.0, false));
-        assert!(m.switch(&outcome(j, 0.5), 0.0, true));
+        assert!(!m.switch(&outcome(j, 0.0), rule(0.0), false));
+        assert!(m.switch(&outcome(j, 0.5), rule(0.0), true));
         assert!(!m.calibrating);
         // A stalled f32 gap and J.
         let mut m = MixedStop::default();
