@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Level smoothers and momentum for the V-cycle of two_grid_inexact.py
-(same fine level, Galerkin levels and cost accounting):
-  * V-cycle level smoothers: fista (as before), cg (k steps Jacobi PCG from the
+"""Level smoothers and momentum for a truncated Galerkin V-cycle (the
+fine level, the Galerkin levels and their products from two_grid.py):
+  * V-cycle level smoothers: fista, cg (k steps Jacobi PCG from the
     current iterate), sgs (k symmetric point Gauss-Seidel sweeps), bsgs (k
     symmetric 2x2-block GS sweeps, block = the two rear layers of a node)
   * fine FISTA momentum across corrections (--mom restart|keep|shift|keepdown)
-      restart : as two_grid_inexact (t=1, y=x after each correction)
+      restart : t=1, y=x after each correction
       keep    : t kept, x_{k-1} kept: y = x' + beta (x' - x_{k-1})  (correction
                 enters the momentum)
       shift   : t kept, history translated by the correction:
@@ -13,11 +13,19 @@
       keepdown: keep, but restart if the correction raised J (before the line search)
       shiftdown: shift, same rule
   * pcgv: flexible PCG on the level-1 coarse system, preconditioner = one V-cycle
-Cost: pb.applies + sum of level-l matvecs x 4^-l (as two_grid_inexact);
-a GS half sweep (forward or backward) = 1 matvec; CG from a nonzero start
-pays its initial residual.  Assembly added by the caller as in withasm.py.
+Cost: pb.applies (every fine evaluation: smoothing, the gradient before
+each correction, the J check after it, the line search) + sum of level-l
+matvecs x 4^-l; a GS half sweep (forward or backward) = 1 matvec; CG from
+a nonzero start pays its initial residual. `cost_asm` adds the assembly
+of the coarse matrices per correction at the figures ASM measured (in
+fine evaluations) for the 128x64 and 256x128 dumps, and `speedup`
+divides FISTA's iterations to the proof on those dumps by it; other
+sizes report neither. galerkin_cost.py re-prices these runs in the
+solver's sweeps. The fine FISTA here keeps its momentum state across
+corrections (the `mom` variants), so it is written out in `run` rather
+than taken from common.box_fista.
 
-usage: tg2.py PROBLEM.json SPEC [SPEC ...]
+usage: two_grid_smoothers.py PROBLEM.json SPEC [SPEC ...]
   SPEC = solver:k:levels:vcycles:mom  e.g. exact:0:0:1:restart,
          vc-cg:3:3:1:restart, vc-bsgs:2:3:1:keep, pcgv-sgs:2:3:10:restart
          (pcgv: vcycles field = outer PCG steps), cg:20:0:1:shift
@@ -33,8 +41,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from two_grid import Problem, coarse_space, free_mask, proves, reference  # noqa
-from two_grid_inexact import galerkin_system, Counter, q_fista, nested_R, exact_solve, TOL  # noqa
+from two_grid import (Problem, coarse_space, free_mask, proves, reference,  # noqa
+                      galerkin_system, Counter, q_fista, nested_R, exact_solve, TOL)
 
 ASM = {('128x64', 'linear'): (1.0, 0.17), ('256x128', 'linear'): (1.03, 0.16)}
 FISTA = {'128x64': 151, '256x128': 228}
@@ -308,7 +316,8 @@ def run(pb, P, Rfull_all, m_per_layer, spec, js, nu=5, max_cycles=120, cost_limi
             xprev = xc
     cost = pb.applies + cnt.w
     size = f"{pb.w}x{pb.h}"
-    a1, adeep = ASM[(size, "linear")]
+    known = (size, "linear") in ASM
+    a1, adeep = ASM.get((size, "linear"), (0.0, 0.0))
     asm = corr * (a1 + (adeep if ("vc-" in solver or "pcgv-" in solver) else 0.0))
     tot = cost + asm
     return {"size": size, "spec": spec, "cycles": cyc + 1 if proved else None,
@@ -316,8 +325,8 @@ def run(pb, P, Rfull_all, m_per_layer, spec, js, nu=5, max_cycles=120, cost_limi
             "J_restarts": restarts_J, "fine_evals": pb.applies,
             "coarse_weighted": round(cnt.w, 2), "coarse_mv_per_level": cnt.n[:4],
             "cost": round(cost, 2) if proved else f">{cost:.0f}",
-            "cost_asm": round(tot, 1) if proved else None,
-            "speedup": round(FISTA[size] / tot, 2) if proved else None,
+            "cost_asm": round(tot, 1) if proved and known else None,
+            "speedup": round(FISTA[size] / tot, 2) if proved and known else None,
             "excess_hist": [f"{v:.1e}" for v in hist[:12]],
             "secs": round(time.time() - t0, 1)}
 

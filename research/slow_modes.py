@@ -1,11 +1,9 @@
 #!/usr/bin/env python3
-"""Which error is left when the solver is still proving .
+"""Which error is left while the solver is still proving its stop.
 
-On a `decompose --dump-problem` dump (small: it builds the explicit matrix of
-tests/reference/solver_reference.py), run the eliminated-front FISTA of
-src/solver/tomographic.rs in numpy (diagonal metric of row sums, step gain
-1.3, gradient restart; written from that module's documentation) for K
-iterations and for LONG iterations, and describe the error e = x_K - x_LONG
+On a `decompose --dump-problem` dump (small: common.py builds the explicit
+ray matrix), run the eliminated-front FISTA of src/solver/tomographic.rs
+in numpy (common.fista, in the row-sum metric) for K iterations and for LONG iterations, and describe the error e = x_K - x_LONG
 of the rear layers:
 
   - the true excess (J_K - J*)/J* against the duality gap's bound;
@@ -25,14 +23,13 @@ usage: slow_modes.py PROBLEM.json [--iterations K] [--long LONG]
 """
 import argparse
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "reference"))
-from solver_reference import build_matrix  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import Problem, fista  # noqa: E402
 
 
 def main():
@@ -41,53 +38,19 @@ def main():
     ap.add_argument("--iterations", type=int, default=150)
     ap.add_argument("--long", type=int, default=3000)
     args = ap.parse_args()
-    p = json.load(open(args.problem))
-    w, h = p["width"], p["height"]
-    n = w * h
-    views = p["views_per_axis"] ** 2
-    layers = len(p["depths_mm"])
-    rear_layers = layers - 1
-    if rear_layers < 1:
-        sys.exit("needs a display with two or more layers")
-    mat = build_matrix(p).tocsc()
-    rows = mat.shape[0]
-    pr = mat[:, n:].tocsr()
-    prt = pr.T.tocsr()
-    t = np.asarray(p["target_absorbance"], float)
-    lo0, hi0 = p["bounds"][0]
-    lo = np.repeat([b[0] for b in p["bounds"][1:]], n)
-    hi = np.repeat([b[1] for b in p["bounds"][1:]], n)
+    pb = Problem(args.problem)
+    p = pb.p
+    w, h, n, views = pb.w, pb.h, pb.n, pb.views
+    layers, rear_layers = pb.layers, pb.rl
+    pr, prt, rows = pb.pr, pb.prt, pb.rows
+    lo0, hi0 = pb.lo0, pb.hi0
+    zero = np.zeros(rear_layers * n)
 
-    def evaluate(r):
-        s = (pr @ r).reshape(views, n)
-        a0 = np.clip(t - s.mean(0), lo0, hi0)
-        e = (a0[None, :] + s - t[None, :]).ravel()
-        return e @ e / rows, 2.0 / rows * (prt @ e), a0
-
-    def gap_terms(r, g):
-        return g * (r - np.where(g > 0, lo, hi))
-
-    metric = np.asarray(abs((prt @ pr) * (2.0 / rows)).sum(1)).ravel() * 1.01
-
-    def fista(iterations, gain=1.3):
-        x = np.clip(np.zeros(rear_layers * n), lo, hi)
-        y, tk = x.copy(), 1.0
-        for _ in range(iterations):
-            _, g, _ = evaluate(y)
-            xn = np.clip(y - gain * g / metric, lo, hi)
-            if g @ (xn - x) > 0:
-                y, tk = x.copy(), 1.0
-                continue
-            tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-            y = np.clip(xn + (tk - 1) / tn * (xn - x), lo, hi)
-            x, tk = xn, tn
-        return x
-
-    x_star = fista(args.long)
-    j_star, _, _ = evaluate(x_star)
-    x = fista(args.iterations)
-    j, g, a0 = evaluate(x)
-    terms = gap_terms(x, g)
+    x_star = fista(pb, zero, args.long)[0]
+    j_star, _, _ = pb.evaluate(x_star)
+    x = fista(pb, zero, args.iterations)[0]
+    j, g, a0 = pb.evaluate(x)
+    terms = pb.gap_terms(x, g)
     free_front = (a0 > lo0) & (a0 < hi0)
     e = (x - x_star).reshape(rear_layers, h, w)
     out = {

@@ -3,11 +3,10 @@
 proven 0.1 % from starts built on the solver's coarse grid (twice the pitch),
 on an l3d-hdr `--dump-problem` dump of a 3-layer display.
 
-The full-size solve is the numpy FISTA of two_grid.py (row-sum metric, step
-gain 1.3, gradient restart, the gap stop at 1e-3). Every start lives in the
-span of the solver's coarse-start interpolation `P` (`src/solver/coarse.rs`:
-cell-centred bilinear, fine pixel `i` at coarse coordinate `i/2 - 1/4`,
-clamped at the edges), applied to each rear layer:
+The full-size solve is common.py's FISTA (row-sum metric, step gain 1.3,
+gradient restart, the gap stop at 1e-3). Every start lives in the span of
+the solver's coarse-start interpolation `P` (common.interpolation),
+applied to each rear layer:
 
   rediscretised  the solver's coarse start: the same display at twice the
                  pitch (shifts halved), the 2x2 block mean of the target,
@@ -26,68 +25,22 @@ clamped at the edges), applied to each rear layer:
 
 usage: coarse_start.py PROBLEM.json
 """
-import json
-import math
 import os
 import sys
 
 import numpy as np
 import scipy.sparse as sp
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-sys.path.insert(0, os.path.join(HERE, "..", "tests", "reference"))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import box_fista, build_matrix, coarse_dump, interpolation  # noqa: E402
 from two_grid import Problem, fista  # noqa: E402
-from solver_reference import build_matrix  # noqa: E402
-
-
-def interpolation(n, nc):
-    """The solver's `coarse::upsample` along one axis, as an n x nc matrix."""
-    rows, cols, vals = [], [], []
-    for i in range(n):
-        x = min(max(i / 2 - 0.25, 0.0), nc - 1)
-        x0 = int(math.floor(x))
-        x1 = min(x0 + 1, nc - 1)
-        f = x - x0
-        rows += [i, i]
-        cols += [x0, x1]
-        vals += [1 - f, f]
-    return sp.csr_matrix((vals, (rows, cols)), shape=(n, nc))
-
-
-def box_fista(grad, z0, lo, hi, metric, iterations, gain=1.3, visit=None):
-    """Projected FISTA with gradient restart on `grad` (as two_grid.fista).
-    `visit(k, y, g, tk)`, if given, sees each evaluated point (k from 1) and
-    stops the run by returning True."""
-    z = np.clip(z0, lo, hi)
-    y, tk = z.copy(), 1.0
-    for k in range(iterations):
-        g = grad(y)
-        if visit is not None and visit(k + 1, y, g, tk):
-            break
-        zn = np.clip(y - gain * g / metric, lo, hi)
-        if g @ (zn - z) > 0:
-            y, tk = z.copy(), 1.0
-            continue
-        tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-        y = np.clip(zn + (tk - 1) / tn * (zn - z), lo, hi)
-        z, tk = zn, tn
-    return z
 
 
 def main():
     path = sys.argv[1]
-    p = json.load(open(path))
-    assert len(p["depths_mm"]) == 3, "written for 3-layer displays"
+    p, coarse_path, t, tc = coarse_dump(path)
     w, h = p["width"], p["height"]
-    assert w % 2 == 0 and h % 2 == 0, "even frame sides"
     wc, hc = w // 2, h // 2
-    t = np.asarray(p["target_absorbance"], float).reshape(h, w)
-    tc = t.reshape(hc, 2, wc, 2).mean((1, 3)).ravel()
-    coarse = dict(p, width=wc, height=hc, pitch_mm=2 * p["pitch_mm"],
-                  target_absorbance=tc.tolist())
-    coarse_path = path + ".coarse.json"
-    json.dump(coarse, open(coarse_path, "w"))
     pb, pcb = Problem(path), Problem(coarse_path)
     n, nc, V = pb.n, wc * hc, pb.views
     P1 = sp.kron(interpolation(h, hc), interpolation(w, wc), format="csr")

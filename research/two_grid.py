@@ -2,8 +2,10 @@
 """Two-grid (Galerkin coarse correction) experiments on the eliminated-front
 reduced problem of an l3d-hdr `--dump-problem` dump.
 
-Reuses the numpy FISTA of benches/slow_modes.py (diagonal metric
-of row sums x1.01, step gain 1.3, gradient restart; start clip(0)).
+FISTA and the problem are common.py's (row-sum metric x1.01, step gain
+1.3, gradient restart; start clip(0)). The truncated Galerkin system,
+the nested prolongations and the coarse quadratic's FISTA below are
+shared by two_grid_smoothers.py and galerkin_cost.py.
 
 At an iterate x (rear layers) with front clamp pattern D (front pixels
 strictly inside their bounds), the reduced objective is exactly the quadratic
@@ -44,95 +46,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import minimize_scalar
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "reference"))
-from solver_reference import build_matrix  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import Problem as _Problem, box_fista, fista, reference  # noqa: E402,F401
 
 
-class Problem:
-    def __init__(self, path):
-        p = json.load(open(path))
-        self.p = p
-        self.w, self.h = p["width"], p["height"]
-        w, h = self.w, self.h
-        self.n = n = w * h
-        self.views = p["views_per_axis"] ** 2
-        self.layers = len(p["depths_mm"])
-        self.rl = self.layers - 1
-        assert self.rl == 2, "written for 3-layer displays (2 rear layers)"
-        self.depths = p["depths_mm"]
-        mat = build_matrix(p).tocsc()
-        self.rows = mat.shape[0]
-        self.pr = mat[:, n:].tocsr()
-        self.prt = self.pr.T.tocsr()
-        self.t = np.asarray(p["target_absorbance"], float)
-        self.lo0, self.hi0 = p["bounds"][0]
-        self.lo = np.repeat([b[0] for b in p["bounds"][1:]], n)
-        self.hi = np.repeat([b[1] for b in p["bounds"][1:]], n)
-        # S Pr: mean over views, n x (rl n)
-        V = self.views
-        self.spr = sum(self.pr[v * n:(v + 1) * n] for v in range(V)) / V
-        self.spr = self.spr.tocsr()
-        self.h0 = (self.prt @ self.pr).tocsr()
-        self.metric = np.asarray(abs(self.h0 * (2.0 / self.rows)).sum(1)).ravel() * 1.01
-        self.applies = 0
-
-    def evaluate(self, r):
-        self.applies += 1
-        V, n = self.views, self.n
-        s = (self.pr @ r).reshape(V, n)
-        a0 = np.clip(self.t - s.mean(0), self.lo0, self.hi0)
-        e = (a0[None, :] + s - self.t[None, :]).ravel()
-        return e @ e / self.rows, 2.0 / self.rows * (self.prt @ e), a0
-
-    def J(self, r):
-        self.applies += 1
-        V, n = self.views, self.n
-        s = (self.pr @ r).reshape(V, n)
-        a0 = np.clip(self.t - s.mean(0), self.lo0, self.hi0)
-        e = (a0[None, :] + s - self.t[None, :]).ravel()
-        return e @ e / self.rows
-
-    def gap(self, r, g, j):
-        terms = g * (r - np.where(g > 0, self.lo, self.hi))
-        gs = terms.sum()
-        return gs, gs / max(j - gs, 1e-10)
-
-    def front_free(self, a0):
-        return (a0 > self.lo0) & (a0 < self.hi0)
-
-    def hessian(self, a0):
-        """Exact Hessian of the reduced objective on the current front clamp
-        pattern (free front pixels eliminated, clamped ones constant)."""
-        D = sp.diags(self.front_free(a0).astype(float))
-        return ((self.h0 - self.views * (self.spr.T @ D @ self.spr)) * (2.0 / self.rows)).tocsr()
-
-
-def fista(pb, x0, iterations, gain=1.3, snapshots=(), tol=None, verbose=False):
-    """The solver's FISTA (as slow_modes.py). Returns (x, {k: x_k}, proof_it).
-    proof_it: first iteration whose evaluated point y proves gap <= tol (J-gap)."""
-    x = np.clip(x0, pb.lo, pb.hi)
-    y, tk = x.copy(), 1.0
-    snaps = {}
-    proof = None
-    for it in range(iterations):
-        if it in snapshots:
-            snaps[it] = x.copy()
-        j, g, _ = pb.evaluate(y)
-        if tol is not None:
-            gs, _ = pb.gap(y, g, j)
-            if gs <= tol * max(j - gs, 1e-10):
-                proof = it
-                break
-        xn = np.clip(y - gain * g / pb.metric, pb.lo, pb.hi)
-        if g @ (xn - x) > 0:
-            y, tk = x.copy(), 1.0
-            continue
-        tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-        y = np.clip(xn + (tk - 1) / tn * (xn - x), pb.lo, pb.hi)
-        x, tk = xn, tn
-    if iterations in snapshots:
-        snaps[iterations] = x.copy()
-    return x, snaps, proof
+def Problem(path):
+    """The reduced problem of a 3-layer dump (common.Problem)."""
+    return _Problem(path).require_two_rear_layers()
 
 
 # ---------------------------------------------------------------- coarse spaces
@@ -300,23 +220,20 @@ def smooth(pb, x, nu, tol, pg=False):
     """Up to `nu` steps of the solver's FISTA from `x` with its momentum
     restarted (`pg`: projected gradient steps); the last iterate, the steps
     taken, and whether the gap at a step's point proved `tol`."""
-    y, tk, xprev = x.copy(), 1.0, x.copy()
-    for s in range(nu):
-        j, g, a0 = pb.evaluate(y)
-        gs, _ = pb.gap(y, g, j)
-        if gs <= tol * max(j - gs, 1e-10):
-            return xprev, s + 1, True
-        xn = np.clip(y - 1.3 * g / pb.metric, pb.lo, pb.hi)
-        if pg:
-            y = xprev = xn
-            continue
-        if g @ (xn - xprev) > 0:
-            y, tk = xprev.copy(), 1.0
-            continue
-        tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-        y = np.clip(xn + (tk - 1) / tn * (xn - xprev), pb.lo, pb.hi)
-        xprev, tk = xn, tn
-    return xprev, nu, False
+    last = {"done": False}
+
+    def grad(y):
+        last["j"], g, _ = pb.evaluate(y)
+        return g
+
+    def visit(k, y, g, tk, xk):
+        last["done"] = pb.proves(y, g, last["j"], tol)
+        return last["done"]
+
+    stats = {}
+    xn = box_fista(grad, x, pb.lo, pb.hi, pb.metric, nu, visit=visit, momentum=not pg,
+                   stats=stats)
+    return xn, stats["evaluations"], last["done"]
 
 
 def line_search(pb, x, d, hi=2.0):
@@ -325,19 +242,78 @@ def line_search(pb, x, d, hi=2.0):
     return float(res.x), float(res.fun)
 
 
-# ---------------------------------------------------------------- reference
+# ---------------------------------------------------------------- Galerkin levels
 
-def reference(pb, path, long):
-    cache = f"{path}.xstar{long}.npy"
-    if os.path.exists(cache):
-        xs = np.load(cache)
-    else:
-        xs, _, _ = fista(pb, np.zeros(pb.rl * pb.n), long)
-        np.save(cache, xs)
-    j, g, a0 = pb.evaluate(xs)
-    gs, gb = pb.gap(xs, g, j)
-    # J* >= J - gap: the reference's own certified accuracy
-    return xs, j, gb
+TOL = 1e-3
+
+
+class Counter:
+    """Coarse products, weighted `4^-l` for level `l` and per level."""
+
+    def __init__(self):
+        self.w = 0.0
+        self.n = [0] * 8
+
+
+def galerkin_system(pb, x, g, a0, P):
+    """The truncated Galerkin system at `x`: `P_F` (the rows of `P` at the
+    rear pixels strictly inside their bounds, empty columns dropped),
+    `A = P_F^T Q P_F` with `Q` the reduced Hessian of the front's clamp
+    pattern `a0`, and `b = -P_F^T g`; `keep` are the columns of `P` kept."""
+    Q = pb.hessian(a0)
+    F = free_mask(pb, x, g, "inside")
+    PF = sp.diags(F.astype(float)) @ P
+    keep = np.flatnonzero(np.asarray(abs(PF).sum(0)).ravel() > 1e-12)
+    PF = PF[:, keep].tocsc()
+    A = (PF.T @ (Q @ PF)).tocsr()
+    A = 0.5 * (A + A.T)
+    return PF, keep, A, -(PF.T @ g)
+
+
+def q_fista(A, b, k, cnt, lev, c0=None, lo=None, hi=None, metric=None, gain=1.3):
+    """`k` steps of FISTA on `1/2 c^T A c - b^T c` (over `[lo, hi]` if
+    given) from `c0` or zero, in the row sums of `|A|` unless `metric`;
+    each product counted at level `lev`."""
+    if metric is None:
+        metric = np.asarray(abs(A).sum(1)).ravel() * 1.01
+        metric[metric == 0] = 1.0
+    if lo is None:
+        lo, hi = -np.inf, np.inf
+
+    def grad(c):
+        cnt.w += 4.0 ** -lev
+        cnt.n[lev] += 1
+        return A @ c - b
+
+    x0 = np.zeros(len(b)) if c0 is None else c0.copy()
+    return box_fista(grad, x0, lo, hi, metric, k, gain=gain)
+
+
+def exact_solve(A, b):
+    ridge = 1e-13 * A.diagonal().max()
+    return spla.splu((A + ridge * sp.eye(A.shape[0])).tocsc()).solve(b)
+
+
+def nested_R(pb, kind, c):
+    """Full-node-set prolongation from factor 2c to factor c (block diag over
+    rear layers): P_c R = P_2c exactly for nested spaces."""
+    def ax(nf):
+        Pa = axis_P(nf, c, kind).toarray()
+        Pb = axis_P(nf, 2 * c, kind).toarray()
+        R, *_ = np.linalg.lstsq(Pa, Pb, rcond=None)
+        err = np.abs(Pa @ R - Pb).max()
+        assert err < 1e-10, (kind, c, err)
+        R[np.abs(R) < 1e-12] = 0
+        return sp.csr_matrix(R)
+    R1 = sp.kron(ax(pb.h), ax(pb.w), format="csr")
+    return sp.block_diag([R1] * pb.rl, format="csr")
+
+
+def flops_mm(A, B):
+    """multiply-adds of the sparse product A @ B (Gustavson)."""
+    A = A.tocsc()
+    B = B.tocsr()
+    return float(np.diff(A.indptr) @ np.diff(B.indptr))
 
 
 def oneshot(pb, args, xs, js):

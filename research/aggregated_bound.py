@@ -1,11 +1,10 @@
 #!/usr/bin/env python3
 """Lower bounds from several iterates' linearisations against the gap.
 
-On a `decompose --dump-problem` dump of a 3-layer display (small: it builds
-the explicit matrix of tests/reference/solver_reference.py through
-two_grid.Problem), run the eliminated-front FISTA of src/solver/tomographic.rs
-in numpy (coarse_start.box_fista: diagonal metric of row sums, step gain 1.3,
-gradient restart) and report the iteration at
+On a `decompose --dump-problem` dump of a 3-layer display (small: common.py
+builds the explicit ray matrix), run the eliminated-front FISTA of
+src/solver/tomographic.rs in numpy (common.box_fista: diagonal metric of
+row sums, step gain 1.3, gradient restart) and report the iteration at
 which each lower bound on J* proves (J - J*) / J* <= TOL, J the lowest J(y)
 so far:
 
@@ -35,10 +34,8 @@ import sys
 import numpy as np
 from scipy.optimize import linprog
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-sys.path.insert(0, os.path.join(HERE, "..", "tests", "reference"))
-from coarse_start import box_fista  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import box_fista  # noqa: E402
 from two_grid import Problem  # noqa: E402
 
 
@@ -64,7 +61,7 @@ def main():
         return float(np.minimum(g * lo, g * hi).sum())
 
     def fista(iterations, visit=None):
-        wrapped = None if visit is None else (lambda k, y, g, tk: visit(k, y, last["f"], g, tk))
+        wrapped = None if visit is None else (lambda k, y, g, tk, x: visit(k, y, last["f"], g, tk))
         return box_fista(grad, np.zeros(lo.size), lo, hi, pb.metric, iterations, visit=wrapped)
 
     j_star = pb.evaluate(fista(args.long))[0]

@@ -2,8 +2,7 @@
 """What a truncated Galerkin coarse level costs, priced in the solver's own
 iterations rather than in applications of the explicit ray matrix.
 
-The two-grid scripts (two_grid.py, two_grid_inexact.py,
-two_grid_smoothers.py) count work in "fine evaluations": products with the
+The two-grid scripts (two_grid.py, two_grid_smoothers.py) count work in "fine evaluations": products with the
 explicit ray matrix `P_r` and its transpose, `2 nnz(P_r)` multiply-adds,
 about 770 a pixel for 3 layers and 7x7 views. The solver never forms that
 matrix: its sweep applies the separable normal operator, about 160
@@ -16,7 +15,7 @@ anything about its speed.
 
 On a `--dump-problem` dump this script:
   * forms, at a FISTA iterate (`--iterate`, from zero), the truncated
-    Galerkin hierarchy of two_grid_inexact.py (bilinear, factor 2 a level)
+    Galerkin hierarchy of two_grid.py (bilinear, factor 2 a level)
     and prints, per fine pixel, each level's non-zeros (multiply-adds of
     one product), its CSR bytes (8-byte values, 4-byte indices, three
     8-byte vectors a row), and the multiply-adds of assembling it;
@@ -39,7 +38,7 @@ On a `--dump-problem` dump this script:
     LU of this hierarchy's coarsest level (level 4) is timed apart.
 
 `--check` compares the level-1 matrix formed without `Q` with the one
-two_grid_inexact.py forms through it.
+two_grid.galerkin_system forms through it.
 
 usage: galerkin_cost.py PROBLEM.json [--iterate 60] [--repeat 15] [--check]
                         [--frame 1920x1080] [--cycles LOG] [--sweep-ns NS]
@@ -55,8 +54,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from two_grid import Problem, coarse_space, fista, free_mask  # noqa: E402
-from two_grid_inexact import flops_mm, galerkin_system, nested_R  # noqa: E402
+from two_grid import (Problem, coarse_space, fista, flops_mm, free_mask,  # noqa: E402
+                      galerkin_system, nested_R)
 
 # The solver's sweep, 3 layers, per pixel per iteration
 # (docs/performance.md, "Cost of one solver iteration", roofline).
@@ -131,7 +130,7 @@ def main():
     ap.add_argument("--frame", help="WxH: time a level-1 product at this frame's size")
     ap.add_argument("--cycles", help="two_grid_smoothers.py output to re-price")
     ap.add_argument("--check", action="store_true",
-                    help="compare the level-1 matrix with two_grid_inexact.py's (formed through Q)")
+                    help="compare the level-1 matrix with two_grid.galerkin_system's (formed through Q)")
     ap.add_argument("--sweep-ns", type=float,
                     help="the solver's measured sweep at this dump's size, ns per pixel, one thread")
     args = ap.parse_args()

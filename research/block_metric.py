@@ -1,14 +1,14 @@
 #!/usr/bin/env python3
-"""Block-Jacobi (per-pixel 2x2, coupling the two rear layers) metric for the
-two_grid.py FISTA on the reduced rear-layer problem.
+"""Block-Jacobi (per-pixel 2x2, coupling the two rear layers) metric for
+common.py's FISTA on the reduced rear-layer problem.
 
-H = rear Hessian majorised by two_grid.py's row-sum metric: H_rr = 2/R Pr^T Pr
+H = rear Hessian majorised by common.py's row-sum metric: H_rr = 2/R Pr^T Pr
 (all front pixels clamped: the largest reduced Hessian, so any B >= H_rr is a
 valid majoriser for every front clamp pattern).
 
 Metrics (each used as prox metric B/gain, x+ = argmin_box (z-v)^T B (z-v),
 v = y - gain B^-1 g):
-  diag      : two_grid.py's  rowsum|H| * 1.01                         (baseline)
+  diag      : common.py's  rowsum|H| * 1.01                         (baseline)
   diag_s    : diag(H) * s,  s = lam_max(D^-1/2 H D^-1/2) * 1.01      (control: tight diag Jacobi)
   rowsum_s  : rowsum|H| * s (rowsum tightened by its own lam_max)    (control)
   block_s   : blockdiag(M_p) * s, s = lam_max(B0^-1/2 H B0^-1/2)*1.01
@@ -20,7 +20,6 @@ usage: block_metric.py DUMP.json [--gains 1.3,1.0] [--metrics ...]
 """
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -30,7 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from two_grid import Problem, fista, reference  # noqa: E402
+from two_grid import Problem, fista, reference  # noqa: E402  (3-layer dumps)
 
 
 def blocks_of(H, n):
@@ -112,26 +111,13 @@ class BlockMetric:
         return np.concatenate([z1, z2])
 
 
-def fista_m(pb, x0, iterations, metric, gain=1.3, tol=1e-3, js=None):
-    """two_grid.fista with the step replaced by the metric prox; same restart
-    and proof rule."""
-    x = np.clip(x0, pb.lo, pb.hi)
-    y, tk = x.copy(), 1.0
-    restarts = 0
-    for it in range(iterations):
-        j, g, _ = pb.evaluate(y)
-        gs, _ = pb.gap(y, g, j)
-        if gs <= tol * max(j - gs, 1e-10):
-            return it, j, restarts
-        xn = metric.step(y, g, gain)
-        if g @ (xn - x) > 0:
-            y, tk = x.copy(), 1.0
-            restarts += 1
-            continue
-        tn = (1 + math.sqrt(1 + 4 * tk * tk)) / 2
-        y = np.clip(xn + (tk - 1) / tn * (xn - x), pb.lo, pb.hi)
-        x, tk = xn, tn
-    return None, j, restarts
+def fista_m(pb, x0, iterations, metric, gain=1.3, tol=1e-3):
+    """common.fista with the step replaced by the metric's prox; the same
+    restart and proof rule. Returns (the iteration that proves `tol` or
+    None, the last `J`, the restarts)."""
+    stats = {}
+    _, _, proof = fista(pb, x0, iterations, gain=gain, tol=tol, step=metric.step, stats=stats)
+    return proof, stats["objective"], stats["restarts"]
 
 
 def main():
@@ -158,7 +144,7 @@ def main():
     b11, b12, b22 = blocks_of(H, n)
     z = np.zeros(n)
     blk = {}
-    # two_grid.py's metric (identical to pb.metric)
+    # the row-sum metric (identical to pb.metric)
     assert np.allclose(r * 1.01, pb.metric)
     blk["diag"] = (r[:n] * 1.01, z, r[n:] * 1.01)
     d0 = (b11, z, b22)
@@ -193,9 +179,9 @@ def main():
             info[f"restarts_gain{gain}"] = rs
             info[f"secs_gain{gain}"] = round(time.time() - t1, 1)
         print(json.dumps(info), flush=True)
-    # cross-check baseline against two_grid.fista itself (gain 1.3)
+    # cross-check the diag rows against common.fista itself (gain 1.3)
     _, _, proof = fista(pb, np.zeros(2 * n), args.maxit, gain=1.3, tol=args.tol)
-    print(json.dumps({"two_grid.fista_gain1.3_proof_it": proof}), flush=True)
+    print(json.dumps({"fista_gain1.3_proof_it": proof}), flush=True)
 
 
 if __name__ == "__main__":

@@ -17,19 +17,15 @@ layers' linear term is the restriction of the full-size one.
 usage: galerkin_start.py PROBLEM.json [--iterations N]
 """
 import argparse
-import json
 import os
 import sys
 
 import numpy as np
 import scipy.sparse as sp
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-sys.path.insert(0, os.path.join(HERE, "..", "tests", "reference"))
-from coarse_start import box_fista, interpolation  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import box_fista, build_matrix, coarse_dump, interpolation  # noqa: E402
 from two_grid import Problem, fista  # noqa: E402
-from solver_reference import build_matrix  # noqa: E402
 
 
 def blocks(n, nc):
@@ -43,17 +39,10 @@ def main():
     ap.add_argument("problem")
     ap.add_argument("--iterations", type=int, nargs="+", default=[100, 200, 400, 1500])
     args = ap.parse_args()
-    p = json.load(open(args.problem))
-    assert len(p["depths_mm"]) == 3, "written for 3-layer displays"
+    p, coarse_path, t, tc = coarse_dump(args.problem)
     w, h = p["width"], p["height"]
-    assert w % 2 == 0 and h % 2 == 0, "even frame sides"
     wc, hc = w // 2, h // 2
     nc = wc * hc
-    t = np.asarray(p["target_absorbance"], float).reshape(h, w)
-    tc = t.reshape(hc, 2, wc, 2).mean((1, 3)).ravel()
-    coarse = dict(p, width=wc, height=hc, pitch_mm=2 * p["pitch_mm"], target_absorbance=tc.tolist())
-    coarse_path = args.problem + ".coarse.json"
-    json.dump(coarse, open(coarse_path, "w"))
     pb, pcb = Problem(args.problem), Problem(coarse_path)
     V = pb.views
 
