@@ -312,7 +312,8 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
 /// The machine's limits, measured on every core rayon uses, beside what
 /// one iteration of the fused sweep asks of them (3 layers, 7x7 views,
 /// `paper-hdr-3`, 1024x512: about 160 multiply-adds and 66 bytes of
-/// memory traffic per pixel; `docs/performance.md`, "Roofline").
+/// memory traffic per pixel; `docs/performance.md`, "Cost of one solver
+/// iteration").
 ///
 /// - Bandwidth: STREAM's triad `a = b + s c` and a read-only sum over
 ///   arrays of 32 Mi `f64` (256 MiB each, far past the caches), best of 5;

@@ -337,7 +337,7 @@ pub(crate) fn madd(a: f64, b: f64, s: f64) -> f64 {
 /// keeps the adders busy: 32 lanes are eight four-wide chains, enough to
 /// cover the addition's latency on both ports; 8 lanes leave the kernels
 /// latency bound (an iteration takes 1.15-1.4x as long,
-/// `docs/performance.md`). The lane count does not change any output's
+/// `research/notes.md`, "One solver iteration"). The lane count does not change any output's
 /// bits: each is summed in the same order whatever it is.
 const LANES: usize = 32;
 

@@ -7,7 +7,7 @@ mod cli;
 
 /// The solvers allocate and free image-sized buffers on every iteration;
 /// mimalloc keeps them mapped where glibc's malloc returns them to the
-/// kernel (`docs/performance.md`, "Allocator").
+/// kernel (`research/notes.md`, "Allocator").
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -340,7 +340,7 @@ pub(crate) struct DisplayArgs {
     /// Shipped display preset (see `l3d-hdr presets`). Default: paper-hdr-3.
     #[arg(long, conflicts_with = "display")]
     pub(crate) preset: Option<String>,
-    /// Display description file (TOML, see README).
+    /// Display description file (TOML, see docs/display-files.md).
     #[arg(long)]
     pub(crate) display: Option<PathBuf>,
     /// Number of layers (each new layer copies the last one's response).
@@ -578,7 +578,7 @@ pub(crate) struct DecomposeArgs {
     /// Mirror drive images left-right (printing on the film's back).
     #[arg(long)]
     pub(crate) mirror: bool,
-    /// Solve in overlapping tiles with this core size in pixels (96 px
+    /// Solve in overlapping tiles with this core size in pixels (160 px
     /// halo); without it, tiles are used only when the solve would exceed
     /// --max-memory.
     #[arg(long, value_name = "PX")]

@@ -22,7 +22,8 @@
 //! order, so that nothing depends on the thread count.
 //!
 //! Keeping the rows in cache halves an iteration's cost against the
-//! evaluator with separate update passes (`docs/performance.md`).
+//! evaluator with separate update passes (`docs/solver.md`, "Cost of one
+//! iteration").
 //!
 //! The FISTA momentum, `y = clamp(x + beta (x - x_prev))`, is formed in
 //! the sweep too: each band computes the rows of `y` it reads (its halo's

@@ -14,12 +14,11 @@
 //! quasi-Newton directions (memory 10) on the LEDs not held at a bound, a
 //! backtracking Armijo search along the projection onto `V`, and a
 //! projected-gradient step when the direction does not descend. (Spectral
-//! projected gradient, tried first, needed over 10x the iterations: the
-//! objective is flat wherever the LCD can compensate the backlight.)
-//! Rear LCD layers, where the stack has more than one, are solved jointly
-//! with the LEDs in the same L-BFGS (alternating the two blocks, tried
-//! first, crawled: the front and rear layers keep compensating each
-//! other's moves). Gradients with
+//! projected gradient needs over 10x the iterations: the objective is
+//! flat wherever the LCD can compensate the backlight.) Rear LCD layers,
+//! where the stack has more than one, are solved jointly with the LEDs in
+//! the same L-BFGS (alternating the two blocks crawls: the front and rear
+//! layers keep compensating each other's moves). Gradients with
 //! respect to `u` are exact: `dJ/du_i = -sum_p G_B(p) L_led psf_i(p) /
 //! L_B(p)`, `G_B` the per-pixel gradient on the backlight plane.
 //!
@@ -92,11 +91,6 @@ impl LedSolution {
     }
 }
 
-/// The reduced objective over all free variables, with the front layer
-/// eliminated: `x = [rear layers (pixels each) | sigma * v]`, `v = ln u`
-/// the log LED levels, scaled by `sigma = sqrt(pixels / LEDs)` so that
-/// both blocks have curvature of the same order (an LED's level moves
-/// its whole footprint). `f = J * pixels`.
 /// `sigma = sqrt(pixels / LEDs)`, the scale of the LED variables
 /// `x = sigma ln u` ([`Joint`]).
 fn level_scale(pixels: usize, leds: usize) -> f64 {
@@ -133,6 +127,11 @@ fn neg_ln_ratio(l: &[f64], b: f64, out: &mut [f64]) {
     }
 }
 
+/// The reduced objective over all free variables, with the front layer
+/// eliminated: `x = [rear layers (pixels each) | sigma * v]`, `v = ln u`
+/// the log LED levels, scaled by `sigma = sqrt(pixels / LEDs)` so that
+/// both blocks have curvature of the same order (an LED's level moves
+/// its whole footprint). `f = J * pixels`.
 struct Joint<'a> {
     field: &'a LedField,
     b_cd_m2: f64,
@@ -549,15 +548,12 @@ fn plane_bounds(bounds: &[Bounds]) -> Vec<Bounds> {
 }
 
 /// Iterations a warm-started LED solve gets before it starts again from
-/// the heuristic: a previous frame's levels can leave the projected
-/// L-BFGS creeping just above the LED measure's tolerance. Measured on
-/// the generated moving-highlight clip at 640x384 (`led-lcd`): with the
-/// scalar initial Hessian, warm frames converge in 5-207 iterations
-/// against 1737 for the cold first frame (a limit of 200 sent three of
-/// them back to the heuristic); with the LEDs' curvature scaling, in
-/// 14-148 but for one that stalls and starts again (the limits 200 and
-/// 400 give the same iterations). At 80x48 every warm frame of the
-/// three generated clips converges well inside it.
+/// the heuristic: the previous frame's levels can leave the projected
+/// L-BFGS creeping just above the LED measure's tolerance, and a cold
+/// start from the heuristic then costs less than creeping on. The limit
+/// sits well above what a converging warm frame takes, so that only a
+/// stalled one falls back (the figures: `docs/performance.md`,
+/// "Sequences", and `research/notes.md`, "Sequences").
 pub const WARM_START_ITERATIONS: usize = 400;
 
 /// The tomographic optimum for an LED display: layer absorbances (front

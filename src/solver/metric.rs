@@ -18,7 +18,7 @@
 //!   is what the other compensates), which the diagonal metric cannot
 //!   see; the prox is an exact two-variable box problem per pixel
 //!   ([`box_prox2`]). It takes about a quarter fewer iterations
-//!   (`docs/solver.md`, "A metric that couples the rear layers").
+//!   (`docs/solver.md`, "The block metric").
 //!
 //! `H_rr` does not depend on the target, only on the display's stencils
 //! and the frame size, so both metrics are formed once per solve (the

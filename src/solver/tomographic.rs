@@ -145,8 +145,9 @@ fn default_step_gain() -> f64 {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// FISTA with adaptive restart, per-pixel steps from the rear block's
-    /// row sums.
+    /// FISTA with adaptive restart, stepping in [`SolverParams::metric`]:
+    /// by default each pixel's 2x2 rear block for three layers, each rear
+    /// pixel's row sum otherwise ([`super::metric`]).
     #[default]
     Fista,
     /// Projected L-BFGS (memory 10) with an Armijo line search.
