@@ -26,24 +26,11 @@
 //! `J(y) - J* <= max over the box of g . (y - x)`, the Frank-Wolfe duality
 //! gap ([`super::Bounds::gap_term`]); at the returned point it is summed
 //! over every layer, the front's terms being zero. FISTA stops when the
-//! gap proves `J` within `gap_tolerance` of the optimum. On the 512x512
-//! benchmark frame with 3 layers 99.9 % of the gap at that point comes from
-//! rear pixels inside their bounds under a free front pixel (the smooth,
-//! weakly determined directions), and the bound is about 25 times the true
-//! excess.
-//!
-//! Those directions are one combination of the rear layers (measured with
-//! `benches/slow_modes.py`, `docs/solver.md`):
-//! with two rear layers at depths `d1 < d2`, the error left after 150
-//! iterations has `e1 = -(d2/d1) e2` (correlation -0.9994). That
-//! combination cancels every view's first-order parallax, and a free front
-//! pixel absorbs its mean, so its curvature grows as the fourth power of
-//! spatial frequency (16x per octave in the interior symbol, against 4x
-//! for the other combination). The diagonal metric cannot reach it; the
-//! pixels' 2x2 blocks see its combination of the layers but not its
-//! smoothness (they take a quarter to a third fewer iterations, not a
-//! tenth), and coarse corrections, free-set Newton and FFT-preconditioned
-//! CG did not reach it either.
+//! gap meets the gap rule ([`super::GapRule`]: a relative excess, or an
+//! RMS floor on the views' distance from the optimum's). The gap is
+//! loose on the weakly determined combinations of the rear layers that
+//! cancel the views' first-order parallax; why, and what was measured
+//! against it, is in docs/solver.md.
 
 use super::params::{GapRule, Method, Precision, SolveInfo, SolverParams, STALL_ITERATIONS};
 use super::problem::{Evaluator, Prior, Problem};
