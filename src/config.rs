@@ -94,7 +94,7 @@ impl Default for DecomposeConfig {
             solver: SolverParams::default(),
             part: None,
             sample_rule: SampleRule::default(),
-            max_memory_mib: default_max_memory_mib(),
+            max_memory_mib: crate::io::default_max_memory_mib(),
             force: false,
             downsample: 1,
             all_views: false,
@@ -106,23 +106,6 @@ impl Default for DecomposeConfig {
             tile_px: None,
         }
     }
-}
-
-/// Half of the machine's physical memory (8 GiB when it cannot be read).
-pub fn default_max_memory_mib() -> u64 {
-    let total_kib = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemTotal:"))
-                .and_then(|l| {
-                    l.split_whitespace()
-                        .nth(1)
-                        .and_then(|v| v.parse::<u64>().ok())
-                })
-        })
-        .unwrap_or(16 << 20);
-    total_kib / 1024 / 2
 }
 
 impl DecomposeConfig {

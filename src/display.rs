@@ -15,6 +15,51 @@ use std::path::{Path, PathBuf};
 pub const DISPLAY_FILE_VERSION: u32 = 1;
 
 /// Presets shipped in `calibration/presets/`, by name.
+/// The response LUTs shipped in `luts/`, embedded: (file name, contents).
+pub const SHIPPED_LUTS: &[(&str, &str)] = &[
+    (
+        "gamma22-lcd-1000.cube",
+        include_str!("../luts/gamma22-lcd-1000.cube"),
+    ),
+    ("inkjet-film.clf", include_str!("../luts/inkjet-film.clf")),
+    ("srgb-lcd.spi1d", include_str!("../luts/srgb-lcd.spi1d")),
+];
+
+/// The file of the shipped LUT that a preset's relative path `luts/NAME`
+/// (or `../luts/NAME`) names: the embedded text written once, atomically,
+/// to a folder of this version's in the system's temporary directory
+/// (OpenColorIO reads LUTs from files). Any other relative path is an
+/// error naming it.
+fn shipped_lut_file(path: &Path) -> Result<PathBuf> {
+    let rel = path.strip_prefix("..").unwrap_or(path);
+    let name = rel
+        .strip_prefix("luts")
+        .ok()
+        .and_then(|n| n.to_str())
+        .filter(|n| !n.contains(std::path::MAIN_SEPARATOR));
+    let text = name
+        .and_then(|n| SHIPPED_LUTS.iter().find(|(f, _)| *f == n))
+        .map(|(_, t)| *t)
+        .ok_or_else(|| {
+            let names: Vec<&str> = SHIPPED_LUTS.iter().map(|(n, _)| *n).collect();
+            Error::param(format!(
+                "a preset names '{}', which is not a shipped LUT (luts/: {})",
+                path.display(),
+                names.join(", ")
+            ))
+        })?;
+    let dir = std::env::temp_dir().join(format!("l3d-hdr-{}-luts", env!("CARGO_PKG_VERSION")));
+    let file = dir.join(name.unwrap_or_default());
+    if std::fs::read_to_string(&file).is_ok_and(|t| t == text) {
+        return Ok(file);
+    }
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let tmp = dir.join(format!(".{}.{}", name.unwrap_or_default(), std::process::id()));
+    std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, &file).map_err(|e| Error::io(&file, e))?;
+    Ok(file)
+}
+
 pub const PRESETS: &[(&str, &str)] = &[
     (
         "paper-hdr-1",
@@ -254,30 +299,49 @@ impl DisplayFile {
         })?;
         let origin = PathBuf::from(format!("calibration/presets/{name}.toml"));
         let mut file = Self::from_toml(text, &origin)?;
-        // Preset LUT paths are relative to the crate root (shipped in luts/).
-        file.anchor_paths(Path::new(env!("CARGO_MANIFEST_DIR")));
-        Ok(file)
+        // A preset names shipped LUTs as `luts/NAME` (or `../luts/NAME`,
+        // relative to its file in the source tree). They are embedded in
+        // the binary and written out on first use, so that a preset works
+        // wherever the binary is installed, not only in its build tree.
+        let mut missing = None;
+        file.map_paths(&mut |p: &mut PathBuf| {
+            if p.is_absolute() {
+                return;
+            }
+            match shipped_lut_file(p) {
+                Ok(f) => *p = f,
+                Err(e) => missing = missing.take().or(Some(e)),
+            }
+        });
+        match missing {
+            Some(e) => Err(e),
+            None => Ok(file),
+        }
     }
 
     /// Make every relative path in the file (layer LUTs, the LED drive LUT,
     /// a measured PSF) relative to `base`.
     fn anchor_paths(&mut self, base: &Path) {
-        let anchor = |p: &mut PathBuf| {
+        self.map_paths(&mut |p: &mut PathBuf| {
             if p.is_relative() {
                 *p = base.join(&*p);
             }
-        };
+        });
+    }
+
+    /// Apply `f` to every path in the file.
+    fn map_paths(&mut self, f: &mut dyn FnMut(&mut PathBuf)) {
         for layer in &mut self.layer {
             if let Some(lut) = &mut layer.lut {
-                anchor(lut);
+                f(lut);
             }
         }
         if let BacklightSpec::Led(spec) = &mut self.backlight {
             if let Some(lut) = &mut spec.drive_lut {
-                anchor(lut);
+                f(lut);
             }
             if let PsfSpec::Measured { path, .. } = &mut spec.psf {
-                anchor(path);
+                f(path);
             }
         }
     }
@@ -855,5 +919,24 @@ fov_deg = 10
             .resolve(&Default::default())
             .unwrap();
         assert_eq!(d, again);
+    }
+
+    /// A preset's `luts/NAME` resolves to the embedded LUT, written outside
+    /// the build tree with the shipped file's exact contents; a name that
+    /// is not shipped is an error that names it.
+    #[test]
+    fn preset_luts_resolve_to_the_embedded_files() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for (name, _) in SHIPPED_LUTS {
+            for rel in [format!("luts/{name}"), format!("../luts/{name}")] {
+                let f = shipped_lut_file(Path::new(&rel)).unwrap();
+                assert!(!f.starts_with(root), "{}", f.display());
+                let shipped = std::fs::read_to_string(root.join("luts").join(name)).unwrap();
+                assert_eq!(std::fs::read_to_string(&f).unwrap(), shipped, "{name}");
+            }
+        }
+        let e = shipped_lut_file(Path::new("luts/none.cube")).unwrap_err();
+        assert!(e.to_string().contains("luts/none.cube"), "{e}");
+        assert!(shipped_lut_file(Path::new("elsewhere/x.cube")).is_err());
     }
 }

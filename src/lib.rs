@@ -72,24 +72,79 @@
 //! promise.
 #![deny(unsafe_code)]
 
-/// Internal stages: public with the `internals` feature (this crate's
-/// tests and benchmarks), crate-private otherwise.
-macro_rules! internal_mods {
-    ($($name:ident),* $(,)?) => {
-        $(
-            #[cfg(feature = "internals")]
-            #[doc(hidden)]
-            pub mod $name;
-            #[cfg(not(feature = "internals"))]
-            pub(crate) mod $name;
-        )*
-    };
-}
-
-internal_mods!(
-    backlight, banded, chroma, io, memory, metrics, model, plot, print, projector, resample,
-    simulate, solver, target,
-);
+// Internal stages: public with the `internals` feature (this crate's
+// tests and benchmarks, no stability promise), crate-private otherwise.
+// Written out one by one so that rustfmt reaches every file.
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod backlight;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod backlight;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod banded;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod banded;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod chroma;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod chroma;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod io;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod io;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod memory;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod memory;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod metrics;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod metrics;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod model;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod model;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod plot;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod plot;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod print;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod print;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod projector;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod projector;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod resample;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod resample;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod simulate;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod simulate;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod solver;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod solver;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod target;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod target;
 
 pub mod calibrate;
 pub mod colour;

@@ -24,7 +24,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub use crate::config::{default_max_memory_mib, DecomposeConfig, DisplaySource};
+pub use crate::config::{DecomposeConfig, DisplaySource};
+pub use crate::io::default_max_memory_mib;
 pub use crate::decomposition::Stage;
 pub use crate::io::write::{remove_unfinished_outputs_and_exit, LOCK_FILE};
 use crate::memory::check_tile_request;

@@ -95,7 +95,7 @@ impl Default for ReadOptions {
         Self {
             part: None,
             sample_rule: SampleRule::default(),
-            max_bytes: Some(crate::config::default_max_memory_mib() << 20),
+            max_bytes: Some(super::default_max_memory_mib() << 20),
             bytes_per_pixel: 0,
         }
     }
