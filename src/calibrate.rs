@@ -3,18 +3,28 @@
 //! A layer is printed or shown as a wedge of drive values; each patch is
 //! measured (luminance in cd/m^2 on a backlight of known luminance, or
 //! optical density). [`fit`] turns the readings into a monotone response
-//! `drive -> transmittance`:
+//! `drive -> transmittance` (docs/calibration.md gives the method and its
+//! measured accuracy):
 //!
 //! 1. readings -> transmittance: `t = (L - flare) / B`, or `t = 10^-D`
 //!    (flare, stray light that adds to every reading, is subtracted when
 //!    given);
-//! 2. repeated drives are averaged, smoothed by local quadratic regression,
-//!    and made monotone
+//! 2. everything after this happens in log transmittance (density), the
+//!    domain in which photometer and densitometer noise is uniform and in
+//!    which a high-contrast panel's dark end is not squeezed into a few
+//!    thousandths of the range;
+//! 3. repeated drives are averaged and the readings made monotone
 //!    (non-decreasing transmittance with drive) by weighted isotonic
-//!    regression (pool-adjacent-violators) in log transmittance, the domain
-//!    in which measurement noise is roughly uniform;
-//! 3. the monotone points are interpolated by a monotone cubic (Fritsch and
-//!    Carlson 1980) in log transmittance and sampled into the LUT.
+//!    regression (pool-adjacent-violators), the least-squares monotone fit;
+//! 4. the monotone points are interpolated by a monotone cubic (Fritsch and
+//!    Carlson 1980) and sampled into the LUT.
+//!
+//! There is no smoothing: the response passes through every monotone
+//! reading, so its error at a measured drive is the measurement noise
+//! itself and no smoother's bias bends the toe of a steep curve. A stated
+//! noise level (`# noise_percent` or `# noise_density` in the CSV) gives the
+//! contrast's uncertainty and flags readings that the monotone fit moves by
+//! more than three standard deviations.
 //!
 //! The fit error is reported in density units (log10 transmittance). The
 //! LUT is written as `.spi1d`, `.cube` or `.clf` (format from the file
@@ -49,6 +59,13 @@ pub struct Measurements {
     pub backlight_cd_m2: Option<f64>,
     /// Stray light added to every luminance reading (cd/m^2).
     pub flare_cd_m2: f64,
+    /// Standard deviation of one reading in natural-log transmittance
+    /// (`# noise_percent = P` gives `P / 100`, `# noise_density = D` gives
+    /// `D ln 10`); `None` when the file does not state it.
+    pub noise_ln: Option<f64>,
+    /// The drive value of the clearest patch in the file's units (drive
+    /// values above are divided by it).
+    pub drive_max: f64,
 }
 
 fn bad(path: &Path, reason: impl Into<String>) -> Error {
@@ -70,6 +87,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Measurements> {
     let mut backlight = None;
     let mut flare = 0.0;
     let mut drive_max = None;
+    let mut noise_ln = None;
     let mut header: Option<Vec<String>> = None;
     let mut rows = Vec::new();
     for (ln, line) in text.lines().enumerate() {
@@ -88,6 +106,8 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Measurements> {
                     "backlight_cd_m2" => backlight = Some(need(val)?),
                     "flare_cd_m2" => flare = need(val)?,
                     "drive_max" => drive_max = Some(need(val)?),
+                    "noise_percent" => noise_ln = Some(need(val)? / 100.0),
+                    "noise_density" => noise_ln = Some(need(val)? * std::f64::consts::LN_10),
                     _ => {}
                 }
             }
@@ -177,12 +197,19 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Measurements> {
             "luminance readings need the backlight: add '# backlight_cd_m2 = <value>'",
         ));
     }
+    if let Some(s) = noise_ln {
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(bad(path, "noise_percent / noise_density must be >= 0"));
+        }
+    }
     Ok(Measurements {
         quantity,
         drive,
         readings,
         backlight_cd_m2: backlight,
         flare_cd_m2: flare,
+        noise_ln,
+        drive_max: dmax,
     })
 }
 
@@ -201,6 +228,21 @@ pub struct Response {
     pub corrected_points: usize,
     /// Readings at or below the flare level, dropped.
     pub dropped_points: usize,
+    /// The stated noise of one reading, density units (`None`: not stated).
+    pub noise_density: Option<f64>,
+    /// Readings the monotone fit moved by more than three times the stated
+    /// noise (0 when no noise is stated): patches worth measuring again.
+    pub beyond_noise_points: usize,
+    /// Relative standard uncertainty of the contrast `t_max / t_min` from
+    /// the stated noise of the readings at the two ends (`None`: no noise
+    /// stated).
+    pub contrast_uncertainty_rel: Option<f64>,
+    /// The largest transmittance ratio between neighbouring measured
+    /// drives, and those drives: the response between them is interpolated,
+    /// so a large ratio (near black on a high-contrast panel) says where
+    /// more patches would pin it down.
+    pub largest_step_ratio: f64,
+    pub largest_step_drives: (f64, f64),
 }
 
 /// Weighted pool-adjacent-violators: the non-decreasing sequence closest
@@ -226,66 +268,6 @@ pub fn isotonic(y: &[f64], w: &[f64]) -> Vec<f64> {
         .iter()
         .flat_map(|&(m, _, c)| std::iter::repeat_n(m, c))
         .collect()
-}
-
-/// Local quadratic regression of `y` on `x` (sorted), evaluated at every
-/// `x`: tricube weights over the `k` nearest points, `k = max(7, n / 3)`
-/// (quadratic, so that the steep toe of a high-contrast curve is not
-/// flattened).
-pub fn local_quadratic(x: &[f64], y: &[f64], w: &[f64]) -> Vec<f64> {
-    use nalgebra::{Matrix3, Vector3};
-    let n = x.len();
-    let k = (n / 3).max(7);
-    if n < k {
-        return y.to_vec();
-    }
-    (0..n)
-        .map(|i| {
-            let mut dist: Vec<f64> = x.iter().map(|v| (v - x[i]).abs()).collect();
-            dist.sort_by(f64::total_cmp);
-            let h = dist[k - 1].max(1e-9) * 1.0001;
-            let mut a = Matrix3::<f64>::zeros();
-            let mut r = Vector3::<f64>::zeros();
-            for j in 0..n {
-                let u = (x[j] - x[i]).abs() / h;
-                if u >= 1.0 {
-                    continue;
-                }
-                let wt = w[j] * (1.0 - u * u * u).powi(3);
-                let dx = (x[j] - x[i]) / h;
-                let basis = Vector3::new(1.0, dx, dx * dx);
-                a += wt * basis * basis.transpose();
-                r += wt * y[j] * basis;
-            }
-            match a.lu().solve(&r) {
-                Some(c) if c[0].is_finite() => c[0],
-                _ => y[i],
-            }
-        })
-        .collect()
-}
-
-/// Leave-one-out test: does local quadratic smoothing predict each reading
-/// from the others better than monotone interpolation of its neighbours?
-/// Smooth curves with noisy readings say yes; a steep, finely sampled curve
-/// that a quadratic window cannot follow says no.
-fn smoothing_helps(x: &[f64], y: &[f64], w: &[f64]) -> bool {
-    let n = x.len();
-    if n < 8 {
-        return false;
-    }
-    let (mut e_smooth, mut e_interp) = (0.0, 0.0);
-    for i in 1..n - 1 {
-        let mut wi = w.to_vec();
-        wi[i] = 0.0;
-        let s = local_quadratic(x, y, &wi)[i];
-        let (xo, yo): (Vec<f64>, Vec<f64>) =
-            (0..n).filter(|&j| j != i).map(|j| (x[j], y[j])).unzip();
-        let p = pchip(&xo, &yo, x[i]);
-        e_smooth += (s - y[i]).powi(2);
-        e_interp += (p - y[i]).powi(2);
-    }
-    e_smooth < e_interp
 }
 
 /// Monotone cubic Hermite interpolation (Fritsch-Carlson) through
@@ -405,18 +387,35 @@ pub fn fit(m: &Measurements) -> Result<Response> {
         .zip(isotonic(&ys, &ws))
         .filter(|(a, b)| (*a - *b).abs() > 1e-12)
         .count();
-    // Noise: local quadratic regression (tricube weights over the nearest
-    // third of the readings, at least 7), then the isotonic fit, and
-    // transmittance capped at 1 (readings above clear are noise).
-    let smooth = if smoothing_helps(&xs, &ys, &ws) {
-        local_quadratic(&xs, &ys, &ws)
-    } else {
-        ys.clone()
+    // The least-squares monotone fit of the readings themselves, with
+    // transmittance capped at 1 (readings above clear are noise). No
+    // smoothing: a smoother trades noise for bias, and its bias is largest
+    // at the toe of a high-contrast curve, where the dark end lives.
+    let mono: Vec<f64> = isotonic(&ys, &ws).into_iter().map(|v| v.min(0.0)).collect();
+    // Readings moved by more than 3 sigma of their (averaged) noise.
+    let beyond_noise = match m.noise_ln {
+        Some(s) if s > 0.0 => ys
+            .iter()
+            .zip(&mono)
+            .zip(&ws)
+            .filter(|((y, f), w)| (*y - *f).abs() > 3.0 * s / w.sqrt())
+            .count(),
+        _ => 0,
     };
-    let mono: Vec<f64> = isotonic(&smooth, &ws)
-        .into_iter()
-        .map(|v| v.min(0.0))
-        .collect();
+    let (mut step, mut step_at) = (1.0, (xs[0], xs[0]));
+    for i in 1..xs.len() {
+        let r = (mono[i] - mono[i - 1]).exp();
+        if r > step {
+            (step, step_at) = (r, (xs[i - 1], xs[i]));
+        }
+    }
+    // The contrast is the ratio of the fitted ends, which pass through the
+    // averaged end readings (unless pooled with their neighbours, which
+    // only lowers the uncertainty).
+    let contrast_uncertainty = m.noise_ln.map(|s| {
+        let (w0, w1) = (ws[0], ws[ws.len() - 1]);
+        s * (1.0 / w0 + 1.0 / w1).sqrt()
+    });
     // Each pooled (flat) run becomes one knot at its mean drive (at the
     // end drive for the first and last runs), so that the response is
     // strictly increasing inside and every drive value stays distinct.
@@ -448,6 +447,11 @@ pub fn fit(m: &Measurements) -> Result<Response> {
         max_error_density: 0.0,
         corrected_points: corrected,
         dropped_points: dropped,
+        noise_density: m.noise_ln.map(|s| s / std::f64::consts::LN_10),
+        beyond_noise_points: beyond_noise,
+        contrast_uncertainty_rel: contrast_uncertainty,
+        largest_step_ratio: step,
+        largest_step_drives: step_at,
     };
     resp.t_min = resp.transmittance(0.0);
     resp.t_max = resp.transmittance(1.0);
@@ -568,6 +572,8 @@ pub struct CalibrationReport {
     pub measurements: std::path::PathBuf,
     pub lut: std::path::PathBuf,
     pub lut_size: usize,
+    /// Drive value of the clearest patch in the measurement file's units.
+    pub drive_max: f64,
     pub response: Response,
     pub contrast: f64,
 }
@@ -625,6 +631,7 @@ pub fn run(
         measurements: csv.to_path_buf(),
         lut: lut.to_path_buf(),
         lut_size: size,
+        drive_max: m.drive_max,
         contrast: response.t_max / response.t_min,
         response,
     })

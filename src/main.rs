@@ -79,10 +79,30 @@ fn main() -> ExitCode {
                     if f.dropped_points > 0 {
                         println!("  dropped    {} readings at or below the flare level", f.dropped_points);
                     }
+                    if f.beyond_noise_points > 0 {
+                        println!(
+                            "  check      {} readings depart from a monotone response by more than 3x the stated noise: measure those patches again",
+                            f.beyond_noise_points
+                        );
+                    }
                     println!(
-                        "  range      t_min {:.6} (black level), t_max {:.6}, contrast {:.2}:1",
-                        f.t_min, f.t_max, r.contrast
+                        "  range      t_min {:.6} (black level), t_max {:.6}, contrast {:.2}:1{}",
+                        f.t_min,
+                        f.t_max,
+                        r.contrast,
+                        f.contrast_uncertainty_rel
+                            .map(|u| format!(" +- {:.2} % (1 sigma, stated noise {:.4} density)", 100.0 * u, f.noise_density.unwrap_or(0.0)))
+                            .unwrap_or_default()
                     );
+                    if f.largest_step_ratio > 2.0 {
+                        let (a, b) = f.largest_step_drives;
+                        println!(
+                            "  note       transmittance rises {:.2}x from drive {} to {}: the response between them is interpolated; measure patches in between to pin it down",
+                            f.largest_step_ratio,
+                            (a * r.drive_max * 1e4).round() / 1e4,
+                            (b * r.drive_max * 1e4).round() / 1e4
+                        );
+                    }
                     println!("  wrote      {} ({} entries)\n\ndisplay-file snippet:\n{}", r.lut.display(), r.lut_size, r.display_snippet());
                 }
             })

@@ -130,6 +130,200 @@ fn calibrate_recovers_a_known_curve_through_noise_and_flare() {
     );
 }
 
+/// Transmittance of a fitted LUT at drive `d` (OpenColorIO reading it).
+fn lut_at(r: &ResponseLut, d: f64) -> f64 {
+    let mut px = [d as f32; 3];
+    r.to_transmittance(&mut px).unwrap();
+    px[0] as f64
+}
+
+/// The contrast `calibrate` printed ("contrast 1003.84:1").
+fn printed_contrast(stdout: &str) -> f64 {
+    let at = stdout.find("contrast ").expect("a contrast line") + "contrast ".len();
+    let rest = &stdout[at..];
+    rest[..rest.find(":1").expect(":1")].parse().unwrap()
+}
+
+/// A gamma-2.2 LCD with black leakage `1 / contrast` (the generating curve
+/// of `calibration/samples/lcd-wedge.csv` at contrast 1000).
+fn gamma_panel(d: f64, contrast: f64) -> f64 {
+    1.0 / contrast + (1.0 - 1.0 / contrast) * d.powf(2.2)
+}
+
+/// Standard normal deviates (Box-Muller), seeded.
+fn gaussian(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let (u, v): (f64, f64) = (rng.gen_range(1e-12..1.0), rng.gen());
+    (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+}
+
+/// Runs `calibrate` on `csv` and returns the LUT and the printed contrast.
+fn calibrate_text(d: &Path, csv: &str) -> (ResponseLut, f64, String) {
+    let m = d.join("wedge.csv");
+    std::fs::write(&m, csv).unwrap();
+    let lut = d.join("fit.spi1d");
+    let o = calibrate(&m, &lut);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    (
+        ResponseLut::open(&lut).unwrap(),
+        printed_contrast(&stdout),
+        stdout,
+    )
+}
+
+/// Largest |t_fit / t_true - 1| over `codes` (of 255).
+fn worst_relative(r: &ResponseLut, codes: &[f64], truth: impl Fn(f64) -> f64) -> (f64, f64) {
+    codes
+        .iter()
+        .map(|&c| ((lut_at(r, c / 255.0) / truth(c / 255.0) - 1.0).abs(), c))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+#[test]
+fn calibrate_keeps_the_dark_end_of_the_shipped_lcd_wedge() {
+    // The shipped wedge is synthetic: gamma 2.2, 1000:1, 0.4 % noise, 18
+    // patches every 15 codes. At every measured code the fit is within
+    // 1.5 % of the generating curve (the noise is 0.4 %), and the contrast
+    // within 3 sigma of the two end readings' noise (3 x 0.4 % x sqrt 2).
+    let wedge = common::root().join("calibration/samples/lcd-wedge.csv");
+    let text = std::fs::read_to_string(&wedge).unwrap();
+    let codes: Vec<f64> = text
+        .lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(codes.len(), 18);
+    let d = tempfile::tempdir().unwrap();
+    let (r, contrast, stdout) = calibrate_text(d.path(), &text);
+    for &c in &codes {
+        let e = lut_at(&r, c / 255.0) / gamma_panel(c / 255.0, 1000.0) - 1.0;
+        eprintln!("code {c:3}: {:+.2} %", 100.0 * e);
+    }
+    let (worst, at) = worst_relative(&r, &codes, |d| gamma_panel(d, 1000.0));
+    eprintln!(
+        "lcd wedge: worst {:.2} % at code {at}, contrast {contrast}:1",
+        100.0 * worst
+    );
+    assert!(worst < 0.015, "{:.2} % at code {at}", 100.0 * worst);
+    assert!(
+        (contrast / 1000.0 - 1.0).abs() < 0.017,
+        "contrast {contrast}:1"
+    );
+    // The file states its noise, so the contrast carries its uncertainty;
+    // the largest step between patches (15 -> 30: 3.38x on the generating
+    // curve, against 2.96x for 0 -> 15) is named as interpolated.
+    assert!(stdout.contains("1 sigma"), "{stdout}");
+    assert!(stdout.contains("from drive 15 to 30"), "{stdout}");
+}
+
+/// Codes denser near black, as a wedge for a high-contrast panel is laid
+/// out: `round(255 u^2)` for 40 evenly spaced `u`.
+fn dark_dense_codes() -> Vec<f64> {
+    let mut c: Vec<f64> = (0..40)
+        .map(|i| (255.0 * (i as f64 / 39.0).powi(2)).round())
+        .collect();
+    c.dedup();
+    c
+}
+
+/// `n` codes evenly spaced over 0..=255 (the shipped wedge's layout for
+/// `n = 18`).
+fn even_codes(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| (i as f64 * 255.0 / (n - 1) as f64).round())
+        .collect()
+}
+
+/// Where a generated wedge is checked: at its own codes (a wedge too
+/// coarse to resolve the curve between patches) or at every code.
+fn check_codes(wedge: &[f64], every_code: bool) -> Vec<f64> {
+    if every_code {
+        (0..=255).map(f64::from).collect()
+    } else {
+        wedge.to_vec()
+    }
+}
+
+#[test]
+fn calibrate_follows_a_10000_to_1_panel() {
+    use rand::SeedableRng;
+    let (backlight, flare, noise) = (1000.0, 0.02, 0.004);
+    for (seed, codes, every_code) in [
+        (18, even_codes(18), false),
+        (10_000, dark_dense_codes(), true),
+    ] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut csv = format!(
+            "# backlight_cd_m2 = {backlight}\n# flare_cd_m2 = {flare}\n# noise_percent = 0.4\n# drive_max = 255\ndrive,luminance_cd_m2\n"
+        );
+        for &c in &codes {
+            let l = backlight * gamma_panel(c / 255.0, 1e4) * (1.0 + noise * gaussian(&mut rng));
+            csv.push_str(&format!("{c},{:.6}\n", l + flare));
+        }
+        let d = tempfile::tempdir().unwrap();
+        let (r, contrast, _) = calibrate_text(d.path(), &csv);
+        let at = check_codes(&codes, every_code);
+        let (worst, at) = worst_relative(&r, &at, |d| gamma_panel(d, 1e4));
+        eprintln!(
+            "10000:1 panel, {} patches: worst {:.2} % at code {at}, contrast {contrast}:1",
+            codes.len(),
+            100.0 * worst
+        );
+        assert!(
+            worst < 0.015,
+            "{} patches: {:.2} % at code {at}",
+            codes.len(),
+            100.0 * worst
+        );
+        // 3 sigma of the end readings' noise: 3 x 0.4 % x sqrt 2 = 1.7 %.
+        assert!(
+            (contrast / 1e4 - 1.0).abs() < 0.017,
+            "contrast {contrast}:1"
+        );
+    }
+}
+
+#[test]
+fn calibrate_follows_a_printers_s_curve() {
+    use rand::SeedableRng;
+    // A logistic in density: paper base 0.05 D, 1.6 D of ink at full
+    // coverage (38:1), the steepest rise at code 128.
+    let density = |d: f64| 0.05 + 1.6 / (1.0 + ((d - 0.5) / 0.1).exp());
+    let truth = |d: f64| 10f64.powf(-density(d));
+    let sigma_d = 0.0017; // 0.4 % in transmittance
+    let want = truth(1.0) / truth(0.0);
+    for (seed, codes, every_code) in [(18, even_codes(18), false), (35, even_codes(33), true)] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut csv = String::from("# noise_density = 0.0017\n# drive_max = 255\ndrive,density\n");
+        for &c in &codes {
+            csv.push_str(&format!(
+                "{c},{:.5}\n",
+                density(c / 255.0) + sigma_d * gaussian(&mut rng)
+            ));
+        }
+        let d = tempfile::tempdir().unwrap();
+        let (r, contrast, _) = calibrate_text(d.path(), &csv);
+        let at = check_codes(&codes, every_code);
+        let (worst, at) = worst_relative(&r, &at, truth);
+        eprintln!(
+            "S-curve, {} patches: worst {:.2} % at code {at}, contrast {contrast}:1 (true {want:.2}:1)",
+            codes.len(),
+            100.0 * worst
+        );
+        assert!(
+            worst < 0.015,
+            "{} patches: {:.2} % at code {at}",
+            codes.len(),
+            100.0 * worst
+        );
+        assert!(
+            (contrast / want - 1.0).abs() < 0.017,
+            "contrast {contrast}:1 vs {want}:1"
+        );
+    }
+}
+
 #[test]
 fn calibrate_makes_non_monotone_readings_monotone_and_says_so() {
     let d = tempfile::tempdir().unwrap();
