@@ -19,19 +19,39 @@ use crate::projector::{NormalOperator, Projector};
 use crate::solver::{self, Mode, SolverParams};
 use serde::{Deserialize, Serialize};
 
-/// Samples in the measurement window along the grating (frequencies are
-/// `k / WINDOW_PX` cycles per pixel).
-pub const WINDOW_PX: usize = 128;
+/// Default samples in the measurement window along the grating
+/// (frequencies are `k / window_px` cycles per pixel, `k` whole cycles in
+/// the window): 512, so that the lowest frequency is 1/256 cycle per pixel
+/// and the log-spaced grid has distinct whole-cycle frequencies.
+pub const WINDOW_PX: usize = 512;
+/// Log-spaced frequency targets of the default grid (some coincide at the
+/// low end once rounded to whole cycles per window: 46 distinct remain).
+pub const LOG_TARGETS: usize = 56;
+
+/// Whole-cycle frequency indices `k` (cycles per `window_px` pixels)
+/// log-spaced from 2 (1/128 of Nyquist at the default window) to Nyquist
+/// `window_px / 2`: `targets` geometric steps, rounded, duplicates dropped.
+pub fn log_frequency_indices(window_px: usize, targets: usize) -> Vec<usize> {
+    let (lo, hi) = (2.0f64, (window_px / 2) as f64);
+    let mut k: Vec<usize> = (0..targets.max(2))
+        .map(|i| (lo * (hi / lo).powf(i as f64 / (targets.max(2) - 1) as f64)).round() as usize)
+        .collect();
+    k.dedup();
+    k
+}
 /// Rows across the grating (the target is constant along them).
 pub const ACROSS_PX: usize = 6;
 
-/// Grating orientation.
+/// Grating orientation, named after the axis the luminance varies along
+/// (the report's H and V).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Orientation {
-    /// Luminance varies along x (vertical bars).
+    /// H: luminance varies along x (vertical bars); the horizontal view
+    /// angles shift the rear layers across the bars.
     Horizontal,
-    /// Luminance varies along y.
+    /// V: luminance varies along y (horizontal bars); the vertical view
+    /// angles shift them.
     Vertical,
 }
 
@@ -43,8 +63,11 @@ pub struct MtfConfig {
     pub modes: Vec<Mode>,
     /// Fractions of the largest modulation, each in (0, 1].
     pub modulations: Vec<f64>,
-    /// Grating frequency indices `k` (cycles per `WINDOW_PX` pixels).
+    /// Grating frequency indices `k` (cycles per `window_px` pixels).
     pub frequency_indices: Vec<usize>,
+    /// Measurement window along the grating, pixels (even).
+    pub window_px: usize,
+    /// Viewing distance for cycles/degree, mm.
     pub viewing_distance_mm: f64,
     /// Gap values (mm) for a sweep; empty = the display's own gap only.
     pub sweep_gap_mm: Vec<f64>,
@@ -58,7 +81,8 @@ impl Default for MtfConfig {
             overrides: DisplayOverrides::default(),
             modes: vec![Mode::Tomographic],
             modulations: vec![1.0],
-            frequency_indices: vec![1, 2, 3, 4, 6, 8, 12, 16, 20, 24, 32, 40, 48, 56, 64],
+            frequency_indices: log_frequency_indices(WINDOW_PX, LOG_TARGETS),
+            window_px: WINDOW_PX,
             viewing_distance_mm: 500.0,
             sweep_gap_mm: Vec::new(),
             // Responses of the layers, not only objectives: a tight
@@ -87,11 +111,18 @@ impl MtfConfig {
         if self.modulations.is_empty() {
             return Err(Error::param("at least one modulation is needed"));
         }
+        if self.window_px < 8 || self.window_px % 2 != 0 {
+            return Err(Error::param(format!(
+                "MTF window must be an even number of pixels >= 8, got {}",
+                self.window_px
+            )));
+        }
         for &k in &self.frequency_indices {
-            if k == 0 || k > WINDOW_PX / 2 {
+            if k == 0 || k > self.window_px / 2 {
                 return Err(Error::param(format!(
-                    "frequency index must be in 1..={} (cycles per {WINDOW_PX} px), got {k}",
-                    WINDOW_PX / 2
+                    "frequency index must be in 1..={} (cycles per {} px), got {k}",
+                    self.window_px / 2,
+                    self.window_px
                 )));
             }
         }
@@ -135,6 +166,10 @@ pub struct MtfPoint {
     pub cycles_per_degree: f64,
     /// Target Michelson contrast.
     pub target_contrast: f64,
+    /// Michelson contrast shown, cone mean (`mtf_mean * target_contrast`):
+    /// comparable between displays of different ranges, which the
+    /// normalised MTF is not.
+    pub contrast_mean: f64,
     pub mtf_mean: f64,
     pub mtf_worst: f64,
     /// Grid index `(ix, iy)` of the worst view.
@@ -223,7 +258,8 @@ pub fn measure_curve(
 ) -> Result<MtfCurve> {
     let geometry0 = Geometry::new(d, 1, 1);
     let margin = geometry0.max_shift_px().ceil() as usize + 8;
-    let len = WINDOW_PX + 2 * margin;
+    let window = cfg.window_px;
+    let len = window + 2 * margin;
     let (w, h) = match orientation {
         Orientation::Horizontal => (len, ACROSS_PX),
         Orientation::Vertical => (ACROSS_PX, len),
@@ -235,7 +271,7 @@ pub fn measure_curve(
     let n = d.views_per_axis;
     let mut points = Vec::new();
     for &k in &cfg.frequency_indices {
-        let f = k as f64 / WINDOW_PX as f64;
+        let f = k as f64 / window as f64;
         let target: Vec<f64> = (0..w * h)
             .map(|p| {
                 let along = match orientation {
@@ -254,7 +290,7 @@ pub fn measure_curve(
         for v in 0..n * n {
             let (vx, vy) = (v % n, v / n);
             let a = proj.forward_view(&refs, vx, vy);
-            let line: Vec<f64> = (0..WINDOW_PX)
+            let line: Vec<f64> = (0..window)
                 .map(|i| {
                     let p = match orientation {
                         Orientation::Horizontal => (h / 2) * w + margin + i,
@@ -275,8 +311,9 @@ pub fn measure_curve(
             frequency_index: k,
             cycles_per_px: f,
             cycles_per_mm: cpm,
-            cycles_per_degree: cpm * cfg.viewing_distance_mm * std::f64::consts::PI / 180.0,
+            cycles_per_degree: cycles_per_degree(cpm, cfg.viewing_distance_mm),
             target_contrast: m,
+            contrast_mean: m * sum / (n * n) as f64,
             mtf_mean: sum / (n * n) as f64,
             mtf_worst: worst,
             worst_view,
@@ -285,7 +322,7 @@ pub fn measure_curve(
     let mtf50 = Mtf50::of(&points);
     let grille = points
         .iter()
-        .find(|p| 2 * p.frequency_index == WINDOW_PX)
+        .find(|p| 2 * p.frequency_index == window)
         .map(|p| p.mtf_mean * p.target_contrast);
     let gap = d.layers.get(1).map(|l| l.depth_mm).unwrap_or(0.0);
     Ok(MtfCurve {
@@ -354,37 +391,59 @@ pub fn measure(
     Ok((display, curves))
 }
 
-/// Write `curves` as an SVG and a PNG plot. Both go through temporary
-/// names and are renamed when complete.
+/// Write `curves` as an SVG and a PNG plot: the normalised MTF and the
+/// absolute contrast side by side, on a log frequency axis in cycles/mm
+/// with cycles/degree at `viewing_distance_mm` along the top. Both files go
+/// through temporary names and are renamed when complete.
 fn mtf_plots(
     svg: &std::path::Path,
     png: &std::path::Path,
     curves: &[MtfCurve],
     title: &str,
+    viewing_distance_mm: f64,
 ) -> Result<()> {
-    use crate::plot::{line_plots, Frame, Series};
-    let series: Vec<Series> = curves
-        .iter()
-        .map(|c| Series {
-            label: c.label.clone(),
-            points: c
-                .points
-                .iter()
-                .map(|p| (p.cycles_per_mm, p.mtf_mean))
-                .collect(),
-        })
-        .collect();
-    line_plots(
+    use crate::plot::{panel_plots, Panel, Series, SharedX};
+    let series = |y: &dyn Fn(&MtfPoint) -> f64| -> Vec<Series> {
+        curves
+            .iter()
+            .map(|c| Series {
+                label: c.label.clone(),
+                points: c.points.iter().map(|p| (p.cycles_per_mm, y(p))).collect(),
+            })
+            .collect()
+    };
+    let cpd = format!("cycles/degree at {viewing_distance_mm} mm");
+    panel_plots(
         svg,
         png,
-        &series,
-        &Frame {
-            title,
-            x_desc: "spatial frequency (cycles/mm)",
-            y_desc: "MTF (achieved / target contrast), cone mean",
-            y_range: Some((0.0, 1.1)),
+        title,
+        &SharedX {
+            desc: "spatial frequency (cycles/mm), log scale",
+            log: true,
+            secondary: Some((&cpd, cycles_per_degree(1.0, viewing_distance_mm))),
         },
+        &[
+            Panel {
+                title: "normalised: MTF = shown / target contrast",
+                y_desc: "MTF, cone mean",
+                y_range: Some((0.0, 1.1)),
+                series: series(&|p| p.mtf_mean),
+            },
+            Panel {
+                title: "absolute: Michelson contrast shown",
+                y_desc: "absolute contrast (Michelson), cone mean",
+                y_range: Some((0.0, 1.0)),
+                series: series(&|p| p.contrast_mean),
+            },
+        ],
     )
+}
+
+/// Cycles per degree of visual angle of `cycles_per_mm` on the display
+/// seen from `viewing_distance_mm`: near the line of sight one degree
+/// spans `D pi / 180` mm.
+pub fn cycles_per_degree(cycles_per_mm: f64, viewing_distance_mm: f64) -> f64 {
+    cycles_per_mm * viewing_distance_mm * std::f64::consts::PI / 180.0
 }
 
 #[cfg(test)]
@@ -398,6 +457,7 @@ mod tests {
             cycles_per_mm,
             cycles_per_degree: 0.0,
             target_contrast: 1.0,
+            contrast_mean: mtf_mean,
             mtf_mean,
             mtf_worst: mtf_mean,
             worst_view: (0, 0),
@@ -530,11 +590,11 @@ pub fn run(
     };
     let mut outputs = Vec::new();
     // CSV.
-    let mut csv = String::from("curve,mode,layers,gap_mm,modulation,orientation,cycles_per_px,cycles_per_mm,cycles_per_degree,target_contrast,mtf_mean,mtf_worst,worst_view_x,worst_view_y\n");
+    let mut csv = String::from("curve,mode,layers,gap_mm,modulation,orientation,cycles_per_px,cycles_per_mm,cycles_per_degree,target_contrast,contrast_mean,mtf_mean,mtf_worst,worst_view_x,worst_view_y\n");
     for c in &curves {
         for p in &c.points {
             csv.push_str(&format!(
-                "\"{}\",{:?},{},{},{},{:?},{},{},{},{},{},{},{},{}\n",
+                "\"{}\",{:?},{},{},{},{:?},{},{},{},{},{},{},{},{},{}\n",
                 c.label,
                 c.mode,
                 c.layers,
@@ -545,6 +605,7 @@ pub fn run(
                 p.cycles_per_mm,
                 p.cycles_per_degree,
                 p.target_contrast,
+                p.contrast_mean,
                 p.mtf_mean,
                 p.mtf_worst,
                 p.worst_view.0,
@@ -565,7 +626,7 @@ pub fn run(
     outputs.push("mtf.csv".to_string());
     // Plots: horizontal gratings, every curve.
     let title = format!(
-        "MTF over the {n}x{n} cone, {} ({:.0}:1)",
+        "MTF over the {n}x{n} cone, {} ({:.0}:1), H gratings (luminance varies along x)",
         display.name,
         display.dynamic_range(),
         n = display.views_per_axis
@@ -580,6 +641,7 @@ pub fn run(
         &dir.join("mtf.png"),
         &horizontal,
         &title,
+        cfg.viewing_distance_mm,
     )?;
     outputs.push("mtf.svg".into());
     outputs.push("mtf.png".into());
@@ -626,14 +688,16 @@ pub fn run(
         ));
     }
     let html = format!(
-        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>\n<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #aaa;padding:4px 8px}}img{{max-width:100%}}</style></head><body>\n<h1>{title}</h1>\n<p>Display <b>{}</b>: {} layers, pitch {} mm, {}x{} views over {} degrees. Gratings: cosine, {WINDOW_PX}-pixel window, largest modulation {:.4}; frequencies in cycles/mm (cycles/degree at {} mm in <code>mtf.csv</code>).</p>\n<img alt=\"MTF plot\" src=\"data:image/png;base64,{}\">\n<h2>Summary</h2>\n<table><tr><th>curve</th><th>MTF50 (cycles/mm)</th><th>worst-view MTF (min)</th><th>finest grille contrast</th></tr>\n{rows}</table>\n<h2>Contrast-resolution chart</h2><p>Frequency rises left to right (0 to Nyquist), modulation bottom to top. Target, centre view, and |log10 error| (black 0, white 0.25).</p>\n<img alt=\"chart target\" src=\"data:image/png;base64,{}\"> <img alt=\"chart centre view\" src=\"data:image/png;base64,{}\"> <img alt=\"chart error\" src=\"data:image/png;base64,{}\">\n</body></html>\n",
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>\n<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #aaa;padding:4px 8px}}img{{max-width:100%}}</style></head><body>\n<h1>{title}</h1>\n<p>Display <b>{}</b>: {} layers, pitch {} mm, {}x{} views over {} degrees. Gratings: cosine, {}-pixel window, largest modulation {:.4}; {} frequencies log-spaced up to Nyquist, in cycles/mm, and in cycles/degree at a viewing distance of {} mm (<code>--viewing-distance</code>; top axis of the plot, and <code>mtf.csv</code>).</p>\n<p><b>H</b> (horizontal): the grating's luminance varies along x (vertical bars), and the horizontal view angles shift the rear layers across it. <b>V</b> (vertical): it varies along y (horizontal bars), shifted by the vertical view angles. The plot shows the H curves; the table has both.</p>\n<p>Left: the normalised MTF, the contrast shown over the contrast asked for, where the target is the largest modulation <i>of that display</i>; a display with more layers asks for more, so its normalised MTF can look lower while it shows more. Right: the absolute (Michelson) contrast shown, which compares displays directly. Dips are the view-averaged parallax of the rear layers (docs/mtf.md).</p>\n<img alt=\"MTF plot\" src=\"data:image/png;base64,{}\">\n<h2>Summary</h2>\n<table><tr><th>curve</th><th>MTF50 (cycles/mm)</th><th>worst-view MTF (min)</th><th>finest grille contrast</th></tr>\n{rows}</table>\n<h2>Contrast-resolution chart</h2><p>Frequency rises left to right (0 to Nyquist), modulation bottom to top. Target, centre view, and |log10 error| (black 0, white 0.25).</p>\n<img alt=\"chart target\" src=\"data:image/png;base64,{}\"> <img alt=\"chart centre view\" src=\"data:image/png;base64,{}\"> <img alt=\"chart error\" src=\"data:image/png;base64,{}\">\n</body></html>\n",
         display.name,
         display.num_layers(),
         display.pitch_mm,
         display.views_per_axis,
         display.views_per_axis,
         display.fov_deg,
+        cfg.window_px,
         max_modulation(&display),
+        cfg.frequency_indices.len(),
         cfg.viewing_distance_mm,
         embed("mtf.png")?,
         embed("chart-target.png")?,
@@ -651,7 +715,7 @@ pub fn run(
         tool_version: crate::VERSION.into(),
         config: cfg.clone(),
         display: display.to_file(),
-        window_px: WINDOW_PX,
+        window_px: cfg.window_px,
         max_modulation: max_modulation(&display),
         curves,
         outputs,

@@ -10,9 +10,11 @@ fn display(preset: &str, ov: DisplayOverrides) -> l3d_hdr::display::Display {
     DisplayFile::preset(preset).unwrap().resolve(&ov).unwrap()
 }
 
+/// A short grid on a 128-pixel window, ending at Nyquist.
 fn cfg() -> MtfConfig {
     MtfConfig {
         frequency_indices: vec![1, 4, 16, 32, 64],
+        window_px: 128,
         ..Default::default()
     }
 }
@@ -108,13 +110,31 @@ fn report_files_are_valid() {
     let doc = roxmltree::Document::parse(&svg).expect("mtf.svg parses as XML");
     assert_eq!(doc.root_element().tag_name().name(), "svg");
     assert!(svg.contains("cycles/mm") && svg.contains("paper-hdr-2"));
+    // The absolute contrast beside the normalised MTF, and a second
+    // frequency axis in cycles/degree at the default viewing distance.
+    assert!(
+        svg.contains("absolute: Michelson contrast shown"),
+        "no absolute panel"
+    );
+    assert!(
+        svg.contains("absolute contrast (Michelson)"),
+        "no absolute y axis"
+    );
+    assert!(
+        svg.contains("cycles/degree at 500 mm"),
+        "no cycles/degree axis"
+    );
+    assert!(
+        svg.contains("tomographic 2L gap 3.17 mm m 1.00 H"),
+        "legend"
+    );
     let dec = png::Decoder::new(std::io::BufReader::new(
         std::fs::File::open(out.join("mtf.png")).unwrap(),
     ));
     let mut rd = dec.read_info().unwrap();
     let mut buf = vec![0u8; rd.output_buffer_size().unwrap()];
     let info = rd.next_frame(&mut buf).unwrap();
-    assert_eq!((info.width, info.height), l3d_hdr::plot::PNG_SIZE);
+    assert_eq!((info.width, info.height), l3d_hdr::plot::PANEL_PNG_SIZE);
     assert!(
         buf.iter().any(|&b| b < 100),
         "the plot has dark pixels (axes, text)"
@@ -123,10 +143,24 @@ fn report_files_are_valid() {
         serde_json::from_str(&std::fs::read_to_string(out.join("mtf.json")).unwrap()).unwrap();
     // 2 modes x (1, 2 layers + 2 sweep gaps) x 2 modulations x 2 orientations.
     assert_eq!(json["curves"].as_array().unwrap().len(), 32);
+    let n = json["curves"][0]["points"].as_array().unwrap().len();
+    assert!(n >= 40, "{n} frequencies");
     let csv = std::fs::read_to_string(out.join("mtf.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 32 * 15);
-    assert!(csv.lines().next().unwrap().contains("cycles_per_degree"));
+    assert_eq!(csv.lines().count(), 1 + 32 * n);
+    let header = csv.lines().next().unwrap();
+    assert!(header.contains("cycles_per_degree") && header.contains("contrast_mean"));
+    // The absolute contrast is the MTF times the target contrast.
+    for p in json["curves"][3]["points"].as_array().unwrap() {
+        let (c, m, t) = (
+            p["contrast_mean"].as_f64().unwrap(),
+            p["mtf_mean"].as_f64().unwrap(),
+            p["target_contrast"].as_f64().unwrap(),
+        );
+        assert!((c - m * t).abs() < 1e-12, "{p}");
+    }
     let html = std::fs::read_to_string(out.join("mtf.html")).unwrap();
+    assert!(html.contains("<b>H</b> (horizontal): the grating's luminance varies along x"));
+    assert!(html.contains("<b>V</b> (vertical)"));
     assert_eq!(html.matches("data:image/png;base64,").count(), 4);
     for f in [
         "chart-target.png",
@@ -153,4 +187,76 @@ fn report_files_are_valid() {
         assert!(!r.status.success(), "{args:?}");
         assert!(!o2.exists(), "{args:?}");
     }
+}
+
+#[test]
+fn default_grid_is_log_spaced_up_to_nyquist() {
+    let c = MtfConfig::default();
+    let k = &c.frequency_indices;
+    assert!(k.len() >= 40, "{} frequencies", k.len());
+    assert!(k.windows(2).all(|p| p[0] < p[1]), "{k:?}");
+    // Up to Nyquist (half a cycle per pixel), from below 1/100 of it.
+    assert_eq!(2 * k[k.len() - 1], c.window_px, "{k:?}");
+    assert!(100 * k[0] <= c.window_px / 2, "{k:?}");
+    // Geometric steps where whole cycles per window allow them: the same
+    // ratio, within rounding, from 15 cycles up.
+    for p in k.windows(2).filter(|p| p[0] >= 15) {
+        let r = p[1] as f64 / p[0] as f64;
+        assert!((1.04..1.16).contains(&r), "step {p:?} in {k:?}");
+    }
+}
+
+/// The frequency (cycles/mm) at which the view average of a grating on a
+/// layer at depth `z_mm` first vanishes: the first zero of
+/// `mean_v cos(2 pi f z tan(theta_v') )` over the `n` view angles of one
+/// axis, `theta_v'` refracted into the spacer (docs/mtf.md).
+fn first_view_average_zero(z_mm: f64, n: usize, fov_deg: f64, index: f64) -> f64 {
+    let shift_mm: Vec<f64> = (0..n)
+        .map(|i| {
+            let t = (-fov_deg / 2.0 + fov_deg * i as f64 / (n - 1) as f64).to_radians();
+            z_mm * (t.sin() / index).asin().tan()
+        })
+        .collect();
+    let mean = |f: f64| {
+        shift_mm
+            .iter()
+            .map(|s| (2.0 * std::f64::consts::PI * f * s).cos())
+            .sum::<f64>()
+            / n as f64
+    };
+    let mut f = 0.0;
+    while mean(f) > 0.0 {
+        f += 1e-4;
+    }
+    f
+}
+
+#[test]
+fn paper_hdr_3_dips_where_the_rear_layers_average_out() {
+    let d = display("paper-hdr-3", DisplayOverrides::default());
+    // paper-hdr-3: 3.175 mm acrylic (n 1.49) between layers, 7 views over
+    // 10 degrees. Both rear layers average to zero at the first zero of
+    // the middle layer (the second of the rear one).
+    let notch = first_view_average_zero(3.175, 7, 10.0, 1.49);
+    let rear = first_view_average_zero(6.35, 7, 10.0, 1.49);
+    assert!((notch - 2.0 * rear).abs() < 0.01, "{notch} vs 2 x {rear}");
+    let c = mtf::measure_curve(
+        &d,
+        Mode::Tomographic,
+        1.0,
+        Orientation::Horizontal,
+        &MtfConfig::default(),
+    )
+    .unwrap();
+    let minima: Vec<f64> = c
+        .points
+        .windows(3)
+        .filter(|w| w[1].mtf_mean < w[0].mtf_mean && w[1].mtf_mean < w[2].mtf_mean)
+        .map(|w| w[1].cycles_per_mm)
+        .collect();
+    eprintln!("derived notch {notch:.3} cycles/mm, measured local minima {minima:?}");
+    assert!(
+        minima.iter().any(|f| (f / notch - 1.0).abs() < 0.15),
+        "no local minimum within 15 % of {notch:.3} cycles/mm: {minima:?}"
+    );
 }
