@@ -111,7 +111,7 @@ impl MtfConfig {
         if self.modulations.is_empty() {
             return Err(Error::param("at least one modulation is needed"));
         }
-        if self.window_px < 8 || self.window_px % 2 != 0 {
+        if self.window_px < 8 || !self.window_px.is_multiple_of(2) {
             return Err(Error::param(format!(
                 "MTF window must be an even number of pixels >= 8, got {}",
                 self.window_px
