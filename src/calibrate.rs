@@ -671,6 +671,33 @@ mod tests {
     }
 
     #[test]
+    fn stated_noise_gives_the_contrast_uncertainty_and_flags_outliers() {
+        // 0.01 D noise. The readings at 0.25 and 0.5 are out of order by
+        // 0.1 D: pooled, each moves 0.05 D (5 sigma). Those at 0.75 and 0.8
+        // are out of order by 0.01 D: each moves 0.5 sigma.
+        let text = "# noise_density = 0.01\ndrive,density\n0,1.0\n0,1.0\n0.25,0.75\n0.5,0.85\n0.6,0.45\n0.75,0.26\n0.8,0.27\n1,0.0\n";
+        let m = parse_csv(text, Path::new("m.csv")).unwrap();
+        let r = fit(&m).unwrap();
+        assert_eq!(r.noise_density, Some(0.01));
+        // Two readings at drive 0, one at drive 1: sigma_ln sqrt(1/2 + 1).
+        let want = 0.01 * std::f64::consts::LN_10 * 1.5f64.sqrt();
+        let got = r.contrast_uncertainty_rel.unwrap();
+        assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        assert_eq!(r.beyond_noise_points, 2, "{r:?}");
+        // Without a stated noise neither is reported.
+        let m = parse_csv(
+            &text.replace("# noise_density = 0.01\n", ""),
+            Path::new("m.csv"),
+        )
+        .unwrap();
+        let r = fit(&m).unwrap();
+        assert_eq!(
+            (r.contrast_uncertainty_rel, r.beyond_noise_points),
+            (None, 0)
+        );
+    }
+
+    #[test]
     fn csv_needs_a_backlight_for_luminance() {
         let e = parse_csv("drive,luminance_cd_m2\n0,1\n1,100\n", Path::new("m.csv")).unwrap_err();
         assert!(e.to_string().contains("backlight_cd_m2"), "{e}");

@@ -355,6 +355,10 @@ fn calibrate_makes_non_monotone_readings_monotone_and_says_so() {
         ("drive,density\n0,0.5\n", "at least 2"),
         ("drive,colour\n0,1\n1,2\n", "column"),
         ("drive,density\n0,abc\n1,0.1\n", "expected numbers"),
+        (
+            "# noise_percent = -1\ndrive,density\n0,0.5\n1,0.1\n",
+            "noise_percent",
+        ),
     ] {
         let bad = d.path().join("bad.csv");
         std::fs::write(&bad, text).unwrap();
