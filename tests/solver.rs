@@ -944,7 +944,7 @@ fn an_unstable_step_gain_recovers_through_the_stall_rule() {
             .unwrap()
             .1
     };
-    let good = run(solver::tomographic::DEFAULT_STEP_GAIN);
+    let good = run(solver::params::DEFAULT_STEP_GAIN);
     let wild = run(1.95);
     assert!(good.converged && wild.converged, "{good:?} {wild:?}");
     assert!(wild.iterations > good.iterations, "{wild:?}");

@@ -39,7 +39,7 @@
 //! row of `H a` first and then steps the pixels' pairs together.
 //!
 //! The solver multiplies these steps by a gain
-//! ([`super::tomographic::SolverParams::step_gain`], default 1.3, inside
+//! ([`super::params::SolverParams::step_gain`], default 1.3, inside
 //! the momentum recurrence's stable range), with a stall rule that falls
 //! back to the metric's own step.
 
@@ -104,7 +104,7 @@ pub struct FusedStep<'a> {
     /// The step's metric.
     pub(crate) metric: Metric,
     /// Multiplies every step (1: the metric's; see
-    /// [`super::tomographic::SolverParams::step_gain`]).
+    /// [`super::params::SolverParams::step_gain`]).
     pub(crate) step_gain: f64,
     /// Rows per band ([`BAND_ROWS`]; tests vary it).
     pub(crate) band_rows: usize,

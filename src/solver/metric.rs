@@ -30,7 +30,7 @@ use crate::model::Geometry;
 use crate::projector::NormalOperator;
 use serde::{Deserialize, Serialize};
 
-/// The metric FISTA steps in ([`super::tomographic::SolverParams::metric`]).
+/// The metric FISTA steps in ([`super::params::SolverParams::metric`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StepMetric {
