@@ -4,8 +4,8 @@ use crate::colour::ColourSummary;
 use crate::display::DisplayFile;
 use crate::io::InputInfo;
 use crate::simulate::ConeMetrics;
-use crate::solver::SolveInfo;
-use crate::target::PeakRule;
+use crate::solver::{Mode, SolveInfo};
+use crate::target::{percentile_in_place, PeakRule};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -93,7 +93,7 @@ pub struct Report {
     /// A sequence frame's link to its sequence: start, temporal term and
     /// stability figures (`l3d-hdr decompose-sequence`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sequence: Option<crate::sequence::FrameRecord>,
+    pub sequence: Option<FrameRecord>,
 }
 
 /// What an LED backlight did in one run.
@@ -114,3 +114,102 @@ pub struct BacklightReport {
     pub field_min_cd_m2: f64,
     pub field_max_cd_m2: f64,
 }
+
+// The records a sequence frame's report carries (its `sequence` section),
+// kept here with the report so that the jobs that write them and the
+// merge that reads them share one definition below both.
+
+/// How a frame's solve began.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameStart {
+    /// From the previous frame's solution.
+    pub warm: bool,
+    /// The frame continued from (warm start, temporal term or low-pass).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub continued_from: Option<u64>,
+    /// Why, in words.
+    pub note: String,
+}
+
+/// What a sequence frame's `report.json` adds (its `sequence` section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// The job's key ([`crate::sequence::job_key`]): frames of one job carry the same.
+    pub job_key: String,
+    pub frame: u64,
+    /// Position in the sequence (0: the range's first frame).
+    pub index: usize,
+    pub keyframe: bool,
+    pub start: FrameStart,
+    pub mode: Mode,
+    pub iterations: usize,
+    /// The same frame's iterations from a cold start, where measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cold_iterations: Option<usize>,
+    /// `J` without the temporal term, nepers^2.
+    pub objective_np2: f64,
+    /// The temporal term's value (its `W` below), where there was one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal_term_np2: Option<f64>,
+    pub temporal_weight: f64,
+    /// The input luminance mapped to the display peak, held for the
+    /// whole sequence.
+    pub reference_peak: f64,
+    /// Change from the previous frame, where there is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability: Option<Stability>,
+    /// The LED levels, exactly (the next frame continues from them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub led_levels: Option<Vec<f64>>,
+}
+
+/// RMS and 99th percentile of `|change|`, nepers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Change {
+    pub rms_np: f64,
+    pub p99_np: f64,
+    /// How many values were measured.
+    pub count: usize,
+}
+
+impl Change {
+    /// Of the values `d` (signed changes); zeros when there are none.
+    pub fn of(mut d: Vec<f64>) -> Self {
+        if d.is_empty() {
+            return Self {
+                rms_np: 0.0,
+                p99_np: 0.0,
+                count: 0,
+            };
+        }
+        let n = d.len();
+        let rms = (d.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+        d.iter_mut().for_each(|v| *v = v.abs());
+        Self {
+            rms_np: rms,
+            p99_np: percentile_in_place(&mut d, 99.0),
+            count: n,
+        }
+    }
+}
+
+/// One frame's change from the previous frame, over the static region.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stability {
+    /// Fraction of pixels in the static region.
+    pub static_fraction: f64,
+    /// The mask's radius around target changes, pixels.
+    pub static_radius_px: usize,
+    /// Per plane behind the front (rear layers, then any backlight
+    /// plane): the change of its absorbance.
+    pub planes: Vec<Change>,
+    /// The change of the LEDs' log levels `ln u`, over the LEDs whose
+    /// centre lies in the static region (LED displays).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub led_levels: Option<Change>,
+    /// Flicker: the change of the light each view shows, `sum_k a_k`
+    /// sampled along the view's rays, over every view of the cone and
+    /// every static pixel (nepers; 0.01 is a 1 % luminance step).
+    pub flicker: Change,
+}
+

@@ -2,8 +2,9 @@
 //! sequence folder merged, by one run or by `l3d-hdr sequence-report` after
 //! chunks ran anywhere.
 
-use super::temporal::Change;
-use super::{ChunkSummary, FrameRecord, FrameStart};
+use crate::report::Change;
+use super::ChunkSummary;
+use crate::report::{FrameRecord, FrameStart};
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::plot::{self, Series};
@@ -30,7 +31,7 @@ pub struct FrameSummary {
     pub relative_gap: Option<f64>,
     pub converged: bool,
     pub solve_time_s: f64,
-    /// Flicker against the previous frame ([`super::temporal::Stability`]).
+    /// Flicker against the previous frame ([`crate::report::Stability`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flicker: Option<Change>,
     /// Per plane behind the front: its change in the static region.

@@ -29,7 +29,8 @@ use frames::{Chunk, Frame};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use temporal::{FrameSolution, Stability};
+use crate::report::{FrameRecord, FrameStart};
+use temporal::FrameSolution;
 
 /// The default low-pass factor of the heuristic's LED levels (and rear
 /// layers): a first-order filter `u <- u' + alpha (u_raw - u')` with a
@@ -114,50 +115,6 @@ impl SequenceConfig {
         }
         self.job.validate()
     }
-}
-
-/// How a frame's solve began.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FrameStart {
-    /// From the previous frame's solution.
-    pub warm: bool,
-    /// The frame continued from (warm start, temporal term or low-pass).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub continued_from: Option<u64>,
-    /// Why, in words.
-    pub note: String,
-}
-
-/// What a sequence frame's `report.json` adds (its `sequence` section).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrameRecord {
-    /// The job's key ([`job_key`]): frames of one job carry the same.
-    pub job_key: String,
-    pub frame: u64,
-    /// Position in the sequence (0: the range's first frame).
-    pub index: usize,
-    pub keyframe: bool,
-    pub start: FrameStart,
-    pub mode: Mode,
-    pub iterations: usize,
-    /// The same frame's iterations from a cold start, where measured.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cold_iterations: Option<usize>,
-    /// `J` without the temporal term, nepers^2.
-    pub objective_np2: f64,
-    /// The temporal term's value (its `W` below), where there was one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub temporal_term_np2: Option<f64>,
-    pub temporal_weight: f64,
-    /// The input luminance mapped to the display peak, held for the
-    /// whole sequence.
-    pub reference_peak: f64,
-    /// Change from the previous frame, where there is one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stability: Option<Stability>,
-    /// The LED levels, exactly (the next frame continues from them).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub led_levels: Option<Vec<f64>>,
 }
 
 /// What one chunk's run did, written to `chunks/chunk-K-of-N.json`.

@@ -6,9 +6,8 @@
 use crate::display::Display;
 use crate::model::Geometry;
 use crate::projector::RowSampler;
-use crate::target::percentile_in_place;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use crate::report::{Change, Stability};
 
 /// A target pixel counts as changed when its absorbance moved by more
 /// than this (nepers: a 1 % luminance change).
@@ -65,56 +64,6 @@ pub fn static_mask(
 /// pixel, rounded up.
 pub fn static_radius_px(geometry: &Geometry) -> usize {
     (2.0 * geometry.max_shift_px() + 1.0).ceil() as usize
-}
-
-/// RMS and 99th percentile of `|change|`, nepers.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Change {
-    pub rms_np: f64,
-    pub p99_np: f64,
-    /// How many values were measured.
-    pub count: usize,
-}
-
-impl Change {
-    /// Of the values `d` (signed changes); zeros when there are none.
-    pub fn of(mut d: Vec<f64>) -> Self {
-        if d.is_empty() {
-            return Self {
-                rms_np: 0.0,
-                p99_np: 0.0,
-                count: 0,
-            };
-        }
-        let n = d.len();
-        let rms = (d.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
-        d.iter_mut().for_each(|v| *v = v.abs());
-        Self {
-            rms_np: rms,
-            p99_np: percentile_in_place(&mut d, 99.0),
-            count: n,
-        }
-    }
-}
-
-/// One frame's change from the previous frame, over the static region.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Stability {
-    /// Fraction of pixels in the static region.
-    pub static_fraction: f64,
-    /// The mask's radius around target changes, pixels.
-    pub static_radius_px: usize,
-    /// Per plane behind the front (rear layers, then any backlight
-    /// plane): the change of its absorbance.
-    pub planes: Vec<Change>,
-    /// The change of the LEDs' log levels `ln u`, over the LEDs whose
-    /// centre lies in the static region (LED displays).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub led_levels: Option<Change>,
-    /// Flicker: the change of the light each view shows, `sum_k a_k`
-    /// sampled along the view's rays, over every view of the cone and
-    /// every static pixel (nepers; 0.01 is a 1 % luminance step).
-    pub flicker: Change,
 }
 
 /// The stability of `current` against `previous`: each is every plane
