@@ -3,10 +3,13 @@
 //! Fig. 11, with numbers).
 //!
 //! Writes `compare.json` and a self-contained `compare.html` (every image
-//! embedded as a PNG data URI, no external files, scripts or fonts): the
+//! embedded as a data URI, no external files, scripts or fonts): the
 //! target tone-mapped for viewing, each mode's layers and backlight, its
 //! centre and corner views, absolute-error maps in log10 luminance, and the
-//! metrics per view and over the cone.
+//! metrics per view and over the cone. The pictures (target, views, the
+//! front layer's colour) are JPEGs at quality 90; the grey layers and the
+//! backlight grey PNGs; the error maps palette PNGs (256 steps of the
+//! colour scale), so that a 1024x512 page stays under 4 MB.
 //!
 //! The metrics are those of [`crate::metrics`].
 
@@ -15,11 +18,12 @@ use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::halo;
 pub use crate::metrics::{
-    cone_stats, pu21_encode, ErrorStats, Halo, ViewStats, PU21_PARAMS, PU21_PSNR_PEAK,
-    PU21_RANGE_CD_M2,
+    cone_stats, cone_stats_and_sources, pu21_encode, ErrorSources, ErrorStats, Halo, ViewStats,
+    OUTLIER_FACTOR, PU21_PARAMS, PU21_PSNR_PEAK, PU21_RANGE_CD_M2,
 };
 use crate::model::Geometry;
 use crate::pipeline::{self, DecomposeConfig, Prepared, Progress, Stage};
+use crate::preview::ToneMap;
 use crate::projector::{NormalOperator, Projector};
 use crate::solver::{self, Decomposition, Mode};
 use base64::Engine;
@@ -97,6 +101,11 @@ pub struct ModeResult {
     pub per_view: Vec<ViewStats>,
     /// `None` when the target has no bright source.
     pub halo: Option<Halo>,
+    /// The share of `J` and of the largest error carried by the pixels
+    /// whose target sits at black or at peak, and by the target's isolated
+    /// outliers, over the cone.
+    #[serde(default)]
+    pub error_sources: ErrorSources,
 }
 
 /// `compare.json`.
@@ -116,13 +125,20 @@ pub struct CompareReport {
     pub clipping_error_np2: f64,
     /// Fraction of pixels with `Y = 0`.
     pub zero_fraction: f64,
-    /// PU21 encoding of the display peak: the PU21-PSNR peak.
+    /// PU21 encoding of the display peak: the peak of
+    /// `pu21_psnr_display_peak_db`.
+    #[serde(rename = "pu21_display_peak", alias = "pu21_peak")]
     pub pu21_peak: f64,
     pub modes: Vec<ModeResult>,
     /// Heuristic minus optimum, dB, over the cone (negative: the optimum
     /// wins).
     pub psnr_log10_gain_db: f64,
+    /// Of `pu21_psnr_peak256_db`.
+    #[serde(rename = "pu21_psnr_peak256_gain_db", alias = "pu21_psnr_gain_db")]
     pub pu21_psnr_gain_db: f64,
+    /// Of `pu21_psnr_display_peak_db`.
+    #[serde(default)]
+    pub pu21_psnr_display_peak_gain_db: f64,
     /// Objective of the heuristic over that of the optimum.
     pub objective_ratio: f64,
     pub timings_s: BTreeMap<String, f64>,
@@ -167,7 +183,14 @@ fn run_mode(
     let b = display.backlight_cd_m2;
     let wanted: Vec<f64> = target.par_iter().map(|a| b * (-a).exp()).collect();
     let planes = solution.planes();
-    let (cone, per_view) = cone_stats(display, projector, &planes, target, cfg.threshold_log10);
+    let (cone, per_view, error_sources) = cone_stats_and_sources(
+        display,
+        projector,
+        &planes,
+        target,
+        cfg.threshold_log10,
+        OUTLIER_FACTOR,
+    );
     // The centre direction (0, 0), rendered even for an even grid.
     let g0 = Geometry::from_angles(display, op.geometry.width, op.geometry.height, vec![0.0]);
     let centre: Vec<f64> = Projector::new(g0)
@@ -203,6 +226,7 @@ fn run_mode(
         cone,
         per_view,
         halo,
+        error_sources,
     };
     Ok(Run {
         solution,
@@ -214,26 +238,28 @@ fn run_mode(
 /// Images are embedded at most this wide (box-downsampled).
 const PREVIEW_MAX_PX: usize = 1024;
 
-/// An 8-bit RGB image.
-struct Rgb8 {
+/// An 8-bit image of `N` channels a pixel (1: grey or palette indices,
+/// 3: RGB).
+struct Img8<const N: usize> {
     w: usize,
     h: usize,
     data: Vec<u8>,
 }
 
-impl Rgb8 {
-    fn png_data_uri(&self) -> Result<String> {
+impl<const N: usize> Img8<N> {
+    /// A PNG data URI; one channel with `palette` is an indexed image.
+    /// Deflate at its default level: these images are small and encoded
+    /// in parallel, and the page's size is what its reader waits for.
+    fn png_data_uri(&self, palette: Option<&[u8]>) -> Result<String> {
+        use crate::preview::Pixels;
+        let pixels = match (N, palette) {
+            (1, Some(p)) => Pixels::Indexed(&self.data, p),
+            (1, None) => Pixels::Grey(&self.data),
+            _ => Pixels::Rgb(&self.data),
+        };
         let mut buf = Vec::new();
-        {
-            let mut enc = png::Encoder::new(&mut buf, self.w as u32, self.h as u32);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut wr = enc
-                .write_header()
-                .map_err(|e| Error::param(format!("PNG encoding failed: {e}")))?;
-            wr.write_image_data(&self.data)
-                .map_err(|e| Error::param(format!("PNG encoding failed: {e}")))?;
-        }
+        crate::preview::encode_png8(&mut buf, self.w, self.h, pixels, png::Compression::Balanced)
+            .map_err(|e| Error::param(format!("PNG encoding failed: {e}")))?;
         Ok(format!(
             "data:image/png;base64,{}",
             base64::engine::general_purpose::STANDARD.encode(buf)
@@ -241,61 +267,135 @@ impl Rgb8 {
     }
 }
 
-/// Box-downsample interleaved `c`-channel float data to at most
-/// [`PREVIEW_MAX_PX`] wide, then map every pixel to RGB with `f`.
-fn preview(
-    data: &[f64],
-    c: usize,
+impl Img8<3> {
+    /// A JPEG data URI (quality `quality`, 4:2:2 chroma): for the pictures
+    /// (the tone-mapped target and views, the front layer's colour), which
+    /// are for looking at, not for reading values from (decompose writes
+    /// those); their PNGs are about 5 times the size.
+    fn jpeg_data_uri(&self, quality: u8) -> Result<String> {
+        let mut buf = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, quality)
+            .encode(
+                &self.data,
+                self.w as u32,
+                self.h as u32,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|e| Error::param(format!("JPEG encoding failed: {e}")))?;
+        Ok(format!(
+            "data:image/jpeg;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(buf)
+        ))
+    }
+}
+
+/// Quality of the embedded JPEGs.
+const JPEG_QUALITY: u8 = 90;
+
+/// A `w x h` image of `N`-channel pixels `pixel(index)`, box-downsampled
+/// to at most [`PREVIEW_MAX_PX`] wide (the mean of each box), then each
+/// pixel coded by `code`.
+fn preview<const N: usize, const M: usize>(
     w: usize,
     h: usize,
-    f: &(dyn Fn(&[f64]) -> [u8; 3] + Sync),
-) -> Rgb8 {
+    pixel: impl Fn(usize) -> [f64; N] + Sync,
+    code: impl Fn([f64; N]) -> [u8; M] + Sync,
+) -> Img8<M> {
     let k = w.div_ceil(PREVIEW_MAX_PX).max(1);
     let (pw, ph) = (w.div_ceil(k), h.div_ceil(k));
-    let data: Vec<u8> = (0..pw * ph)
-        .into_par_iter()
-        .flat_map_iter(|p| {
-            let (x, y) = (p % pw, p / pw);
-            let mut acc = vec![0.0; c];
-            let mut n = 0.0;
-            for sy in y * k..((y + 1) * k).min(h) {
-                for sx in x * k..((x + 1) * k).min(w) {
-                    for (a, v) in acc.iter_mut().zip(&data[c * (sy * w + sx)..][..c]) {
-                        *a += v;
+    let mut data = vec![0u8; M * pw * ph];
+    data.par_chunks_mut(M * pw).enumerate().for_each(|(y, row)| {
+        for (x, out) in row.chunks_exact_mut(M).enumerate() {
+            let v = if k == 1 {
+                pixel(y * w + x)
+            } else {
+                let mut acc = [0.0; N];
+                let mut n = 0.0;
+                for sy in y * k..((y + 1) * k).min(h) {
+                    for sx in x * k..((x + 1) * k).min(w) {
+                        for (a, v) in acc.iter_mut().zip(pixel(sy * w + sx)) {
+                            *a += v;
+                        }
+                        n += 1.0;
                     }
-                    n += 1.0;
                 }
-            }
-            acc.iter_mut().for_each(|a| *a /= n);
-            f(&acc)
-        })
-        .collect();
-    Rgb8 { w: pw, h: ph, data }
-}
-
-/// Global Reinhard tone map (key 0.18 on the log-average of the target's
-/// luminance), one for every image of the report so they compare.
-struct ToneMap {
-    k: f64,
-    weights: [f64; 3],
-}
-
-impl ToneMap {
-    fn new(y_cd_m2: &[f64], weights: [f64; 3]) -> Self {
-        let la =
-            (y_cd_m2.iter().map(|y| (y.max(1e-6)).ln()).sum::<f64>() / y_cd_m2.len() as f64).exp();
-        Self {
-            k: 0.18 / la,
-            weights,
+                acc.map(|a| a / n)
+            };
+            out.copy_from_slice(&code(v));
         }
+    });
+    Img8 { w: pw, h: ph, data }
+}
+
+/// The images of the page: each made and encoded by a job, all of them in
+/// parallel; the page holds a mark for each image until then.
+#[derive(Default)]
+struct Images<'a> {
+    #[allow(clippy::type_complexity)]
+    jobs: Vec<(usize, Box<dyn FnOnce() -> Result<Vec<String>> + Send + 'a>)>,
+    count: usize,
+}
+
+impl<'a> Images<'a> {
+    const MARK: char = '\u{1}';
+
+    /// A job making one image; returns its mark.
+    fn add(&mut self, job: impl FnOnce() -> Result<Vec<String>> + Send + 'a) -> String {
+        self.add_many(1, job).pop().expect("one mark")
     }
 
-    fn map(&self, rgb: &[f64]) -> [u8; 3] {
-        let y = self.weights[0] * rgb[0] + self.weights[1] * rgb[1] + self.weights[2] * rgb[2];
-        let lm = self.k * y;
-        let s = if y > 0.0 { lm / (1.0 + lm) / y } else { 0.0 };
-        [srgb(rgb[0] * s), srgb(rgb[1] * s), srgb(rgb[2] * s)]
+    /// A job making `n` images; returns their marks.
+    fn add_many(
+        &mut self,
+        n: usize,
+        job: impl FnOnce() -> Result<Vec<String>> + Send + 'a,
+    ) -> Vec<String> {
+        self.jobs.push((n, Box::new(job)));
+        let marks = (self.count..self.count + n)
+            .map(|i| format!("{}{i}{}", Self::MARK, Self::MARK))
+            .collect();
+        self.count += n;
+        marks
     }
+
+    /// Run every job; the images in mark order.
+    fn encode(self) -> Result<Vec<String>> {
+        let out: Vec<Vec<String>> = self
+            .jobs
+            .into_par_iter()
+            .map(|(n, job)| {
+                let v = job()?;
+                assert_eq!(v.len(), n, "an image job made the wrong number of images");
+                Ok(v)
+            })
+            .collect::<Result<_>>()?;
+        Ok(out.into_iter().flatten().collect())
+    }
+
+    /// `page` with every mark replaced by its image.
+    fn fill(page: &str, images: &[String]) -> String {
+        let mut out = String::with_capacity(page.len() + images.iter().map(|s| s.len()).sum::<usize>());
+        let mut parts = page.split(Self::MARK);
+        out.push_str(parts.next().unwrap_or(""));
+        while let Some(index) = parts.next() {
+            let i: usize = index.parse().expect("an image mark");
+            out.push_str(&images[i]);
+            out.push_str(parts.next().unwrap_or(""));
+        }
+        out
+    }
+}
+
+/// The error colour map as a 256-entry PNG palette (RGB triples).
+fn error_palette() -> Vec<u8> {
+    (0..256)
+        .flat_map(|i| error_colour(i as f64 / 255.0))
+        .collect()
+}
+
+/// The palette index of `t` in [0, 1] (clamped).
+fn error_index(t: f64) -> u8 {
+    (t.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
 
 /// Error colour map (black, purple, orange, yellow-white) at `t` in [0, 1].
@@ -317,6 +417,53 @@ fn error_colour(t: f64) -> [u8; 3] {
         out[k] = ((c0[k] + u * (c1[k] - c0[k])) * 255.0 + 0.5) as u8;
     }
     out
+}
+
+/// The summary's rows on where the error comes from: per class of target
+/// pixel (at black, at peak, isolated outliers), its share of the pixels,
+/// of `J` and its largest error, for the optimum `a` and the heuristic `b`.
+fn source_rows(a: &ErrorSources, b: &ErrorSources) -> String {
+    let mut s = String::new();
+    let o = &a.outliers;
+    let classes = [
+        ("target at black", &a.at_black, &b.at_black),
+        ("target at peak", &a.at_peak, &b.at_peak),
+        (
+            &*format!(
+                "isolated outliers (&gt; {}&times; their 3&times;3 median)",
+                o.factor
+            ),
+            &a.outliers.class,
+            &b.outliers.class,
+        ),
+    ];
+    for (label, ca, cb) in classes {
+        s.push_str(&format!(
+            "<tr><td>{label}: {} px ({:.2} %), share of J</td><td>{:.1} %</td><td>{:.1} %</td></tr>\
+<tr><td>{label}: max log10 error</td><td>{:.3}</td><td>{:.3}</td></tr>",
+            ca.pixels,
+            100.0 * ca.pixel_fraction,
+            100.0 * ca.j_share,
+            100.0 * cb.j_share,
+            ca.max_abs_error_log10,
+            cb.max_abs_error_log10
+        ));
+    }
+    s.push_str(&format!(
+        "<tr><td>other pixels: max log10 error</td><td>{:.3}</td><td>{:.3}</td></tr>",
+        a.elsewhere_max_abs_error_log10, b.elsewhere_max_abs_error_log10
+    ));
+    if !o.first_xy.is_empty() {
+        s.push_str(&format!(
+            "<tr><td>first outliers (x, y)</td><td colspan=\"2\">{}</td></tr>",
+            o.first_xy
+                .iter()
+                .map(|[x, y]| format!("({x}, {y})"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        ));
+    }
+    s
 }
 
 /// The page `compare.html` is made from: `{{name}}` marks a value.
@@ -385,23 +532,19 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let scale = prep.tgt.scale;
     let b = display.backlight_cd_m2;
     let (black, peak) = (display.black_cd_m2(), display.peak_cd_m2());
-    let wanted: Vec<f64> = prep.tgt.absorbance.iter().map(|a| b * (-a).exp()).collect();
-    let tm = ToneMap::new(&wanted, prep.weights);
-    let target_rgb: Vec<f64> = prep
-        .img
-        .rgb
-        .iter()
-        .map(|&v| (scale * v as f64).clamp(black, peak))
-        .collect();
-    let grey = |v: &[f64]| {
-        let g = srgb(v[0]);
-        [g, g, g]
-    };
+    let tm = ToneMap::from_log_average(
+        crate::preview::log_average_of_target(&prep.tgt.absorbance, b),
+        prep.weights,
+    );
     let emax = cfg.error_map_max_log10;
-    let err_map = |v: &[f64]| error_colour(v[0] / emax);
+    // Every image is made and encoded in parallel ([`Images`]); the page
+    // holds a mark for each until they are all done.
+    let palette = error_palette();
+    let mut images = Images::default();
 
     let mut html = String::new();
     let views = crate::simulate::written_views(display);
+    let target_abs = &prep.tgt.absorbance;
     let mut sections = String::new();
     for run in &runs {
         let r = &run.result;
@@ -416,18 +559,26 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         sections.push_str(
             "<h3>Layers (transmittance, sRGB-encoded for viewing)</h3><div class=\"row\">",
         );
+        // The front layer's colour transmittance, interleaved RGB.
+        let front_t: Vec<f32> = (0..w * h)
+            .into_par_iter()
+            .flat_map_iter(|p| run.front_rgb.iter().map(move |c| (-c[p]).exp() as f32))
+            .collect();
+        let front_t = std::sync::Arc::new(front_t);
         for (k, layer) in run.solution.layers.iter().enumerate() {
             let uri = if k == 0 {
-                let mut rgb = vec![0.0; 3 * w * h];
-                for p in 0..w * h {
-                    for c in 0..3 {
-                        rgb[3 * p + c] = (-run.front_rgb[c][p]).exp();
-                    }
-                }
-                preview(&rgb, 3, w, h, &|v| [srgb(v[0]), srgb(v[1]), srgb(v[2])]).png_data_uri()?
+                let front_t = front_t.clone();
+                images.add(move || {
+                    let img = preview::<3, _>(w, h, |p| {
+                        [0, 1, 2].map(|c| front_t[3 * p + c] as f64)
+                    }, |v| v.map(srgb));
+                    Ok(vec![img.jpeg_data_uri(JPEG_QUALITY)?])
+                })
             } else {
-                let t: Vec<f64> = layer.iter().map(|a| (-a).exp()).collect();
-                preview(&t, 1, w, h, &grey).png_data_uri()?
+                images.add(move || {
+                    let img = preview::<1, _>(w, h, |p| [(-layer[p]).exp()], |v| v.map(srgb));
+                    Ok(vec![img.png_data_uri(None)?])
+                })
             };
             sections.push_str(&format!(
                 "<figure><img alt=\"layer {k}\" src=\"{uri}\"><figcaption>layer {k}{}</figcaption></figure>",
@@ -435,8 +586,10 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             ));
         }
         if let Some(led) = &run.solution.led {
-            let rel: Vec<f64> = led.field_cd_m2.iter().map(|l| l / b).collect();
-            let uri = preview(&rel, 1, w, h, &grey).png_data_uri()?;
+            let uri = images.add(move || {
+                let img = preview::<1, _>(w, h, |p| [led.field_cd_m2[p] / b], |v| v.map(srgb));
+                Ok(vec![img.png_data_uri(None)?])
+            });
             sections.push_str(&format!(
                 "<figure><img alt=\"backlight\" src=\"{uri}\"><figcaption>LED backlight, relative to full white {:.0} cd/m&sup2;; {:.2} W of {:.1} W</figcaption></figure>",
                 b,
@@ -447,31 +600,37 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         sections
             .push_str("</div><h3>Views (tone-mapped) and |log10 error|</h3><div class=\"row\">");
         for (vname, tx, ty) in &views {
-            let front_t: Vec<f32> = (0..w * h)
-                .flat_map(|p| run.front_rgb.iter().map(move |c| (-c[p]).exp() as f32))
-                .collect();
-            let planes = crate::simulate::render_view_rgb(
-                display,
-                w,
-                h,
-                &front_t,
-                &run.solution.planes()[1..],
-                (*tx, *ty),
-                1.0,
-            );
-            let rgb: Vec<f64> = (0..w * h)
-                .flat_map(|p| planes.iter().map(move |c| c[p] as f64))
-                .collect();
-            let uri = preview(&rgb, 3, w, h, &|v| tm.map(v)).png_data_uri()?;
-            // Luminance error of this view.
-            let g1 = Geometry::from_angles(display, w, h, vec![*tx, *ty]);
-            let shown = Projector::new(g1).forward_view(&run.solution.planes(), 0, 1);
-            let err: Vec<f64> = shown
-                .iter()
-                .zip(&prep.tgt.absorbance)
-                .map(|(s, t)| ((s - t) / std::f64::consts::LN_10).abs())
-                .collect();
-            let euri = preview(&err, 1, w, h, &err_map).png_data_uri()?;
+            let (tx, ty) = (*tx, *ty);
+            let front_t = front_t.clone();
+            let palette = &palette;
+            let tm = &tm;
+            // One projection per view: its rear planes' absorbance gives both
+            // the RGB shown and the luminance error.
+            let marks = images.add_many(2, move || {
+                let planes = run.solution.planes();
+                let rear = crate::simulate::view_rear_absorbance(display, w, h, &planes[1..], (tx, ty));
+                let a0 = planes[0];
+                let view = preview::<3, _>(
+                    w,
+                    h,
+                    |p| {
+                        let l = b * (-rear[p]).exp();
+                        [0, 1, 2].map(|c| l * front_t[3 * p + c] as f64)
+                    },
+                    |v| tm.map(&v),
+                );
+                let err = preview::<1, _>(
+                    w,
+                    h,
+                    |p| [((a0[p] + rear[p] - target_abs[p]) / std::f64::consts::LN_10).abs()],
+                    |v| [error_index(v[0] / emax)],
+                );
+                Ok(vec![
+                    view.jpeg_data_uri(JPEG_QUALITY)?,
+                    err.png_data_uri(Some(palette))?,
+                ])
+            });
+            let (uri, euri) = (&marks[0], &marks[1]);
             sections.push_str(&format!(
                 "<figure><img alt=\"{vname}\" src=\"{uri}\"><figcaption>{vname} ({tx:+.1}&deg;, {ty:+.1}&deg;)</figcaption></figure><figure><img alt=\"{vname} error\" src=\"{euri}\"><figcaption>{vname} |log10 error|</figcaption></figure>"
             ));
@@ -494,7 +653,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             Mode::Heuristic => "heuristic",
         };
         table.push_str(&format!(
-            "<th>{m} RMS log (Np)</th><th>{m} PSNR log10 (dB)</th><th>{m} PU21-PSNR (dB)</th><th>{m} PU21-PSNR, display peak (dB)</th><th>{m} &gt; thr</th><th>{m} max log10</th>"
+            "<th>{m} RMS log (Np)</th><th>{m} PSNR log10 (dB)</th><th>{m} PU21-PSNR(peak 256) (dB)</th><th>{m} PU21-PSNR(display peak) (dB)</th><th>{m} &gt; thr</th><th>{m} max log10</th>"
         ));
     }
     table.push_str("</tr>");
@@ -534,9 +693,10 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
 <tr><td>objective J (Np&sup2;)</td><td>{:.4e}</td><td>{:.4e}</td></tr>\
 <tr><td>optimality (Np)</td><td>{:.2e}{}</td><td>{:.2e}</td></tr>\
 <tr><td>PSNR log10, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
-<tr><td>PU21-PSNR, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
-<tr><td>PU21-PSNR, display peak, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
+<tr><td>PU21-PSNR(peak 256), cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
+<tr><td>PU21-PSNR(display peak), cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
 <tr><td>pixels over {:.4} log10</td><td>{:.2} %</td><td>{:.2} %</td></tr>\
+{}\
 <tr><td>halo extent (mm)</td><td>{}</td><td>{}</td></tr>\
 <tr><td>LED power (W)</td><td>{}</td><td>{}</td></tr>\
 <tr><td>time (s)</td><td>{:.2}</td><td>{:.2}</td></tr></table>",
@@ -556,6 +716,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         cfg.threshold_log10,
         100.0 * opt.cone.fraction_over_threshold,
         100.0 * heu.cone.fraction_over_threshold,
+        source_rows(&opt.error_sources, &heu.error_sources),
         opt.halo
             .as_ref()
             .map_or("no sources".into(), |x| format!("{:.1}", x.extent_mm)),
@@ -567,11 +728,30 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         opt.time_s,
         heu.time_s,
     );
-    let target_uri = preview(&target_rgb, 3, w, h, &|v| tm.map(v)).png_data_uri()?;
-    let bar: Vec<f64> = (0..256 * 16)
-        .map(|p| (p % 256) as f64 / 255.0 * emax)
-        .collect();
-    let bar_uri = preview(&bar, 1, 256, 16, &err_map).png_data_uri()?;
+    let target_uri = {
+        let (rgb, tm) = (&prep.img.rgb, &tm);
+        images.add(move || {
+            let img = preview::<3, _>(
+                w,
+                h,
+                |p| [0, 1, 2].map(|c| (scale * rgb[3 * p + c] as f64).clamp(black, peak)),
+                |v| tm.map(&v),
+            );
+            Ok(vec![img.jpeg_data_uri(JPEG_QUALITY)?])
+        })
+    };
+    let bar_uri = {
+        let palette = &palette;
+        images.add(move || {
+            let img = preview::<1, _>(256, 16, |p| [(p % 256) as f64 / 255.0], |v| {
+                [error_index(v[0])]
+            });
+            Ok(vec![img.png_data_uri(Some(palette))?])
+        })
+    };
+    let t_img = Instant::now();
+    let uris = images.encode()?;
+    timings.insert("report_images".into(), t_img.elapsed().as_secs_f64());
     html.push_str(&fill_template(
         REPORT_TEMPLATE,
         &[
@@ -615,6 +795,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             ("table", table),
         ],
     ));
+    let html = Images::fill(&html, &uris);
     timings.insert("report".into(), t.elapsed().as_secs_f64());
 
     let dir = &cfg.job.output_dir;
@@ -634,6 +815,8 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         pu21_peak: pu21_encode(peak),
         psnr_log10_gain_db: heu.cone.psnr_log10_db - opt.cone.psnr_log10_db,
         pu21_psnr_gain_db: heu.cone.pu21_psnr_db - opt.cone.pu21_psnr_db,
+        pu21_psnr_display_peak_gain_db: heu.cone.pu21_psnr_display_peak_db
+            - opt.cone.pu21_psnr_display_peak_db,
         objective_ratio: heu.objective / opt.objective,
         modes: runs.into_iter().map(|r| r.result).collect(),
         timings_s: timings,

@@ -62,6 +62,10 @@ pub struct DecomposeConfig {
     /// are used only when every value fits half's normal range).
     #[serde(default)]
     pub float_views: bool,
+    /// Write no 8-bit previews (`view-*.png` beside the view EXRs,
+    /// `layer-K-preview.png`).
+    #[serde(default)]
+    pub no_previews: bool,
     /// Compression of every EXR written; `None`: none for float samples
     /// (the layers), PIZ for half (the views), by
     /// [`write::ExrCompression::chosen`].
@@ -99,6 +103,7 @@ impl Default for DecomposeConfig {
             downsample: 1,
             all_views: false,
             float_views: false,
+            no_previews: false,
             exr_compression: None,
             dump_problem: None,
             print: PrintOptions::default(),

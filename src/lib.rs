@@ -60,6 +60,7 @@
 //! | response LUTs (transmittance -> drive) | [`lut`] |
 //! | print preparation: DPI, marks, mirror, layout page | `print` |
 //! | writing layers, views and the report | `io::write`, [`report`] |
+//! | 8-bit sRGB previews and their tone map | `preview` |
 //! | the whole `decompose` job | [`pipeline`] |
 //! | MTF reports and the contrast-resolution chart | [`mtf`], `plot` |
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
@@ -87,8 +88,8 @@ macro_rules! internal_mods {
 }
 
 internal_mods!(
-    backlight, banded, chroma, io, memory, metrics, model, plot, print, projector, resample,
-    simulate, solver, target,
+    backlight, banded, chroma, io, memory, metrics, model, plot, preview, print, projector,
+    resample, simulate, solver, target,
 );
 
 pub mod calibrate;
@@ -111,6 +112,7 @@ pub use error::{Error, Result};
 pub use io::write::ExrCompression;
 pub use io::SampleRule;
 pub use print::PrintOptions;
+pub use metrics::{ErrorSources, Outliers, PixelClass};
 pub use simulate::{ConeMetrics, ViewMetrics};
 pub use solver::metric::StepMetric;
 pub use solver::{relative_gap, Continuation, Method, Mode, Precision, SolveInfo, SolverParams};

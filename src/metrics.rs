@@ -61,10 +61,15 @@ pub struct ErrorStats {
     pub rms_log_error: f64,
     pub psnr_log10_db: f64,
     /// PSNR of the PU21 encodings with the peak of the PU21 reference
-    /// implementation, [`PU21_PSNR_PEAK`], so that figures compare with
-    /// published ones.
+    /// implementation, [`PU21_PSNR_PEAK`] = 256, so that figures compare
+    /// with published ones: `pu21_psnr_peak256_db` in the reports,
+    /// "PU21-PSNR(peak 256)" on screen.
+    #[serde(rename = "pu21_psnr_peak256_db", alias = "pu21_psnr_db")]
     pub pu21_psnr_db: f64,
-    /// The same with the encoded display peak as the peak.
+    /// The same mean square error with the encoded display peak
+    /// `V(peak_cd_m2)` as the peak: `pu21_psnr_display_peak_db`,
+    /// "PU21-PSNR(display peak)"; it exceeds the other by
+    /// `20 log10(V(peak) / 256)` dB.
     pub pu21_psnr_display_peak_db: f64,
     /// Fraction of pixels with `|log10 error| > threshold`.
     pub fraction_over_threshold: f64,
@@ -102,6 +107,183 @@ impl Acc {
             pu21_psnr_display_peak_db: 10.0 * (pu_peak * pu_peak / pu_mse).log10(),
             fraction_over_threshold: self.over as f64 / n,
             max_abs_error_log10: self.max10,
+        }
+    }
+}
+
+/// Pixels whose target luminance differs from the median of its 3x3
+/// neighbourhood by more than this factor (2 decades) are isolated
+/// outliers ([`ErrorSources`]).
+pub const OUTLIER_FACTOR: f64 = 100.0;
+
+/// How many outliers are listed by position.
+pub const OUTLIERS_LISTED: usize = 10;
+
+/// Target classes of a pixel, as bits ([`target_classes`]).
+const AT_BLACK: u8 = 1;
+const AT_PEAK: u8 = 2;
+const OUTLIER: u8 = 4;
+
+/// The pixels of one kind and the error they carry.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PixelClass {
+    pub pixels: usize,
+    /// Of all pixels.
+    pub pixel_fraction: f64,
+    /// Share of `J` (of the squared log error summed over every view and
+    /// pixel) that these pixels carry, in `[0, 1]`.
+    pub j_share: f64,
+    /// Their largest `|log10 L - log10 L*|` over the views (0 when none).
+    pub max_abs_error_log10: f64,
+}
+
+/// Isolated outliers of the target: pixels whose target luminance differs
+/// from the median of their 3x3 neighbourhood (the pixel included, clipped
+/// at the image's edges) by more than `factor`, such as lossy-compression
+/// holes. They may also sit at black or at peak.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Outliers {
+    pub factor: f64,
+    #[serde(flatten)]
+    pub class: PixelClass,
+    /// The first [`OUTLIERS_LISTED`] of them, `[x, y]` in row-major order.
+    pub first_xy: Vec<[usize; 2]>,
+}
+
+impl Default for Outliers {
+    fn default() -> Self {
+        Self {
+            factor: OUTLIER_FACTOR,
+            class: PixelClass::default(),
+            first_xy: Vec::new(),
+        }
+    }
+}
+
+/// Where the error comes from: the pixels whose (clipped) target sits at
+/// the display's black or peak, which no layers can bring nearer the
+/// image, and the isolated outliers of the target. The classes may
+/// overlap (a hole clipped to black is in both).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ErrorSources {
+    pub at_black: PixelClass,
+    pub at_peak: PixelClass,
+    pub outliers: Outliers,
+    /// Largest `|log10 error|` over the pixels in none of these classes.
+    pub elsewhere_max_abs_error_log10: f64,
+}
+
+/// Per pixel of target absorbance `target` (`w x h`), its class bits: at
+/// the display's black, at its peak (the clip values of the target), an
+/// isolated outlier by `factor`; with the positions of the outliers.
+pub fn target_classes(
+    target: &[f64],
+    w: usize,
+    h: usize,
+    display: &Display,
+    factor: f64,
+) -> Vec<u8> {
+    assert_eq!(target.len(), w * h);
+    let b = display.backlight_cd_m2;
+    let a_black = -(display.black_cd_m2() / b).ln();
+    let a_peak = -(display.peak_cd_m2() / b).ln();
+    let eps = 1e-9 * (1.0 + a_black.abs().max(a_peak.abs()));
+    let ln_factor = factor.ln();
+    let mut out = vec![0u8; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let mut win = [0.0f64; 9];
+        for (x, c) in row.iter_mut().enumerate() {
+            let t = target[y * w + x];
+            let mut n = 0;
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    win[n] = target[yy * w + xx];
+                    n += 1;
+                }
+            }
+            let v = &mut win[..n];
+            v.sort_unstable_by(f64::total_cmp);
+            let med = if n % 2 == 1 {
+                v[n / 2]
+            } else {
+                0.5 * (v[n / 2 - 1] + v[n / 2])
+            };
+            *c = (t >= a_black - eps) as u8 * AT_BLACK
+                | (t <= a_peak + eps) as u8 * AT_PEAK
+                | ((t - med).abs() > ln_factor) as u8 * OUTLIER;
+        }
+    });
+    out
+}
+
+/// Sums from which [`ErrorSources`] follow: per class, the squared log
+/// error and the largest |error| (nepers); in order at black, at peak,
+/// outliers, elsewhere.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct SourceAcc {
+    total_sq: f64,
+    sq: [f64; 4],
+    max: [f64; 4],
+}
+
+impl SourceAcc {
+    /// One pixel of one view: log error `e` (nepers), class bits `c`.
+    #[inline]
+    pub(crate) fn add(&mut self, e: f64, c: u8) {
+        let (sq, a) = (e * e, e.abs());
+        self.total_sq += sq;
+        if c == 0 {
+            self.sq[3] += sq;
+            self.max[3] = self.max[3].max(a);
+            return;
+        }
+        for (k, bit) in [AT_BLACK, AT_PEAK, OUTLIER].into_iter().enumerate() {
+            if c & bit != 0 {
+                self.sq[k] += sq;
+                self.max[k] = self.max[k].max(a);
+            }
+        }
+    }
+
+    pub(crate) fn merge(&mut self, o: &SourceAcc) {
+        self.total_sq += o.total_sq;
+        for k in 0..4 {
+            self.sq[k] += o.sq[k];
+            self.max[k] = self.max[k].max(o.max[k]);
+        }
+    }
+
+    /// The figures, with the classes `classes` of every pixel.
+    pub(crate) fn sources(&self, classes: &[u8], w: usize, factor: f64) -> ErrorSources {
+        let n = classes.len().max(1) as f64;
+        let class = |k: usize, bit: u8| {
+            let pixels = classes.iter().filter(|&&c| c & bit != 0).count();
+            PixelClass {
+                pixels,
+                pixel_fraction: pixels as f64 / n,
+                j_share: if self.total_sq > 0.0 {
+                    self.sq[k] / self.total_sq
+                } else {
+                    0.0
+                },
+                max_abs_error_log10: self.max[k] / std::f64::consts::LN_10,
+            }
+        };
+        ErrorSources {
+            at_black: class(0, AT_BLACK),
+            at_peak: class(1, AT_PEAK),
+            outliers: Outliers {
+                factor,
+                class: class(2, OUTLIER),
+                first_xy: classes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &c)| c & OUTLIER != 0)
+                    .take(OUTLIERS_LISTED)
+                    .map(|(p, _)| [p % w, p / w])
+                    .collect(),
+            },
+            elsewhere_max_abs_error_log10: self.max[3] / std::f64::consts::LN_10,
         }
     }
 }
@@ -290,12 +472,28 @@ pub fn cone_stats(
     target: &[f64],
     threshold_log10: f64,
 ) -> (ErrorStats, Vec<ViewStats>) {
+    let (cone, views, _) =
+        cone_stats_and_sources(display, projector, planes, target, threshold_log10, OUTLIER_FACTOR);
+    (cone, views)
+}
+
+/// [`cone_stats`] and where the error comes from ([`ErrorSources`], with
+/// outliers by `outlier_factor`), in the same pass.
+pub fn cone_stats_and_sources(
+    display: &Display,
+    projector: &Projector,
+    planes: &[&[f64]],
+    target: &[f64],
+    threshold_log10: f64,
+    outlier_factor: f64,
+) -> (ErrorStats, Vec<ViewStats>, ErrorSources) {
     let g = &projector.geometry;
     let (w, h) = (g.width, g.height);
     let n = g.views_per_axis();
     let sampler = RowSampler::new(g.clone());
     let b = display.backlight_cd_m2;
-    let rows: Vec<Vec<Acc>> = (0..h)
+    let classes = target_classes(target, w, h, display, outlier_factor);
+    let rows: Vec<(Vec<Acc>, SourceAcc)> = (0..h)
         .into_par_iter()
         .map_init(
             || {
@@ -312,21 +510,29 @@ pub fn cone_stats(
                     *op = pu21_encode(*o);
                 }
                 let mut out = vec![Acc::default(); n * n];
+                let mut src = SourceAcc::default();
+                let cls = &classes[j * w..][..w];
                 sampler.each_view_row(planes, j, comb, shown, |v, row| {
                     row.iter_mut().for_each(|a| *a = b * (-*a).exp());
                     out[v] = view_acc_pu(row, wanted, wanted_pu, threshold_log10);
+                    for ((&s, &t), &c) in row.iter().zip(wanted.iter()).zip(cls) {
+                        src.add((s / t).ln(), c);
+                    }
                 });
-                out
+                (out, src)
             },
         )
         .collect();
     let mut views = vec![Acc::default(); n * n];
-    for row in &rows {
+    let mut src = SourceAcc::default();
+    for (row, s) in &rows {
         for (v, a) in views.iter_mut().zip(row) {
             v.add(a);
         }
+        src.merge(s);
     }
-    assemble_stats(display, g, &views)
+    let (cone, per_view) = assemble_stats(display, g, &views);
+    (cone, per_view, src.sources(&classes, w, outlier_factor))
 }
 
 /// The cone's and each view's figures from each view's sums.

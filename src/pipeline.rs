@@ -290,6 +290,8 @@ struct OutputContext<'a> {
     front_t: &'a [f32],
     /// Written views: name and angles (degrees).
     views: &'a [(String, f64, f64)],
+    /// The previews' tone map, on cd/m^2; `None`: no previews.
+    previews: Option<crate::preview::ToneMap>,
 }
 
 impl<'a> OutputContext<'a> {
@@ -314,6 +316,7 @@ impl<'a> OutputContext<'a> {
             scale,
             front_t,
             views,
+            previews,
         } = *self;
         let layer_compression =
             write::ExrCompression::chosen(compression, write::ExrPrecision::Float);
@@ -410,11 +413,20 @@ impl<'a> OutputContext<'a> {
         let rear: Vec<&'a [T]> = planes[1..].to_vec();
         for (name, tx, ty) in views {
             let file = format!("{name}.exr");
+            let png = format!("{name}.png");
             let (tx, ty) = (*tx, *ty);
             let rear = rear.clone();
-            jobs.push(OutputJob::new(vec![file.clone()], move || {
+            let mut names = vec![file.clone()];
+            if previews.is_some() {
+                names.push(png.clone());
+            }
+            jobs.push(OutputJob::new(names, move || {
                 let [r, g, b] =
                     simulate::render_view_rgb(display, w, h, front_t, &rear, (tx, ty), scale);
+                if let Some(tm) = previews {
+                    // The view is in input units: `scale` cd/m^2 each.
+                    write_view_preview(&dir.join(&png), w, h, [&r, &g, &b], tm.in_units_of(scale))?;
+                }
                 // Half floats unless asked for floats or a value would not fit.
                 let precision = match view_precision {
                     write::ExrPrecision::Half => {
@@ -434,8 +446,60 @@ impl<'a> OutputContext<'a> {
                 Ok(None)
             }));
         }
+        if previews.is_some() {
+            for (k, &a) in planes[..layers].iter().enumerate() {
+                let name = format!("layer-{k}-preview.png");
+                jobs.push(OutputJob::new(vec![name.clone()], move || {
+                    write_layer_preview(&dir.join(&name), w, h, k, a, front_t)
+                }));
+            }
+        }
         jobs
     }
+}
+
+/// `view-*.png`: the view's RGB planes through the run's tone map.
+fn write_view_preview(
+    path: &Path,
+    w: usize,
+    h: usize,
+    rgb: [&[f32]; 3],
+    tm: crate::preview::ToneMap,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let mut codes = vec![0u8; 3 * w * h];
+    codes.par_chunks_mut(3).enumerate().for_each(|(p, o)| {
+        o.copy_from_slice(&tm.map(&[rgb[0][p] as f64, rgb[1][p] as f64, rgb[2][p] as f64]));
+    });
+    write::write_png8(path, w, h, crate::preview::Pixels::Rgb(&codes))
+}
+
+/// `layer-K-preview.png`: layer `k`'s transmittance, sRGB-encoded (the
+/// front layer's colour from `front_t`, the others' `exp(-a)`).
+fn write_layer_preview<T: Sample>(
+    path: &Path,
+    w: usize,
+    h: usize,
+    k: usize,
+    a: &[T],
+    front_t: &[f32],
+) -> Result<Option<LayoutEntry>> {
+    use crate::preview::{transmittance_code, Pixels};
+    use rayon::prelude::*;
+    if k == 0 {
+        let codes: Vec<u8> = front_t
+            .par_iter()
+            .map(|&t| transmittance_code(t as f64))
+            .collect();
+        write::write_png8(path, w, h, Pixels::Rgb(&codes))?;
+    } else {
+        let codes: Vec<u8> = a
+            .par_iter()
+            .map(|&v| transmittance_code((-v.into()).exp()))
+            .collect();
+        write::write_png8(path, w, h, Pixels::Grey(&codes))?;
+    }
+    Ok(None)
 }
 
 /// Run `decompose`.
@@ -578,6 +642,10 @@ pub fn decompose_frame(
             ProblemDump::new(&display, w, h, tgt.absorbance.clone(), info.objective),
         )
     });
+    let previews = (!cfg.no_previews).then(|| {
+        let la = crate::preview::log_average_of_target(&tgt.absorbance, display.backlight_cd_m2);
+        (crate::preview::ToneMap::from_log_average(la, weights), la)
+    });
     // Only the scalars of the target are needed from here on.
     let mut tgt = tgt;
     tgt.absorbance = Vec::new();
@@ -597,6 +665,7 @@ pub fn decompose_frame(
         scale: tgt.scale,
         front_t: &front_t,
         views: &views,
+        previews: previews.map(|(tm, _)| tm),
     };
     let mut jobs = match &solved {
         Solved::Tiled(s) => {
@@ -724,6 +793,10 @@ pub fn decompose_frame(
         optimality: info.optimality,
         solver: info,
         metrics,
+        previews: previews.map(|(tm, la)| crate::preview::PreviewReport {
+            views: tm.describe(la),
+            layers: crate::preview::LAYER_PREVIEW_ENCODING.into(),
+        }),
         timings_s: timings,
         total_time_s: 0.0,
         outputs: {

@@ -85,6 +85,10 @@ pub struct Report {
     /// Infinity norm of the projected gradient (nepers).
     pub optimality: f64,
     pub metrics: ConeMetrics,
+    /// How the 8-bit previews (`view-*.png`, `layer-K-preview.png`) were
+    /// made; absent when none were written (`--no-previews`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub previews: Option<crate::preview::PreviewReport>,
     /// Wall time per stage, seconds.
     pub timings_s: BTreeMap<String, f64>,
     pub total_time_s: f64,

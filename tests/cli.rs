@@ -1643,3 +1643,158 @@ fn a_second_run_into_a_held_folder_is_refused() {
     assert!(out.join("report.json").is_file());
     assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
 }
+
+/// An 8-bit PNG's info and samples.
+fn png8(path: &Path) -> (png::OutputInfo, Option<png::SrgbRenderingIntent>, Vec<u8>) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut rd = dec.read_info().unwrap();
+    let srgb = rd.info().srgb;
+    let mut buf = vec![0; rd.output_buffer_size().unwrap()];
+    let info = rd.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info, srgb, buf)
+}
+
+/// The sRGB transfer function to an 8-bit code, written out here from its
+/// definition (IEC 61966-2-1).
+fn srgb_code(v: f64) -> f64 {
+    let v = v.clamp(0.0, 1.0);
+    let e = if v <= 0.0031308 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
+    255.0 * e
+}
+
+/// Every written view has an 8-bit sRGB preview beside its EXR, tone-mapped
+/// by the operator report.json states (checked here from the EXR and that
+/// statement), and every layer a display-encoded preview of its
+/// transmittance; a mid-grey scene's preview is mid-grey, not black. The
+/// drive images are the same bytes with or without previews, and
+/// `--no-previews` writes none.
+#[test]
+fn views_and_layers_have_srgb_previews_and_drive_images_are_unchanged() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let r = decompose_ok(&p, &out, FAST);
+    let scale = r["target"]["scale"].as_f64().unwrap();
+    let tm = &r["previews"]["views"];
+    let k = tm["k_per_cd_m2"].as_f64().unwrap();
+    assert_eq!(tm["key"], 0.18);
+    assert!(
+        (k * tm["log_average_cd_m2"].as_f64().unwrap() - 0.18).abs() < 1e-12,
+        "{tm}"
+    );
+    assert!(tm["operator"].as_str().unwrap().contains("Reinhard"));
+    let outputs: Vec<&str> = r["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    let views: Vec<&str> = outputs
+        .iter()
+        .filter(|f| f.starts_with("view-") && f.ends_with(".exr"))
+        .copied()
+        .collect();
+    assert_eq!(views.len(), 5, "{outputs:?}");
+    let w = [0.2126, 0.7152, 0.0722];
+    for v in &views {
+        let png_name = v.replace(".exr", ".png");
+        assert!(outputs.contains(&png_name.as_str()), "{png_name}");
+        let (info, srgb, codes) = png8(&out.join(&png_name));
+        assert_eq!(info.bit_depth, png::BitDepth::Eight);
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        assert!(srgb.is_some(), "{png_name}: no sRGB chunk");
+        assert_eq!((info.width as usize, info.height as usize), (W, H));
+        let ch: Vec<Vec<f32>> = ["R", "G", "B"]
+            .iter()
+            .map(|c| exr_channel(&out.join(v), c))
+            .collect();
+        for px in 0..W * H {
+            let rgb = [0, 1, 2].map(|c| scale * ch[c][px] as f64);
+            let y: f64 = (0..3).map(|c| w[c] * rgb[c]).sum();
+            let s = k / (1.0 + k * y);
+            for c in 0..3 {
+                let want = srgb_code(rgb[c] * s);
+                let got = codes[3 * px + c] as f64;
+                // The EXR holds half floats: within a code.
+                assert!((got - want).abs() <= 1.0, "{png_name} {px}/{c}: {got} vs {want}");
+            }
+        }
+    }
+    let layers = r["display"]["layer"].as_array().unwrap().len();
+    for k in 0..layers {
+        let name = format!("layer-{k}-preview.png");
+        assert!(outputs.contains(&name.as_str()), "{name}");
+        let (info, srgb, codes) = png8(&out.join(&name));
+        assert_eq!(info.bit_depth, png::BitDepth::Eight);
+        assert!(srgb.is_some());
+        let chans: &[&str] = if k == 0 { &["R", "G", "B"] } else { &["Y"] };
+        assert_eq!(
+            info.color_type,
+            if k == 0 {
+                png::ColorType::Rgb
+            } else {
+                png::ColorType::Grayscale
+            }
+        );
+        let t: Vec<Vec<f32>> = chans
+            .iter()
+            .map(|c| exr_channel(&out.join(format!("layer-{k}.exr")), c))
+            .collect();
+        for px in 0..W * H {
+            for (c, tc) in t.iter().enumerate() {
+                let want = srgb_code(tc[px] as f64);
+                let got = codes[chans.len() * px + c] as f64;
+                assert!((got - want).abs() <= 0.5 + 1e-9, "{name} {px}: {got} vs {want}");
+            }
+        }
+    }
+
+    // Without previews: none written or listed, the drive images byte for
+    // byte the same.
+    let bare = d.path().join("bare");
+    let rb = decompose_ok(&p, &bare, &["--views", "3", "--no-previews"]);
+    assert!(rb["previews"].is_null());
+    for f in rb["outputs"].as_array().unwrap() {
+        let f = f.as_str().unwrap();
+        assert!(!f.ends_with("-preview.png") && !(f.starts_with("view-") && f.ends_with(".png")), "{f}");
+    }
+    for k in 0..layers {
+        for ext in ["png", "tif"] {
+            let name = format!("layer-{k}.{ext}");
+            assert_eq!(
+                std::fs::read(out.join(&name)).unwrap(),
+                std::fs::read(bare.join(&name)).unwrap(),
+                "{name}"
+            );
+        }
+        assert!(!bare.join(format!("layer-{k}-preview.png")).exists());
+    }
+    assert!(!bare.join("view-1-1.png").exists());
+
+    // A uniform mid-grey scene: its views' previews are mid-range codes,
+    // not near black.
+    let grey = d.path().join("grey.exr");
+    let g = vec![0.18f32; W * H];
+    l3d_hdr::io::write::write_exr(
+        &grey,
+        W,
+        H,
+        vec![("R", g.clone()), ("G", g.clone()), ("B", g)],
+        l3d_hdr::io::write::ExrPrecision::Float,
+        l3d_hdr::io::write::ExrCompression::None,
+        None,
+    )
+    .unwrap();
+    let go = d.path().join("grey-out");
+    decompose_ok(&grey, &go, FAST);
+    let (_, _, codes) = png8(&go.join("view-1-1.png"));
+    let mean = codes.iter().map(|&c| c as f64).sum::<f64>() / codes.len() as f64;
+    assert!((90.0..=130.0).contains(&mean), "mid grey shows as {mean}");
+    assert!(codes.iter().all(|&c| c > 64), "a mid-grey pixel near black");
+}

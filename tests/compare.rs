@@ -258,3 +258,80 @@ fn design_sweep_writes_table_and_plots() {
         assert!(!bad.exists(), "{param}");
     }
 }
+
+/// The page's size: at most 4 MB for a 1024x512 comparison on `led-lcd`
+/// (its 26 images: target, scale bar, and per mode the layer, the
+/// backlight, 5 views and their error maps), that is
+/// `4e6 / (1024 * 512)` = 7.63 bytes per solved pixel, here at 512x256.
+/// The images are 8-bit PNGs of each kind's own depth: grey layers as grey,
+/// error maps as palette indices.
+#[test]
+fn compare_page_fits_its_byte_budget() {
+    const BYTES_PER_PIXEL: f64 = 4e6 / (1024.0 * 512.0);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("c");
+    let o = bin()
+        .args(["compare", "-q", "--preset", "led-lcd", "--downsample", "2"])
+        .arg(common::root().join("samples/interior.exr"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out.join("compare.json"));
+    let (w, h) = (r["width"].as_u64().unwrap(), r["height"].as_u64().unwrap());
+    assert_eq!((w, h), (512, 256));
+    let bytes = std::fs::metadata(out.join("compare.html")).unwrap().len() as f64;
+    let per_px = bytes / (w * h) as f64;
+    assert!(
+        per_px <= BYTES_PER_PIXEL,
+        "compare.html is {bytes} bytes, {per_px:.2} per pixel (budget {BYTES_PER_PIXEL:.2})"
+    );
+    // Every image is still there.
+    let html = std::fs::read_to_string(out.join("compare.html")).unwrap();
+    let layers = r["display"]["layer"].as_array().unwrap().len();
+    assert_eq!(
+        html.matches("src=\"data:image/").count(),
+        2 + 2 * (10 + layers + 1)
+    );
+}
+
+/// The two PU21-PSNR figures carry their peak in their names, on screen
+/// and in compare.json, and differ by exactly the ratio of their peaks:
+/// `20 log10(V(peak) / 256)` dB.
+#[test]
+fn pu21_psnr_figures_are_named_by_their_peak() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("c");
+    let o = bin()
+        .args(["compare", "--preset", "led-lcd", "--downsample", "8"])
+        .arg(common::root().join("samples/studio.exr"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let r = json(&out.join("compare.json"));
+    let v_peak = r["pu21_display_peak"].as_f64().unwrap();
+    for (m, mode) in r["modes"].as_array().unwrap().iter().zip(["tomographic", "heuristic"]) {
+        let p256 = m["cone"]["pu21_psnr_peak256_db"].as_f64().unwrap();
+        let pdisp = m["cone"]["pu21_psnr_display_peak_db"].as_f64().unwrap();
+        assert!(m["cone"]["pu21_psnr_db"].is_null());
+        assert!(
+            (pdisp - p256 - 20.0 * (v_peak / 256.0).log10()).abs() < 1e-9,
+            "{p256} {pdisp} {v_peak}"
+        );
+        let line = stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(mode))
+            .unwrap_or_else(|| panic!("no {mode} line in {stdout}"));
+        assert!(
+            line.contains(&format!("PU21-PSNR(peak 256) {p256:.2} dB"))
+                && line.contains(&format!("PU21-PSNR(display peak) {pdisp:.2} dB")),
+            "{line}"
+        );
+    }
+    let html = std::fs::read_to_string(out.join("compare.html")).unwrap();
+    assert!(html.contains("PU21-PSNR(peak 256)") && html.contains("PU21-PSNR(display peak)"));
+}

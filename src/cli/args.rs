@@ -558,6 +558,10 @@ pub(crate) struct DecomposeArgs {
     /// falls outside half's normal range).
     #[arg(long)]
     pub(crate) float_views: bool,
+    /// Write no 8-bit sRGB previews (view-*.png beside the view EXRs,
+    /// layer-K-preview.png beside the drive images).
+    #[arg(long)]
+    pub(crate) no_previews: bool,
     /// Compression of every EXR written (all lossless). Default: none for
     /// the 32-bit float layers (PIZ packs them only 1.6x, at half the
     /// write time of a 4K frame), PIZ for the half-float views (3.1x).
@@ -616,6 +620,7 @@ impl DecomposeArgs {
         DecomposeConfig {
             all_views: self.all_views,
             float_views: self.float_views,
+            no_previews: self.no_previews,
             exr_compression: self.exr_compression.map(Into::into),
             dump_problem: self.dump_problem.clone(),
             mode: self.mode.into(),

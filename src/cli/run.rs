@@ -48,11 +48,12 @@ pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error
         );
         for row in &r.rows {
             println!(
-                "  {:>8} {:<12} PSNR(log10) {:6.2} dB  PU21-PSNR {:6.2} dB  J {:.4e}  {}",
+                "  {:>8} {:<12} PSNR(log10) {:6.2} dB  PU21-PSNR(peak 256) {:6.2} dB  PU21-PSNR(display peak) {:6.2} dB  J {:.4e}  {}",
                 row.value,
                 format!("{:?}", row.mode).to_lowercase(),
                 row.cone.psnr_log10_db,
                 row.cone.pu21_psnr_db,
+                row.cone.pu21_psnr_display_peak_db,
                 row.objective,
                 row.image
             );
@@ -103,11 +104,12 @@ pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr
         );
         for m in &r.modes {
             println!(
-                "  {:<12} J {:.4e}  PSNR(log10) {:.2} dB  PU21-PSNR {:.2} dB  over thr {:.2} %  halo {}  {}time {:.2} s",
+                "  {:<12} J {:.4e}  PSNR(log10) {:.2} dB  PU21-PSNR(peak 256) {:.2} dB  PU21-PSNR(display peak) {:.2} dB  over thr {:.2} %  halo {}  {}time {:.2} s",
                 format!("{:?}", m.mode).to_lowercase(),
                 m.objective,
                 m.cone.psnr_log10_db,
                 m.cone.pu21_psnr_db,
+                m.cone.pu21_psnr_display_peak_db,
                 100.0 * m.cone.fraction_over_threshold,
                 m.halo
                     .as_ref()
@@ -115,6 +117,7 @@ pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr
                 m.power_w.map_or(String::new(), |p| format!("power {p:.2} W  ")),
                 m.time_s
             );
+            print_error_sources(&m.error_sources);
         }
         println!(
             "  wrote      compare.html, compare.json to {}",
@@ -265,6 +268,7 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
             "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
             r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
         );
+        print_error_sources(&r.metrics.error_sources);
         if let Some(t) = &r.solver.tiles {
             println!(
                 "  tiles      {} tiles of {} px (+{} px halo), slowest {} iterations, {} iterations in all, {}",
@@ -307,6 +311,46 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
         );
     }
     Ok(())
+}
+
+/// Where the error comes from: the target's clipped pixels and its
+/// isolated outliers, with their share of `J` and their largest error.
+fn print_error_sources(s: &l3d_hdr::ErrorSources) {
+    let class = |c: &l3d_hdr::PixelClass| {
+        format!(
+            "{:.2}% of pixels, {:.1}% of J, max {:.3} log10",
+            100.0 * c.pixel_fraction,
+            100.0 * c.j_share,
+            c.max_abs_error_log10
+        )
+    };
+    println!(
+        "  sources    target at black: {}; at peak: {}; elsewhere max {:.3} log10",
+        class(&s.at_black),
+        class(&s.at_peak),
+        s.elsewhere_max_abs_error_log10
+    );
+    let o = &s.outliers;
+    println!(
+        "  outliers   {} isolated pixels (> {}x from their 3x3 median): {:.1}% of J, max {:.3} log10{}",
+        o.class.pixels,
+        o.factor,
+        100.0 * o.class.j_share,
+        o.class.max_abs_error_log10,
+        if o.first_xy.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", first at {}",
+                o.first_xy
+                    .iter()
+                    .take(5)
+                    .map(|[x, y]| format!("({x},{y})"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        }
+    );
 }
 
 pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {

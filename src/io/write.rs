@@ -552,6 +552,22 @@ pub fn write_png16(
     })
 }
 
+/// An 8-bit sRGB preview PNG ([`crate::preview::encode_png8`]): an image
+/// to look at, not a drive image.
+pub fn write_png8(
+    path: &Path,
+    width: usize,
+    height: usize,
+    pixels: crate::preview::Pixels,
+) -> Result<()> {
+    atomic_write(path, |w| {
+        crate::preview::encode_png8(w, width, height, pixels, png::Compression::Fast).map_err(|e| Error::Output {
+            path: path.to_path_buf(),
+            reason: format!("cannot write PNG: {e}"),
+        })
+    })
+}
+
 /// Pretty JSON.
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     atomic_write(path, |w| {
