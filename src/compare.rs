@@ -304,26 +304,28 @@ fn preview<const N: usize, const M: usize>(
     let k = w.div_ceil(PREVIEW_MAX_PX).max(1);
     let (pw, ph) = (w.div_ceil(k), h.div_ceil(k));
     let mut data = vec![0u8; M * pw * ph];
-    data.par_chunks_mut(M * pw).enumerate().for_each(|(y, row)| {
-        for (x, out) in row.chunks_exact_mut(M).enumerate() {
-            let v = if k == 1 {
-                pixel(y * w + x)
-            } else {
-                let mut acc = [0.0; N];
-                let mut n = 0.0;
-                for sy in y * k..((y + 1) * k).min(h) {
-                    for sx in x * k..((x + 1) * k).min(w) {
-                        for (a, v) in acc.iter_mut().zip(pixel(sy * w + sx)) {
-                            *a += v;
+    data.par_chunks_mut(M * pw)
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, out) in row.chunks_exact_mut(M).enumerate() {
+                let v = if k == 1 {
+                    pixel(y * w + x)
+                } else {
+                    let mut acc = [0.0; N];
+                    let mut n = 0.0;
+                    for sy in y * k..((y + 1) * k).min(h) {
+                        for sx in x * k..((x + 1) * k).min(w) {
+                            for (a, v) in acc.iter_mut().zip(pixel(sy * w + sx)) {
+                                *a += v;
+                            }
+                            n += 1.0;
                         }
-                        n += 1.0;
                     }
-                }
-                acc.map(|a| a / n)
-            };
-            out.copy_from_slice(&code(v));
-        }
-    });
+                    acc.map(|a| a / n)
+                };
+                out.copy_from_slice(&code(v));
+            }
+        });
     Img8 { w: pw, h: ph, data }
 }
 
@@ -374,7 +376,8 @@ impl<'a> Images<'a> {
 
     /// `page` with every mark replaced by its image.
     fn fill(page: &str, images: &[String]) -> String {
-        let mut out = String::with_capacity(page.len() + images.iter().map(|s| s.len()).sum::<usize>());
+        let mut out =
+            String::with_capacity(page.len() + images.iter().map(|s| s.len()).sum::<usize>());
         let mut parts = page.split(Self::MARK);
         out.push_str(parts.next().unwrap_or(""));
         while let Some(index) = parts.next() {
@@ -569,9 +572,12 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             let uri = if k == 0 {
                 let front_t = front_t.clone();
                 images.add(move || {
-                    let img = preview::<3, _>(w, h, |p| {
-                        [0, 1, 2].map(|c| front_t[3 * p + c] as f64)
-                    }, |v| v.map(srgb));
+                    let img = preview::<3, _>(
+                        w,
+                        h,
+                        |p| [0, 1, 2].map(|c| front_t[3 * p + c] as f64),
+                        |v| v.map(srgb),
+                    );
                     Ok(vec![img.jpeg_data_uri(JPEG_QUALITY)?])
                 })
             } else {
@@ -608,7 +614,8 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
             // the RGB shown and the luminance error.
             let marks = images.add_many(2, move || {
                 let planes = run.solution.planes();
-                let rear = crate::simulate::view_rear_absorbance(display, w, h, &planes[1..], (tx, ty));
+                let rear =
+                    crate::simulate::view_rear_absorbance(display, w, h, &planes[1..], (tx, ty));
                 let a0 = planes[0];
                 let view = preview::<3, _>(
                     w,
@@ -743,9 +750,12 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let bar_uri = {
         let palette = &palette;
         images.add(move || {
-            let img = preview::<1, _>(256, 16, |p| [(p % 256) as f64 / 255.0], |v| {
-                [error_index(v[0])]
-            });
+            let img = preview::<1, _>(
+                256,
+                16,
+                |p| [(p % 256) as f64 / 255.0],
+                |v| [error_index(v[0])],
+            );
             Ok(vec![img.png_data_uri(Some(palette))?])
         })
     };

@@ -472,8 +472,14 @@ pub fn cone_stats(
     target: &[f64],
     threshold_log10: f64,
 ) -> (ErrorStats, Vec<ViewStats>) {
-    let (cone, views, _) =
-        cone_stats_and_sources(display, projector, planes, target, threshold_log10, OUTLIER_FACTOR);
+    let (cone, views, _) = cone_stats_and_sources(
+        display,
+        projector,
+        planes,
+        target,
+        threshold_log10,
+        OUTLIER_FACTOR,
+    );
     (cone, views)
 }
 

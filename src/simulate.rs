@@ -221,17 +221,15 @@ pub fn view_rear_absorbance<T: Sample>(
     let g = Geometry::from_angles(display, width, height, vec![theta_deg.0, theta_deg.1]);
     let sampler = RowSampler::new(g);
     let mut out = vec![0.0; width * height];
-    out.par_chunks_mut(width)
-        .enumerate()
-        .for_each_init(
-            || vec![0.0; width],
-            |comb, (j, sum)| {
-                for (k, a) in rear.iter().enumerate() {
-                    sampler.combine_rows(k + 1, 1, j, a, comb);
-                    sampler.add_row(k + 1, 0, comb, sum);
-                }
-            },
-        );
+    out.par_chunks_mut(width).enumerate().for_each_init(
+        || vec![0.0; width],
+        |comb, (j, sum)| {
+            for (k, a) in rear.iter().enumerate() {
+                sampler.combine_rows(k + 1, 1, j, a, comb);
+                sampler.add_row(k + 1, 0, comb, sum);
+            }
+        },
+    );
     out
 }
 
@@ -310,10 +308,7 @@ mod tests {
         let (w, h) = (29, 17);
         let g = Geometry::new(&d, w, h);
         let b = d.backlight_cd_m2;
-        let (a_black, a_peak) = (
-            -(d.black_cd_m2() / b).ln(),
-            -(d.peak_cd_m2() / b).ln(),
-        );
+        let (a_black, a_peak) = (-(d.black_cd_m2() / b).ln(), -(d.peak_cd_m2() / b).ln());
         // A smooth target, clipped at black on the left and at peak on the
         // right, with one hole (1000x darker than its neighbours) inside.
         let mut target: Vec<f64> = (0..w * h)
@@ -326,7 +321,11 @@ mod tests {
         target[hole] = (target[hole] + 1000f64.ln()).min(a_black);
         assert!(target[hole] < a_black);
         let planes: Vec<Vec<f64>> = (0..d.num_planes())
-            .map(|k| (0..w * h).map(|i| 0.4 + 0.3 * ((i * (k + 2)) as f64 * 0.37).sin()).collect())
+            .map(|k| {
+                (0..w * h)
+                    .map(|i| 0.4 + 0.3 * ((i * (k + 2)) as f64 * 0.37).sin())
+                    .collect()
+            })
             .collect();
         let refs: Vec<&[f64]> = planes.iter().map(|v| v.as_slice()).collect();
         let m = cone_metrics(&g, &refs, &target, &d);
@@ -359,7 +358,11 @@ mod tests {
         assert_eq!((s.at_black.pixels, s.at_peak.pixels), (nb, np));
         assert_eq!(s.outliers.class.pixels, no);
         assert_eq!(s.outliers.first_xy, vec![[20, 8]]);
-        assert!(close(s.at_black.j_share, jb), "{} vs {jb}", s.at_black.j_share);
+        assert!(
+            close(s.at_black.j_share, jb),
+            "{} vs {jb}",
+            s.at_black.j_share
+        );
         assert!(close(s.at_peak.j_share, jp));
         assert!(close(s.outliers.class.j_share, jo));
         assert!(close(s.at_black.max_abs_error_log10, mb));
@@ -383,7 +386,11 @@ mod tests {
             .unwrap();
         let (w, h) = (23, 14);
         let planes: Vec<Vec<f64>> = (0..3)
-            .map(|k| (0..w * h).map(|i| 0.5 + 0.4 * ((i * (k + 3)) as f64 * 0.29).sin()).collect())
+            .map(|k| {
+                (0..w * h)
+                    .map(|i| 0.5 + 0.4 * ((i * (k + 3)) as f64 * 0.29).sin())
+                    .collect()
+            })
             .collect();
         let refs: Vec<&[f64]> = planes.iter().map(|v| v.as_slice()).collect();
         for theta in [(0.0, 0.0), (4.3, -2.1), (-5.0, 5.0)] {
@@ -391,7 +398,10 @@ mod tests {
             let g = Geometry::from_angles(&d, w, h, vec![theta.0, theta.1]);
             let want = Projector::new(g).forward_view(&refs, 0, 1);
             for i in 0..w * h {
-                assert!((planes[0][i] + rear[i] - want[i]).abs() < 1e-12, "{theta:?} {i}");
+                assert!(
+                    (planes[0][i] + rear[i] - want[i]).abs() < 1e-12,
+                    "{theta:?} {i}"
+                );
             }
         }
     }

@@ -1722,7 +1722,10 @@ fn views_and_layers_have_srgb_previews_and_drive_images_are_unchanged() {
                 let want = srgb_code(rgb[c] * s);
                 let got = codes[3 * px + c] as f64;
                 // The EXR holds half floats: within a code.
-                assert!((got - want).abs() <= 1.0, "{png_name} {px}/{c}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() <= 1.0,
+                    "{png_name} {px}/{c}: {got} vs {want}"
+                );
             }
         }
     }
@@ -1750,7 +1753,10 @@ fn views_and_layers_have_srgb_previews_and_drive_images_are_unchanged() {
             for (c, tc) in t.iter().enumerate() {
                 let want = srgb_code(tc[px] as f64);
                 let got = codes[chans.len() * px + c] as f64;
-                assert!((got - want).abs() <= 0.5 + 1e-9, "{name} {px}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() <= 0.5 + 1e-9,
+                    "{name} {px}: {got} vs {want}"
+                );
             }
         }
     }
@@ -1762,7 +1768,10 @@ fn views_and_layers_have_srgb_previews_and_drive_images_are_unchanged() {
     assert!(rb["previews"].is_null());
     for f in rb["outputs"].as_array().unwrap() {
         let f = f.as_str().unwrap();
-        assert!(!f.ends_with("-preview.png") && !(f.starts_with("view-") && f.ends_with(".png")), "{f}");
+        assert!(
+            !f.ends_with("-preview.png") && !(f.starts_with("view-") && f.ends_with(".png")),
+            "{f}"
+        );
     }
     for k in 0..layers {
         for ext in ["png", "tif"] {

@@ -314,7 +314,12 @@ fn pu21_psnr_figures_are_named_by_their_peak() {
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     let r = json(&out.join("compare.json"));
     let v_peak = r["pu21_display_peak"].as_f64().unwrap();
-    for (m, mode) in r["modes"].as_array().unwrap().iter().zip(["tomographic", "heuristic"]) {
+    for (m, mode) in r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(["tomographic", "heuristic"])
+    {
         let p256 = m["cone"]["pu21_psnr_peak256_db"].as_f64().unwrap();
         let pdisp = m["cone"]["pu21_psnr_display_peak_db"].as_f64().unwrap();
         assert!(m["cone"]["pu21_psnr_db"].is_null());

@@ -561,9 +561,11 @@ pub fn write_png8(
     pixels: crate::preview::Pixels,
 ) -> Result<()> {
     atomic_write(path, |w| {
-        crate::preview::encode_png8(w, width, height, pixels, png::Compression::Fast).map_err(|e| Error::Output {
-            path: path.to_path_buf(),
-            reason: format!("cannot write PNG: {e}"),
+        crate::preview::encode_png8(w, width, height, pixels, png::Compression::Fast).map_err(|e| {
+            Error::Output {
+                path: path.to_path_buf(),
+                reason: format!("cannot write PNG: {e}"),
+            }
         })
     })
 }
