@@ -60,6 +60,7 @@
 //! | response LUTs (transmittance -> drive) | [`lut`] |
 //! | print preparation: DPI, marks, mirror, layout page | `print` |
 //! | writing layers, views and the report | `io::write`, [`report`] |
+//! | 8-bit sRGB previews and their tone map | `preview` |
 //! | the whole `decompose` job | [`pipeline`] |
 //! | MTF reports and the contrast-resolution chart | [`mtf`], `plot` |
 //! | step-wedge calibration, LUT writing | [`calibrate`] |
@@ -117,6 +118,11 @@ pub mod plot;
 pub(crate) mod plot;
 #[cfg(feature = "internals")]
 #[doc(hidden)]
+pub mod preview;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod preview;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
 pub mod print;
 #[cfg(not(feature = "internals"))]
 pub(crate) mod print;
@@ -166,6 +172,7 @@ pub use error::{Error, Result};
 pub use io::write::ExrCompression;
 pub use io::SampleRule;
 pub use print::PrintOptions;
+pub use metrics::{ErrorSources, Outliers, PixelClass};
 pub use simulate::{ConeMetrics, ViewMetrics};
 pub use solver::metric::StepMetric;
 pub use solver::{
