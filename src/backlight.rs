@@ -284,30 +284,12 @@ impl Led {
     pub fn positions_mm(&self, width: usize, height: usize, pitch_mm: f64) -> Vec<LedSite> {
         let lp = self.spec.pitch_mm;
         let (img_w, img_h) = (width as f64 * pitch_mm, height as f64 * pitch_mm);
-        let [ew, eh] = self
-            .spec
-            .extent_mm
-            .unwrap_or([img_w + 2.0 * lp, img_h + 2.0 * lp]);
         let (cx, cy) = (img_w / 2.0, img_h / 2.0);
-        let dy = match self.spec.layout {
-            Layout::Rect => lp,
-            Layout::Hex => lp * 3f64.sqrt() / 2.0,
-        };
-        let ny = (eh / dy).floor() as usize + 1;
+        let g = self.grid(width, height, pitch_mm);
         let mut out = Vec::new();
-        for r in 0..ny {
-            let y = cy + (r as f64 - (ny - 1) as f64 / 2.0) * dy;
-            let offset = match self.spec.layout {
-                Layout::Hex if r % 2 == 1 => 0.5,
-                _ => 0.0,
-            };
-            // Odd hex rows hold one LED fewer so the array stays symmetric.
-            let nx_full = (ew / lp).floor() as usize + 1;
-            let nx = if offset > 0.0 {
-                nx_full.saturating_sub(1).max(1)
-            } else {
-                nx_full
-            };
+        for r in 0..g.rows {
+            let y = cy + (r as f64 - (g.rows - 1) as f64 / 2.0) * g.row_spacing_mm;
+            let nx = g.row_len(r);
             for c in 0..nx {
                 let x = cx + (c as f64 - (nx - 1) as f64 / 2.0) * lp;
                 out.push(LedSite {
@@ -318,6 +300,65 @@ impl Led {
             }
         }
         out
+    }
+
+    /// The grid's shape for a `width x height` image of pixel pitch
+    /// `pitch_mm` (what [`Self::positions_mm`] lays out).
+    fn grid(&self, width: usize, height: usize, pitch_mm: f64) -> Grid {
+        let lp = self.spec.pitch_mm;
+        let (img_w, img_h) = (width as f64 * pitch_mm, height as f64 * pitch_mm);
+        let [ew, eh] = self
+            .spec
+            .extent_mm
+            .unwrap_or([img_w + 2.0 * lp, img_h + 2.0 * lp]);
+        let row_spacing_mm = match self.spec.layout {
+            Layout::Rect => lp,
+            Layout::Hex => lp * 3f64.sqrt() / 2.0,
+        };
+        Grid {
+            rows: (eh / row_spacing_mm).floor() as usize + 1,
+            row_spacing_mm,
+            full_row: (ew / lp).floor() as usize + 1,
+            hex: self.spec.layout == Layout::Hex,
+        }
+    }
+
+    /// What a solve for a `width x height` image of pixel pitch
+    /// `pitch_mm` holds for this backlight beyond its per-pixel planes
+    /// (counted without building the grid): see [`LedFootprint`].
+    pub fn footprint(&self, width: usize, height: usize, pitch_mm: f64) -> LedFootprint {
+        let g = self.grid(width, height, pitch_mm);
+        let leds = (0..g.rows).map(|r| g.row_len(r) as u64).sum();
+        let (w, h) = (width as u64, height as u64);
+        let PsfSpec::Gaussian { sigma_mm } = self.spec.psf else {
+            // The direct path samples the PSF as it goes: no kernel held.
+            return LedFootprint {
+                leds,
+                grid_rows: g.rows as u64,
+                ..LedFootprint::default()
+            };
+        };
+        let rad = gaussian_cutoff_sigmas() * sigma_mm;
+        // LEDs of a row within the cut-off of a pixel centre, and grid
+        // rows within it of a pixel row (one more for the fractional
+        // part), at most all of them.
+        let across = |spacing: f64| (2.0 * rad / spacing).floor() as u64 + 1;
+        let x_taps = (0..g.rows)
+            .map(|r| w * (g.row_len(r) as u64).min(across(self.spec.pitch_mm)))
+            .sum();
+        let rows_per_px = (g.rows as u64).min(across(g.row_spacing_mm));
+        let bands = h.div_ceil(ADJOINT_BAND as u64);
+        let rows_per_band = (g.rows as u64).min(
+            ((ADJOINT_BAND as f64 * pitch_mm + 2.0 * rad) / g.row_spacing_mm).floor() as u64 + 1,
+        );
+        LedFootprint {
+            leds,
+            grid_rows: g.rows as u64,
+            x_taps,
+            y_taps: h * rows_per_px,
+            row_pixels: g.rows as u64 * w,
+            band_row_pixels: bands * rows_per_band * w,
+        }
     }
 
     /// Write this LED backlight back as it appears in a display file.
@@ -362,6 +403,46 @@ fn load_measured(path: &std::path::Path, pitch_mm: f64) -> Result<MeasuredPsf> {
         pitch_mm,
         data: y.iter().map(|v| v / peak).collect(),
     })
+}
+
+/// The shape of an LED grid over one image.
+struct Grid {
+    rows: usize,
+    row_spacing_mm: f64,
+    /// LEDs in a full row.
+    full_row: usize,
+    hex: bool,
+}
+
+impl Grid {
+    /// LEDs in row `r`: odd hex rows hold one fewer, so that the array
+    /// stays symmetric.
+    fn row_len(&self, r: usize) -> usize {
+        if self.hex && r % 2 == 1 {
+            self.full_row.saturating_sub(1).max(1)
+        } else {
+            self.full_row
+        }
+    }
+}
+
+/// The sizes an LED solve's memory grows with besides the image's pixels
+/// ([`Led::footprint`]; bytes in `crate::memory`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LedFootprint {
+    pub leds: u64,
+    pub grid_rows: u64,
+    /// Weights of the separable PSF's x kernels: per grid row and pixel
+    /// column, the row's LEDs within the cut-off (Gaussian PSFs only).
+    pub x_taps: u64,
+    /// `(grid row, weight)` entries of the y kernels, per pixel row.
+    pub y_taps: u64,
+    /// Grid rows times pixel columns: a kernel entry per pair, and the
+    /// row profiles of each synthesis and adjoint.
+    pub row_pixels: u64,
+    /// The adjoint's partial row profiles, summed over its bands of pixel
+    /// rows.
+    pub band_row_pixels: u64,
 }
 
 /// One LED of a grid.

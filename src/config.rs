@@ -125,7 +125,37 @@ pub fn default_max_memory_mib() -> u64 {
     total_kib / 1024 / 2
 }
 
+/// The least side (pixels) downsampling may leave an image with. Below
+/// it the solved image has lost what it showed: a 1x1 image is matched
+/// exactly (PSNR 637 dB, an infinite certificate) and says nothing about
+/// the display, and the exposure and error statistics are taken over a
+/// handful of pixels. 8 px also leaves pixels that every view sees past
+/// the largest shift between views on the shipped displays (2.5 px each
+/// way: paper-hdr-3's rear layer at the cone's edge). An image read
+/// smaller than this is solved as it is.
+pub const MIN_SOLVED_SIDE_PX: usize = 8;
+
 impl DecomposeConfig {
+    /// Refuse a `--downsample` that leaves a `width x height` image with
+    /// a side below [`MIN_SOLVED_SIDE_PX`] (or below its own side, for an
+    /// image read smaller than that).
+    pub fn check_solved_size(&self, width: usize, height: usize) -> Result<()> {
+        let f = self.downsample;
+        let ok = |f: usize| {
+            width.div_ceil(f) >= width.min(MIN_SOLVED_SIDE_PX)
+                && height.div_ceil(f) >= height.min(MIN_SOLVED_SIDE_PX)
+        };
+        if f <= 1 || ok(f) {
+            return Ok(());
+        }
+        let largest = (1..f).rev().find(|&k| ok(k)).unwrap_or(1);
+        Err(Error::param(format!(
+            "--downsample {f} turns the {width}x{height} image into {}x{}, below the {MIN_SOLVED_SIDE_PX}x{MIN_SOLVED_SIDE_PX} px the solve needs (at most --downsample {largest} for this image)",
+            width.div_ceil(f),
+            height.div_ceil(f)
+        )))
+    }
+
     pub fn validate(&self) -> Result<()> {
         if self.downsample == 0 {
             return Err(Error::param("downsample factor must be >= 1, got 0"));

@@ -205,6 +205,21 @@ pub struct DisplayOverrides {
     pub power_cap_w: Option<f64>,
 }
 
+impl DisplayOverrides {
+    /// Refuse an override that has nothing to act on in `display` (the
+    /// display resolved with these overrides): a gap between layers on a
+    /// display of one layer.
+    pub fn check_applies_to(&self, display: &Display) -> Result<()> {
+        match self.gap_mm {
+            Some(g) if display.num_layers() == 1 => Err(Error::param(format!(
+                "--gap {g}: the display '{}' has one layer, so no gap between layers (give --layers 2 or more, or leave --gap out)",
+                display.name
+            ))),
+            _ => Ok(()),
+        }
+    }
+}
+
 impl DisplayFile {
     /// Parse a display file from TOML text; `origin` names it in errors and
     /// anchors relative LUT paths.
@@ -236,7 +251,12 @@ impl DisplayFile {
 
     /// Read a display file from disk.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        // An unreadable display file is a bad parameter (exit 2), like a
+        // malformed one.
+        let text = std::fs::read_to_string(path).map_err(|e| Error::BadDisplayFile {
+            path: path.to_path_buf(),
+            reason: format!("cannot read it: {e}"),
+        })?;
         let mut file = Self::from_toml(&text, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
         file.anchor_paths(base);
@@ -526,6 +546,16 @@ impl Display {
         }
         if !(self.pitch_mm.is_finite() && self.pitch_mm > 0.0) {
             return p(format!("pixel pitch must be > 0 mm, got {}", self.pitch_mm));
+        }
+        // A backlight finer than the pixels it lights modulates nothing the
+        // layers cannot, and costs an LED per pixel or more.
+        if let Some(led) = &self.led {
+            if led.spec.pitch_mm < self.pitch_mm {
+                return p(format!(
+                    "LED pitch {} mm is below the pixel pitch {} mm: LEDs must be at least a pixel apart",
+                    led.spec.pitch_mm, self.pitch_mm
+                ));
+            }
         }
         if !(self.spacer_index.is_finite() && self.spacer_index >= 1.0) {
             return p(format!(

@@ -17,11 +17,13 @@ use cli::run::{
     print_sequence_summary, run_compare, run_compare_sequence, run_decompose, run_mtf,
     run_sequence, run_sweep,
 };
-use l3d_hdr::display::PRESETS;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return argument_error(e),
+    };
     // SIGINT, SIGTERM and SIGHUP: remove what is half written (temporary
     // outputs, the output folder's lock) and exit; finished files stay, and
     // report.json, written last, is absent, so the folder does not look
@@ -43,9 +45,20 @@ fn main() -> ExitCode {
             _ => log::LevelFilter::Debug,
         }
     };
+    // Log lines read like the tool's errors: `l3d-hdr: warning: ...`.
     env_logger::Builder::new()
         .filter_level(level)
-        .format_timestamp(None)
+        .format(|buf, record| {
+            use std::io::Write;
+            let level = match record.level() {
+                log::Level::Error => "error",
+                log::Level::Warn => "warning",
+                log::Level::Info => "info",
+                log::Level::Debug => "debug",
+                log::Level::Trace => "trace",
+            };
+            writeln!(buf, "l3d-hdr: {level}: {}", record.args())
+        })
         .init();
     let result = match &cli.command {
         Command::Decompose(a) => run_decompose(a, cli.quiet),
@@ -101,22 +114,20 @@ fn main() -> ExitCode {
                 );
             }
         }),
-        Command::Inspect { file, max_memory } => l3d_hdr::pipeline::inspect(
+        Command::Inspect {
+            file,
+            max_memory,
+            compact,
+        } => l3d_hdr::pipeline::inspect(
             file,
             max_memory.unwrap_or_else(l3d_hdr::pipeline::default_max_memory_mib),
         )
         .map(|i| {
             let mut v = serde_json::to_value(&i).unwrap_or_default();
             v["peak_rss_kib"] = serde_json::json!(peak_rss_kib());
-            println!("{v}");
+            println!("{}", cli::listing::inspection_json(&v, *compact));
         }),
-        Command::Presets => {
-            PRESETS.iter().try_for_each(|(name, _)| {
-                let file = l3d_hdr::display::DisplayFile::preset(name)?;
-                println!("{name:12} {}", file.description);
-                Ok(())
-            })
-        }
+        Command::Presets { name } => cli::listing::run_presets(name.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -125,6 +136,70 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code() as u8)
         }
     }
+}
+
+/// Report an argument error on one line, as the tool's own errors are
+/// (`l3d-hdr: error: MESSAGE (tips; see l3d-hdr CMD --help)`), with exit
+/// code 2; help and version requests print as clap renders them.
+fn argument_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        e.exit();
+    }
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    eprintln!(
+        "l3d-hdr: error: {}",
+        one_line(&e.render().to_string(), &command_path(&args))
+    );
+    ExitCode::from(2)
+}
+
+/// The subcommand path the arguments name (`l3d-hdr lut apply`), as far
+/// as they name one.
+fn command_path(args: &[String]) -> String {
+    use clap::CommandFactory;
+    let mut cmd = Cli::command();
+    let mut path = vec![cmd.get_name().to_string()];
+    for a in args {
+        let Some(sub) = cmd.find_subcommand(a).cloned() else {
+            continue;
+        };
+        path.push(sub.get_name().to_string());
+        cmd = sub;
+    }
+    path.join(" ")
+}
+
+/// clap's rendered error (`error: MESSAGE`, its continuation lines, tips,
+/// a usage block and a pointer to `--help`) folded into one line: the
+/// message, its tips, and the help of `command` to read.
+fn one_line(rendered: &str, command: &str) -> String {
+    let mut message = String::new();
+    let mut tips = Vec::new();
+    let mut in_usage = false;
+    for line in rendered.lines().map(str::trim) {
+        if line.is_empty() {
+            in_usage = false;
+        } else if let Some(m) = line.strip_prefix("error:") {
+            message = m.trim().to_string();
+        } else if let Some(t) = line.strip_prefix("tip:") {
+            tips.push(t.trim().to_string());
+        } else if line.starts_with("Usage:") {
+            in_usage = true;
+        } else if !in_usage && !line.starts_with("For more information") {
+            // A continuation of the message (the arguments missing, the
+            // possible values).
+            message.push(' ');
+            message.push_str(line);
+        }
+    }
+    tips.push(format!("see {command} --help"));
+    format!("{} ({})", message.trim(), tips.join("; "))
 }
 
 /// This process's peak resident memory (`VmHWM`, Linux), KiB.

@@ -27,11 +27,13 @@ use std::time::Instant;
 pub use crate::config::{default_max_memory_mib, DecomposeConfig, DisplaySource};
 pub use crate::decomposition::Stage;
 pub use crate::io::write::{remove_unfinished_outputs_and_exit, LOCK_FILE};
-use crate::memory::check_tile_request;
 pub use crate::memory::{
-    bytes_per_pixel, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,
+    bytes_per_pixel, led_bytes, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,
     tiled_job_bytes_per_pixel, tiled_solve_bytes_per_pixel,
 };
+use crate::memory::{check_led_budget, check_tile_request};
+/// Halo (pixels) solved around each tile's core.
+pub use crate::solver::tiled::DEFAULT_HALO_PX as TILE_HALO_PX;
 
 /// Progress reported to the caller (the library never prints).
 #[derive(Debug, Clone)]
@@ -133,8 +135,13 @@ pub fn prepare(
             c.negative
         );
     }
+    if let Some(note) = &original.info.not_hdr {
+        log::warn!("{}: {note}", cfg.input.display());
+    }
     let (in_w, in_h) = (original.width, original.height);
+    cfg.check_solved_size(in_w, in_h)?;
     let mut img = original.into_downsampled(cfg.downsample);
+    check_led_budget(cfg, &display, img.width, img.height)?;
     stage("read", t, timings);
 
     progress(Progress::Stage(Stage::Colour));

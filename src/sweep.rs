@@ -8,7 +8,8 @@
 //! `sweep.json` and `sweep.svg`/`sweep.png` (PSNR of log10 luminance over
 //! the cone against the parameter, one line per mode and image, or per
 //! mode averaged over the images when there are more than four; a PSNR
-//! above 150 dB, a reproduction exact to rounding, is left off the plot).
+//! above [`EXACT_DB`], a reproduction exact to rounding, is drawn on the
+//! plot's top edge in a series of its own, labelled "exact (>150 dB)").
 
 use crate::display::{Display, DisplayOverrides};
 use crate::error::{Error, Result};
@@ -95,7 +96,9 @@ pub struct SweepRow {
     pub objective: f64,
     pub optimality: f64,
     pub led_optimality: Option<f64>,
-    pub converged: bool,
+    /// Whether the solve met its stop rule; `None` for the heuristic,
+    /// which has no notion of convergence.
+    pub converged: Option<bool>,
     #[serde(flatten)]
     pub cone: ErrorStats,
     pub power_w: Option<f64>,
@@ -124,6 +127,59 @@ fn mode_name(m: Mode) -> &'static str {
     }
 }
 
+/// A PSNR above this (dB) is a reproduction exact to rounding.
+pub const EXACT_DB: f64 = 150.0;
+
+/// The label of the plot's series of exact points.
+pub const EXACT_LABEL: &str = "exact (>150 dB), on the top edge";
+
+/// Split the exact points (PSNR above [`EXACT_DB`], or infinite) off
+/// `series` into series of their own, labelled [`EXACT_LABEL`], drawn on
+/// the top edge of a y range fitted to the other points. Returns the
+/// series and that range (`None`: no exact point, the plot fits itself).
+fn exact_on_top_edge(series: Vec<Series>) -> (Vec<Series>, Option<(f64, f64)>) {
+    let exact = |p: &(f64, f64)| p.1 > EXACT_DB;
+    if !series.iter().flat_map(|s| &s.points).any(exact) {
+        return (series, None);
+    }
+    let rest = || {
+        series
+            .iter()
+            .flat_map(|s| &s.points)
+            .filter(|p| !exact(p) && p.1.is_finite())
+            .map(|p| p.1)
+    };
+    let (lo, hi) = (
+        rest().fold(f64::INFINITY, f64::min),
+        rest().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (lo, hi) = if lo.is_finite() {
+        (lo, hi)
+    } else {
+        (0.0, EXACT_DB)
+    };
+    let pad = 0.05 * (hi - lo).max(1.0);
+    let top = hi + 2.0 * pad;
+    let mut out = Vec::with_capacity(2 * series.len());
+    let mut edge = Vec::new();
+    for s in series {
+        let (on_top, kept): (Vec<(f64, f64)>, Vec<(f64, f64)>) =
+            s.points.into_iter().partition(|p| exact(p));
+        if !on_top.is_empty() {
+            edge.push(Series {
+                label: format!("{}: {EXACT_LABEL}", s.label),
+                points: on_top.into_iter().map(|p| (p.0, top)).collect(),
+            });
+        }
+        out.push(Series {
+            label: s.label,
+            points: kept,
+        });
+    }
+    out.extend(edge);
+    (out, Some((lo - pad, top + pad)))
+}
+
 /// Run the sweep. Every display and image is checked before the output
 /// folder is touched; `progress` gets `(done, total)` runs.
 pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<SweepReport> {
@@ -148,12 +204,16 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
         .iter()
         .map(|&v| {
             let ov = cfg.param.apply(&cfg.job.overrides, v)?;
-            let d = cfg.job.display.resolve(&ov).map_err(|e| match e {
+            let in_sweep = |e| match e {
                 Error::InvalidParameter(m) => {
                     Error::param(format!("{} = {v}: {m}", cfg.param.label()))
                 }
                 other => other,
-            })?;
+            };
+            let d = cfg.job.display.resolve(&ov).map_err(in_sweep)?;
+            if cfg.param == SweepParam::Gap {
+                ov.check_applies_to(&d).map_err(in_sweep)?;
+            }
             Ok((v, ov, d))
         })
         .collect::<Result<_>>()?;
@@ -207,7 +267,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                     objective: s.info.objective,
                     optimality: s.info.optimality,
                     led_optimality: s.info.led_optimality,
-                    converged: s.info.converged,
+                    converged: (mode == Mode::Tomographic).then_some(s.info.converged),
                     cone,
                     power_w: s.led.as_ref().map(|l| l.power_w),
                     time_s,
@@ -236,7 +296,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             r.objective,
             r.optimality,
             opt(r.led_optimality),
-            r.converged,
+            r.converged.map_or("n/a".to_string(), |c| c.to_string()),
             r.cone.rms_log_error,
             r.cone.psnr_log10_db,
             r.cone.pu21_psnr_db,
@@ -256,9 +316,8 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
     })?;
 
     // Plot. A PSNR above EXACT_DB is a reproduction exact to rounding (at
-    // zero gap, say); drawing it would flatten every other point, so it
-    // stays in the tables only.
-    const EXACT_DB: f64 = 150.0;
+    // zero gap, say); drawn at its value it would flatten every other
+    // point, so such points go on the top edge, in series of their own.
     let per_image = cfg.images.len() <= 4;
     let mut series = Vec::new();
     for mode in [Mode::Tomographic, Mode::Heuristic] {
@@ -275,7 +334,6 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                         .iter()
                         .filter(|r| r.mode == mode && r.image == name)
                         .map(|r| (r.value, r.cone.psnr_log10_db))
-                        .filter(|p| p.1 <= EXACT_DB)
                         .collect(),
                 });
             }
@@ -293,11 +351,11 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
                             .collect();
                         (v, sel.iter().sum::<f64>() / sel.len() as f64)
                     })
-                    .filter(|p| p.1 <= EXACT_DB)
                     .collect(),
             });
         }
     }
+    let (series, y_range) = exact_on_top_edge(series);
     let title = format!(
         "{}: PSNR over the cone against {}",
         displays[0].2.name,
@@ -311,7 +369,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             title: &title,
             x_desc: cfg.param.label(),
             y_desc: "PSNR of log10 luminance over the cone (dB)",
-            y_range: None,
+            y_range,
         },
     )?;
     let report = SweepReport {

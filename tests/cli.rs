@@ -1643,3 +1643,483 @@ fn a_second_run_into_a_held_folder_is_refused() {
     assert!(out.join("report.json").is_file());
     assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
 }
+
+/// Run `args` and return (exit code, stdout, stderr).
+fn run_bin(args: &[&str]) -> (Option<i32>, String, String) {
+    let o = bin().args(args).output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// A refusal: the exit code, one line on stderr holding every one of
+/// `needles`, and no output folder.
+fn assert_refused(args: &[&str], out: &Path, code: i32, needles: &[&str]) {
+    let (c, _, err) = run_bin(args);
+    assert_eq!(c, Some(code), "{args:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: no '{n}' in {err}");
+    }
+    assert!(!out.exists(), "{args:?} wrote output");
+}
+
+#[test]
+fn led_backlights_finer_than_pixels_or_over_budget_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, 128, 64, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
+    let led = ["decompose", p, "-o", o, "-q", "--preset", "led-lcd"];
+    // LEDs closer than the 0.2745 mm pixels.
+    for pitch in ["0.1", "0.01"] {
+        let mut a = led.to_vec();
+        a.extend(["--led-pitch", pitch, "--max-memory", "100"]);
+        assert_refused(
+            &a,
+            &out,
+            2,
+            &[&format!("LED pitch {pitch} mm"), "pixel pitch 0.2745 mm"],
+        );
+    }
+    // At 0.3 mm the 128x64 image has about 119 x 70 LEDs, each pixel
+    // reached by all 119 of its grid row's LEDs (the cut-off is 31.6 mm):
+    // 70 x 128 x 119 = 1.07 M taps of 8 bytes for the field, as many for
+    // the curvature's squared PSF, about 17 MiB; the image's planes
+    // (8192 px x 240 bytes, 1.9 MiB) fit 10 MiB, the LED solve does not.
+    let mut a = led.to_vec();
+    a.extend(["--led-pitch", "0.3", "--max-memory", "10"]);
+    assert_refused(&a, &out, 3, &["LED solve", "LEDs", "--max-memory"]);
+    let (_, _, err) = run_bin(&a);
+    let needed: u64 = err
+        .split(" needs ")
+        .nth(1)
+        .and_then(|s| s.split(" MiB").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(needed >= 17, "{err}");
+    // Within a budget that holds it, it runs.
+    let mut a = led.to_vec();
+    a.extend(["--led-pitch", "0.3", "--max-memory", "200"]);
+    let (c, _, err) = run_bin(&a);
+    assert_eq!(c, Some(0), "{err}");
+    let r = report(&out);
+    let leds = r["backlight"]["leds"].as_u64().unwrap();
+    assert!((8000..8600).contains(&leds), "{leds}");
+}
+
+#[test]
+fn downsampling_below_eight_pixels_a_side_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, 128, 64, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
+    for (f, size) in [("1000", "1x1"), ("10", "13x7")] {
+        assert_refused(
+            &["decompose", p, "-o", o, "-q", "--downsample", f],
+            &out,
+            2,
+            &[&format!("--downsample {f}"), size, "8x8", "--downsample 9"],
+        );
+    }
+    // 64 / 9 rounds up to 8 rows.
+    let r = decompose_ok(Path::new(p), &out, &["--downsample", "9", "--views", "3"]);
+    assert_eq!(r["input"]["solved_height"], 8);
+}
+
+#[test]
+fn a_solve_stopped_short_warns_on_stderr() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
+    let (c, stdout, err) = run_bin(&["decompose", p, "-o", o, "--max-iterations", "3"]);
+    assert_eq!(c, Some(0), "{err}");
+    assert!(stdout.contains("NOT converged"), "{stdout}");
+    let lines: Vec<&str> = err.trim().lines().collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].starts_with("l3d-hdr: warning:"), "{err}");
+    for n in [
+        "3 iterations",
+        "reached",
+        "asked for",
+        "1.0e-3",
+        "--require-convergence",
+    ] {
+        assert!(lines[0].contains(n), "no '{n}' in {err}");
+    }
+    // A converged run says nothing on stderr.
+    let (c, _, err) = run_bin(&["decompose", p, "-o", o, "--force", "--views", "3"]);
+    assert_eq!(c, Some(0), "{err}");
+    assert_eq!(err.trim(), "", "{err}");
+    // --require-convergence still makes it an error.
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p,
+        "-o",
+        o,
+        "--force",
+        "--max-iterations",
+        "3",
+        "--require-convergence",
+    ]);
+    assert_eq!(c, Some(5), "{err}");
+}
+
+#[test]
+fn a_gap_on_a_one_layer_display_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
+    for extra in [
+        &["--preset", "paper-hdr-1", "--gap", "2"][..],
+        &["--preset", "led-lcd", "--gap", "1"][..],
+        &["--layers", "1", "--gap", "0"][..],
+    ] {
+        let mut a = vec!["decompose", p, "-o", o];
+        a.extend(extra);
+        assert_refused(&a, &out, 2, &["--gap", "one layer"]);
+    }
+    let sweep = d.path().join("s");
+    assert_refused(
+        &[
+            "design-sweep",
+            p,
+            "-o",
+            sweep.to_str().unwrap(),
+            "--preset",
+            "paper-hdr-1",
+            "--param",
+            "gap",
+            "--values",
+            "0,1",
+        ],
+        &sweep,
+        2,
+        &["one layer"],
+    );
+    // A gap with more layers than one stays valid.
+    decompose_ok(
+        Path::new(p),
+        &out,
+        &["--layers", "2", "--gap", "1", "--views", "3"],
+    );
+}
+
+#[test]
+fn a_tile_as_large_as_the_image_solves_untiled() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o");
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+        "--views",
+        "3",
+        "--tile",
+        "4096",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    let r = report(&out);
+    assert!(r["solver"].get("tiles").is_none(), "{}", r["solver"]);
+    // -q prints only errors; without it the warning says what happened.
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--force",
+        "--views",
+        "3",
+        "--tile",
+        "4096",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    assert!(
+        err.contains("--tile 4096") && err.contains("untiled"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // Two 64 px cores of a 128x64 image, each with its halo reaching
+    // every edge: both tiles would be the whole image.
+    let p = d.path().join("b.exr");
+    write_exr_rgb(&p, 128, 64, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o2");
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--views",
+        "3",
+        "--tile",
+        "64",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    assert!(
+        err.contains("--tile 64") && err.contains("untiled"),
+        "{err}"
+    );
+    assert!(report(&out)["solver"].get("tiles").is_none());
+}
+
+#[test]
+fn eight_bit_input_is_flagged_as_not_hdr() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.png");
+    image::RgbImage::from_fn(W as u32, H as u32, |x, y| {
+        image::Rgb([(x * 6) as u8, (y * 10) as u8, 128])
+    })
+    .save(&p)
+    .unwrap();
+    let out = d.path().join("o");
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--views",
+        "3",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    assert!(
+        err.contains("8-bit") && err.contains("not an HDR image"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let r = report(&out);
+    assert_eq!(r["input"]["sample_type"], "u8");
+    let note = r["input"]["not_hdr"].as_str().unwrap();
+    // The darkest non-zero 8-bit code through the sRGB curve.
+    let decades = -(1.0f64 / 255.0 / 12.92).log10();
+    assert!(note.contains(&format!("{decades:.1} decades")), "{note}");
+    // A 16-bit PNG carries no such note.
+    let p16 = d.path().join("b.png");
+    image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_fn(W as u32, H as u32, |x, y| {
+        image::Rgb([(x * 1500) as u16, (y * 2500) as u16, 30000])
+    })
+    .save(&p16)
+    .unwrap();
+    let r = decompose_ok(&p16, &d.path().join("o16"), FAST);
+    assert!(r["input"].get("not_hdr").is_none(), "{}", r["input"]);
+}
+
+#[test]
+fn argument_errors_are_one_line_with_exit_code_2() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let p = p.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["decompose", p, "--bogus"], "--bogus"),
+        (vec!["decompose"], "required"),
+        (vec!["decompose", p, "--mode", "fast"], "fast"),
+        (vec!["frobnicate"], "frobnicate"),
+    ] {
+        let (c, stdout, err) = run_bin(&args);
+        assert_eq!(c, Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("l3d-hdr: error: "), "{args:?}: {err}");
+        assert!(
+            err.contains(needle) && err.contains("--help"),
+            "{args:?}: {err}"
+        );
+        assert!(stdout.is_empty(), "{args:?}: {stdout}");
+    }
+    let (_, _, err) = run_bin(&["decompose", p, "--bogus"]);
+    assert!(err.contains("see l3d-hdr decompose --help"), "{err}");
+    for args in [
+        &["--help"][..],
+        &["decompose", "--help"][..],
+        &["--version"][..],
+    ] {
+        let (c, stdout, err) = run_bin(args);
+        assert_eq!(c, Some(0), "{args:?}: {err}");
+        assert!(stdout.lines().count() >= 1 && err.is_empty(), "{args:?}");
+    }
+    // Negative numbers reach the tool's own checks.
+    let out = d.path().join("o");
+    let o = out.to_str().unwrap();
+    for (opt, value, needle) in [
+        ("--peak-nits", "-5", "peak luminance must be > 0"),
+        ("--pitch", "-1", "pixel pitch must be > 0"),
+        ("--contrast", "-3", "contrast"),
+        ("--fov", "-10", "field of view"),
+    ] {
+        assert_refused(&["decompose", p, "-o", o, opt, value], &out, 2, &[needle]);
+    }
+    // A display file that cannot be read is a display-file error.
+    let missing = d.path().join("no-such-display.toml");
+    assert_refused(
+        &[
+            "decompose",
+            p,
+            "-o",
+            o,
+            "--display",
+            missing.to_str().unwrap(),
+        ],
+        &out,
+        2,
+        &["no-such-display.toml"],
+    );
+}
+
+#[test]
+fn tile_help_states_the_halo_the_tiles_use() {
+    let (c, stdout, _) = run_bin(&["decompose", "--help"]);
+    assert_eq!(c, Some(0));
+    let want = format!("({} px halo)", l3d_hdr::pipeline::TILE_HALO_PX);
+    assert!(stdout.contains(&want), "{stdout}");
+}
+
+#[test]
+fn presets_table_marks_the_default_and_prints_a_preset_file() {
+    let (c, stdout, err) = run_bin(&["presets"]);
+    assert_eq!(c, Some(0), "{err}");
+    for n in [
+        "layers",
+        "contrast",
+        "peak cd/m2",
+        "black cd/m2",
+        "built in",
+        "l3d-hdr presets NAME",
+    ] {
+        assert!(stdout.contains(n), "no '{n}' in {stdout}");
+    }
+    let default = stdout
+        .lines()
+        .find(|l| l.starts_with('*'))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        default.contains(l3d_hdr::display::DEFAULT_PRESET),
+        "{default}"
+    );
+    for (name, _) in l3d_hdr::display::PRESETS {
+        let display = l3d_hdr::DisplayFile::preset(name)
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let row = stdout
+            .lines()
+            .find(|l| l.split_whitespace().any(|w| w == *name))
+            .unwrap_or_else(|| panic!("{name}: {stdout}"));
+        let cols: Vec<&str> = row.trim_start_matches('*').split_whitespace().collect();
+        assert_eq!(cols[1], display.layers.len().to_string(), "{row}");
+        let peak: f64 = cols[3].parse().unwrap();
+        let black: f64 = cols[4].parse().unwrap();
+        // Peak B prod t_max, black B floor prod t_min.
+        let b = display.backlight_cd_m2;
+        let tmax: f64 = display.layers.iter().map(|l| l.t_max).product();
+        let tmin: f64 = display.layers.iter().map(|l| l.t_min).product();
+        let floor = display.led.as_ref().map_or(1.0, |l| l.spec.min_level);
+        // Three significant digits (or whole units, above 1000).
+        assert!((peak / (b * tmax) - 1.0).abs() < 5e-3, "{row}");
+        assert!((black / (b * floor * tmin) - 1.0).abs() < 5e-3, "{row}");
+        let contrast: f64 = cols[2].trim_end_matches(":1").parse().unwrap();
+        assert!(
+            (contrast / display.dynamic_range() - 1.0).abs() < 5e-3,
+            "{row}"
+        );
+    }
+    // One preset as a display file: it loads back as the same display.
+    let d = tempfile::tempdir().unwrap();
+    let (c, text, err) = run_bin(&["presets", "dual-lcd"]);
+    assert_eq!(c, Some(0), "{err}");
+    let file = d.path().join("mine.toml");
+    std::fs::write(&file, &text).unwrap();
+    let mine = l3d_hdr::DisplayFile::read(&file).unwrap();
+    assert_eq!(mine, l3d_hdr::DisplayFile::preset("dual-lcd").unwrap());
+    let (c, _, err) = run_bin(&["presets", "no-such"]);
+    assert_eq!(c, Some(2), "{err}");
+    assert!(err.contains("unknown preset"), "{err}");
+}
+
+#[test]
+fn inspect_prints_indented_json_or_compact_on_request() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("a.exr");
+    write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
+    let (c, stdout, err) = run_bin(&["inspect", p.to_str().unwrap()]);
+    assert_eq!(c, Some(0), "{err}");
+    assert!(stdout.trim().lines().count() > 5, "{stdout}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["width"], W);
+    let (c, stdout, err) = run_bin(&["inspect", p.to_str().unwrap(), "--compact"]);
+    assert_eq!(c, Some(0), "{err}");
+    assert_eq!(stdout.trim().lines().count(), 1, "{stdout}");
+    let w: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(w["height"], H);
+}
+
+#[test]
+fn design_sweep_marks_exact_points_and_has_no_heuristic_convergence() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("sweep");
+    let o = out.to_str().unwrap();
+    let sample = common::root().join("samples/studio.exr");
+    let (c, stdout, err) = run_bin(&[
+        "design-sweep",
+        sample.to_str().unwrap(),
+        "-o",
+        o,
+        "--preset",
+        "paper-hdr-2",
+        "--downsample",
+        "16",
+        "--param",
+        "gap",
+        "--values",
+        "0,2",
+        "--peak-percentile",
+        "90",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let rows = r["rows"].as_array().unwrap();
+    let exact = rows
+        .iter()
+        .filter(|row| row["psnr_log10_db"].as_f64().map_or(true, |v| v > 150.0))
+        .count();
+    assert!(exact > 0, "no exact point at gap 0: {rows:?}");
+    for row in rows {
+        match row["mode"].as_str().unwrap() {
+            "heuristic" => assert!(row["converged"].is_null(), "{row}"),
+            _ => assert!(row["converged"].is_boolean(), "{row}"),
+        }
+    }
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let col = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "converged")
+        .unwrap();
+    for line in csv.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let want_na = cells[3] == "heuristic";
+        assert_eq!(cells[col] == "n/a", want_na, "{line}");
+    }
+    assert!(
+        stdout.contains("exact") && stdout.contains("150 dB"),
+        "{stdout}"
+    );
+    let svg = std::fs::read_to_string(out.join("sweep.svg")).unwrap();
+    assert!(
+        svg.contains("exact (&gt;150 dB)") || svg.contains("exact (>150 dB)"),
+        "no exact label"
+    );
+}

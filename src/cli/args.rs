@@ -95,8 +95,12 @@ pub(crate) struct Cli {
 pub(crate) enum Command {
     /// Decompose an HDR image into layer transmittances for a display.
     Decompose(Box<DecomposeArgs>),
-    /// List the shipped display presets.
-    Presets,
+    /// List the shipped display presets, or print one as a display file.
+    Presets {
+        /// Print this preset's display file (TOML), to start a display
+        /// file of your own: `l3d-hdr presets NAME > my-display.toml`.
+        name: Option<String>,
+    },
     /// Read an image (or a display file) as decompose would and print, as
     /// JSON, what it holds and the process's peak memory; solves nothing.
     Inspect {
@@ -105,6 +109,9 @@ pub(crate) enum Command {
         /// Memory budget, MiB (default: half the machine's memory).
         #[arg(long, value_name = "MIB")]
         max_memory: Option<u64>,
+        /// Print the JSON on one line instead of indented.
+        #[arg(long)]
+        compact: bool,
     },
     /// MTF report: contrast surviving at each frequency across the cone.
     Mtf(Box<MtfArgs>),
@@ -147,7 +154,12 @@ pub(crate) struct SequenceArgs {
     /// Weight W of the temporal term: W times the mean squared change of
     /// the rear layers' (and LED levels') absorbance from the previous
     /// frame, added to J (docs/model.md). 0: none.
-    #[arg(long, value_name = "W", default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_name = "W",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub(crate) temporal_weight: f64,
     /// Solve every frame from a cold start (the temporal term still
     /// applies).
@@ -159,7 +171,7 @@ pub(crate) struct SequenceArgs {
     pub(crate) cold_baseline: bool,
     /// The heuristic's first-order temporal low-pass of LED levels and
     /// rear layers, new = previous + ALPHA (raw - previous); 1: none.
-    #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS)]
+    #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
     pub(crate) low_pass: f64,
     /// Start a segment cold every L frames (no warm start, no temporal
     /// term at its first frame); chunks then hold whole segments and are
@@ -210,13 +222,27 @@ pub(crate) struct CompareArgs {
     pub(crate) job: JobArgs,
     /// Error threshold for the "pixels over" figure and the halo, log10
     /// units (default log10 1.1 = 0.0414: a 10 % luminance error).
-    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    #[arg(
+        long = "threshold-log10",
+        value_name = "LOG10",
+        allow_negative_numbers = true
+    )]
     pub(crate) threshold_log10: Option<f64>,
     /// How far from bright sources the halo is searched, mm.
-    #[arg(long = "halo-radius", value_name = "MM", default_value_t = 60.0)]
+    #[arg(
+        long = "halo-radius",
+        value_name = "MM",
+        default_value_t = 60.0,
+        allow_negative_numbers = true
+    )]
     pub(crate) halo_radius_mm: f64,
     /// Top of the error maps' colour scale, log10 units.
-    #[arg(long = "error-max-log10", value_name = "LOG10", default_value_t = 0.5)]
+    #[arg(
+        long = "error-max-log10",
+        value_name = "LOG10",
+        default_value_t = 0.5,
+        allow_negative_numbers = true
+    )]
     pub(crate) error_max_log10: f64,
 }
 
@@ -247,7 +273,11 @@ pub(crate) struct SweepArgs {
     #[command(flatten)]
     pub(crate) shared: SharedArgs,
     /// Error threshold, log10 units (default log10 1.1).
-    #[arg(long = "threshold-log10", value_name = "LOG10")]
+    #[arg(
+        long = "threshold-log10",
+        value_name = "LOG10",
+        allow_negative_numbers = true
+    )]
     pub(crate) threshold_log10: Option<f64>,
 }
 
@@ -278,10 +308,20 @@ pub(crate) struct MtfArgs {
     #[arg(long, value_enum, default_value = "tomographic")]
     pub(crate) mode: MtfMode,
     /// Grating modulations as fractions of the largest the display shows.
-    #[arg(long, value_delimiter = ',', default_value = "1")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1",
+        allow_negative_numbers = true
+    )]
     pub(crate) modulation: Vec<f64>,
     /// Viewing distance for cycles/degree, mm.
-    #[arg(long = "viewing-distance", value_name = "MM", default_value_t = 500.0)]
+    #[arg(
+        long = "viewing-distance",
+        value_name = "MM",
+        default_value_t = 500.0,
+        allow_negative_numbers = true
+    )]
     pub(crate) viewing_distance_mm: f64,
     /// Parameter sweep, e.g. `gap=0,1,2,4` (mm).
     #[arg(long)]
@@ -301,7 +341,7 @@ pub(crate) struct CalibrateArgs {
     pub(crate) size: usize,
     /// Stray light added to every luminance reading, cd/m^2 (overrides
     /// the file's `# flare_cd_m2`).
-    #[arg(long, value_name = "CD_M2")]
+    #[arg(long, value_name = "CD_M2", allow_negative_numbers = true)]
     pub(crate) flare: Option<f64>,
     /// Replace an existing LUT file.
     #[arg(long)]
@@ -350,44 +390,62 @@ pub(crate) struct DisplayArgs {
     #[arg(long = "gap", value_name = "MM", allow_negative_numbers = true)]
     pub(crate) gap_mm: Option<f64>,
     /// Pixel pitch, mm.
-    #[arg(long = "pitch", value_name = "MM")]
+    #[arg(long = "pitch", value_name = "MM", allow_negative_numbers = true)]
     pub(crate) pitch_mm: Option<f64>,
     /// Refractive index of the spacer.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub(crate) spacer_index: Option<f64>,
     /// Views per axis (n x n views).
     #[arg(long = "views", value_name = "N")]
     pub(crate) views: Option<usize>,
     /// Field of view, degrees.
-    #[arg(long = "fov", value_name = "DEG")]
+    #[arg(long = "fov", value_name = "DEG", allow_negative_numbers = true)]
     pub(crate) fov_deg: Option<f64>,
     /// Contrast t_max/t_min of every layer.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub(crate) contrast: Option<f64>,
     /// Black level (t_min) of every layer.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub(crate) black_level: Option<f64>,
     /// Clearest transmittance (t_max) of every layer.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub(crate) t_max: Option<f64>,
     /// Backlight luminance, cd/m^2.
-    #[arg(long = "backlight-nits", value_name = "CD_M2")]
+    #[arg(
+        long = "backlight-nits",
+        value_name = "CD_M2",
+        allow_negative_numbers = true
+    )]
     pub(crate) backlight_cd_m2: Option<f64>,
     /// LED backlights: distance between neighbouring LEDs, mm.
-    #[arg(long = "led-pitch", value_name = "MM")]
+    #[arg(long = "led-pitch", value_name = "MM", allow_negative_numbers = true)]
     pub(crate) led_pitch_mm: Option<f64>,
     /// LED backlights: PSF width, mm (Gaussian sigma, Lambertian height).
-    #[arg(long = "psf-width", value_name = "MM")]
+    #[arg(long = "psf-width", value_name = "MM", allow_negative_numbers = true)]
     pub(crate) psf_width_mm: Option<f64>,
     /// LED backlights: distance of the diffuser behind the rearmost layer, mm.
-    #[arg(long = "led-distance", value_name = "MM")]
+    #[arg(
+        long = "led-distance",
+        value_name = "MM",
+        allow_negative_numbers = true
+    )]
     pub(crate) led_distance_mm: Option<f64>,
     /// LED backlights: cap on the total LED power, W.
-    #[arg(long = "power-cap", value_name = "W")]
+    #[arg(long = "power-cap", value_name = "W", allow_negative_numbers = true)]
     pub(crate) power_cap_w: Option<f64>,
 }
 
 impl DisplayArgs {
+    /// Refuse overrides the chosen display has nothing to apply to
+    /// (`--gap` on a display of one layer), before any work.
+    pub(crate) fn check(&self) -> Result<(), l3d_hdr::Error> {
+        if self.gap_mm.is_none() {
+            return Ok(());
+        }
+        let overrides = self.overrides();
+        let display = self.source().resolve(&overrides)?;
+        overrides.check_applies_to(&display)
+    }
     pub(crate) fn source(&self) -> DisplaySource {
         match (&self.preset, &self.display) {
             (_, Some(p)) => DisplaySource::File(p.clone()),
@@ -434,18 +492,18 @@ pub(crate) struct SharedArgs {
     #[arg(long, value_enum, default_value = "auto", conflicts_with_all = ["peak_percentile", "peak_max", "peak_nits"])]
     pub(crate) exposure: Exposure,
     /// Reference peak: this percentile of the luminance.
-    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"])]
+    #[arg(long, conflicts_with_all = ["peak_max", "peak_nits"], allow_negative_numbers = true)]
     pub(crate) peak_percentile: Option<f64>,
     /// Reference peak: the maximum luminance.
     #[arg(long, conflicts_with = "peak_nits")]
     pub(crate) peak_max: bool,
     /// Input is in cd/m^2; this luminance maps to the display peak.
-    #[arg(long, value_name = "CD_M2")]
+    #[arg(long, value_name = "CD_M2", allow_negative_numbers = true)]
     pub(crate) peak_nits: Option<f64>,
     /// Stop when the projected-gradient norm (nepers) is below this. Given
     /// alone, it replaces the default gap rule (a tight solve: `--tolerance
     /// 1e-9`); with `--gap-tolerance`, the first rule met stops.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub(crate) tolerance: Option<f64>,
     /// Stop when the duality gap proves the objective within this fraction
     /// of the optimum (default 1e-3, i.e. 0.1 %; 0 turns the rule off).
@@ -570,7 +628,7 @@ pub(crate) struct DecomposeArgs {
     #[arg(long, value_enum, default_value = "tomographic")]
     pub(crate) mode: CliMode,
     /// Resample drive images to this printer resolution (dots per inch).
-    #[arg(long, value_name = "DPI")]
+    #[arg(long, value_name = "DPI", allow_negative_numbers = true)]
     pub(crate) print_dpi: Option<f64>,
     /// Registration marks in a margin around each drive image.
     #[arg(long)]
@@ -578,11 +636,18 @@ pub(crate) struct DecomposeArgs {
     /// Mirror drive images left-right (printing on the film's back).
     #[arg(long)]
     pub(crate) mirror: bool,
-    /// Solve in overlapping tiles with this core size in pixels (96 px
-    /// halo); without it, tiles are used only when the solve would exceed
-    /// --max-memory.
-    #[arg(long, value_name = "PX")]
+    /// Solve in overlapping tiles with this core size in pixels (help text
+    /// from [`tile_help`]).
+    #[arg(long, value_name = "PX", help = tile_help())]
     pub(crate) tile: Option<usize>,
+}
+
+/// `--tile`'s help, with the halo the tiled solve uses.
+fn tile_help() -> String {
+    format!(
+        "Solve in overlapping tiles with this core size in pixels ({} px halo); without it, tiles are used only when the solve would exceed --max-memory",
+        pipeline::TILE_HALO_PX
+    )
 }
 
 impl JobArgs {

@@ -7,6 +7,10 @@ use l3d_hdr::pipeline::{self, DecomposeConfig, Progress, Stage};
 use std::time::Duration;
 
 pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    // A layer-count sweep may start at one layer, where its --gap is idle.
+    if a.param != CliSweepParam::Layers {
+        a.display.check()?;
+    }
     let cfg = l3d_hdr::sweep::SweepConfig {
         images: a.images.clone(),
         param: a.param.into(),
@@ -57,6 +61,18 @@ pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error
                 row.image
             );
         }
+        let exact = r
+            .rows
+            .iter()
+            .filter(|row| row.cone.psnr_log10_db > l3d_hdr::sweep::EXACT_DB)
+            .count();
+        if exact > 0 {
+            println!(
+                "  note       {exact} run(s) reproduce the target exactly (PSNR above {} dB): the plot draws them on its top edge, labelled \"{}\"",
+                l3d_hdr::sweep::EXACT_DB,
+                l3d_hdr::sweep::EXACT_LABEL
+            );
+        }
         println!(
             "  wrote      sweep.csv, sweep.json, sweep.svg, sweep.png to {}",
             cfg.job.output_dir.display()
@@ -78,6 +94,7 @@ pub(crate) fn stage_spinner(quiet: bool) -> ProgressBar {
 }
 
 pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    args.job.display.check()?;
     let mut cfg = l3d_hdr::compare::CompareConfig {
         job: args.job.config(),
         halo_radius_mm: args.halo_radius_mm,
@@ -125,6 +142,7 @@ pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr
 }
 
 pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    args.job.display.check()?;
     let cfg = args.config();
     let bar = if quiet {
         ProgressBar::hidden()
@@ -189,6 +207,11 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
     });
     bar.finish_and_clear();
     let outcome = outcome?;
+    if !quiet {
+        if let Some(w) = not_converged_warning(&outcome.report) {
+            eprintln!("l3d-hdr: warning: {w}");
+        }
+    }
     if !quiet {
         let r = &outcome.report;
         println!("l3d-hdr decompose: {}", r.input.path.display());
@@ -309,7 +332,42 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
     Ok(())
 }
 
+/// For a tomographic solve that stopped short of its stop rule: what it
+/// reached against what was asked, on one line.
+fn not_converged_warning(r: &l3d_hdr::report::Report) -> Option<String> {
+    let s = &r.solver;
+    if r.config.mode == l3d_hdr::Mode::Heuristic || s.converged {
+        return None;
+    }
+    let mut reached = Vec::new();
+    let mut asked = Vec::new();
+    if let (Some(rel), true) = (s.relative_gap, s.gap_tolerance > 0.0) {
+        reached.push(format!("objective within {rel:.2e} of the optimum"));
+        asked.push(format!("within {:.1e}", s.gap_tolerance));
+    }
+    if let Some(t) = s.tolerance {
+        reached.push(format!("optimality {:.2e}", s.optimality));
+        asked.push(format!("optimality {t:.1e}"));
+        if let Some(o) = s.led_optimality {
+            reached.push(format!("LED optimality {o:.2e}"));
+            asked.push(format!("LED optimality {t:.1e}"));
+        }
+    }
+    if reached.is_empty() {
+        reached.push(format!("optimality {:.2e}", s.optimality));
+        asked.push("its stop rule".into());
+    }
+    Some(format!(
+        "the solver stopped at {} iterations (limit {}) before its stop rule: reached {}, asked for {}; the result is not certified (--require-convergence makes this exit 5)",
+        s.iterations,
+        r.config.solver.max_iterations,
+        reached.join(", "),
+        asked.join(", ")
+    ))
+}
+
 pub(crate) fn run_mtf(a: &MtfArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    a.display.check()?;
     use l3d_hdr::Mode;
     let sweep_gap_mm = match &a.sweep {
         None => Vec::new(),
@@ -468,6 +526,7 @@ pub(crate) fn print_sequence_summary(
 }
 
 pub(crate) fn run_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    a.decompose.job.display.check()?;
     let cfg = a.config()?;
     let bar = frame_bar(quiet, "sequence");
     let out = l3d_hdr::sequence::run(&cfg, &mut |p| on_frame(&bar, &p));
@@ -505,6 +564,7 @@ pub(crate) fn run_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr:
 }
 
 pub(crate) fn run_compare_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    a.decompose.job.display.check()?;
     let cfg = a.config()?;
     let bar = frame_bar(quiet, "compare");
     let out = l3d_hdr::sequence::compare::run(&cfg, &mut |_, p| on_frame(&bar, &p));

@@ -50,7 +50,17 @@ pub struct InputInfo {
     pub declared_chromaticities: Option<crate::colour::Chromaticities>,
     /// Invalid samples found and how they were handled.
     pub invalid_samples: InvalidSamples,
+    /// Why the file cannot hold an HDR image, where it cannot
+    /// ([`EIGHT_BIT_NOTE`] for 8-bit samples).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub not_hdr: Option<String>,
 }
+
+/// What an 8-bit file holds: code 1 of 255, linearised by the sRGB curve,
+/// is 1/255/12.92 = 3.0e-4 of white (3.5 decades), and the step between
+/// neighbouring codes falls below 10 % only from code 10 up, 3.0e-3 of
+/// white (the top 2.5 decades).
+pub const EIGHT_BIT_NOTE: &str = "8-bit samples hold 255 levels: linearised (sRGB) they span at most 3.5 decades, and only the top 2.5 in steps under 10 %; this is not an HDR image (EXR, Radiance .hdr, PFM and 16-bit PNG/TIFF are)";
 
 /// Counts of samples the rule replaced.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -563,6 +573,7 @@ fn read_exr(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
                 encoded: false,
                 declared_chromaticities: declared,
                 invalid_samples: InvalidSamples::default(),
+                not_hdr: None,
             },
         })
     })
@@ -630,6 +641,7 @@ fn read_with_image_crate(
                 encoded: encoded && !float_samples,
                 declared_chromaticities: None,
                 invalid_samples: InvalidSamples::default(),
+                not_hdr: (sample_type == "u8").then(|| EIGHT_BIT_NOTE.to_string()),
             },
         })
     })
@@ -711,6 +723,7 @@ fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
             encoded: false,
             declared_chromaticities: None,
             invalid_samples: InvalidSamples::default(),
+            not_hdr: None,
         },
     })
 }
