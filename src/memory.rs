@@ -159,12 +159,25 @@ pub fn tile_plan(
         // Tiles that each solve the whole image (a core as large as the
         // image, or one whose halo reaches every edge) would repeat the
         // untiled solve once per tile.
-        if plan.tiles(w, h).iter().all(|t| t.region == [0, w, 0, h]) {
+        let tiles = plan.tiles(w, h);
+        if tiles.iter().all(|t| t.region == [0, w, 0, h]) {
             log::warn!(
                 "--tile {core}: each tile ({core} px core, {} px halo) would cover the whole {w}x{h} image, so it is solved untiled",
                 plan.halo_px
             );
             return Ok(None);
+        }
+        let solved_px: usize = tiles
+            .iter()
+            .map(|t| (t.region[1] - t.region[0]) * (t.region[3] - t.region[2]))
+            .sum();
+        let overlap = solved_px as f64 / (w * h) as f64;
+        if overlap >= 2.0 {
+            log::warn!(
+                "--tile {core}: the {} tiles with their {} px halos solve the {w}x{h} image {overlap:.1} times over (leave --tile out, or give a larger core)",
+                tiles.len(),
+                plan.halo_px
+            );
         }
         return Ok(Some(plan));
     }

@@ -133,10 +133,11 @@ pub const EXACT_DB: f64 = 150.0;
 /// The label of the plot's series of exact points.
 pub const EXACT_LABEL: &str = "exact (>150 dB), on the top edge";
 
-/// Split the exact points (PSNR above [`EXACT_DB`], or infinite) off
-/// `series` into series of their own, labelled [`EXACT_LABEL`], drawn on
-/// the top edge of a y range fitted to the other points. Returns the
-/// series and that range (`None`: no exact point, the plot fits itself).
+/// Move the exact points (PSNR above [`EXACT_DB`]) of `series` into one
+/// series of their own, labelled [`EXACT_LABEL`] and the series they come
+/// from, drawn on the top edge of a y range fitted to the other points.
+/// Returns the series and that range (`None`: no exact point, the plot
+/// fits itself).
 fn exact_on_top_edge(series: Vec<Series>) -> (Vec<Series>, Option<(f64, f64)>) {
     let exact = |p: &(f64, f64)| p.1 > EXACT_DB;
     if !series.iter().flat_map(|s| &s.points).any(exact) {
@@ -160,23 +161,30 @@ fn exact_on_top_edge(series: Vec<Series>) -> (Vec<Series>, Option<(f64, f64)>) {
     };
     let pad = 0.05 * (hi - lo).max(1.0);
     let top = hi + 2.0 * pad;
-    let mut out = Vec::with_capacity(2 * series.len());
-    let mut edge = Vec::new();
+    let mut out = Vec::with_capacity(series.len() + 1);
+    let mut from = Vec::new();
+    let mut edge: Vec<(f64, f64)> = Vec::new();
     for s in series {
         let (on_top, kept): (Vec<(f64, f64)>, Vec<(f64, f64)>) =
             s.points.into_iter().partition(|p| exact(p));
         if !on_top.is_empty() {
-            edge.push(Series {
-                label: format!("{}: {EXACT_LABEL}", s.label),
-                points: on_top.into_iter().map(|p| (p.0, top)).collect(),
-            });
+            from.push(s.label.clone());
+            for (x, _) in on_top {
+                if !edge.iter().any(|e| e.0 == x) {
+                    edge.push((x, top));
+                }
+            }
         }
         out.push(Series {
             label: s.label,
             points: kept,
         });
     }
-    out.extend(edge);
+    edge.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out.push(Series {
+        label: format!("{EXACT_LABEL}: {}", from.join(", ")),
+        points: edge,
+    });
     (out, Some((lo - pad, top + pad)))
 }
 

@@ -1872,6 +1872,27 @@ fn a_tile_as_large_as_the_image_solves_untiled() {
         "{err}"
     );
     assert!(report(&out)["solver"].get("tiles").is_none());
+    // 256x128 in 64 px cores: 8 tiles, most of them nearly the whole
+    // image, are solved as asked, with a warning of the overlap.
+    let p = d.path().join("c.exr");
+    write_exr_rgb(&p, 256, 128, Compression::ZIP16, false, false, false);
+    let out = d.path().join("o3");
+    let (c, _, err) = run_bin(&[
+        "decompose",
+        p.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--views",
+        "3",
+        "--tile",
+        "64",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    assert_eq!(report(&out)["solver"]["tiles"]["count"], 8);
+    assert!(
+        err.contains("8 tiles") && err.contains("times over"),
+        "{err}"
+    );
 }
 
 #[test]
