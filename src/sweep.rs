@@ -165,8 +165,8 @@ fn exact_on_top_edge(series: Vec<Series>) -> (Vec<Series>, Option<(f64, f64)>) {
     let mut from = Vec::new();
     let mut edge: Vec<(f64, f64)> = Vec::new();
     for s in series {
-        let (on_top, kept): (Vec<(f64, f64)>, Vec<(f64, f64)>) =
-            s.points.into_iter().partition(|p| exact(p));
+        let (on_top, kept): (Vec<_>, Vec<_>) =
+            s.points.into_iter().partition(|p: &(f64, f64)| exact(p));
         if !on_top.is_empty() {
             from.push(s.label.clone());
             for (x, _) in on_top {

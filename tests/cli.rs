@@ -2112,7 +2112,7 @@ fn design_sweep_marks_exact_points_and_has_no_heuristic_convergence() {
     let rows = r["rows"].as_array().unwrap();
     let exact = rows
         .iter()
-        .filter(|row| row["psnr_log10_db"].as_f64().map_or(true, |v| v > 150.0))
+        .filter(|row| row["psnr_log10_db"].as_f64().is_none_or(|v| v > 150.0))
         .count();
     assert!(exact > 0, "no exact point at gap 0: {rows:?}");
     for row in rows {
