@@ -585,6 +585,22 @@ impl LedField {
         self.sites.len()
     }
 
+    /// The separable kernels' sizes as built: the x kernels' weights and
+    /// the y kernels' entries ((0, 0) on the direct path), which
+    /// [`Led::footprint`] counts ahead of building them.
+    pub fn kernel_taps(&self) -> (u64, u64) {
+        let Some(rows) = &self.rows else {
+            return (0, 0);
+        };
+        let x = rows
+            .iter()
+            .flat_map(|r| &r.x.taps)
+            .map(|(_, w)| w.len() as u64)
+            .sum();
+        let y = rows.iter().map(|r| r.y.len() as u64).sum();
+        (x, y)
+    }
+
     /// Backlight luminance (cd/m^2) at every pixel centre for levels `u`.
     pub fn synthesize(&self, u: &[f64]) -> Vec<f64> {
         if self.rows.is_none() {

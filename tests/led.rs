@@ -513,3 +513,36 @@ fn decompose_writes_led_drive_values_through_the_drive_lut() {
     assert!((power - r["backlight"]["power_w"].as_f64().unwrap()).abs() < 1e-3);
     assert!(r["solver"]["led_optimality"].as_f64().unwrap() <= 1e-5);
 }
+
+/// The memory plan's count of an LED solve ([`Led::footprint`]) against
+/// the field as built: the same LEDs, and at least the PSF taps the
+/// separable kernels hold, within the rounding of a tap count per pixel.
+#[test]
+fn the_footprint_counts_the_leds_and_taps_the_field_holds() {
+    for layout in [Layout::Rect, Layout::Hex] {
+        for (pitch_mm, sigma_mm) in [(0.3, 6.0), (1.0, 6.0), (10.0, 6.0), (2.0, 0.8)] {
+            for (w, h) in [(64, 48), (100, 30)] {
+                let mut s = spec(layout, gaussian(sigma_mm));
+                s.pitch_mm = pitch_mm;
+                let led = Led::resolve(s).unwrap();
+                let field = LedField::new(&led, w, h, 0.2745).unwrap();
+                let f = led.footprint(w, h, 0.2745);
+                let case = format!("{layout:?} pitch {pitch_mm} sigma {sigma_mm} {w}x{h}");
+                assert_eq!(f.leds, field.num_leds() as u64, "{case}");
+                let (x, y) = field.kernel_taps();
+                assert!(f.x_taps >= x && f.y_taps >= y, "{case}: {f:?} {x} {y}");
+                // At most one tap per pixel and grid row over, or 10 %.
+                let slack = |n: u64| n / 10 + f.row_pixels;
+                assert!(f.x_taps <= x + slack(x), "{case}: {f:?} {x}");
+                assert!(f.y_taps <= y + slack(y), "{case}: {f:?} {y}");
+            }
+        }
+    }
+    // The direct path (non-Gaussian PSFs) holds no kernel.
+    let led = Led::resolve(spec(Layout::Hex, PsfSpec::Lambertian { height_mm: 5.0 })).unwrap();
+    assert_eq!(
+        LedField::new(&led, 64, 48, 1.0).unwrap().kernel_taps(),
+        (0, 0)
+    );
+    assert_eq!(led.footprint(64, 48, 1.0).x_taps, 0);
+}
