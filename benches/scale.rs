@@ -17,7 +17,8 @@
 //! argument) it runs one small case as a smoke test.
 
 use l3d_hdr::display::DisplayOverrides;
-use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource};
+use l3d_hdr::pipeline;
+use l3d_hdr::{DecomposeConfig, DisplaySource};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -239,7 +240,7 @@ fn run_case(c: &Case) {
             max_iterations: max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS),
             ..Default::default()
         },
-        max_memory_mib: max_memory_mib.unwrap_or_else(pipeline::default_max_memory_mib),
+        max_memory_mib: max_memory_mib.unwrap_or_else(l3d_hdr::default_max_memory_mib),
         ..Default::default()
     };
     let t = Instant::now();

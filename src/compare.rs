@@ -22,7 +22,9 @@ pub use crate::metrics::{
     OUTLIER_FACTOR, PU21_PARAMS, PU21_PSNR_PEAK, PU21_RANGE_CD_M2,
 };
 use crate::model::Geometry;
-use crate::pipeline::{self, DecomposeConfig, Prepared, Progress, Stage};
+use crate::config::DecomposeConfig;
+use crate::decomposition::Stage;
+use crate::pipeline::{self, Prepared, Progress};
 use crate::preview::ToneMap;
 use crate::projector::{NormalOperator, Projector};
 use crate::solver::{self, Decomposition, Mode};

@@ -166,7 +166,12 @@ pub mod report;
 pub mod sequence;
 pub mod sweep;
 
-pub use decomposition::{decompose_image, Backlight, Decomposition, LinearImage, Options};
+pub use config::{DecomposeConfig, DisplaySource};
+pub use decomposition::{decompose_image, Backlight, Decomposition, LinearImage, Options, Stage};
+pub use io::default_max_memory_mib;
+pub use io::write::{remove_unfinished_outputs, UnfinishedOutputsRemoved, LOCK_FILE};
+/// Halo (pixels) solved around each tile's core.
+pub use solver::tiled::DEFAULT_HALO_PX as TILE_HALO_PX;
 pub use display::{Display, DisplayFile, DisplayOverrides};
 pub use error::{Error, Result};
 pub use io::write::ExrCompression;

@@ -19,7 +19,38 @@ use cli::run::{
 };
 use std::process::ExitCode;
 
+/// End the process with `code` at once, with `_exit`, which skips the C
+/// and C++ exit handlers: those tear down global state (OpenColorIO's, the
+/// allocator's) that worker threads, still running, may be using, and
+/// crash them.
+fn exit_now(code: i32) -> ! {
+    #[cfg(unix)]
+    #[allow(unsafe_code)]
+    // SAFETY: `_exit` takes no pointers, is async-signal-safe and never
+    // returns; skipping the exit handlers is its purpose here.
+    unsafe {
+        libc::_exit(code)
+    }
+    #[cfg(not(unix))]
+    std::process::exit(code)
+}
+
+/// This build's instructions (`.cargo/config.toml`: x86-64-v3, AVX2 and
+/// FMA) against the processor's: one line and exit 1 where they are
+/// missing, instead of an illegal-instruction crash at the first kernel.
+fn check_cpu() -> Result<(), String> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+        return Err("this build of l3d-hdr needs an x86-64-v3 processor (AVX2 and FMA: Intel Haswell, AMD Zen or later); build it with RUSTFLAGS=\"-C target-cpu=x86-64\" for this one".into());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
+    if let Err(e) = check_cpu() {
+        eprintln!("l3d-hdr: error: {e}");
+        return ExitCode::from(1);
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return argument_error(e),
@@ -29,10 +60,9 @@ fn main() -> ExitCode {
     // report.json, written last, is absent, so the folder does not look
     // finished.
     if let Err(e) = ctrlc::set_handler(|| {
-        l3d_hdr::pipeline::remove_unfinished_outputs_and_exit(
-            "l3d-hdr: interrupted: unfinished outputs removed",
-            130,
-        )
+        let _held = l3d_hdr::remove_unfinished_outputs();
+        eprintln!("l3d-hdr: interrupted: unfinished outputs removed");
+        exit_now(130)
     }) {
         eprintln!("l3d-hdr: warning: cannot install the interrupt handler: {e}");
     }
@@ -147,7 +177,7 @@ fn main() -> ExitCode {
             compact,
         } => l3d_hdr::pipeline::inspect(
             file,
-            max_memory.unwrap_or_else(l3d_hdr::pipeline::default_max_memory_mib),
+            max_memory.unwrap_or_else(l3d_hdr::default_max_memory_mib),
         )
         .map(|i| {
             let mut v = serde_json::to_value(&i).unwrap_or_default();

@@ -24,17 +24,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub use crate::config::{DecomposeConfig, DisplaySource};
-pub use crate::io::default_max_memory_mib;
-pub use crate::decomposition::Stage;
-pub use crate::io::write::{remove_unfinished_outputs_and_exit, LOCK_FILE};
-pub use crate::memory::{
-    bytes_per_pixel, led_bytes, pipeline_bytes_per_pixel, solver_bytes_per_pixel, tile_plan,
-    tiled_job_bytes_per_pixel, tiled_solve_bytes_per_pixel,
+use crate::config::DecomposeConfig;
+use crate::decomposition::Stage;
+use crate::memory::{
+    bytes_per_pixel, check_led_budget, check_tile_request, tile_plan, tiled_job_bytes_per_pixel,
 };
-use crate::memory::{check_led_budget, check_tile_request};
-/// Halo (pixels) solved around each tile's core.
-pub use crate::solver::tiled::DEFAULT_HALO_PX as TILE_HALO_PX;
 
 /// Progress reported to the caller (the library never prints).
 #[derive(Debug, Clone)]

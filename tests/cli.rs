@@ -1521,7 +1521,7 @@ fn leftovers(dir: &Path) -> Vec<String> {
         .map(|r| {
             r.filter_map(|e| e.ok())
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.contains(".partial") || n == l3d_hdr::pipeline::LOCK_FILE)
+                .filter(|n| n.contains(".partial") || n == l3d_hdr::LOCK_FILE)
                 .collect()
         })
         .unwrap_or_default()
@@ -1621,7 +1621,7 @@ fn a_second_run_into_a_held_folder_is_refused() {
         .spawn()
         .unwrap();
     // Wait until it holds the folder.
-    let lock = out.join(l3d_hdr::pipeline::LOCK_FILE);
+    let lock = out.join(l3d_hdr::LOCK_FILE);
     let t0 = std::time::Instant::now();
     while !lock.exists() && t0.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -2165,7 +2165,7 @@ fn argument_errors_are_one_line_with_exit_code_2() {
 fn tile_help_states_the_halo_the_tiles_use() {
     let (c, stdout, _) = run_bin(&["decompose", "--help"]);
     assert_eq!(c, Some(0));
-    let want = format!("({} px halo)", l3d_hdr::pipeline::TILE_HALO_PX);
+    let want = format!("({} px halo)", l3d_hdr::TILE_HALO_PX);
     assert!(stdout.contains(&want), "{stdout}");
 }
 

@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use l3d_hdr::colour::ColourSettings;
 use l3d_hdr::display::DisplayOverrides;
-use l3d_hdr::pipeline::{self, DecomposeConfig, DisplaySource};
+use l3d_hdr::{DecomposeConfig, DisplaySource};
 use l3d_hdr::PeakRule;
 use l3d_hdr::SampleRule;
 use l3d_hdr::SolverParams;
@@ -659,7 +659,7 @@ pub(crate) struct DecomposeArgs {
 fn tile_help() -> String {
     format!(
         "Solve in overlapping tiles with this core size in pixels ({} px halo); without it, tiles are used only when the solve would exceed --max-memory",
-        pipeline::TILE_HALO_PX
+        l3d_hdr::TILE_HALO_PX
     )
 }
 
@@ -681,7 +681,7 @@ impl JobArgs {
             },
             max_memory_mib: self
                 .max_memory
-                .unwrap_or_else(pipeline::default_max_memory_mib),
+                .unwrap_or_else(l3d_hdr::default_max_memory_mib),
             force: self.force,
             downsample: self.shared.downsample,
             ..DecomposeConfig::default()

@@ -3,7 +3,8 @@
 
 use super::args::*;
 use indicatif::{ProgressBar, ProgressStyle};
-use l3d_hdr::pipeline::{self, DecomposeConfig, Progress, Stage};
+use l3d_hdr::pipeline::{self, Progress};
+use l3d_hdr::{DecomposeConfig, Stage};
 use std::time::Duration;
 
 pub(crate) fn run_sweep(a: &SweepArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {

@@ -13,7 +13,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Files this process has started but not finished (temporary outputs and
-/// output-folder locks), for [`remove_unfinished_outputs_and_exit`]; once
+/// output-folder locks), for [`remove_unfinished_outputs`]; once
 /// that has run, no new one is started.
 ///
 /// A file is created and registered, and later renamed into place, while
@@ -75,33 +75,24 @@ fn commit(tmp: &Path, path: &Path) -> Result<()> {
 }
 
 /// Remove every temporary output and output-folder lock this process
-/// holds, print `message` to stderr and end the process with `code`: what
-/// a signal handler runs, so that an interrupted run leaves only complete
-/// files and no `report.json` (which is written last).
-///
-/// The process ends with `_exit`, which skips the C and C++ exit handlers:
-/// those tear down global state (OpenColorIO's, the allocator's) that the
-/// worker threads, still running, may be using, and crash them.
-pub fn remove_unfinished_outputs_and_exit(message: &str, code: i32) -> ! {
+/// holds, and keep any more from being made: what a signal handler runs
+/// before it ends the process, so that an interrupted run leaves only
+/// complete files and no `report.json` (which is written last). Hold the
+/// returned guard until the process is gone: it keeps the registry of
+/// temporary files closed (a worker that would start another waits on it).
+pub fn remove_unfinished_outputs() -> UnfinishedOutputsRemoved {
     let mut u = unfinished();
     u.0 = true;
     for p in u.1.drain(..) {
         let _ = std::fs::remove_file(&p);
     }
-    eprintln!("{message}");
-    // The lock is held on purpose until the process is gone.
-    #[cfg(unix)]
-    #[allow(unsafe_code)]
-    // SAFETY: `_exit` takes no pointers, is async-signal-safe and never
-    // returns; skipping the exit handlers is its purpose here.
-    unsafe {
-        libc::_exit(code)
-    }
-    #[cfg(not(unix))]
-    {
-        drop(u);
-        std::process::exit(code)
-    }
+    UnfinishedOutputsRemoved { _held: u }
+}
+
+/// The guard of [`remove_unfinished_outputs`]: hold it until the process
+/// ends.
+pub struct UnfinishedOutputsRemoved {
+    _held: std::sync::MutexGuard<'static, (bool, Vec<PathBuf>)>,
 }
 
 /// Write `path` through `f` on a temporary file, renamed on success and
