@@ -671,7 +671,12 @@ impl LedField {
                 let js = bi * ADJOINT_BAND..((bi + 1) * ADJOINT_BAND).min(h);
                 let reach = &self.reach[js.clone()];
                 let first = reach.iter().flatten().map(|&(ri, _)| ri).min().unwrap_or(0);
-                let last = reach.iter().flatten().map(|&(ri, _)| ri + 1).max().unwrap_or(0);
+                let last = reach
+                    .iter()
+                    .flatten()
+                    .map(|&(ri, _)| ri + 1)
+                    .max()
+                    .unwrap_or(0);
                 let mut t = vec![vec![0.0; w]; last.saturating_sub(first)];
                 for (j, reach) in js.zip(reach) {
                     let gr = &g[j * w..(j + 1) * w];

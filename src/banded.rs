@@ -779,7 +779,9 @@ mod tests {
                 y: my.clone(),
             };
             // Values exact in f32, so that only the arithmetic rounds.
-            let src: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 13) as f32 * 0.37 - 2.1).collect();
+            let src: Vec<f32> = (0..w * h)
+                .map(|i| ((i * 7) % 13) as f32 * 0.37 - 2.1)
+                .collect();
             let mut tmp = vec![0.0f32; w];
             let mut worst = 0.0f64;
             for p in 0..h {

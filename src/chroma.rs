@@ -4,9 +4,9 @@
 //! every view, so each channel's optimum is per pixel: the mean over views
 //! of that channel's residual absorbance, clamped to the front bounds.
 
+use crate::display::Bounds;
 use crate::display::Display;
 use crate::projector::{NormalOperator, Sample};
-use crate::display::Bounds;
 use rayon::prelude::*;
 
 pub use crate::solver::front::front_channel;

@@ -14,6 +14,8 @@
 //! The metrics are those of [`crate::metrics`].
 
 use crate::colour::srgb_encode_8bit as srgb;
+use crate::config::DecomposeConfig;
+use crate::decomposition::Stage;
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::halo;
@@ -22,8 +24,6 @@ pub use crate::metrics::{
     OUTLIER_FACTOR, PU21_PARAMS, PU21_PSNR_PEAK, PU21_RANGE_CD_M2,
 };
 use crate::model::Geometry;
-use crate::config::DecomposeConfig;
-use crate::decomposition::Stage;
 use crate::pipeline::{self, Prepared, Progress};
 use crate::preview::ToneMap;
 use crate::projector::{NormalOperator, Projector};

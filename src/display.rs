@@ -54,7 +54,11 @@ fn shipped_lut_file(path: &Path) -> Result<PathBuf> {
         return Ok(file);
     }
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let tmp = dir.join(format!(".{}.{}", name.unwrap_or_default(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.{}",
+        name.unwrap_or_default(),
+        std::process::id()
+    ));
     std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, &file).map_err(|e| Error::io(&file, e))?;
     Ok(file)

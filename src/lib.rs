@@ -168,18 +168,18 @@ pub mod sweep;
 
 pub use config::{DecomposeConfig, DisplaySource};
 pub use decomposition::{decompose_image, Backlight, Decomposition, LinearImage, Options, Stage};
-pub use io::default_max_memory_mib;
-pub use io::write::{remove_unfinished_outputs, UnfinishedOutputsRemoved, LOCK_FILE};
-/// Halo (pixels) solved around each tile's core.
-pub use solver::tiled::DEFAULT_HALO_PX as TILE_HALO_PX;
 pub use display::{Display, DisplayFile, DisplayOverrides};
 pub use error::{Error, Result};
+pub use io::default_max_memory_mib;
 pub use io::write::ExrCompression;
+pub use io::write::{remove_unfinished_outputs, UnfinishedOutputsRemoved, LOCK_FILE};
 pub use io::SampleRule;
-pub use print::PrintOptions;
 pub use metrics::{ErrorSources, Outliers, PixelClass};
+pub use print::PrintOptions;
 pub use simulate::{ConeMetrics, ViewMetrics};
 pub use solver::metric::StepMetric;
+/// Halo (pixels) solved around each tile's core.
+pub use solver::tiled::DEFAULT_HALO_PX as TILE_HALO_PX;
 pub use solver::{
     relative_gap, Continuation, GapRule, IterationState, Method, Mode, Precision, SolveInfo,
     SolverParams, StopRule,

@@ -40,7 +40,8 @@ fn exit_now(code: i32) -> ! {
 /// missing, instead of an illegal-instruction crash at the first kernel.
 fn check_cpu() -> Result<(), String> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+    if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"))
+    {
         return Err("this build of l3d-hdr needs an x86-64-v3 processor (AVX2 and FMA: Intel Haswell, AMD Zen or later); build it with RUSTFLAGS=\"-C target-cpu=x86-64\" for this one".into());
     }
     Ok(())

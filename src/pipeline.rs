@@ -526,8 +526,7 @@ pub struct SolvedFrame<'a> {
 }
 
 /// What the sequence job adds to a frame's report.
-pub type FrameHook<'a> =
-    dyn FnMut(&SolvedFrame) -> Result<Option<crate::report::FrameRecord>> + 'a;
+pub type FrameHook<'a> = dyn FnMut(&SolvedFrame) -> Result<Option<crate::report::FrameRecord>> + 'a;
 
 /// [`decompose`] as one frame of a sequence: the solve continues from the
 /// previous frame's solution (`continuation`), and `hook` sees the

@@ -240,10 +240,7 @@ mod tests {
         let row = oy / 2;
         let line = &p.codes[row * p.width..(row + 1) * p.width];
         let mid = &line[p.width / 4..3 * p.width / 4];
-        let runs = mid
-            .windows(2)
-            .filter(|w| w[0] != 0 && w[1] == 0)
-            .count();
+        let runs = mid.windows(2).filter(|w| w[0] != 0 && w[1] == 0).count();
         assert_eq!(runs, 4, "four squares for layer 3");
     }
 

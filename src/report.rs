@@ -216,4 +216,3 @@ pub struct Stability {
     /// every static pixel (nepers; 0.01 is a 1 % luminance step).
     pub flicker: Change,
 }
-

@@ -30,7 +30,10 @@ pub fn box_mean<T: Copy + Into<f64>>(
                     n += 1;
                 }
             }
-            for (dst, a) in out[channels * (y * wc + x)..][..channels].iter_mut().zip(&acc) {
+            for (dst, a) in out[channels * (y * wc + x)..][..channels]
+                .iter_mut()
+                .zip(&acc)
+            {
                 *dst = a / n as f64;
             }
         }
@@ -57,7 +60,10 @@ mod tests {
             14.0,
         ];
         assert_eq!(box_mean(&img, 5, 3, 1, 2), want);
-        let rgb: Vec<f32> = img.iter().flat_map(|&v| [v as f32, -v as f32, 2.0 * v as f32]).collect();
+        let rgb: Vec<f32> = img
+            .iter()
+            .flat_map(|&v| [v as f32, -v as f32, 2.0 * v as f32])
+            .collect();
         let got = box_mean(&rgb, 5, 3, 3, 2);
         for (i, w) in want.iter().enumerate() {
             assert_eq!(got[3 * i..3 * i + 3], [*w, -*w, 2.0 * *w]);

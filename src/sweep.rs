@@ -11,12 +11,12 @@
 //! above [`EXACT_DB`], a reproduction exact to rounding, is drawn on the
 //! plot's top edge in a series of its own, labelled "exact (>150 dB)").
 
+use crate::config::DecomposeConfig;
 use crate::display::{Display, DisplayOverrides};
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::{self, ErrorStats};
 use crate::model::Geometry;
-use crate::config::DecomposeConfig;
 use crate::pipeline::{self, Progress};
 use crate::plot::{self, Frame, Series};
 use crate::projector::{NormalOperator, Projector};

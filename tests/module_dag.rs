@@ -83,7 +83,12 @@ fn crate_graph() -> Graph {
     let mut graph = Graph::new();
     for f in files {
         let rel = f.strip_prefix(&src).unwrap();
-        let first = rel.components().next().unwrap().as_os_str().to_string_lossy();
+        let first = rel
+            .components()
+            .next()
+            .unwrap()
+            .as_os_str()
+            .to_string_lossy();
         let top = first.trim_end_matches(".rs").to_string();
         if top == "lib" || top == "main" || top == "cli" {
             continue;
@@ -148,7 +153,10 @@ fn the_reader_and_the_cycle_finder_see_what_they_should() {
     let code = code_of(
         "use crate::a::X;\n// crate::commented\nuse crate::{b::{Y, Z}, c, d::W};\nfn f() { crate::e::g() }\n#[cfg(test)]\nuse crate::t;",
     );
-    let want: BTreeSet<String> = ["a", "b", "c", "d", "e"].iter().map(|s| s.to_string()).collect();
+    let want: BTreeSet<String> = ["a", "b", "c", "d", "e"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     assert_eq!(named_modules(&code), want);
     let graph = |edges: &[(&str, &str)]| {
         let mut g = Graph::new();
@@ -158,7 +166,10 @@ fn the_reader_and_the_cycle_finder_see_what_they_should() {
         }
         g
     };
-    assert_eq!(find_cycle(&graph(&[("a", "b"), ("b", "c"), ("a", "c")])), None);
+    assert_eq!(
+        find_cycle(&graph(&[("a", "b"), ("b", "c"), ("a", "c")])),
+        None
+    );
     let c = find_cycle(&graph(&[("a", "b"), ("b", "c"), ("c", "a")])).unwrap();
     assert_eq!(c.first(), c.last());
     assert_eq!(c.len(), 4);
@@ -167,7 +178,10 @@ fn the_reader_and_the_cycle_finder_see_what_they_should() {
 #[test]
 fn the_top_level_modules_form_a_dag() {
     let graph = crate_graph();
-    assert!(graph.contains_key("solver") && graph.contains_key("pipeline"), "{graph:?}");
+    assert!(
+        graph.contains_key("solver") && graph.contains_key("pipeline"),
+        "{graph:?}"
+    );
     if let Some(cycle) = find_cycle(&graph) {
         panic!("module cycle: {}", cycle.join(" -> "));
     }

@@ -4,10 +4,10 @@
 use clap::{Args, Parser, Subcommand};
 use l3d_hdr::colour::ColourSettings;
 use l3d_hdr::display::DisplayOverrides;
-use l3d_hdr::{DecomposeConfig, DisplaySource};
 use l3d_hdr::PeakRule;
 use l3d_hdr::SampleRule;
 use l3d_hdr::SolverParams;
+use l3d_hdr::{DecomposeConfig, DisplaySource};
 use std::path::PathBuf;
 
 /// A command-line mirror of a library enum, so that the library does not

@@ -401,7 +401,9 @@ fn not_converged_warning(r: &l3d_hdr::report::Report) -> Option<String> {
         reached.push(format!("objective within {rel:.2e} of the optimum"));
         asked.push(format!("within {:.1e}", s.gap_tolerance));
         if let (Some(rms), true) = (s.rms_excess_np, s.rms_tolerance_np > 0.0) {
-            reached.push(format!("views within {rms:.1e} nepers RMS of the optimum's"));
+            reached.push(format!(
+                "views within {rms:.1e} nepers RMS of the optimum's"
+            ));
             asked.push(format!("within {:.1e} nepers", s.rms_tolerance_np));
         }
     }

@@ -229,7 +229,13 @@ fn check_size(path: &Path, w: usize, h: usize, opts: &ReadOptions) -> Result<()>
 /// image) plus `decode_bytes` (what the decoder itself holds) must fit the
 /// budget. The arithmetic is checked: a product that overflows counts as
 /// more than any budget.
-fn admit(path: &Path, w: usize, h: usize, opts: &ReadOptions, decode_bytes: Option<u64>) -> Result<()> {
+fn admit(
+    path: &Path,
+    w: usize,
+    h: usize,
+    opts: &ReadOptions,
+    decode_bytes: Option<u64>,
+) -> Result<()> {
     if w == 0 || h == 0 {
         return Err(Error::bad_input(path, format!("image is empty ({w}x{h})")));
     }
@@ -244,7 +250,11 @@ fn admit(path: &Path, w: usize, h: usize, opts: &ReadOptions, decode_bytes: Opti
 }
 
 /// `needed` bytes (`None`: more than can be counted) against the budget.
-fn within_budget(needed: Option<u64>, opts: &ReadOptions, what: impl FnOnce() -> String) -> Result<()> {
+fn within_budget(
+    needed: Option<u64>,
+    opts: &ReadOptions,
+    what: impl FnOnce() -> String,
+) -> Result<()> {
     let limit = opts.max_bytes.unwrap_or(u64::MAX);
     match needed {
         Some(n) if n <= limit => Ok(()),
@@ -312,7 +322,11 @@ pub(crate) fn admit_exr(
             admit(path, w, h, opts, decode)
         }
         None => {
-            if let Some(h) = meta.headers.iter().find(|h| h.layer_size.0 == 0 || h.layer_size.1 == 0) {
+            if let Some(h) = meta
+                .headers
+                .iter()
+                .find(|h| h.layer_size.0 == 0 || h.layer_size.1 == 0)
+            {
                 return Err(Error::bad_input(
                     path,
                     format!("image is empty ({}x{})", h.layer_size.0, h.layer_size.1),
@@ -324,7 +338,11 @@ pub(crate) fn admit_exr(
                     .iter()
                     .map(|h| format!("{}x{}", h.layer_size.0, h.layer_size.1))
                     .collect();
-                format!("{} (parts declared {} pixels)", path.display(), sizes.join(", "))
+                format!(
+                    "{} (parts declared {} pixels)",
+                    path.display(),
+                    sizes.join(", ")
+                )
             })
         }
     }
@@ -732,7 +750,8 @@ fn read_pfm(path: &Path, opts: &ReadOptions) -> Result<InputImage> {
 /// header passed the admission check).
 fn read_all_parts(
     path: &Path,
-) -> Result<exr::image::Image<exr::image::Layers<exr::image::AnyChannels<exr::image::FlatSamples>>>> {
+) -> Result<exr::image::Image<exr::image::Layers<exr::image::AnyChannels<exr::image::FlatSamples>>>>
+{
     use exr::prelude::traits::*;
     exr::prelude::read()
         .no_deep_data()
@@ -747,7 +766,11 @@ fn read_all_parts(
 
 /// One channel of an EXR this tool wrote (a layer's `Y`): its size and
 /// samples as `f32`, within the memory budget `max_bytes`.
-pub fn read_exr_channel(path: &Path, channel: &str, max_bytes: u64) -> Result<(usize, usize, Vec<f32>)> {
+pub fn read_exr_channel(
+    path: &Path,
+    channel: &str,
+    max_bytes: u64,
+) -> Result<(usize, usize, Vec<f32>)> {
     guarded(path, || {
         let meta =
             exr::meta::MetaData::read_from_file(path, false).map_err(|e| exr_error(path, e))?;
@@ -817,4 +840,3 @@ mod tests {
         assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0));
     }
 }
-

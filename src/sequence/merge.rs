@@ -2,13 +2,13 @@
 //! sequence folder merged, by one run or by `l3d-hdr sequence-report` after
 //! chunks ran anywhere.
 
-use crate::report::Change;
 use super::ChunkSummary;
-use crate::report::{FrameRecord, FrameStart};
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::plot::{self, Series};
+use crate::report::Change;
 use crate::report::Report;
+use crate::report::{FrameRecord, FrameStart};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

@@ -23,13 +23,13 @@ use crate::error::{Error, Result};
 use crate::io;
 use crate::pipeline::{self, Progress, SolvedFrame};
 use crate::projector::NormalOperator;
+use crate::report::{FrameRecord, FrameStart};
 use crate::solver::{self, Continuation, Mode};
 use crate::target::PeakRule;
 use frames::{Chunk, Frame};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use crate::report::{FrameRecord, FrameStart};
 use temporal::FrameSolution;
 
 /// The default low-pass factor of the heuristic's LED levels (and rear

@@ -6,8 +6,8 @@
 use crate::display::Display;
 use crate::model::Geometry;
 use crate::projector::RowSampler;
-use rayon::prelude::*;
 use crate::report::{Change, Stability};
+use rayon::prelude::*;
 
 /// A target pixel counts as changed when its absorbance moved by more
 /// than this (nepers: a 1 % luminance change).

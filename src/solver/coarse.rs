@@ -311,7 +311,10 @@ mod tests {
         assert!(inner.start.is_none());
         let tol = params.gap_tolerance * NESTED_TOLERANCE_FACTOR;
         assert!(info.relative_gap.unwrap() <= tol, "{info:?}");
-        assert!(inner.relative_gap.unwrap() <= tol * TOLERANCE_FACTOR, "{inner:?}");
+        assert!(
+            inner.relative_gap.unwrap() <= tol * TOLERANCE_FACTOR,
+            "{inner:?}"
+        );
         assert!(inner.relative_gap.unwrap() > tol, "{inner:?}");
         let eq = info.full_size_equivalent(w * h);
         let want = (info.iterations as f64 + inner.iterations as f64 / 4.0) / 4.0;
@@ -321,7 +324,9 @@ mod tests {
                 coarse_start: false,
                 ..params
             };
-            solve(&op, &target, &bounds, &p, init, &mut |_| {}).unwrap().1
+            solve(&op, &target, &bounds, &p, init, &mut |_| {})
+                .unwrap()
+                .1
         };
         let (cold, warm) = (solve_from(None), solve_from(Some(rear)));
         for i in [&cold, &warm] {

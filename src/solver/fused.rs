@@ -272,159 +272,163 @@ impl<'a> FusedStep<'a> {
             .zip(self.front.par_chunks_mut(band_px))
             .enumerate()
             .map(|(band, (mut new_rows, front_out))| {
-                    // This thread's scratch rows, kept from band to band and
-                    // from sweep to sweep (every value is written before it
-                    // is read, so what they held does not matter).
-                    let mut own = None;
-                    let mut guard = rayon::current_thread_index()
-                        .and_then(|i| scratch.get(i))
-                        .and_then(|m| m.try_lock().ok());
-                    let s: &mut Scratch<T> = match guard.as_deref_mut() {
-                        Some(s) => s,
-                        None => own.insert(Scratch::default()),
-                    };
-                    s.tmp.resize(w, T::ZERO);
-                    s.acc.resize(free, Vec::new());
-                    s.acc.iter_mut().for_each(|a| a.resize(w, T::ZERO));
-                    s.y.resize(free, Vec::new());
-                    let j0 = band * band_rows;
-                    let j1 = (j0 + band_rows).min(h);
-                    let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
-                    let (y0, y1) = (j0.saturating_sub(y_halo), (j1 + y_halo).min(h));
-                    // The rows of y and of the front's residual stream
-                    // through rings: rear row p reads front rows within
-                    // `halo` of it and y rows within `y_halo`, so rings of
-                    // 2 halo + 1 and 2 y_halo + 1 rows hold all it needs,
-                    // in cache whatever the band's height. Each row is
-                    // formed once per band by the same operations as in
-                    // every band that forms it.
-                    let (ry, rf) = ((2 * y_halo + 1).min(y1 - y0), (2 * halo + 1).min(f1 - f0));
-                    let Scratch { tmp, acc, front: front_ring, y: y_ring } = s;
-                    y_ring.iter_mut().for_each(|r| r.resize(ry * w, T::ZERO));
-                    front_ring.resize(rf * w, T::ZERO);
-                    let (mut y_next, mut f_next) = (y0, f0);
-                    let mut quad = 0.0;
-                    let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
-                    let mut optimality = 0.0f64;
-                    // y = clamp(x + beta (x - x_prev)) on rows up to `end`.
-                    let fill_y = |y_ring: &mut Vec<Vec<T>>, y_next: &mut usize, end: usize| {
-                        for q in *y_next..end {
-                            for (l, yr) in y_ring.iter_mut().enumerate() {
-                                let rows = q * w..(q + 1) * w;
-                                let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
-                                momentum_row(xl, pl, beta, bounds[l + 1], &mut yr[(q % ry) * w..][..w]);
-                            }
-                        }
-                        *y_next = (*y_next).max(end);
-                    };
-                    for p in j0..j1 {
-                        // The front rows through p + halo, each with the y
-                        // rows it reads.
-                        while f_next < (p + halo + 1).min(f1) {
-                            let pf = f_next;
-                            fill_y(y_ring, &mut y_next, (pf + front_y_half + 1).min(y1));
-                            let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
-                            let acc = &mut acc[0];
-                            op.h[0][1].mul_row(pf, |q| y_row(0, q), tmp, acc);
-                            for l in 1..free {
-                                op.h[0][l + 1].mul_add_row(pf, |q| y_row(l, q), tmp, acc);
-                            }
-                            // The rear rows read the front's residual
-                            // a_0 - A* ([`Problem`]: H_k0 (a_0 - A*) = (H a)_k's
-                            // front part less H_k0 A* = b_k).
-                            let res = &mut front_ring[(pf % rf) * w..][..w];
-                            let t = &target[pf * w..][..w];
-                            if (j0..j1).contains(&pf) {
-                                let fr = &mut front_out[(pf - j0) * w..][..w];
-                                for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
-                                    *f = bounds[0].clamp(tv - r.f64() / nv);
-                                }
-                                // J's front term, with the rear planes' A* . r.
-                                quad += front_quad(fr, acc, t, nv);
-                                for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
-                                    *e = T::of(f - tv);
-                                }
-                            } else {
-                                for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
-                                    *e = T::of(bounds[0].clamp(tv - r.f64() / nv) - tv);
-                                }
-                            }
-                            f_next += 1;
-                        }
-                        // The rear rows: H a, gradient, J's terms, the step.
-                        fill_y(y_ring, &mut y_next, (p + rear_y_half + 1).min(y1));
-                        let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
-                        let front_row = |q: usize| &front_ring[(q % rf) * w..][..w];
-                        let row = p * w..(p + 1) * w;
-                        // The rear row's step starts from the ring's row
-                        // of y, in T: the point whose products these are.
-                        let y_own = |l: usize| y_row(l, p);
-                        for k in 1..nl {
-                            let acc = &mut acc[k - 1];
-                            op.h[k][0].mul_row(p, front_row, tmp, acc);
-                            for l in 0..free {
-                                op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), tmp, acc);
-                            }
-                            let d = diagonal[k];
-                            if d != 0.0 {
-                                let d = T::of(d);
-                                for (a, &yv) in acc.iter_mut().zip(y_row(k - 1, p)) {
-                                    *a = *a + d * yv;
-                                }
-                            }
-                            let Metric::Diagonal(metric) = metric else {
-                                continue;
-                            };
-                            // b_k beyond H_k0 A* (a temporal term's), if any.
-                            let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
-                            let (yk, xo) = (y_own(k - 1), &x[k - 1][row.clone()]);
-                            let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
-                            let hk = held.map(|hd| &hd[k - 1][row.clone()]);
-                            let st = metric.row(k - 1, p);
-                            let r = rear_step::<T, CERT>(
-                                acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
-                            );
-                            quad += r[0];
-                            measure = measure.max(r[1]);
-                            uphill += r[2];
-                            gap += r[3];
-                            optimality = optimality.max(r[4]);
-                        }
-                        if let Metric::Blocks(blocks) = metric {
-                            // Both rear layers' rows at once: each pixel's pair.
-                            let ek = |k: usize| {
-                                extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()])
-                            };
-                            let (n0, n1) = new_rows.split_at_mut(1);
-                            let r = rear_step_blocks::<T, CERT>(
-                                BlockRowStep {
-                                    rows: RunRows {
-                                        ha: [&acc[0], &acc[1]],
-                                        b: [ek(1), ek(2)],
-                                        y: [y_own(0), y_own(1)],
-                                        x_old: [&x[0][row.clone()], &x[1][row.clone()]],
-                                        held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
-                                    },
-                                    bounds: [bounds[1], bounds[2]],
-                                    blocks: blocks.row(p),
-                                    extra: extra[1].is_some() || extra[2].is_some(),
-                                },
-                                [
-                                    &mut n0[0][(p - j0) * w..][..w],
-                                    &mut n1[0][(p - j0) * w..][..w],
-                                ],
-                                nv,
-                                step_gain,
-                            );
-                            quad += r[0];
-                            measure = measure.max(r[1]);
-                            uphill += r[2];
-                            gap += r[3];
-                            optimality = optimality.max(r[4]);
+                // This thread's scratch rows, kept from band to band and
+                // from sweep to sweep (every value is written before it
+                // is read, so what they held does not matter).
+                let mut own = None;
+                let mut guard = rayon::current_thread_index()
+                    .and_then(|i| scratch.get(i))
+                    .and_then(|m| m.try_lock().ok());
+                let s: &mut Scratch<T> = match guard.as_deref_mut() {
+                    Some(s) => s,
+                    None => own.insert(Scratch::default()),
+                };
+                s.tmp.resize(w, T::ZERO);
+                s.acc.resize(free, Vec::new());
+                s.acc.iter_mut().for_each(|a| a.resize(w, T::ZERO));
+                s.y.resize(free, Vec::new());
+                let j0 = band * band_rows;
+                let j1 = (j0 + band_rows).min(h);
+                let (f0, f1) = (j0.saturating_sub(halo), (j1 + halo).min(h));
+                let (y0, y1) = (j0.saturating_sub(y_halo), (j1 + y_halo).min(h));
+                // The rows of y and of the front's residual stream
+                // through rings: rear row p reads front rows within
+                // `halo` of it and y rows within `y_halo`, so rings of
+                // 2 halo + 1 and 2 y_halo + 1 rows hold all it needs,
+                // in cache whatever the band's height. Each row is
+                // formed once per band by the same operations as in
+                // every band that forms it.
+                let (ry, rf) = ((2 * y_halo + 1).min(y1 - y0), (2 * halo + 1).min(f1 - f0));
+                let Scratch {
+                    tmp,
+                    acc,
+                    front: front_ring,
+                    y: y_ring,
+                } = s;
+                y_ring.iter_mut().for_each(|r| r.resize(ry * w, T::ZERO));
+                front_ring.resize(rf * w, T::ZERO);
+                let (mut y_next, mut f_next) = (y0, f0);
+                let mut quad = 0.0;
+                let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
+                let mut optimality = 0.0f64;
+                // y = clamp(x + beta (x - x_prev)) on rows up to `end`.
+                let fill_y = |y_ring: &mut Vec<Vec<T>>, y_next: &mut usize, end: usize| {
+                    for q in *y_next..end {
+                        for (l, yr) in y_ring.iter_mut().enumerate() {
+                            let rows = q * w..(q + 1) * w;
+                            let (xl, pl) = (&x[l][rows.clone()], &x_prev[l][rows]);
+                            momentum_row(xl, pl, beta, bounds[l + 1], &mut yr[(q % ry) * w..][..w]);
                         }
                     }
-                    [quad, measure, uphill, gap, optimality]
-                })
+                    *y_next = (*y_next).max(end);
+                };
+                for p in j0..j1 {
+                    // The front rows through p + halo, each with the y
+                    // rows it reads.
+                    while f_next < (p + halo + 1).min(f1) {
+                        let pf = f_next;
+                        fill_y(y_ring, &mut y_next, (pf + front_y_half + 1).min(y1));
+                        let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
+                        let acc = &mut acc[0];
+                        op.h[0][1].mul_row(pf, |q| y_row(0, q), tmp, acc);
+                        for l in 1..free {
+                            op.h[0][l + 1].mul_add_row(pf, |q| y_row(l, q), tmp, acc);
+                        }
+                        // The rear rows read the front's residual
+                        // a_0 - A* ([`Problem`]: H_k0 (a_0 - A*) = (H a)_k's
+                        // front part less H_k0 A* = b_k).
+                        let res = &mut front_ring[(pf % rf) * w..][..w];
+                        let t = &target[pf * w..][..w];
+                        if (j0..j1).contains(&pf) {
+                            let fr = &mut front_out[(pf - j0) * w..][..w];
+                            for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
+                                *f = bounds[0].clamp(tv - r.f64() / nv);
+                            }
+                            // J's front term, with the rear planes' A* . r.
+                            quad += front_quad(fr, acc, t, nv);
+                            for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
+                                *e = T::of(f - tv);
+                            }
+                        } else {
+                            for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
+                                *e = T::of(bounds[0].clamp(tv - r.f64() / nv) - tv);
+                            }
+                        }
+                        f_next += 1;
+                    }
+                    // The rear rows: H a, gradient, J's terms, the step.
+                    fill_y(y_ring, &mut y_next, (p + rear_y_half + 1).min(y1));
+                    let y_row = |l: usize, q: usize| &y_ring[l][(q % ry) * w..][..w];
+                    let front_row = |q: usize| &front_ring[(q % rf) * w..][..w];
+                    let row = p * w..(p + 1) * w;
+                    // The rear row's step starts from the ring's row
+                    // of y, in T: the point whose products these are.
+                    let y_own = |l: usize| y_row(l, p);
+                    for k in 1..nl {
+                        let acc = &mut acc[k - 1];
+                        op.h[k][0].mul_row(p, front_row, tmp, acc);
+                        for l in 0..free {
+                            op.h[k][l + 1].mul_add_row(p, |q| y_row(l, q), tmp, acc);
+                        }
+                        let d = diagonal[k];
+                        if d != 0.0 {
+                            let d = T::of(d);
+                            for (a, &yv) in acc.iter_mut().zip(y_row(k - 1, p)) {
+                                *a = *a + d * yv;
+                            }
+                        }
+                        let Metric::Diagonal(metric) = metric else {
+                            continue;
+                        };
+                        // b_k beyond H_k0 A* (a temporal term's), if any.
+                        let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
+                        let (yk, xo) = (y_own(k - 1), &x[k - 1][row.clone()]);
+                        let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
+                        let hk = held.map(|hd| &hd[k - 1][row.clone()]);
+                        let st = metric.row(k - 1, p);
+                        let r = rear_step::<T, CERT>(
+                            acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                        );
+                        quad += r[0];
+                        measure = measure.max(r[1]);
+                        uphill += r[2];
+                        gap += r[3];
+                        optimality = optimality.max(r[4]);
+                    }
+                    if let Metric::Blocks(blocks) = metric {
+                        // Both rear layers' rows at once: each pixel's pair.
+                        let ek =
+                            |k: usize| extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
+                        let (n0, n1) = new_rows.split_at_mut(1);
+                        let r = rear_step_blocks::<T, CERT>(
+                            BlockRowStep {
+                                rows: RunRows {
+                                    ha: [&acc[0], &acc[1]],
+                                    b: [ek(1), ek(2)],
+                                    y: [y_own(0), y_own(1)],
+                                    x_old: [&x[0][row.clone()], &x[1][row.clone()]],
+                                    held: held.map(|hd| [&hd[0][row.clone()], &hd[1][row.clone()]]),
+                                },
+                                bounds: [bounds[1], bounds[2]],
+                                blocks: blocks.row(p),
+                                extra: extra[1].is_some() || extra[2].is_some(),
+                            },
+                            [
+                                &mut n0[0][(p - j0) * w..][..w],
+                                &mut n1[0][(p - j0) * w..][..w],
+                            ],
+                            nv,
+                            step_gain,
+                        );
+                        quad += r[0];
+                        measure = measure.max(r[1]);
+                        uphill += r[2];
+                        gap += r[3];
+                        optimality = optimality.max(r[4]);
+                    }
+                }
+                [quad, measure, uphill, gap, optimality]
+            })
             .collect();
         let np = target.len() as f64;
         let (mut quad, mut measure, mut uphill, mut gap) = (0.0, 0.0f64, 0.0, 0.0);
@@ -576,7 +580,17 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     }
     for (j, p) in (full..n).enumerate() {
         let hold = HELD && held[p];
-        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p].f64(), b[p], y[p].f64(), x_old[p], step[p], curv[p]);
+        x_new[p] = acc.add::<CERT>(
+            j,
+            &k,
+            hold,
+            ha[p].f64(),
+            b[p],
+            y[p].f64(),
+            x_old[p],
+            step[p],
+            curv[p],
+        );
     }
     let Lanes {
         quad,
@@ -744,7 +758,13 @@ fn block_chunk<T: Real, const HELD: bool, const EXTRA: bool, const CERT: bool, S
         _ => [no_hold, no_hold],
     };
     let g = k.g;
-    let hold = |i: usize| if HELD { [held[0][i], held[1][i]] } else { [false; 2] };
+    let hold = |i: usize| {
+        if HELD {
+            [held[0][i], held[1][i]]
+        } else {
+            [false; 2]
+        }
+    };
     // The steps, pixel by pixel: a straight-line body (the box problem's
     // candidates selected, not branched to), which the loop vectoriser
     // takes as it is.
@@ -962,7 +982,11 @@ mod tests {
             // Every other rear layer with a temporal term.
             let previous: Vec<Option<Vec<f64>>> = (1..layers)
                 .map(|k| {
-                    (k % 2 == 1).then(|| (0..np).map(|p| 0.5 + 0.3 * wave(p, 0.9 + k as f64)).collect())
+                    (k % 2 == 1).then(|| {
+                        (0..np)
+                            .map(|p| 0.5 + 0.3 * wave(p, 0.9 + k as f64))
+                            .collect()
+                    })
                 })
                 .collect();
             for prior in [
@@ -972,180 +996,219 @@ mod tests {
                     previous,
                 }),
             ] {
-            let problem = Problem::with_prior(&op, &target, &bounds, prior.as_ref());
-            let rear = |s: f64| -> Vec<Vec<f64>> {
-                (1..layers)
-                    .map(|k| {
-                        (0..np)
-                            .map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64)))
-                            .collect()
-                    })
-                    .collect()
-            };
-            let (x_old, x_prev) = (rear(0.11), rear(0.53));
-            let beta = 0.8;
-            let y: Vec<Vec<f64>> = (0..layers - 1)
-                .map(|k| {
-                    (0..np)
-                        .map(|p| {
-                            let (xv, pv) = (x_old[k][p], x_prev[k][p]);
-                            bounds[k + 1].clamp(xv + beta * (xv - pv))
+                let problem = Problem::with_prior(&op, &target, &bounds, prior.as_ref());
+                let rear = |s: f64| -> Vec<Vec<f64>> {
+                    (1..layers)
+                        .map(|k| {
+                            (0..np)
+                                .map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64)))
+                                .collect()
                         })
                         .collect()
-                })
-                .collect();
-            assert!(
-                (0..layers - 1).any(|k| (0..np).any(|p| {
-                    let (xv, pv) = (x_old[k][p], x_prev[k][p]);
-                    y[k][p] != xv + beta * (xv - pv)
-                })),
-                "some extrapolations are clamped"
-            );
-            let held: Vec<Vec<bool>> = (1..layers)
-                .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
-                .collect();
-            let mut ev = Evaluator::new(&problem);
-            let j = ev.eval(&y);
-            if let Some(prior) = &prior {
-                // The folded term is J plus W/P sum (y - a')^2, and its
-                // gradient 2 W (y - a') on top of J's.
-                let plain = Problem::new(&op, &target, &bounds);
-                let mut ev0 = Evaluator::new(&plain);
-                let j0 = ev0.eval(&y);
-                let planes: Vec<&[f64]> = y.iter().map(|v| v.as_slice()).collect();
-                let t = prior.value(&planes);
-                assert!(t > 0.0 && (j - j0 - t).abs() <= 1e-12 * j, "{j} {j0} {t}");
-                for (k, prev) in prior.previous.iter().enumerate() {
-                    for p in 0..np {
-                        let extra = prev.as_ref().map_or(0.0, |a| 2.0 * 0.7 * (y[k][p] - a[p]));
-                        let (g, g0) = (ev.grad[k + 1][p], ev0.grad[k + 1][p]);
-                        assert!((g - g0 - extra).abs() <= 1e-12 * (1.0 + g.abs()), "{g} {g0} {extra}");
-                    }
-                }
-            }
-            let hd = Some(held.as_slice());
-            for (hold, gain, kind) in [
-                (None, 1.0, StepMetric::RowSums),
-                (hd, 1.0, StepMetric::RowSums),
-                (hd, 1.3, StepMetric::RowSums),
-                (None, 1.0, StepMetric::Blocks),
-                (hd, 1.3, StepMetric::Blocks),
-            ] {
-                let mut fused = FusedStep::new(&problem, kind);
-                fused.step_gain = gain;
-                let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
-                let out = fused.step::<f64>(&x_old, &x_prev, beta, &mut x_new, hold);
-                assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
-                let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
-                let mut optimality = 0.0f64;
-                let is_held = |k: usize, p: usize| hold.is_some_and(|hd| hd[k][p]);
-                // The step the metric takes from y with the evaluator's
-                // gradient, and its gradient mapping (times the gain).
-                let mut want = vec![vec![0.0; np]; layers - 1];
-                let mut mapping = vec![vec![0.0; np]; layers - 1];
-                match &fused.metric {
-                    Metric::Diagonal(m) => {
-                        assert!(kind == StepMetric::RowSums || layers != 3);
-                        for k in 0..layers - 1 {
-                            for p in 0..np {
-                                let (steps, curv) = m.row(k, p / w);
-                                let (step, c) = (steps[p % w], curv[p % w]);
-                                want[k][p] = if is_held(k, p) {
-                                    x_old[k][p]
-                                } else {
-                                    bounds[k + 1].clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
-                                };
-                                let d = if is_held(k, p) { 0.0 } else { y[k][p] - want[k][p] };
-                                mapping[k][p] = d * c;
-                            }
+                };
+                let (x_old, x_prev) = (rear(0.11), rear(0.53));
+                let beta = 0.8;
+                let y: Vec<Vec<f64>> = (0..layers - 1)
+                    .map(|k| {
+                        (0..np)
+                            .map(|p| {
+                                let (xv, pv) = (x_old[k][p], x_prev[k][p]);
+                                bounds[k + 1].clamp(xv + beta * (xv - pv))
+                            })
+                            .collect()
+                    })
+                    .collect();
+                assert!(
+                    (0..layers - 1).any(|k| (0..np).any(|p| {
+                        let (xv, pv) = (x_old[k][p], x_prev[k][p]);
+                        y[k][p] != xv + beta * (xv - pv)
+                    })),
+                    "some extrapolations are clamped"
+                );
+                let held: Vec<Vec<bool>> = (1..layers)
+                    .map(|k| (0..np).map(|p| (p * 7 + k) % 5 == 0).collect())
+                    .collect();
+                let mut ev = Evaluator::new(&problem);
+                let j = ev.eval(&y);
+                if let Some(prior) = &prior {
+                    // The folded term is J plus W/P sum (y - a')^2, and its
+                    // gradient 2 W (y - a') on top of J's.
+                    let plain = Problem::new(&op, &target, &bounds);
+                    let mut ev0 = Evaluator::new(&plain);
+                    let j0 = ev0.eval(&y);
+                    let planes: Vec<&[f64]> = y.iter().map(|v| v.as_slice()).collect();
+                    let t = prior.value(&planes);
+                    assert!(t > 0.0 && (j - j0 - t).abs() <= 1e-12 * j, "{j} {j0} {t}");
+                    for (k, prev) in prior.previous.iter().enumerate() {
+                        for p in 0..np {
+                            let extra = prev.as_ref().map_or(0.0, |a| 2.0 * 0.7 * (y[k][p] - a[p]));
+                            let (g, g0) = (ev.grad[k + 1][p], ev0.grad[k + 1][p]);
+                            assert!(
+                                (g - g0 - extra).abs() <= 1e-12 * (1.0 + g.abs()),
+                                "{g} {g0} {extra}"
+                            );
                         }
                     }
-                    Metric::Blocks(m) => {
-                        assert!(kind == StepMetric::Blocks && layers == 3);
-                        for p in 0..np {
-                            let b = m.row(p / w).pixel(p % w);
-                            let yv = [y[0][p], y[1][p]];
-                            let (mut lo, mut hi) = ([bounds[1].lo, bounds[2].lo], [bounds[1].hi, bounds[2].hi]);
-                            for k in 0..2 {
-                                if is_held(k, p) {
-                                    (lo[k], hi[k]) = (x_old[k][p], x_old[k][p]);
+                }
+                let hd = Some(held.as_slice());
+                for (hold, gain, kind) in [
+                    (None, 1.0, StepMetric::RowSums),
+                    (hd, 1.0, StepMetric::RowSums),
+                    (hd, 1.3, StepMetric::RowSums),
+                    (None, 1.0, StepMetric::Blocks),
+                    (hd, 1.3, StepMetric::Blocks),
+                ] {
+                    let mut fused = FusedStep::new(&problem, kind);
+                    fused.step_gain = gain;
+                    let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
+                    let out = fused.step::<f64>(&x_old, &x_prev, beta, &mut x_new, hold);
+                    assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
+                    let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
+                    let mut optimality = 0.0f64;
+                    let is_held = |k: usize, p: usize| hold.is_some_and(|hd| hd[k][p]);
+                    // The step the metric takes from y with the evaluator's
+                    // gradient, and its gradient mapping (times the gain).
+                    let mut want = vec![vec![0.0; np]; layers - 1];
+                    let mut mapping = vec![vec![0.0; np]; layers - 1];
+                    match &fused.metric {
+                        Metric::Diagonal(m) => {
+                            assert!(kind == StepMetric::RowSums || layers != 3);
+                            for k in 0..layers - 1 {
+                                for p in 0..np {
+                                    let (steps, curv) = m.row(k, p / w);
+                                    let (step, c) = (steps[p % w], curv[p % w]);
+                                    want[k][p] = if is_held(k, p) {
+                                        x_old[k][p]
+                                    } else {
+                                        bounds[k + 1]
+                                            .clamp(y[k][p] - gain * step * ev.grad[k + 1][p])
+                                    };
+                                    let d = if is_held(k, p) {
+                                        0.0
+                                    } else {
+                                        y[k][p] - want[k][p]
+                                    };
+                                    mapping[k][p] = d * c;
                                 }
                             }
-                            let z = block_step([ev.grad[1][p], ev.grad[2][p]], yv, &b, lo, hi, gain);
-                            let d: [f64; 2] =
-                                std::array::from_fn(|k| if is_held(k, p) { 0.0 } else { yv[k] - z[k] });
-                            for k in 0..2 {
-                                want[k][p] = z[k];
+                        }
+                        Metric::Blocks(m) => {
+                            assert!(kind == StepMetric::Blocks && layers == 3);
+                            for p in 0..np {
+                                let b = m.row(p / w).pixel(p % w);
+                                let yv = [y[0][p], y[1][p]];
+                                let (mut lo, mut hi) =
+                                    ([bounds[1].lo, bounds[2].lo], [bounds[1].hi, bounds[2].hi]);
+                                for k in 0..2 {
+                                    if is_held(k, p) {
+                                        (lo[k], hi[k]) = (x_old[k][p], x_old[k][p]);
+                                    }
+                                }
+                                let z = block_step(
+                                    [ev.grad[1][p], ev.grad[2][p]],
+                                    yv,
+                                    &b,
+                                    lo,
+                                    hi,
+                                    gain,
+                                );
+                                let d: [f64; 2] = std::array::from_fn(|k| {
+                                    if is_held(k, p) {
+                                        0.0
+                                    } else {
+                                        yv[k] - z[k]
+                                    }
+                                });
+                                for k in 0..2 {
+                                    want[k][p] = z[k];
+                                }
+                                mapping[0][p] = b.m11 * d[0] + b.m12 * d[1];
+                                mapping[1][p] = b.m12 * d[0] + b.m22 * d[1];
                             }
-                            mapping[0][p] = b.m11 * d[0] + b.m12 * d[1];
-                            mapping[1][p] = b.m12 * d[0] + b.m22 * d[1];
                         }
                     }
-                }
-                let mut moved = 0;
-                for k in 0..layers - 1 {
-                    for p in 0..np {
-                        assert_eq!(x_new[k][p].to_bits(), want[k][p].to_bits(), "layer {k} pixel {p}");
-                        uphill += mapping[k][p] * (want[k][p] - x_old[k][p]);
-                        if !is_held(k, p) {
-                            moved += usize::from(want[k][p] != y[k][p]);
-                            measure = measure.max(mapping[k][p].abs());
-                            gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
-                            let g = ev.grad[k + 1][p];
-                            optimality =
-                                optimality.max((y[k][p] - bounds[k + 1].clamp(y[k][p] - g)).abs());
-                        } else {
-                            assert_eq!(want[k][p], x_old[k][p], "held");
+                    let mut moved = 0;
+                    for k in 0..layers - 1 {
+                        for p in 0..np {
+                            assert_eq!(
+                                x_new[k][p].to_bits(),
+                                want[k][p].to_bits(),
+                                "layer {k} pixel {p}"
+                            );
+                            uphill += mapping[k][p] * (want[k][p] - x_old[k][p]);
+                            if !is_held(k, p) {
+                                moved += usize::from(want[k][p] != y[k][p]);
+                                measure = measure.max(mapping[k][p].abs());
+                                gap += bounds[k + 1].gap_term(y[k][p], ev.grad[k + 1][p]);
+                                let g = ev.grad[k + 1][p];
+                                optimality = optimality
+                                    .max((y[k][p] - bounds[k + 1].clamp(y[k][p] - g)).abs());
+                            } else {
+                                assert_eq!(want[k][p], x_old[k][p], "held");
+                            }
                         }
                     }
-                }
-                assert!(moved > np / 2, "the step moves the free pixels: {moved}");
-                assert!(
-                    (out.objective - j).abs() <= 1e-12 * j,
-                    "{} vs {j}",
-                    out.objective
-                );
-                // The gradient mapping of the step taken: the gain divided out.
-                let (measure, uphill) = (measure / gain, uphill / gain);
-                assert_eq!(out.measure, measure);
-                // The certificate is the same sweep at y, with the
-                // unit-step optimality measure added.
-                assert_eq!(out.optimality, 0.0);
-                let mut scratch = vec![vec![f64::NAN; np]; layers - 1];
-                let cert = FusedStep::new(&problem, kind).certificate(&y, &mut scratch, hold);
-                assert_eq!(cert.optimality, optimality);
-                assert!(optimality > 0.0);
-                assert_eq!((cert.objective, cert.gap), (out.objective, out.gap));
-                assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
-                let gap = gap / np as f64;
-                assert!(
-                    gap > 0.0 && (out.gap - gap).abs() <= 1e-12 * gap,
-                    "{} vs {gap}",
-                    out.gap
-                );
-                // In single precision: the same step to the products'
-                // rounding (measured here: front 3.3e-7, step 1.5e-7, J
-                // 1.1e-7 and gap 8e-8 relative; bounds about ten times
-                // that), held pixels exactly where they were.
-                let mut x32 = vec![vec![f64::NAN; np]; layers - 1];
-                let single = fused.step::<f32>(&x_old, &x_prev, beta, &mut x32, hold);
-                let worst = |a: &[f64], b: &[f64]| {
-                    a.iter().zip(b).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max)
-                };
-                let front_err = worst(&fused.front, &ev.front);
-                let step_err = (0..layers - 1).map(|k| worst(&x32[k], &x_new[k])).fold(0.0, f64::max);
-                assert!(front_err > 0.0 && front_err < 3e-6, "front {front_err}");
-                assert!(step_err < 2e-6, "step {step_err}");
-                for k in 0..layers - 1 {
-                    for p in (0..np).filter(|&p| is_held(k, p)) {
-                        assert_eq!(x32[k][p], x_old[k][p], "held");
+                    assert!(moved > np / 2, "the step moves the free pixels: {moved}");
+                    assert!(
+                        (out.objective - j).abs() <= 1e-12 * j,
+                        "{} vs {j}",
+                        out.objective
+                    );
+                    // The gradient mapping of the step taken: the gain divided out.
+                    let (measure, uphill) = (measure / gain, uphill / gain);
+                    assert_eq!(out.measure, measure);
+                    // The certificate is the same sweep at y, with the
+                    // unit-step optimality measure added.
+                    assert_eq!(out.optimality, 0.0);
+                    let mut scratch = vec![vec![f64::NAN; np]; layers - 1];
+                    let cert = FusedStep::new(&problem, kind).certificate(&y, &mut scratch, hold);
+                    assert_eq!(cert.optimality, optimality);
+                    assert!(optimality > 0.0);
+                    assert_eq!((cert.objective, cert.gap), (out.objective, out.gap));
+                    assert!((out.uphill - uphill).abs() <= 1e-9 * uphill.abs().max(1e-3));
+                    let gap = gap / np as f64;
+                    assert!(
+                        gap > 0.0 && (out.gap - gap).abs() <= 1e-12 * gap,
+                        "{} vs {gap}",
+                        out.gap
+                    );
+                    // In single precision: the same step to the products'
+                    // rounding (measured here: front 3.3e-7, step 1.5e-7, J
+                    // 1.1e-7 and gap 8e-8 relative; bounds about ten times
+                    // that), held pixels exactly where they were.
+                    let mut x32 = vec![vec![f64::NAN; np]; layers - 1];
+                    let single = fused.step::<f32>(&x_old, &x_prev, beta, &mut x32, hold);
+                    let worst = |a: &[f64], b: &[f64]| {
+                        a.iter()
+                            .zip(b)
+                            .map(|(u, v)| (u - v).abs())
+                            .fold(0.0, f64::max)
+                    };
+                    let front_err = worst(&fused.front, &ev.front);
+                    let step_err = (0..layers - 1)
+                        .map(|k| worst(&x32[k], &x_new[k]))
+                        .fold(0.0, f64::max);
+                    assert!(front_err > 0.0 && front_err < 3e-6, "front {front_err}");
+                    assert!(step_err < 2e-6, "step {step_err}");
+                    for k in 0..layers - 1 {
+                        for p in (0..np).filter(|&p| is_held(k, p)) {
+                            assert_eq!(x32[k][p], x_old[k][p], "held");
+                        }
                     }
+                    assert!(
+                        (single.objective / j - 1.0).abs() < 1e-6,
+                        "{} vs {j}",
+                        single.objective
+                    );
+                    assert!(
+                        (single.gap / out.gap - 1.0).abs() < 1e-5,
+                        "{} vs {}",
+                        single.gap,
+                        out.gap
+                    );
+                    assert!((single.measure / out.measure - 1.0).abs() < 1e-5);
                 }
-                assert!((single.objective / j - 1.0).abs() < 1e-6, "{} vs {j}", single.objective);
-                assert!((single.gap / out.gap - 1.0).abs() < 1e-5, "{} vs {}", single.gap, out.gap);
-                assert!((single.measure / out.measure - 1.0).abs() < 1e-5);
             }
-        }
         }
     }
 
@@ -1155,7 +1218,11 @@ mod tests {
     /// rounding.
     #[test]
     fn the_band_height_changes_no_iterate() {
-        for (layers, kind) in [(3, StepMetric::Blocks), (3, StepMetric::RowSums), (2, StepMetric::RowSums)] {
+        for (layers, kind) in [
+            (3, StepMetric::Blocks),
+            (3, StepMetric::RowSums),
+            (2, StepMetric::RowSums),
+        ] {
             let d = paper(layers, None);
             let (w, h) = (41, 150);
             let op = NormalOperator::new(Geometry::new(&d, w, h));
@@ -1166,7 +1233,11 @@ mod tests {
             let problem = Problem::new(&op, &target, &bounds);
             let rear = |s: f64| -> Vec<Vec<f64>> {
                 (1..layers)
-                    .map(|k| (0..np).map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64))).collect())
+                    .map(|k| {
+                        (0..np)
+                            .map(|p| bounds[k].clamp(0.6 + 0.7 * wave(p, s + k as f64)))
+                            .collect()
+                    })
                     .collect()
             };
             let (x_old, x_prev) = (rear(0.11), rear(0.53));
@@ -1187,9 +1258,19 @@ mod tests {
                 assert!(out.gap > 0.0 && out.objective > 0.0);
                 for rows in [16, 23, h] {
                     let (o, x, f) = run(rows, single);
-                    assert!(x == x_new && f == front, "{layers} layers, {rows} rows a band, f32: {single}");
-                    for (a, b) in [(o.objective, out.objective), (o.gap, out.gap), (o.uphill, out.uphill)] {
-                        assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-12), "{a} vs {b} at {rows} rows");
+                    assert!(
+                        x == x_new && f == front,
+                        "{layers} layers, {rows} rows a band, f32: {single}"
+                    );
+                    for (a, b) in [
+                        (o.objective, out.objective),
+                        (o.gap, out.gap),
+                        (o.uphill, out.uphill),
+                    ] {
+                        assert!(
+                            (a - b).abs() <= 1e-12 * b.abs().max(1e-12),
+                            "{a} vs {b} at {rows} rows"
+                        );
                     }
                     assert_eq!(o.measure, out.measure);
                 }

@@ -95,7 +95,10 @@ pub(crate) fn lbfgs(
                 // D^-1, floored at 1e-9 of the largest curvature, scaled so
                 // that the last pair's curvature s.y / y.D^-1 y is met.
                 let top = d.iter().fold(0.0f64, |a, &v| a.max(v));
-                let inv: Vec<f64> = d.iter().map(|&v| 1.0 / v.max(1e-9 * top).max(1e-300)).collect();
+                let inv: Vec<f64> = d
+                    .iter()
+                    .map(|&v| 1.0 / v.max(1e-9 * top).max(1e-300))
+                    .collect();
                 let gamma = hist.back().map_or(1.0, |(sk, yk, _)| {
                     let yhy: f64 = yk.iter().zip(&inv).map(|(y, i)| y * y * i).sum();
                     dot(sk, yk) / yhy

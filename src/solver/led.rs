@@ -42,8 +42,8 @@
 //!    over the cone ([`super::front::front_channel`]).
 
 use super::lbfgs::lbfgs;
-use super::problem::{Evaluator, Problem};
 use super::params::{SolveInfo, SolverParams};
+use super::problem::{Evaluator, Problem};
 use super::{Bounds, IterationState};
 use crate::backlight::LedField;
 use crate::display::Display;
@@ -241,7 +241,8 @@ impl<'a> Joint<'a> {
                 self.sigma,
             );
             if let Some((weight, prev)) = &self.level_prior {
-                let extra = 2.0 * weight * np as f64 / prev.len() as f64 / (self.sigma * self.sigma);
+                let extra =
+                    2.0 * weight * np as f64 / prev.len() as f64 / (self.sigma * self.sigma);
                 self.diagonal.iter_mut().for_each(|d| *d += extra);
             }
         }
@@ -411,7 +412,9 @@ impl Curvature {
         let nl = op.geometry.num_layers();
         let nv = op.geometry.num_views() as f64;
         let (bb, ob) = (&op.h[nl - 1][nl - 1], &op.h[0][nl - 1]);
-        let diag = |m: &crate::banded::Banded, n: usize| -> Vec<f64> { (0..n).map(|i| m.get(i, i)).collect() };
+        let diag = |m: &crate::banded::Banded, n: usize| -> Vec<f64> {
+            (0..n).map(|i| m.get(i, i)).collect()
+        };
         let colsq = |m: &crate::banded::Banded, n: usize| -> Vec<f64> {
             let half = m.half();
             (0..n)
@@ -584,7 +587,9 @@ pub fn solve_tomographic(
         return Ok(warm);
     }
     let used = warm.2.iterations;
-    log::debug!("LED solve: the warm start did not converge in {used} iterations; from the heuristic");
+    log::debug!(
+        "LED solve: the warm start did not converge in {used} iterations; from the heuristic"
+    );
     let cold = super::Continuation {
         warm_start: false,
         ..c.clone()
@@ -661,10 +666,9 @@ fn solve_from(
         bounds.clone(),
         (nlcd == 1).then(|| Curvature::new(field, op)).flatten(),
         match (continuation, levels_prev) {
-            (Some(c), Some(levels)) if c.temporal_weight > 0.0 => Some((
-                c.temporal_weight,
-                levels.iter().map(|u| u.ln()).collect(),
-            )),
+            (Some(c), Some(levels)) if c.temporal_weight > 0.0 => {
+                Some((c.temporal_weight, levels.iter().map(|u| u.ln()).collect()))
+            }
             _ => None,
         },
     );
@@ -928,7 +932,14 @@ mod tests {
 
     /// [`setup`] without a power cap, with the planes' bounds of the joint
     /// problem and the LED variables' scale.
-    fn joint_setup() -> (Display, LedField, NormalOperator, Vec<f64>, Vec<Bounds>, f64) {
+    fn joint_setup() -> (
+        Display,
+        LedField,
+        NormalOperator,
+        Vec<f64>,
+        Vec<Bounds>,
+        f64,
+    ) {
         let (d, field, op, target) = setup(None);
         let pb = plane_bounds(&Bounds::of_display(&d));
         let sigma = level_scale(target.len(), field.num_leds());
@@ -943,14 +954,17 @@ mod tests {
     fn four_lane_log_matches_f64_ln() {
         let b = 2612.0;
         let l: Vec<f64> = (0..20011)
-            .map(|i| b * 10f64.powf(-9.0 + 12.0 * i as f64 / 20010.0) * (1.0 + 1e-3 * (i % 7) as f64))
+            .map(|i| {
+                b * 10f64.powf(-9.0 + 12.0 * i as f64 / 20010.0) * (1.0 + 1e-3 * (i % 7) as f64)
+            })
             .collect();
         let mut out = vec![0.0; l.len()];
         neg_ln_ratio(&l, b, &mut out);
         let mut worst = 0.0f64;
         for (lv, o) in l.iter().zip(&out) {
             let want = -(lv / b).ln();
-            let ulp = (f64::from_bits(want.abs().to_bits() + 1) - want.abs()).max(f64::MIN_POSITIVE);
+            let ulp =
+                (f64::from_bits(want.abs().to_bits() + 1) - want.abs()).max(f64::MIN_POSITIVE);
             worst = worst.max((o - want).abs() / ulp);
         }
         assert!(worst <= 2.0, "{worst} ulp");
@@ -960,14 +974,23 @@ mod tests {
             let (a, bb) = parts.split_at_mut(cut);
             neg_ln_ratio(&l[..cut], b, a);
             neg_ln_ratio(&l[cut..], b, bb);
-            assert!(parts.iter().zip(&out).all(|(x, y)| x.to_bits() == y.to_bits()), "cut {cut}");
+            assert!(
+                parts
+                    .iter()
+                    .zip(&out)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "cut {cut}"
+            );
         }
         let odd = [0.0, 1e-320 * b, -1.0, f64::INFINITY, f64::NAN, b];
         let mut o = [0.0; 6];
         neg_ln_ratio(&odd, b, &mut o);
         for (v, o) in odd.iter().zip(o) {
             let want = -(v / b).ln();
-            assert!(o.to_bits() == want.to_bits() || (o.is_nan() && want.is_nan()), "{v}: {o} vs {want}");
+            assert!(
+                o.to_bits() == want.to_bits() || (o.is_nan() && want.is_nan()),
+                "{v}: {o} vs {want}"
+            );
         }
     }
 
@@ -987,13 +1010,13 @@ mod tests {
         let problem = Problem::new(&op, &target, &pb);
         let (np, n) = (target.len(), field.num_leds());
         let mut obj = Joint::new(
-                &field,
-                d.backlight_cd_m2,
-                &problem,
-                Bounds::of_display(&d),
-                Curvature::new(&field, &op),
-                None,
-            );
+            &field,
+            d.backlight_cd_m2,
+            &problem,
+            Bounds::of_display(&d),
+            Curvature::new(&field, &op),
+            None,
+        );
         let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
         let params = SolverParams::default();
         let (_, led, _) = solve_from(&d, &field, &op, &target, &params, None, &mut |_| {}).unwrap();
@@ -1019,11 +1042,18 @@ mod tests {
                     .zip(&l)
                     .map(|(li, lv)| -li / lv / sigma)
                     .collect();
-                let moved = |s: f64| -> Vec<f64> { a.iter().zip(&dir).map(|(av, dv)| av + s * dv).collect() };
-                let want = (f(&mut ev, moved(hstep)) - 2.0 * f0 + f(&mut ev, moved(-hstep))) / (hstep * hstep);
+                let moved = |s: f64| -> Vec<f64> {
+                    a.iter().zip(&dir).map(|(av, dv)| av + s * dv).collect()
+                };
+                let want = (f(&mut ev, moved(hstep)) - 2.0 * f0 + f(&mut ev, moved(-hstep)))
+                    / (hstep * hstep);
                 if diag[i] >= 1e-2 * top {
                     let ratio = diag[i] / want;
-                    assert!((0.4..=2.5).contains(&ratio), "LED {i}: {} vs {want}", diag[i]);
+                    assert!(
+                        (0.4..=2.5).contains(&ratio),
+                        "LED {i}: {} vs {want}",
+                        diag[i]
+                    );
                     checked += 1;
                 }
             }
@@ -1057,7 +1087,11 @@ mod tests {
             let out = lbfgs(&mut obj, &mut x, 1e-6, 20_000, &mut |_| {});
             let (_, g, j) = obj.eval(&x);
             let (_, m) = obj.measures(&x, &g);
-            assert!(m <= 1e-5, "curvature {with}: measure {m} after {}", out.iterations);
+            assert!(
+                m <= 1e-5,
+                "curvature {with}: measure {m} after {}",
+                out.iterations
+            );
             results.push((j, field.synthesize(&obj.levels(&x))));
         }
         let ((j0, l0), (j1, l1)) = (&results[0], &results[1]);

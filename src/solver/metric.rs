@@ -327,13 +327,21 @@ impl BlockRow {
         let n = blocks.len();
         let mid = n / 2;
         let (mut lo, mut hi) = (mid, mid.min(n));
-        let uniform = blocks.get(mid).copied().unwrap_or(PixelBlock::of(0.0, 0.0, 0.0));
+        let uniform = blocks
+            .get(mid)
+            .copied()
+            .unwrap_or(PixelBlock::of(0.0, 0.0, 0.0));
         let same = |b: &PixelBlock| {
-            [b.m11, b.m12, b.m22, b.i11, b.i12, b.i22, b.r1, b.r2]
-                .map(f64::to_bits)
+            [b.m11, b.m12, b.m22, b.i11, b.i12, b.i22, b.r1, b.r2].map(f64::to_bits)
                 == [
-                    uniform.m11, uniform.m12, uniform.m22, uniform.i11, uniform.i12, uniform.i22,
-                    uniform.r1, uniform.r2,
+                    uniform.m11,
+                    uniform.m12,
+                    uniform.m22,
+                    uniform.i11,
+                    uniform.i12,
+                    uniform.i22,
+                    uniform.r1,
+                    uniform.r2,
                 ]
                 .map(f64::to_bits)
         };
@@ -654,7 +662,9 @@ mod tests {
     fn box_prox_is_the_exact_minimiser() {
         let mut seed = 12345u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut on_boundary = 0;
@@ -686,7 +696,11 @@ mod tests {
                     continue;
                 }
                 if z[i] > lo[i] && z[i] < hi[i] {
-                    assert!(gz[i].abs() <= 1e-10, "case {case}: free coordinate {i} gradient {}", gz[i]);
+                    assert!(
+                        gz[i].abs() <= 1e-10,
+                        "case {case}: free coordinate {i} gradient {}",
+                        gz[i]
+                    );
                 } else if z[i] == lo[i] {
                     assert!(gz[i] >= -tol, "case {case}: at lo, gradient {}", gz[i]);
                     on_boundary += 1;
@@ -712,10 +726,16 @@ mod tests {
                 }
             }
         }
-        assert!(on_boundary > 2000, "the cases reach the bounds: {on_boundary}");
+        assert!(
+            on_boundary > 2000,
+            "the cases reach the bounds: {on_boundary}"
+        );
         // Inside: the point itself.
         let b = block(1.0, 0.5, 1.0);
-        assert_eq!(box_prox2([0.2, 0.3], &b, [0.0, 0.0], [1.0, 1.0]), [0.2, 0.3]);
+        assert_eq!(
+            box_prox2([0.2, 0.3], &b, [0.0, 0.0], [1.0, 1.0]),
+            [0.2, 0.3]
+        );
     }
 
     /// With one coordinate held, the step is the other coordinate's own
@@ -806,14 +826,24 @@ mod tests {
                     assert!(hi == w || row.pixel(hi) != row.uniform);
                     // The x stencils reach the largest shift (rounded up) and
                     // one more pixel of bilinear support on each side.
-                    let reach = g.shifts_px.iter().flatten().fold(0.0f64, |m, s| m.max(s.abs()));
+                    let reach = g
+                        .shifts_px
+                        .iter()
+                        .flatten()
+                        .fold(0.0f64, |m, s| m.max(s.abs()));
                     let border = 2 * reach.ceil() as usize + 1;
-                    assert!(lo <= border && hi + border >= w, "row {j}: {lo}..{hi} of {w}, border {border}");
+                    assert!(
+                        lo <= border && hi + border >= w,
+                        "row {j}: {lo}..{hi} of {w}, border {border}"
+                    );
                 }
             }
         }
         // Lanczos against power iteration (60x40, no temporal term).
-        let d = DisplayFile::preset("paper-hdr-3").unwrap().resolve(&Default::default()).unwrap();
+        let d = DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
         let g = Geometry::new(&d, 60, 40);
         let lz = block_scaled_lambda_max(&g, &[0.0; 3]);
         let op = NormalOperator::new(g.clone());
@@ -821,13 +851,16 @@ mod tests {
         let np = g.num_pixels();
         let nv = g.num_views() as f64;
         // Power iteration on B^-1 2/V H_rr (similar to the symmetric form).
-        let mut v: Vec<f64> = (0..2 * np).map(|i| 1.0 + ((i * 31) % 17) as f64 / 17.0).collect();
+        let mut v: Vec<f64> = (0..2 * np)
+            .map(|i| 1.0 + ((i * 31) % 17) as f64 / 17.0)
+            .collect();
         let mut lambda = 0.0;
         for _ in 0..3000 {
             let mut hv = vec![0.0; 2 * np];
             for k in 0..2 {
                 for l in 0..2 {
-                    op.h[k + 1][l + 1].mul_add(&v[l * np..(l + 1) * np], &mut hv[k * np..(k + 1) * np]);
+                    op.h[k + 1][l + 1]
+                        .mul_add(&v[l * np..(l + 1) * np], &mut hv[k * np..(k + 1) * np]);
                 }
             }
             // B-inner-product Rayleigh quotient: v.Hv / v.Bv.
@@ -847,7 +880,10 @@ mod tests {
             v = next.into_iter().map(|x| x / norm).collect();
         }
         let scaled = lz / (m.lambda * BLOCK_MARGIN);
-        assert!((lambda - scaled).abs() <= 1e-3 * scaled, "power {lambda} Lanczos {scaled}");
+        assert!(
+            (lambda - scaled).abs() <= 1e-3 * scaled,
+            "power {lambda} Lanczos {scaled}"
+        );
         assert!(lambda <= 1.0 / BLOCK_MARGIN * (1.0 + 1e-9));
     }
 }

@@ -5,8 +5,8 @@
 //! on the exact separable normal operator, with the front layer eliminated
 //! in closed form). The slow references live in the tests.
 
-pub mod front;
 pub mod coarse;
+pub mod front;
 pub mod fused;
 pub mod heuristic;
 mod lbfgs;
@@ -111,8 +111,7 @@ impl Continuation {
     /// plane after them left out), or `None` when `W` is 0.
     pub fn prior(&self, backlight: bool) -> Option<problem::Prior> {
         (self.temporal_weight > 0.0).then(|| {
-            let mut previous: Vec<Option<Vec<f64>>> =
-                self.rear.iter().cloned().map(Some).collect();
+            let mut previous: Vec<Option<Vec<f64>>> = self.rear.iter().cloned().map(Some).collect();
             if backlight {
                 previous.push(None);
             }
@@ -314,7 +313,14 @@ mod tests {
         assert_eq!(open.gap_term(0.0, 1.0), f64::INFINITY);
     }
 
-    fn stacked(w: usize, h: usize) -> (crate::display::Display, crate::projector::NormalOperator, Vec<f64>) {
+    fn stacked(
+        w: usize,
+        h: usize,
+    ) -> (
+        crate::display::Display,
+        crate::projector::NormalOperator,
+        Vec<f64>,
+    ) {
         let d = crate::display::DisplayFile::preset("paper-hdr-3")
             .unwrap()
             .resolve(&Default::default())
@@ -346,7 +352,11 @@ mod tests {
         };
         let (plain, plain_info) = solve(&op, &target, &bounds, &params, None, &mut |_| {}).unwrap();
         let previous: Vec<Vec<f64>> = (1..3)
-            .map(|k| (0..np).map(|p| bounds[k].clamp(0.4 + 0.2 * ((p % 7) as f64))).collect())
+            .map(|k| {
+                (0..np)
+                    .map(|p| bounds[k].clamp(0.4 + 0.2 * ((p % 7) as f64)))
+                    .collect()
+            })
             .collect();
         let value = |w: f64, layers: &[Vec<f64>]| {
             let planes: Vec<&[f64]> = layers[1..].iter().map(|v| v.as_slice()).collect();
@@ -379,22 +389,41 @@ mod tests {
                 assert!((t - value(w, &layers)).abs() <= 1e-12 * t.max(1e-300));
                 let (j, _, _) = problem::evaluate(&op, &target, &bounds, &layers);
                 assert!((j + t - info.objective).abs() <= 1e-9 * info.objective);
-                assert!(j >= plain_info.objective * (1.0 - 1e-6), "J {j} below the plain optimum");
+                assert!(
+                    j >= plain_info.objective * (1.0 - 1e-6),
+                    "J {j} below the plain optimum"
+                );
                 assert!(t <= value(w, &plain) * (1.0 + 1e-6));
                 objectives.push(info.objective);
             }
             let rel = (objectives[0] - objectives[1]).abs() / objectives[0];
-            assert!(rel <= 2e-6, "FISTA {} vs L-BFGS {}", objectives[0], objectives[1]);
+            assert!(
+                rel <= 2e-6,
+                "FISTA {} vs L-BFGS {}",
+                objectives[0],
+                objectives[1]
+            );
         }
         let prior = problem::Prior {
             weight: 1e6,
             previous: previous.iter().cloned().map(Some).collect(),
         };
-        let (layers, _) =
-            tomographic::solve_with_prior(&op, &target, &bounds, &params, None, Some(&prior), &mut |_| {})
-                .unwrap();
+        let (layers, _) = tomographic::solve_with_prior(
+            &op,
+            &target,
+            &bounds,
+            &params,
+            None,
+            Some(&prior),
+            &mut |_| {},
+        )
+        .unwrap();
         for (a, b) in layers[1..].iter().zip(&previous) {
-            let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            let worst = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
             assert!(worst < 1e-4, "held at the previous frame: {worst}");
         }
     }
@@ -412,8 +441,16 @@ mod tests {
             coarse_start: false,
             ..Default::default()
         };
-        let raw = decompose_luminance(&d, &op, &target, Mode::Heuristic, &params, None, &mut |_| {})
-            .unwrap();
+        let raw = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Heuristic,
+            &params,
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
         let previous: Vec<Vec<f64>> = (1..3).map(|k| vec![bounds[k].clamp(0.5); np]).collect();
         let c = Continuation {
             rear: previous.clone(),
@@ -422,8 +459,16 @@ mod tests {
             temporal_weight: 0.0,
             low_pass: 0.25,
         };
-        let lp = decompose_luminance(&d, &op, &target, Mode::Heuristic, &params, Some(&c), &mut |_| {})
-            .unwrap();
+        let lp = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Heuristic,
+            &params,
+            Some(&c),
+            &mut |_| {},
+        )
+        .unwrap();
         for (k, prev) in previous.iter().enumerate() {
             for (p, &pv) in prev.iter().enumerate() {
                 let want = pv + 0.25 * (raw.layers[k + 1][p] - pv);
@@ -432,8 +477,16 @@ mod tests {
         }
         let front = front::front_channel(&target, &op.rear_view_mean(&lp.layers[1..]), bounds[0]);
         assert_eq!(lp.layers[0], front);
-        let cold = decompose_luminance(&d, &op, &target, Mode::Tomographic, &params, None, &mut |_| {})
-            .unwrap();
+        let cold = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Tomographic,
+            &params,
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
         let warm_from_optimum = Continuation {
             rear: cold.layers[1..].to_vec(),
             ..c.clone()
@@ -449,15 +502,28 @@ mod tests {
         )
         .unwrap();
         assert!(warm.info.converged && cold.info.converged);
-        assert!(warm.info.iterations < cold.info.iterations / 4, "{} vs {}", warm.info.iterations, cold.info.iterations);
+        assert!(
+            warm.info.iterations < cold.info.iterations / 4,
+            "{} vs {}",
+            warm.info.iterations,
+            cold.info.iterations
+        );
         assert!((warm.info.objective - cold.info.objective).abs() <= 1e-3 * cold.info.objective);
         let bad = Continuation {
             rear: vec![vec![0.0; np - 1]; 2],
             ..c
         };
-        let e = decompose_luminance(&d, &op, &target, Mode::Tomographic, &params, Some(&bad), &mut |_| {})
-            .unwrap_err()
-            .to_string();
+        let e = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Tomographic,
+            &params,
+            Some(&bad),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("previous frame"), "{e}");
     }
 }

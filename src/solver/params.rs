@@ -272,7 +272,6 @@ pub struct SolveInfo {
     pub single_precision_iterations: Option<usize>,
 }
 
-
 impl SolveInfo {
     /// The report of a solve with `params` that stopped after
     /// `iterations` at `objective` with gradient measure `optimality` and
@@ -291,7 +290,11 @@ impl SolveInfo {
         let gradient = params.stacked_gradient_rule();
         let stop_rule = gap
             .and_then(|g| params.gap_rule().met(objective, g))
-            .or_else(|| gradient.filter(|&t| optimality <= t).map(|_| StopRule::Gradient));
+            .or_else(|| {
+                gradient
+                    .filter(|&t| optimality <= t)
+                    .map(|_| StopRule::Gradient)
+            });
         SolveInfo {
             iterations,
             objective,
@@ -472,7 +475,11 @@ mod tests {
             relative: 0.0,
             rms_np: 1e-3,
         };
-        assert_eq!(off.met(1e-5, 0.0), None, "the floor is part of the gap rule");
+        assert_eq!(
+            off.met(1e-5, 0.0),
+            None,
+            "the floor is part of the gap rule"
+        );
         assert_eq!(off.threshold(1.0), 0.0);
         let no_floor = GapRule {
             relative: 1e-3,

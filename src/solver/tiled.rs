@@ -344,7 +344,8 @@ pub fn solve(
     let mut layers = Vec::with_capacity(nl);
     layers.push(strips.front);
     layers.extend(rear);
-    let measured = SolveInfo::measured(params, info.max_tile_iterations, objective, optimality, gap);
+    let measured =
+        SolveInfo::measured(params, info.max_tile_iterations, objective, optimality, gap);
     let solve_info = SolveInfo {
         converged: info.all_tiles_converged,
         stop_rule: measured.stop_rule.filter(|_| info.all_tiles_converged),

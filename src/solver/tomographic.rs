@@ -78,7 +78,8 @@ impl MixedStop {
             Some((g, j, _)) => (g.min(gap), j.min(objective), iteration),
             None => (gap, objective, iteration),
         });
-        self.best.is_some_and(|(_, _, at)| iteration - at >= STALL_ITERATIONS)
+        self.best
+            .is_some_and(|(_, _, at)| iteration - at >= STALL_ITERATIONS)
     }
 
     /// Record the measured bias.
@@ -474,7 +475,13 @@ fn solve_inner(
         // passes. The eliminated front layer adds nothing to either
         // measure: it is optimal per pixel.
         let out = fused.certificate(&x, &mut scratch, fixed);
-        (out.objective, out.optimality, out.gap, fused.front, Some(single_iterations))
+        (
+            out.objective,
+            out.optimality,
+            out.gap,
+            fused.front,
+            Some(single_iterations),
+        )
     };
     // After FISTA, J(x) - J* <= J(x) - J(y) + gap(y) too (x is one step
     // past y): the smaller of the two certificates.
@@ -522,7 +529,6 @@ fn solve_inner(
     Ok((layers, info))
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -558,9 +564,15 @@ mod tests {
         m.calibrating = false;
         m.calibrated(0.05 * tol);
         let g = 1.06 * threshold(1.06 * tol);
-        assert!(!m.switch(&outcome(j, g), rule(tol), false), "1.06 less 0.05 is above 1");
+        assert!(
+            !m.switch(&outcome(j, g), rule(tol), false),
+            "1.06 less 0.05 is above 1"
+        );
         let g = 1.04 * threshold(1.04 * tol);
-        assert!(m.switch(&outcome(j, g), rule(tol), false), "1.04 less 0.05 is below 1");
+        assert!(
+            m.switch(&outcome(j, g), rule(tol), false),
+            "1.04 less 0.05 is below 1"
+        );
         // A negative measured bias counts as none.
         let mut m = MixedStop::default();
         m.calibrated(-1.0);
