@@ -208,9 +208,9 @@ pub fn target_classes(
             } else {
                 0.5 * (v[n / 2 - 1] + v[n / 2])
             };
-            *c = (t >= a_black - eps) as u8 * AT_BLACK
-                | (t <= a_peak + eps) as u8 * AT_PEAK
-                | ((t - med).abs() > ln_factor) as u8 * OUTLIER;
+            *c = ((t >= a_black - eps) as u8 * AT_BLACK)
+                | ((t <= a_peak + eps) as u8 * AT_PEAK)
+                | (((t - med).abs() > ln_factor) as u8 * OUTLIER);
         }
     });
     out

@@ -162,8 +162,8 @@ mod tests {
     #[test]
     fn the_log_average_maps_to_the_key() {
         let w = [0.2126, 0.7152, 0.0722];
-        for level in [0.05, 1.0, 350.0, 4000.0] {
-            let a = vec![-(level as f64).ln(); 64];
+        for level in [0.05f64, 1.0, 350.0, 4000.0] {
+            let a = vec![-level.ln(); 64];
             let tm = ToneMap::from_log_average(log_average_of_target(&a, 1.0), w);
             let c = tm.map(&[level, level, level]);
             let want = srgb(REINHARD_KEY / (1.0 + REINHARD_KEY));

@@ -1769,7 +1769,7 @@ fn views_and_layers_have_srgb_previews_and_drive_images_are_unchanged() {
     for f in rb["outputs"].as_array().unwrap() {
         let f = f.as_str().unwrap();
         assert!(
-            !f.ends_with("-preview.png") && !(f.starts_with("view-") && f.ends_with(".png")),
+            !(f.ends_with("-preview.png") || (f.starts_with("view-") && f.ends_with(".png"))),
             "{f}"
         );
     }
