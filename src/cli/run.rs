@@ -673,7 +673,7 @@ impl CertificateProgress {
             }
             _ => st.iteration as f64 / st.max_iterations.max(1) as f64,
         };
-        let position = (fraction.clamp(0.0, 1.0) * Self::STEPS as f64) as u64;
+        let position = (fraction.clamp(0.0, 1.0) * Self::STEPS as f64).round() as u64;
         self.best = self.best.max(position);
         self.best
     }
