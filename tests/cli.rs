@@ -977,10 +977,22 @@ fn stopping_rules_from_the_command_line() {
     // Both rules given: the first met stops (here the gradient rule).
     let both = run("both", &["--gap-tolerance", "1e-9", "--tolerance", "1e-3"]);
     let grad = run("grad", &["--tolerance", "1e-8"]);
+    let its = |s: &serde_json::Value| s["iterations"].as_u64().unwrap();
+    // The relative rule with the RMS floor beside it: the floor stops.
+    let floor = run(
+        "floor",
+        &["--gap-tolerance", "1e-6", "--rms-tolerance", "1e-3"],
+    );
+    assert_eq!(floor["stop_rule"], "rms-excess", "{floor}");
+    assert!(floor["rms_excess_np"].as_f64().unwrap() <= 1e-3, "{floor}");
+    assert!(floor["relative_gap"].as_f64().unwrap() > 1e-6, "{floor}");
+    assert!(its(&floor) < its(&tight), "{floor} {tight}");
+    // A relative tolerance given alone asks for that proof alone.
+    assert_eq!(tight["stop_rule"], "relative-gap", "{tight}");
+    assert_eq!(tight["rms_tolerance_np"], 0.0, "{tight}");
     assert_eq!(loose["gap_tolerance"], 0.1);
     assert!(loose["relative_gap"].as_f64().unwrap() <= 0.1);
     assert!(tight["relative_gap"].as_f64().unwrap() <= 1e-6);
-    let its = |s: &serde_json::Value| s["iterations"].as_u64().unwrap();
     assert!(its(&loose) < its(&tight), "{loose} {tight}");
     // The gap rule alone: no gradient tolerance applies.
     assert!(loose.get("tolerance").is_none() && tight.get("tolerance").is_none());

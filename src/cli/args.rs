@@ -512,7 +512,8 @@ pub(crate) struct SharedArgs {
     /// The gap rule's absolute floor: also stop once the duality gap
     /// proves every view within this RMS log error of the optimum's
     /// (nepers; default 1e-3, a 0.1 % luminance error, a tenth of a 1 %
-    /// Weber step; 0 turns the floor off).
+    /// Weber step, unless --gap-tolerance is given without it; 0 turns the
+    /// floor off).
     #[arg(long, value_name = "NEPERS", allow_negative_numbers = true)]
     pub(crate) rms_tolerance: Option<f64>,
     /// Solver iteration limit.
@@ -572,6 +573,9 @@ impl SharedArgs {
         }
         if let Some(g) = self.gap_tolerance {
             solver.gap_tolerance = g;
+            // A relative tolerance given alone asks for that proof alone,
+            // as `--tolerance` alone replaces the gap rule.
+            solver.rms_tolerance_np = 0.0;
         }
         if let Some(r) = self.rms_tolerance {
             solver.rms_tolerance_np = r;
