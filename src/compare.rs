@@ -27,7 +27,7 @@ use crate::model::Geometry;
 use crate::pipeline::{self, Prepared, Progress};
 use crate::preview::ToneMap;
 use crate::projector::{NormalOperator, Projector};
-use crate::solver::{self, Decomposition, Mode};
+use crate::solver::{self, LuminanceDecomposition, Mode};
 use base64::Engine;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -149,7 +149,7 @@ pub struct CompareReport {
 
 /// A mode's solution with what the report shows of it.
 struct Run {
-    solution: Decomposition,
+    solution: LuminanceDecomposition,
     front_rgb: Vec<Vec<f64>>,
     result: ModeResult,
 }

@@ -276,7 +276,7 @@ impl std::fmt::Display for Stage {
 /// A solve's result: the whole image's (the solver's `f64` layers), or a
 /// tiled one's (`f32` layers, the rear mean).
 pub(crate) enum Solved {
-    Whole(solver::Decomposition),
+    Whole(solver::LuminanceDecomposition),
     Tiled(solver::tiled::TiledSolution),
 }
 

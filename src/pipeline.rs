@@ -676,7 +676,7 @@ pub fn decompose_frame(
         Solved::Whole(s) => out.jobs(&s.planes(), display.layers.len(), luts),
     };
     let layer_jobs = 2 * display.layers.len();
-    if let Solved::Whole(solver::Decomposition { led: Some(sol), .. }) = &solved {
+    if let Solved::Whole(solver::LuminanceDecomposition { led: Some(sol), .. }) = &solved {
         if let Some(led) = &display.led {
             let out = &out;
             jobs.push(OutputJob::new(

@@ -1929,6 +1929,17 @@ fn a_solve_stopped_short_warns_on_stderr() {
     ] {
         assert!(lines[0].contains(n), "no '{n}' in {err}");
     }
+    // compare says so too, for its optimum.
+    let cmp = d.path().join("c");
+    let cmp = cmp.to_str().unwrap();
+    let (c, _, err) = run_bin(&["compare", p, "-o", cmp, "--max-iterations", "3"]);
+    assert_eq!(c, Some(0), "{err}");
+    let lines: Vec<&str> = err.trim().lines().collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].starts_with("l3d-hdr: warning: the tomographic solve stopped at 3 iterations"),
+        "{err}"
+    );
     // A converged run says nothing on stderr.
     let (c, _, err) = run_bin(&["decompose", p, "-o", o, "--force", "--views", "3"]);
     assert_eq!(c, Some(0), "{err}");

@@ -235,7 +235,10 @@ fn both(
     target: &[f64],
     w: usize,
     h: usize,
-) -> (solver::Decomposition, solver::Decomposition) {
+) -> (
+    solver::LuminanceDecomposition,
+    solver::LuminanceDecomposition,
+) {
     let op = NormalOperator::new(Geometry::new(d, w, h));
     let params = SolverParams {
         tolerance: Some(1e-5),

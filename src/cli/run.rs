@@ -114,6 +114,21 @@ pub(crate) fn run_compare(args: &CompareArgs, quiet: bool) -> Result<(), l3d_hdr
     });
     bar.finish_and_clear();
     let r = report?;
+    // The optimum that stopped short of its stop rule says so on stderr,
+    // as decompose does (the heuristic has no stop rule).
+    for m in r
+        .modes
+        .iter()
+        .filter(|m| m.mode == l3d_hdr::Mode::Tomographic)
+    {
+        if !quiet && !m.converged {
+            eprintln!(
+                "l3d-hdr: warning: the tomographic solve stopped at {} iterations before its stop rule (optimality {:.2e}): the optimum is not certified (--require-convergence makes this exit 5)",
+                m.iterations,
+                m.optimality
+            );
+        }
+    }
     if !quiet {
         println!("l3d-hdr compare: {}", cfg.job.input.display());
         println!(

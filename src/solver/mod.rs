@@ -135,7 +135,7 @@ use crate::error::{Error, Result};
 
 /// A luminance decomposition in either mode, for stacked or LED displays.
 #[derive(Debug, Clone)]
-pub struct Decomposition {
+pub struct LuminanceDecomposition {
     /// Layer absorbances, front first.
     pub layers: Vec<Vec<f64>>,
     /// The LED backlight's levels and field, for LED displays.
@@ -145,7 +145,7 @@ pub struct Decomposition {
     pub method: &'static str,
 }
 
-impl Decomposition {
+impl LuminanceDecomposition {
     /// Every plane of the model: the layers, then the backlight plane.
     pub fn planes(&self) -> Vec<&[f64]> {
         let mut p: Vec<&[f64]> = self.layers.iter().map(|l| l.as_slice()).collect();
@@ -174,7 +174,7 @@ pub fn decompose_luminance(
     params: &SolverParams,
     continuation: Option<&Continuation>,
     callback: &mut dyn FnMut(&IterationState),
-) -> crate::error::Result<Decomposition> {
+) -> crate::error::Result<LuminanceDecomposition> {
     let start = std::time::Instant::now();
     let (w, h) = (op.geometry.width, op.geometry.height);
     let bounds = Bounds::of_display(display);
@@ -216,7 +216,7 @@ pub fn decompose_luminance(
                     (layers, info, heuristic::METHOD)
                 }
             };
-            Ok(Decomposition {
+            Ok(LuminanceDecomposition {
                 layers,
                 led: None,
                 info,
@@ -236,7 +236,7 @@ pub fn decompose_luminance(
                         continuation,
                         callback,
                     )?;
-                    Ok(Decomposition {
+                    Ok(LuminanceDecomposition {
                         layers,
                         led: Some(led),
                         info,
@@ -260,7 +260,7 @@ pub fn decompose_luminance(
                         hi: f64::INFINITY,
                     });
                     let info = heuristic_info(op, target, &pb, &all, params, start);
-                    Ok(Decomposition {
+                    Ok(LuminanceDecomposition {
                         layers,
                         led: Some(led),
                         info,
