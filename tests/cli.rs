@@ -2002,36 +2002,31 @@ fn a_gap_on_a_one_layer_display_is_refused() {
 
 #[test]
 fn a_tile_as_large_as_the_image_solves_untiled() {
+    // decompose IMAGE -o OUT --views 3 --tile PX, then `extra`.
+    let tiled = |p: &Path, out: &Path, px: &str, extra: &[&str]| {
+        let mut a = vec![
+            "decompose",
+            p.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--views",
+            "3",
+            "--tile",
+            px,
+        ];
+        a.extend(extra);
+        run_bin(&a)
+    };
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("a.exr");
     write_exr_rgb(&p, W, H, Compression::ZIP16, false, false, false);
     let out = d.path().join("o");
-    let (c, _, err) = run_bin(&[
-        "decompose",
-        p.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "-q",
-        "--views",
-        "3",
-        "--tile",
-        "4096",
-    ]);
+    let (c, _, err) = tiled(&p, &out, "4096", &["-q"]);
     assert_eq!(c, Some(0), "{err}");
     let r = report(&out);
     assert!(r["solver"].get("tiles").is_none(), "{}", r["solver"]);
     // -q prints only errors; without it the warning says what happened.
-    let (c, _, err) = run_bin(&[
-        "decompose",
-        p.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--force",
-        "--views",
-        "3",
-        "--tile",
-        "4096",
-    ]);
+    let (c, _, err) = tiled(&p, &out, "4096", &["--force"]);
     assert_eq!(c, Some(0), "{err}");
     assert!(
         err.contains("--tile 4096") && err.contains("untiled"),
@@ -2043,16 +2038,7 @@ fn a_tile_as_large_as_the_image_solves_untiled() {
     let p = d.path().join("b.exr");
     write_exr_rgb(&p, 128, 64, Compression::ZIP16, false, false, false);
     let out = d.path().join("o2");
-    let (c, _, err) = run_bin(&[
-        "decompose",
-        p.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--views",
-        "3",
-        "--tile",
-        "64",
-    ]);
+    let (c, _, err) = tiled(&p, &out, "64", &[]);
     assert_eq!(c, Some(0), "{err}");
     assert!(
         err.contains("--tile 64") && err.contains("untiled"),
@@ -2064,16 +2050,7 @@ fn a_tile_as_large_as_the_image_solves_untiled() {
     let p = d.path().join("c.exr");
     write_exr_rgb(&p, 256, 128, Compression::ZIP16, false, false, false);
     let out = d.path().join("o3");
-    let (c, _, err) = run_bin(&[
-        "decompose",
-        p.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--views",
-        "3",
-        "--tile",
-        "64",
-    ]);
+    let (c, _, err) = tiled(&p, &out, "64", &[]);
     assert_eq!(c, Some(0), "{err}");
     assert_eq!(report(&out)["solver"]["tiles"]["count"], 8);
     assert!(
