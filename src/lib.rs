@@ -159,6 +159,7 @@ pub mod config;
 pub mod decomposition;
 pub mod display;
 pub mod error;
+pub mod lightfield;
 pub mod lut;
 pub mod mtf;
 pub mod pipeline;

@@ -1,0 +1,1 @@
+//! Light fields the tool renders itself.

@@ -1,0 +1,1 @@
+//! The views of a light field on disk: layouts, order, sizes.
