@@ -85,6 +85,18 @@ pub const PRESETS: &[(&str, &str)] = &[
         "led-lcd",
         include_str!("../calibration/presets/led-lcd.toml"),
     ),
+    (
+        "paper-lf-2",
+        include_str!("../calibration/presets/paper-lf-2.toml"),
+    ),
+    (
+        "paper-lf-3",
+        include_str!("../calibration/presets/paper-lf-3.toml"),
+    ),
+    (
+        "paper-lf-5",
+        include_str!("../calibration/presets/paper-lf-5.toml"),
+    ),
 ];
 
 /// The preset used when neither `--preset` nor `--display` is given.
