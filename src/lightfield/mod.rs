@@ -6,9 +6,16 @@
 //! |---|---|
 //! | the views of a folder or pattern: layouts, order, sizes | `views.rs` |
 //! | light fields the tool renders itself (planes, boxes, aperture) | `render.rs` |
+//! | the decomposition in memory: targets, solves, views and their error | `decompose.rs` |
 
+pub mod decompose;
 pub mod render;
 pub mod views;
+
+pub use decompose::{
+    decompose_lightfield, ChannelSolve, LightFieldDecomposition, LightFieldGeometry,
+    LightFieldOptions, LightFieldViewMetrics,
+};
 
 use crate::display::Display;
 use crate::error::{Error, Result};

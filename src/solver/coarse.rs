@@ -20,7 +20,8 @@
 //! (`docs/solver.md`, "Coarse start").
 
 use super::params::SolverParams;
-use super::tomographic::solve;
+use super::tomographic::{solve, solve_views};
+use super::views::ViewTargets;
 use super::Bounds;
 use crate::model::Geometry;
 use crate::projector::NormalOperator;
@@ -118,13 +119,17 @@ pub fn upsample(c: &[f64], wc: usize, hc: usize, w: usize, h: usize) -> Vec<f64>
 /// The coarse start for `target` on geometry `g` under `bounds`: rear
 /// layers on the full grid, inside their bounds, with the coarse solve's
 /// account; `None` for frames under [`MIN_SIDE`] or one layer.
+///
+/// With per-view targets `views` (`target` their mean), the coarse problem
+/// has every view's 2x2 block means as its targets.
 pub fn start(
     g: &Geometry,
     target: &[f64],
     bounds: &[Bounds],
     params: &SolverParams,
+    views: Option<&ViewTargets>,
 ) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
-    start_nested_from(g, target, bounds, params, NESTED_MIN_SIDE)
+    start_nested_from(g, target, bounds, params, views, NESTED_MIN_SIDE)
 }
 
 /// Whether the coarse solve for a frame of geometry `g` gets a coarse
@@ -142,6 +147,7 @@ fn start_nested_from(
     target: &[f64],
     bounds: &[Bounds],
     params: &SolverParams,
+    views: Option<&ViewTargets>,
     nested_min_side: usize,
 ) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
     let (w, h) = (g.width, g.height);
@@ -150,7 +156,11 @@ fn start_nested_from(
     }
     let cg = coarse_geometry(g);
     let (wc, hc) = (cg.width, cg.height);
-    let coarse_target = downsample(target, w, h);
+    let coarse_views = views.map(ViewTargets::downsample);
+    let coarse_target = match &coarse_views {
+        Some(v) => v.mean.clone(),
+        None => downsample(target, w, h),
+    };
     let nested = nests(g, nested_min_side);
     let factor = if nested {
         NESTED_TOLERANCE_FACTOR
@@ -166,7 +176,14 @@ fn start_nested_from(
         ..*params
     };
     let inner = if nested {
-        start_nested_from(&cg, &coarse_target, bounds, &coarse_params, nested_min_side)
+        start_nested_from(
+            &cg,
+            &coarse_target,
+            bounds,
+            &coarse_params,
+            coarse_views.as_ref(),
+            nested_min_side,
+        )
     } else {
         None
     };
@@ -175,14 +192,17 @@ fn start_nested_from(
         None => (None, None),
     };
     let op = NormalOperator::new(cg);
-    let (layers, info) = solve(
-        &op,
-        &coarse_target,
-        bounds,
-        &coarse_params,
-        init,
-        &mut |_| {},
-    )
+    let (layers, info) = match &coarse_views {
+        Some(v) => solve_views(&op, v, bounds, &coarse_params, init, &mut |_| {}),
+        None => solve(
+            &op,
+            &coarse_target,
+            bounds,
+            &coarse_params,
+            init,
+            &mut |_| {},
+        ),
+    }
     .ok()?;
     log::debug!(
         "coarse start at {wc}x{hc}: {} iterations, J {:.6e}, {:.2} s",
@@ -304,7 +324,7 @@ mod tests {
             rms_tolerance_np: 0.0,
             ..Default::default()
         };
-        let (rear, info) = start_nested_from(&op.geometry, &target, &bounds, &params, 64).unwrap();
+        let (rear, info) = start_nested_from(&op.geometry, &target, &bounds, &params, None, 64).unwrap();
         let inner = info.start.as_deref().expect("a nested start");
         assert_eq!((info.width, info.height), (160, 130));
         assert_eq!((inner.width, inner.height), (80, 65));
@@ -376,7 +396,7 @@ mod tests {
     fn a_coarse_start_reaches_the_same_certified_optimum() {
         let (w, h) = (160, 130);
         let (op, bounds, target) = test_problem(w, h);
-        let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default()).unwrap();
+        let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default(), None).unwrap();
         assert!(info.start.is_none());
         assert_eq!((info.width, info.height), (80, 65));
         for (r, b) in rear.iter().zip(&bounds[1..]) {

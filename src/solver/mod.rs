@@ -16,6 +16,7 @@ pub mod problem;
 pub mod strips;
 pub mod tiled;
 pub mod tomographic;
+pub mod views;
 
 pub mod params;
 pub use params::{relative_gap, GapRule, Method, Precision, SolveInfo, SolverParams, StopRule};

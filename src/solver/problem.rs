@@ -5,6 +5,7 @@
 //! (FISTA's fused sweep, L-BFGS, the LED solve, the strips) all depend on
 //! this module and on nothing of each other.
 
+use super::views::ViewTerm;
 use super::Bounds;
 use crate::projector::NormalOperator;
 use rayon::prelude::*;
@@ -112,10 +113,33 @@ impl<'a> Problem<'a> {
         bounds: &'a [Bounds],
         prior: Option<&Prior>,
     ) -> Self {
+        Self::with_terms(op, target, bounds, prior, None)
+    }
+
+    /// The problem with a temporal term and a light field's per-view
+    /// targets ([`super::views`]), either optional. With `views`, `target`
+    /// is their mean `Ā` and `views` holds the rest of `b` and `c`.
+    pub(crate) fn with_terms(
+        op: &'a NormalOperator,
+        target: &'a [f64],
+        bounds: &'a [Bounds],
+        prior: Option<&Prior>,
+        views: Option<&ViewTerm>,
+    ) -> Self {
         let nv = op.geometry.num_views() as f64;
         let nl = op.geometry.num_layers();
         let mut extra = vec![None; nl];
-        let mut c = target.iter().map(|t| t * t).sum::<f64>() * nv;
+        let mut c = match views {
+            Some(v) => v.c,
+            None => target.iter().map(|t| t * t).sum::<f64>() * nv,
+        };
+        if let Some(v) = views {
+            assert_eq!(v.extra.len(), nl - 1, "one view term per rear plane");
+            for (k, e) in v.extra.iter().enumerate() {
+                assert_eq!(e.len(), target.len(), "view term size");
+                extra[k + 1] = Some(e.clone());
+            }
+        }
         let mut diagonal = vec![0.0; nl];
         if let Some(prior) = prior {
             for (k, prev) in prior.previous.iter().enumerate() {
@@ -123,7 +147,8 @@ impl<'a> Problem<'a> {
                 assert_eq!(prev.len(), target.len(), "prior plane size");
                 let d = prior.diagonal(k, nv);
                 diagonal[k + 1] = d;
-                extra[k + 1] = Some(prev.par_iter().map(|&pv| d * pv).collect());
+                let e = extra[k + 1].get_or_insert_with(|| vec![0.0; prev.len()]);
+                e.par_iter_mut().zip(prev).for_each(|(e, &pv)| *e += d * pv);
                 c += d * prev.iter().map(|v| v * v).sum::<f64>();
             }
         }

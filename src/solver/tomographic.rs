@@ -34,6 +34,7 @@
 
 use super::params::{GapRule, Method, Precision, SolveInfo, SolverParams, STALL_ITERATIONS};
 use super::problem::{Evaluator, Prior, Problem};
+use super::views::ViewTargets;
 use super::{Bounds, IterationState};
 use crate::error::{Error, Result};
 use crate::projector::NormalOperator;
@@ -220,7 +221,32 @@ pub fn solve_with_prior(
     prior: Option<&Prior>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
-    solve_inner(op, target, bounds, params, init_rear, None, prior, callback)
+    solve_inner(op, target, bounds, params, init_rear, None, prior, None, callback)
+}
+
+/// [`solve`] for a target that differs from view to view (a light
+/// field's, [`super::views`]): the returned objective is the mean squared
+/// log error over every view's own target, and its certificate is of that
+/// objective.
+pub fn solve_views(
+    op: &NormalOperator,
+    views: &ViewTargets,
+    bounds: &[Bounds],
+    params: &SolverParams,
+    init_rear: Option<Vec<Vec<f64>>>,
+    callback: &mut dyn FnMut(&IterationState),
+) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
+    solve_inner(
+        op,
+        &views.mean,
+        bounds,
+        params,
+        init_rear,
+        None,
+        None,
+        Some(views),
+        callback,
+    )
 }
 
 /// [`solve`] with some rear pixels held at their `init_rear` values
@@ -237,7 +263,7 @@ pub fn solve_with_fixed(
     fixed: Option<&[Vec<bool>]>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
-    solve_inner(op, target, bounds, params, init_rear, fixed, None, callback)
+    solve_inner(op, target, bounds, params, init_rear, fixed, None, None, callback)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -249,6 +275,7 @@ fn solve_inner(
     init_rear: Option<Vec<Vec<f64>>>,
     fixed: Option<&[Vec<bool>]>,
     prior: Option<&Prior>,
+    views: Option<&ViewTargets>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
     params.validate()?;
@@ -264,17 +291,27 @@ fn solve_inner(
     let np = g.num_pixels();
     assert_eq!(target.len(), np, "target size");
     assert_eq!(bounds.len(), nl, "one bound per layer");
-    let problem = Problem::with_prior(op, target, bounds, prior);
+    let term = views.map(|v| v.term(op));
+    let problem = Problem::with_terms(op, target, bounds, prior, term.as_ref());
 
     let free = nl - 1;
     if nl == 1 {
         let a0: Vec<f64> = target.iter().map(|&t| bounds[0].clamp(t)).collect();
-        let objective = a0
-            .iter()
-            .zip(target)
-            .map(|(a, t)| (a - t) * (a - t))
-            .sum::<f64>()
-            / np as f64;
+        let objective = match &term {
+            // (V |a0|^2 - 2 V a0 . Ā + sum_v |A*_v|^2) / (V P).
+            Some(term) => {
+                let nv = g.num_views() as f64;
+                let quad: f64 = a0.iter().zip(target).map(|(a, t)| a * (a - 2.0 * t)).sum();
+                ((nv * quad + term.c) / (nv * np as f64)).max(0.0)
+            }
+            None => {
+                a0.iter()
+                    .zip(target)
+                    .map(|(a, t)| (a - t) * (a - t))
+                    .sum::<f64>()
+                    / np as f64
+            }
+        };
         let info = SolveInfo {
             time_s: start.elapsed().as_secs_f64(),
             ..SolveInfo::measured(params, 0, objective, 0.0, Some(0.0))
@@ -288,7 +325,7 @@ fn solve_inner(
     let init_rear = match init_rear {
         Some(r) => Some(r),
         None if params.coarse_start && params.method == Method::Fista => {
-            super::coarse::start(g, target, bounds, params).map(|(r, info)| {
+            super::coarse::start(g, target, bounds, params, views).map(|(r, info)| {
                 coarse = Some(info);
                 r
             })
