@@ -328,12 +328,7 @@ pub fn absorbance_of_sample(v: f64, scale: f64, display: &Display) -> (f64, i8) 
         display.backlight_cd_m2,
     );
     let l = scale * clean_sample(v);
-    let (l, clip) = match clip_sign(l, black, peak) {
-        -1 => (black, -1),
-        1 => (peak, 1),
-        _ => (l, 0),
-    };
-    (-(l / b).ln(), clip)
+    (-(l.clamp(black, peak) / b).ln(), clip_sign(l, black, peak))
 }
 
 /// A sample as the target counts it: non-finite and negative samples are 0.
@@ -346,13 +341,20 @@ fn clean_sample(v: f64) -> f64 {
     }
 }
 
-/// -1 for luminance `l` strictly below `black`, +1 strictly above `peak`,
-/// else 0: the clip of [`absorbance_of_sample`] and [`clipped_counts`].
+/// A scaled sample within this relative distance of the range's ends
+/// counts as inside: the scale that maps an image's maximum to the peak
+/// reproduces the peak only to rounding, and the maximum (a saturated 8-bit
+/// white, say) is not clipped.
+const CLIP_EDGE: f64 = 1e-12;
+
+/// -1 for luminance `l` below `black`, +1 above `peak` (each by more than
+/// [`CLIP_EDGE`]), else 0: the clip of [`absorbance_of_sample`] and
+/// [`clipped_counts`].
 #[inline]
 fn clip_sign(l: f64, black: f64, peak: f64) -> i8 {
-    if l < black {
+    if l < black * (1.0 - CLIP_EDGE) {
         -1
-    } else if l > peak {
+    } else if l > peak * (1.0 + CLIP_EDGE) {
         1
     } else {
         0
@@ -362,6 +364,28 @@ fn clip_sign(l: f64, black: f64, peak: f64) -> i8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The maximum that a rule maps to the peak is not clipped, whatever
+    /// the rounding of the scale.
+    #[test]
+    fn the_maximum_mapped_to_the_peak_is_not_clipped() {
+        let d = crate::display::DisplayFile::preset("paper-lf-5")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        // Saturated whites among darker samples, at maxima whose scales
+        // do not round-trip exactly.
+        for max in [1.0, 0.7, 3.3, 1.0 / 3.0, 255.0] {
+            let y: Vec<f64> = (0..400)
+                .map(|i| if i % 7 == 0 { max } else { max * (0.01 + (i % 13) as f64 / 20.0) })
+                .collect();
+            for rule in [PeakRule::Auto, PeakRule::Max] {
+                let t = build(&y, 20, 20, &d, rule).unwrap();
+                assert_eq!(t.clipped_high_fraction, 0.0, "{max} {rule:?} scale {}", t.scale);
+                assert_eq!(t.clipped_low_fraction, 0.0);
+            }
+        }
+    }
 
     #[test]
     fn percentile_interpolates_between_ranks() {
