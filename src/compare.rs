@@ -242,17 +242,17 @@ const PREVIEW_MAX_PX: usize = 1024;
 
 /// An 8-bit image of `N` channels a pixel (1: grey or palette indices,
 /// 3: RGB).
-struct Img8<const N: usize> {
-    w: usize,
-    h: usize,
-    data: Vec<u8>,
+pub(crate) struct Img8<const N: usize> {
+    pub(crate) w: usize,
+    pub(crate) h: usize,
+    pub(crate) data: Vec<u8>,
 }
 
 impl<const N: usize> Img8<N> {
     /// A PNG data URI; one channel with `palette` is an indexed image.
     /// Deflate at its default level: these images are small and encoded
     /// in parallel, and the page's size is what its reader waits for.
-    fn png_data_uri(&self, palette: Option<&[u8]>) -> Result<String> {
+    pub(crate) fn png_data_uri(&self, palette: Option<&[u8]>) -> Result<String> {
         use crate::preview::Pixels;
         let pixels = match (N, palette) {
             (1, Some(p)) => Pixels::Indexed(&self.data, p),
@@ -274,7 +274,7 @@ impl Img8<3> {
     /// (the tone-mapped target and views, the front layer's colour), which
     /// are for looking at, not for reading values from (decompose writes
     /// those); their PNGs are about 5 times the size.
-    fn jpeg_data_uri(&self, quality: u8) -> Result<String> {
+    pub(crate) fn jpeg_data_uri(&self, quality: u8) -> Result<String> {
         let mut buf = Vec::new();
         image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, quality)
             .encode(
@@ -292,7 +292,7 @@ impl Img8<3> {
 }
 
 /// Quality of the embedded JPEGs.
-const JPEG_QUALITY: u8 = 90;
+pub(crate) const JPEG_QUALITY: u8 = 90;
 
 /// A `w x h` image of `N`-channel pixels `pixel(index)`, box-downsampled
 /// to at most [`PREVIEW_MAX_PX`] wide (the mean of each box), then each

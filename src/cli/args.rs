@@ -132,6 +132,9 @@ pub(crate) enum Command {
     /// Decompose a sequence in both modes and write compare-sequence.html
     /// (J and flicker per frame of each).
     CompareSequence(Box<SequenceArgs>),
+    /// Decompose a light field (a folder or pattern of n x n views) into
+    /// the layers of a multi-layer 3D display; default display paper-lf-5.
+    DecomposeLightfield(Box<LightFieldArgs>),
     /// Sweep one display parameter over images, in both modes.
     DesignSweep(Box<SweepArgs>),
     /// Response LUT tools.
@@ -709,6 +712,140 @@ impl DecomposeArgs {
                 mirror: self.mirror,
             },
             ..self.job.config()
+        }
+    }
+}
+
+/// `--reference-plane`: `front`, `middle` or a depth in mm behind the front
+/// layer.
+fn parse_reference_plane(s: &str) -> Result<l3d_hdr::lightfield::ReferencePlane, String> {
+    use l3d_hdr::lightfield::ReferencePlane;
+    match s {
+        "front" => Ok(ReferencePlane::Front),
+        "middle" => Ok(ReferencePlane::Middle),
+        _ => match s.parse::<f64>() {
+            Ok(z) if z.is_finite() && z >= 0.0 => Ok(ReferencePlane::DepthMm(z)),
+            _ => Err(format!(
+                "expected front, middle or a depth in mm behind the front layer (>= 0), got {s:?}"
+            )),
+        },
+    }
+}
+
+cli_enum!(CliLayout => l3d_hdr::lightfield::views::Layout {
+    /// One number per file, row-major, the vertical angle outer (dragon-01.png ...).
+    Numbered,
+    /// The HCI 4D light-field benchmark (input_Cam000.png ... with parameters.cfg).
+    Hci,
+    /// This tool's own view-IX-IY.exr.
+    Tool,
+});
+
+#[derive(Args)]
+pub(crate) struct LightFieldArgs {
+    /// A folder of views, or a printf pattern with the view indices
+    /// (`views/v_%d_%d.exr`: the first is iy, the second ix).
+    pub(crate) input: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "out")]
+    pub(crate) output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    pub(crate) force: bool,
+    /// How the folder's files are ordered (default: detected).
+    #[arg(long, value_enum)]
+    pub(crate) layout: Option<CliLayout>,
+    /// Views per axis, where the file count alone does not say.
+    #[arg(long, value_name = "N")]
+    pub(crate) grid: Option<usize>,
+    /// The files number the views right to left.
+    #[arg(long)]
+    pub(crate) reverse_x: bool,
+    /// The files number the views bottom to top.
+    #[arg(long)]
+    pub(crate) reverse_y: bool,
+    /// The light field's zero-disparity plane: front, middle (the
+    /// default) or a depth in mm behind the front layer.
+    #[arg(long, value_name = "front|middle|MM", value_parser = parse_reference_plane)]
+    pub(crate) reference_plane: Option<l3d_hdr::lightfield::ReferencePlane>,
+    /// Shear the light field by this many pixels of disparity per view
+    /// step (positive: the scene moves back into the display).
+    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub(crate) disparity_offset: f64,
+    /// Solve each channel from scratch instead of from the previous
+    /// channel's layers.
+    #[arg(long)]
+    pub(crate) no_channel_warm_start: bool,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    #[command(flatten)]
+    pub(crate) shared: SharedArgs,
+    /// Write every view (default: the corners and the centre).
+    #[arg(long)]
+    pub(crate) all_views: bool,
+    /// Write no 8-bit previews and no lightfield.html.
+    #[arg(long)]
+    pub(crate) no_previews: bool,
+    /// Printer resolution of the drive images, dots per inch.
+    #[arg(long, value_name = "DPI", allow_negative_numbers = true)]
+    pub(crate) print_dpi: Option<f64>,
+    /// Registration marks around the drive images.
+    #[arg(long)]
+    pub(crate) marks: bool,
+    /// Mirror the drive images (printed side facing the viewer).
+    #[arg(long)]
+    pub(crate) mirror: bool,
+    /// Fail on NaN, infinite or negative samples instead of setting them to 0.
+    #[arg(long)]
+    pub(crate) strict: bool,
+    /// Memory budget in MiB (default: half the machine's memory).
+    #[arg(long, value_name = "MIB")]
+    pub(crate) max_memory: Option<u64>,
+}
+
+impl LightFieldArgs {
+    pub(crate) fn config(&self) -> l3d_hdr::lightfield::LightFieldConfig {
+        use l3d_hdr::lightfield::{LightFieldConfig, LightFieldOptions};
+        LightFieldConfig {
+            input: self.input.clone(),
+            output_dir: self.output.clone(),
+            views: {
+                let mut v = l3d_hdr::lightfield::views::ViewsOptions::default();
+                v.layout = self.layout.map(Into::into);
+                v.grid = self.grid;
+                v.reverse_x = self.reverse_x;
+                v.reverse_y = self.reverse_y;
+                v
+            },
+            downsample: self.shared.downsample,
+            display: (self.display.preset.is_some() || self.display.display.is_some())
+                .then(|| self.display.source()),
+            overrides: self.display.overrides(),
+            colour: self.shared.colour(),
+            options: LightFieldOptions {
+                reference_plane: self.reference_plane.unwrap_or_default(),
+                disparity_offset_px: self.disparity_offset,
+                exposure: self.shared.peak(),
+                solver: self.shared.solver(),
+                warm_start_channels: !self.no_channel_warm_start,
+                ..LightFieldOptions::default()
+            },
+            sample_rule: if self.strict {
+                SampleRule::Strict
+            } else {
+                SampleRule::ClampToZero
+            },
+            max_memory_mib: self
+                .max_memory
+                .unwrap_or_else(l3d_hdr::default_max_memory_mib),
+            all_views: self.all_views,
+            no_previews: self.no_previews,
+            print: l3d_hdr::PrintOptions {
+                dpi: self.print_dpi,
+                marks: self.marks,
+                mirror: self.mirror,
+            },
+            force: self.force,
         }
     }
 }

@@ -1,8 +1,10 @@
 //! The command line, over the library: arguments ([`args`]), the runs
-//! with their progress and summaries ([`run`]), and the listings
+//! with their progress and summaries ([`run`], [`lightfield`] for the
+//! light-field jobs), and the listings
 //! ([`listing`]).
 
 pub(crate) mod args;
+pub(crate) mod lightfield;
 pub(crate) mod listing;
 pub(crate) mod run;
 

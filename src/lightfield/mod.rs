@@ -7,8 +7,12 @@
 //! | the views of a folder or pattern: layouts, order, sizes | `views.rs` |
 //! | light fields the tool renders itself (planes, boxes, aperture) | `render.rs` |
 //! | the decomposition in memory: targets, solves, views and their error | `decompose.rs` |
+//! | the file job: read, colour, decompose, write, report | `job.rs` |
+//! | `lightfield.html` | `html.rs` |
 
 pub mod decompose;
+pub mod html;
+pub mod job;
 pub mod render;
 pub mod views;
 
@@ -16,6 +20,7 @@ pub use decompose::{
     decompose_lightfield, ChannelSolve, LightFieldDecomposition, LightFieldGeometry,
     LightFieldOptions, LightFieldViewMetrics,
 };
+pub use job::{run, LightFieldConfig, LightFieldOutcome, LightFieldProgress, LightFieldReport};
 
 use crate::display::Display;
 use crate::error::{Error, Result};

@@ -1,0 +1,113 @@
+//! The light-field jobs on the command line: progress and summaries.
+
+use super::args::LightFieldArgs;
+use super::run::CertificateProgress;
+use indicatif::{ProgressBar, ProgressStyle};
+use l3d_hdr::lightfield::LightFieldProgress;
+use std::time::Duration;
+
+pub(crate) fn run_lightfield(args: &LightFieldArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    args.display.check()?;
+    let cfg = args.config();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = super::shown(ProgressBar::new_spinner());
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    };
+    let solve_style = ProgressStyle::with_template("{spinner} solve {prefix} [{bar:30}] {msg}")
+        .expect("template")
+        .progress_chars("=> ");
+    let write_style =
+        ProgressStyle::with_template("{spinner} write   [{bar:30}] {pos}/{len} files")
+            .expect("template")
+            .progress_chars("=> ");
+    let mut certificate = CertificateProgress::default();
+    let outcome = l3d_hdr::lightfield::run(&cfg, &mut |p| match p {
+        LightFieldProgress::Stage(s) => {
+            if s != "write" {
+                bar.set_style(ProgressStyle::default_spinner());
+                bar.set_message(s.to_string());
+            }
+        }
+        LightFieldProgress::Solve { channel, state } => {
+            if state.iteration == 1 {
+                bar.set_style(solve_style.clone());
+                bar.set_prefix(["R", "G", "B"][channel.min(2)]);
+                bar.set_length(CertificateProgress::STEPS);
+                certificate = CertificateProgress::default();
+            }
+            let position = certificate.update(&state);
+            if state.iteration % 16 == 1 {
+                bar.set_position(position);
+                bar.set_message(match (state.gap, state.stop_gap) {
+                    (Some(g), Some(stop)) => format!(
+                        "iter {}  gap {:.1e}, stops at {:.1e}",
+                        state.iteration, g, stop
+                    ),
+                    _ => format!("iter {}/{}", state.iteration, state.max_iterations),
+                });
+            }
+        }
+        LightFieldProgress::Writing { done, total } => {
+            if done <= 1 {
+                bar.set_style(write_style.clone());
+                bar.set_length(total as u64);
+            }
+            bar.set_position(done as u64);
+        }
+    });
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    let r = &outcome.report;
+    if !quiet {
+        for c in r.channels.iter().filter(|c| !c.solver.converged) {
+            eprintln!(
+                "l3d-hdr: warning: channel {}'s solve stopped after {} iterations without meeting its stop rule (relative gap {}); raise --max-iterations",
+                c.channel,
+                c.solver.iterations,
+                c.solver
+                    .relative_gap
+                    .map_or("unknown".into(), |g| format!("{:.3} %", 100.0 * g))
+            );
+        }
+        println!("l3d-hdr decompose-lightfield: {}", r.input.path.display());
+        println!(
+            "  light field {}x{}, {} x {} views ({} layout)",
+            r.input.width, r.input.height, r.input.views_per_axis, r.input.views_per_axis, r.input.layout
+        );
+        println!(
+            "  display     {} ({} layers over {:.2} mm, reference plane {:.3} mm behind the front)",
+            r.display.name,
+            r.display.layer.len(),
+            r.geometry.layer_depths_from_reference_mm.last().copied().unwrap_or(0.0)
+                - r.geometry.layer_depths_from_reference_mm[0],
+            r.geometry.reference_depth_mm
+        );
+        for c in &r.channels {
+            println!(
+                "  solve {}     J {:.4e} Np^2, relative gap {}, {} iterations, {:.2} s",
+                c.channel,
+                c.solver.objective,
+                c.solver
+                    .relative_gap
+                    .map_or("-".into(), |g| format!("{:.3} %", 100.0 * g)),
+                c.solver.iterations,
+                c.solver.time_s
+            );
+        }
+        let o = &r.overall;
+        println!(
+            "  views       PSNR mean {:.2} dB (worst {:.2}), RMS log error {:.4} Np, brightness {:.3} of the target's",
+            o.mean_psnr_db, o.min_psnr_db, o.rms_log_error_np, o.brightness_ratio
+        );
+        println!(
+            "  wrote       {} files to {} in {:.2} s",
+            r.outputs.len(),
+            outcome.output_dir.display(),
+            r.total_time_s
+        );
+    }
+    Ok(())
+}

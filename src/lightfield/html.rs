@@ -1,0 +1,271 @@
+//! `lightfield.html`: one self-contained page (images embedded, no
+//! scripts from elsewhere) that shows what a light-field run did: target
+//! and reconstructed views side by side over a grid of views, the layers,
+//! the error maps, the per-view PSNR map and the parallax strip.
+//!
+//! The pictures share one tone map (the 2D mode's global Reinhard, on the
+//! target light field's log-average luminance), so that they compare.
+
+use super::decompose::{lightfield_ray_geometry, render_view, target_view};
+use super::job::LightFieldReport;
+use super::{LightField, LightFieldDecomposition};
+use crate::compare::{Img8, JPEG_QUALITY};
+use crate::display::Display;
+use crate::error::Result;
+use crate::preview::ToneMap;
+use crate::projector::Projector;
+use rayon::prelude::*;
+
+/// Nepers of log error at which the error maps saturate.
+pub const ERROR_MAP_RANGE_NP: f64 = 0.5;
+
+/// The run's tone map on cd/m^2: Reinhard on the log-average of the
+/// target's luminance over every view.
+pub struct ViewToneMap(ToneMap);
+
+impl ViewToneMap {
+    /// 8-bit sRGB codes of an interleaved RGB image in cd/m^2.
+    pub fn codes(&self, rgb: &[f32]) -> Vec<u8> {
+        rgb.par_chunks(3)
+            .flat_map_iter(|p| self.0.map(&[p[0] as f64, p[1] as f64, p[2] as f64]))
+            .collect()
+    }
+}
+
+/// The tone map of `lf` at `scale` on `display`.
+pub fn tone_map(lf: &LightField, scale: f64, display: &Display, weights: [f64; 3]) -> ViewToneMap {
+    let floor = crate::preview::LOG_AVERAGE_FLOOR_CD_M2;
+    let (sum, count) = (0..lf.num_views())
+        .into_par_iter()
+        .map(|v| {
+            let t = target_view(lf, v, scale, display);
+            let s: f64 = t
+                .chunks_exact(3)
+                .map(|p| {
+                    let y = weights[0] * p[0] as f64 + weights[1] * p[1] as f64 + weights[2] * p[2] as f64;
+                    y.max(floor).ln()
+                })
+                .sum();
+            (s, t.len() / 3)
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let log_average = (sum / count.max(1) as f64).exp();
+    ViewToneMap(ToneMap::from_log_average(log_average, weights))
+}
+
+/// A diverging map of the per-channel log error `ln(shown / target)`
+/// (interleaved RGB, nepers), averaged over the channels: blue where the
+/// display is too dark, red where too bright, white where exact, saturating
+/// at [`ERROR_MAP_RANGE_NP`].
+pub fn error_codes(error: &[f32]) -> Vec<u8> {
+    error
+        .par_chunks(3)
+        .flat_map_iter(|p| {
+            let e = (p[0] + p[1] + p[2]) as f64 / 3.0;
+            let u = (e / ERROR_MAP_RANGE_NP).clamp(-1.0, 1.0);
+            let fade = |u: f64| (255.0 * (1.0 - u.abs())).round() as u8;
+            if u >= 0.0 {
+                [255, fade(u), fade(u)]
+            } else {
+                [fade(u), fade(u), 255]
+            }
+        })
+        .collect()
+}
+
+fn jpeg(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
+    Img8::<3> { w, h, data }.jpeg_data_uri(JPEG_QUALITY)
+}
+
+fn png(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
+    Img8::<3> { w, h, data }.png_data_uri(None)
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// The page for `report`, with the pictures rendered from `lf` and `d`.
+pub fn render(
+    report: &LightFieldReport,
+    lf: &LightField,
+    display: &Display,
+    d: &LightFieldDecomposition,
+) -> Result<String> {
+    let (w, h, n) = (lf.width, lf.height, lf.views_per_axis);
+    let weights = report.colour.luminance_weights;
+    let tone = tone_map(lf, d.scale, display, weights);
+    let ray = lightfield_ray_geometry(display, w, h, &d.geometry.reference_shift_px);
+    let projector = Projector::new(ray);
+    let b = display.backlight_cd_m2;
+    let shown = |ix: usize, iy: usize| render_view(&d.absorbance, &projector, b, ix, iy);
+    let target = |ix: usize, iy: usize| target_view(lf, iy * n + ix, d.scale, display);
+
+    // A grid of views: the corners, the edges' middles and the centre.
+    let picks: Vec<usize> = {
+        let mut p = vec![0, n / 2, n - 1];
+        p.dedup();
+        p
+    };
+    let mut grid = String::new();
+    let mut errors = String::new();
+    for &iy in &picks {
+        grid.push_str("<tr>");
+        errors.push_str("<tr>");
+        for &ix in &picks {
+            let (s, t) = (shown(ix, iy), target(ix, iy));
+            let m = &report.views[iy * n + ix];
+            grid.push_str(&format!(
+                "<td><div class=pair><figure><img src=\"{}\" alt=\"target view {ix},{iy}\"><figcaption>target</figcaption></figure><figure><img src=\"{}\" alt=\"shown view {ix},{iy}\"><figcaption>shown</figcaption></figure></div><p>view ({ix}, {iy}), {:+.2}&deg; / {:+.2}&deg;: PSNR {:.2} dB, RMS log error {:.3} Np</p></td>",
+                jpeg(w, h, tone.codes(&t))?,
+                jpeg(w, h, tone.codes(&s))?,
+                m.theta_x_deg,
+                m.theta_y_deg,
+                m.psnr_db,
+                m.rms_log_error_np
+            ));
+            let e: Vec<f32> = s
+                .iter()
+                .zip(&t)
+                .map(|(&a, &b)| ((a as f64).ln() - (b as f64).ln()) as f32)
+                .collect();
+            errors.push_str(&format!(
+                "<td><img src=\"{}\" alt=\"error of view {ix},{iy}\"><p>view ({ix}, {iy})</p></td>",
+                png(w, h, error_codes(&e))?
+            ));
+        }
+        grid.push_str("</tr>\n");
+        errors.push_str("</tr>\n");
+    }
+
+    let mut layers = String::new();
+    for (k, layer) in d.layers.iter().enumerate() {
+        let codes: Vec<u8> = layer
+            .par_iter()
+            .map(|&t| crate::preview::transmittance_code(t as f64))
+            .collect();
+        layers.push_str(&format!(
+            "<figure><img src=\"{}\" alt=\"layer {k}\"><figcaption>layer {k}, {:+.3} mm from the reference plane</figcaption></figure>",
+            png(w, h, codes)?,
+            d.geometry.layer_depths_from_reference_mm[k]
+        ));
+    }
+
+    // The per-view PSNR map: one cell per view, shaded from the worst to
+    // the best view.
+    let (lo, hi) = report.views.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v.psnr_db), b.max(v.psnr_db))
+    });
+    let mut psnr = String::from("<table class=psnr><tr><th></th>");
+    for ix in 0..n {
+        psnr.push_str(&format!("<th>ix {ix}</th>"));
+    }
+    psnr.push_str("</tr>");
+    for iy in 0..n {
+        psnr.push_str(&format!("<tr><th>iy {iy}</th>"));
+        for ix in 0..n {
+            let v = report.views[iy * n + ix].psnr_db;
+            let u = if hi > lo { (v - lo) / (hi - lo) } else { 1.0 };
+            let g = (120.0 + 135.0 * u).round() as u8;
+            psnr.push_str(&format!(
+                "<td style=\"background:rgb({},{g},{})\">{v:.2}</td>",
+                255 - (u * 90.0) as u8,
+                160 - (u * 60.0) as u8
+            ));
+        }
+        psnr.push_str("</tr>");
+    }
+    psnr.push_str("</table>");
+
+    // The parallax strip: the centre row of views, in order.
+    let cy = n / 2;
+    let mut strip_t = String::new();
+    let mut strip_s = String::new();
+    for ix in 0..n {
+        strip_t.push_str(&format!(
+            "<img src=\"{}\" alt=\"target view {ix},{cy}\">",
+            jpeg(w, h, tone.codes(&target(ix, cy)))?
+        ));
+        strip_s.push_str(&format!(
+            "<img src=\"{}\" alt=\"shown view {ix},{cy}\">",
+            jpeg(w, h, tone.codes(&shown(ix, cy)))?
+        ));
+    }
+
+    let mut channels = String::new();
+    for c in &report.channels {
+        let s = &c.solver;
+        channels.push_str(&format!(
+            "<tr><td>{}</td><td>{:.4e}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{}</td></tr>",
+            c.channel,
+            s.objective,
+            s.gap.map_or("-".into(), |g| format!("{g:.2e}")),
+            s.relative_gap.map_or("-".into(), |g| format!("{:.3} %", 100.0 * g)),
+            s.iterations,
+            if s.converged { "proven" } else { "not proven" },
+            s.time_s,
+            if c.warm_start { "previous channel" } else { "coarse solve" }
+        ));
+    }
+    let g = &report.geometry;
+    let depths: Vec<String> = g
+        .layer_depths_from_reference_mm
+        .iter()
+        .map(|z| format!("{z:+.3}"))
+        .collect();
+    let o = &report.overall;
+    Ok(format!(
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>l3d-hdr light field: {name}</title>
+<style>
+body {{ font-family: sans-serif; margin: 1.5em; color: #222; }}
+table {{ border-collapse: collapse; }} td, th {{ padding: 0.25em 0.6em; border: 1px solid #ccc; vertical-align: top; }}
+.views img, .errors img, .layers img {{ max-width: 100%; }} figure {{ margin: 0.3em; display: inline-block; }}
+.pair {{ display: flex; }} .pair figure {{ flex: 1; }} .pair img {{ width: 100%; }}
+.strip img {{ width: {strip_pct:.3}%; }} .strip {{ white-space: nowrap; }}
+.psnr td {{ text-align: right; }} .layers figure {{ width: 30%; }}
+</style></head><body>
+<h1>Light field on {name}</h1>
+<p>{w} x {h} px, {n} x {n} views over {fov:.2}&deg;; {layers_n} layers at {depths} mm from the reference plane
+({ref_depth:.3} mm behind the front layer), spacer index {index}, pitch {pitch} mm.
+Exposure: scale {scale:.4e} cd/m<sup>2</sup> per input unit; {lo:.3} % of the samples clipped at black, {hi_clip:.3} % at peak.</p>
+<p id=summary>Mean PSNR over the views {mean:.2} dB (worst view {min:.2} dB, pooled {pooled:.2} dB; linear light, display peak {peak:.0} cd/m<sup>2</sup>);
+RMS log error {rms:.4} Np; brightness {bright:.3} of the target's.</p>
+<h2>Solves, one per channel</h2>
+<table><tr><th>channel</th><th>J (Np<sup>2</sup>)</th><th>gap</th><th>relative gap</th><th>iterations</th><th>optimum</th><th>time (s)</th><th>start</th></tr>
+{channels}</table>
+<h2>Views: target and shown</h2>
+<table class=views>{grid}</table>
+<h2>Parallax: the centre row of views, left to right</h2>
+<div class=strip><p>target</p>{strip_t}<p>shown</p>{strip_s}</div>
+<h2>Layers (transmittance, sRGB-encoded)</h2>
+<div class=layers>{layers}</div>
+<h2>Error maps</h2>
+<p>ln(shown / target), the channels' mean: blue too dark, red too bright, saturating at &plusmn;{range} Np.</p>
+<table class=errors>{errors}</table>
+<h2>PSNR per view (dB)</h2>
+{psnr}
+<p>l3d-hdr {version}</p>
+</body></html>
+"#,
+        name = escape(&display.name),
+        strip_pct = 100.0 / n as f64 - 0.2,
+        fov = display.fov_deg,
+        layers_n = display.layers.len(),
+        depths = depths.join(", "),
+        ref_depth = g.reference_depth_mm,
+        index = g.spacer_index,
+        pitch = g.pitch_mm,
+        scale = report.target.scale,
+        lo = 100.0 * report.target.clipped_low_fraction,
+        hi_clip = 100.0 * report.target.clipped_high_fraction,
+        mean = o.mean_psnr_db,
+        min = o.min_psnr_db,
+        pooled = o.pooled_psnr_db,
+        peak = display.peak_cd_m2(),
+        rms = o.rms_log_error_np,
+        bright = o.brightness_ratio,
+        range = ERROR_MAP_RANGE_NP,
+        version = report.tool.version,
+    ))
+}
