@@ -112,6 +112,9 @@ fn clip_distance(x: f64, lo: f64, hi: f64) -> f64 {
 /// with `Y > 0` (after [`clean_sample`]) of the squared distance of
 /// `ln(scale Y)` from `[ln black, ln peak]` (nepers^2), and the count of
 /// those samples. The part of the log error that no layers can recover.
+///
+/// The reference of [`exposure`]'s one-pass figures.
+#[cfg_attr(not(any(test, feature = "internals")), allow(dead_code))]
 pub fn clipping_error(y: &[f64], scale: f64, display: &Display) -> (f64, usize) {
     use rayon::prelude::*;
     let (lb, lp) = (display.black_cd_m2().ln(), display.peak_cd_m2().ln());
@@ -207,26 +210,42 @@ pub struct Target {
     pub zero_fraction: f64,
 }
 
-/// Scale factor, clipping range and fractions for a luminance image.
-pub fn build(
-    y: &[f64],
-    width: usize,
-    height: usize,
+/// What an exposure rule makes of a luminance image, without the target
+/// absorbance itself ([`build`] adds it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exposure {
+    /// Input units -> cd/m^2 on the display.
+    pub scale: f64,
+    /// The reference peak in input units.
+    pub reference_peak: f64,
+    pub clipped_low_fraction: f64,
+    pub clipped_high_fraction: f64,
+    /// [`clipping_error`] of the scale.
+    pub clipping_error: f64,
+    /// Fraction of samples with `Y = 0` (or negative, or not finite).
+    pub zero_fraction: f64,
+}
+
+/// The exposure of luminance `y` (any sample type: a light field's `f32`
+/// luminance over every view needs no `f64` copy) under `rule`.
+pub fn exposure<T: Copy + Into<f64> + Send + Sync>(
+    y: &[T],
     display: &Display,
     rule: PeakRule,
-) -> Result<Target> {
+) -> Result<Exposure> {
+    use rayon::prelude::*;
     rule.validate()?;
-    assert_eq!(y.len(), width * height);
+    let clean = |v: T| clean_sample(v.into());
     // Non-finite and negative samples count as 0 ([`clean_sample`], as in
-    // absorbance_of); only the percentile needs a copy (it reorders).
+    // absorbance_of); only the auto rule and the percentile need a copy.
     let reference_peak = match rule {
         PeakRule::Auto => {
-            let mut ln_y: Vec<f64> = y
-                .iter()
-                .map(|&v| clean_sample(v))
-                .filter(|&v| v > 0.0)
-                .map(f64::ln)
-                .collect();
+            // Filled in order into a vector of the exact size: a parallel
+            // collect of a filter would hold its pieces and the whole at
+            // once (twice the light field's luminance, for a light field).
+            let positive = y.par_iter().filter(|&&v| clean(v) > 0.0).count();
+            let mut ln_y: Vec<f64> = Vec::with_capacity(positive);
+            ln_y.extend(y.iter().map(|&v| clean(v)).filter(|&v| v > 0.0).map(f64::ln));
             let (lb, lp) = (display.black_cd_m2().ln(), display.peak_cd_m2().ln());
             match auto_log_scale(&mut ln_y, lb, lp) {
                 // The input luminance that the scale maps to the peak.
@@ -238,11 +257,10 @@ pub fn build(
                 }
             }
         }
-        PeakRule::Percentile { percentile: p } => percentile_in_place(
-            &mut y.iter().map(|&v| clean_sample(v)).collect::<Vec<_>>(),
-            p,
-        ),
-        PeakRule::Max => y.iter().map(|&v| clean_sample(v)).fold(0.0, f64::max),
+        PeakRule::Percentile { percentile: p } => {
+            percentile_in_place(&mut y.par_iter().map(|&v| clean(v)).collect::<Vec<_>>(), p)
+        }
+        PeakRule::Max => y.par_iter().map(|&v| clean(v)).reduce(|| 0.0, f64::max),
         PeakRule::Nits { peak_cd_m2 } => peak_cd_m2,
     };
     if reference_peak.is_nan() || reference_peak <= 0.0 {
@@ -251,19 +269,66 @@ pub fn build(
         )));
     }
     let scale = display.peak_cd_m2() / reference_peak;
-    let (absorbance, lo, hi) = absorbance_of(y, scale, display);
-    let (clip_error, positive) = clipping_error(y, scale, display);
-    let n = y.len() as f64;
+    let (black, peak) = (display.black_cd_m2(), display.peak_cd_m2());
+    let (lb, lp, ls) = (black.ln(), peak.ln(), scale.ln());
+    // Per block: clipped counts, the clipping error's sum and the count
+    // of positive samples; the blocks' sums added in order.
+    let parts: Vec<(usize, usize, f64, usize)> = y
+        .par_chunks(1 << 14)
+        .map(|c| {
+            let (mut lo, mut hi, mut e, mut pos) = (0, 0, 0.0, 0);
+            for &v in c {
+                let v = clean(v);
+                let clip = clip_sign(scale * v, black, peak);
+                lo += (clip < 0) as usize;
+                hi += (clip > 0) as usize;
+                if v > 0.0 {
+                    e += clip_distance(v.ln() + ls, lb, lp).powi(2);
+                    pos += 1;
+                }
+            }
+            (lo, hi, e, pos)
+        })
+        .collect();
+    let (mut lo, mut hi, mut e, mut pos) = (0, 0, 0.0, 0);
+    for (a, b, c, d) in parts {
+        lo += a;
+        hi += b;
+        e += c;
+        pos += d;
+    }
+    let n = y.len().max(1) as f64;
+    Ok(Exposure {
+        scale,
+        reference_peak,
+        clipped_low_fraction: lo as f64 / n,
+        clipped_high_fraction: hi as f64 / n,
+        clipping_error: if pos > 0 { e / pos as f64 } else { 0.0 },
+        zero_fraction: (y.len() - pos) as f64 / n,
+    })
+}
+
+/// Scale factor, clipping range and fractions for a luminance image.
+pub fn build(
+    y: &[f64],
+    width: usize,
+    height: usize,
+    display: &Display,
+    rule: PeakRule,
+) -> Result<Target> {
+    assert_eq!(y.len(), width * height);
+    let e = exposure(y, display, rule)?;
+    let (absorbance, _, _) = absorbance_of(y, e.scale, display);
     Ok(Target {
         width,
         height,
-        scale,
-        reference_peak,
+        scale: e.scale,
+        reference_peak: e.reference_peak,
         absorbance,
-        clipped_low_fraction: lo as f64 / n,
-        clipped_high_fraction: hi as f64 / n,
-        clipping_error: clip_error,
-        zero_fraction: (y.len() - positive) as f64 / n,
+        clipped_low_fraction: e.clipped_low_fraction,
+        clipped_high_fraction: e.clipped_high_fraction,
+        clipping_error: e.clipping_error,
+        zero_fraction: e.zero_fraction,
     })
 }
 
@@ -384,6 +449,43 @@ mod tests {
                 assert_eq!(t.clipped_high_fraction, 0.0, "{max} {rule:?} scale {}", t.scale);
                 assert_eq!(t.clipped_low_fraction, 0.0);
             }
+        }
+    }
+
+    /// The exposure's one-pass clipping figures are the reference's
+    /// ([`clipping_error`], [`absorbance_of`]), for every rule, on `f32`
+    /// and `f64` samples alike.
+    #[test]
+    fn exposure_figures_match_their_references() {
+        let d = crate::display::DisplayFile::preset("paper-hdr-3")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let y: Vec<f64> = (0..3000)
+            .map(|i| match i % 17 {
+                0 => 0.0,
+                1 => -1.0,
+                _ => (0.013 * i as f64).exp() * 1e-4,
+            })
+            .collect();
+        let y32: Vec<f32> = y.iter().map(|&v| v as f32).collect();
+        let rules = [
+            PeakRule::Auto,
+            PeakRule::Max,
+            PeakRule::Percentile { percentile: 90.0 },
+            PeakRule::Nits { peak_cd_m2: 3.0 },
+        ];
+        for rule in rules {
+            let e = exposure(&y, &d, rule).unwrap();
+            let (err, positive) = clipping_error(&y, e.scale, &d);
+            let (_, lo, hi) = absorbance_of(&y, e.scale, &d);
+            let n = y.len() as f64;
+            assert!((e.clipping_error - err).abs() <= 1e-12 * err.max(1e-300), "{rule:?}");
+            assert_eq!(e.zero_fraction, (y.len() - positive) as f64 / n);
+            assert_eq!(e.clipped_low_fraction, lo as f64 / n);
+            assert_eq!(e.clipped_high_fraction, hi as f64 / n);
+            let e32 = exposure(&y32, &d, rule).unwrap();
+            assert!((e32.scale / e.scale - 1.0).abs() < 1e-6, "{rule:?}");
         }
     }
 

@@ -325,16 +325,13 @@ pub fn decompose_lightfield_with_progress(
     // One exposure for the whole light field: its luminance over every
     // view, as one image.
     let wts = opts.luminance_weights;
-    let y: Vec<f64> = lf
-        .views
-        .par_iter()
-        .flat_map_iter(|rgb| {
-            rgb.chunks_exact(3).map(move |p| {
-                wts[0] * p[0] as f64 + wts[1] * p[1] as f64 + wts[2] * p[2] as f64
-            })
-        })
-        .collect();
-    let tgt = target::build(&y, w, h * lf.num_views(), display, opts.exposure)?;
+    let mut y = vec![0.0f32; np * lf.num_views()];
+    y.par_chunks_mut(np).zip(&lf.views).for_each(|(out, rgb)| {
+        for (o, p) in out.iter_mut().zip(rgb.chunks_exact(3)) {
+            *o = (wts[0] * p[0] as f64 + wts[1] * p[1] as f64 + wts[2] * p[2] as f64) as f32;
+        }
+    });
+    let tgt = target::exposure(&y, display, opts.exposure)?;
     drop(y);
     let scale = tgt.scale;
 
