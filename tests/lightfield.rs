@@ -1,0 +1,125 @@
+//! The light-field mode through the library: its optimum against an
+//! independent scipy solve of Eq. 11, per channel, and the model's
+//! properties on light fields with known disparity.
+
+mod common;
+
+use l3d_hdr::display::Display;
+use l3d_hdr::lightfield::{decompose_lightfield, LightField, LightFieldOptions};
+use l3d_hdr::{DisplayFile, DisplayOverrides};
+
+fn display(preset: &str, n: usize) -> Display {
+    DisplayFile::preset(preset)
+        .unwrap()
+        .resolve(&DisplayOverrides {
+            views_per_axis: Some(n),
+            ..Default::default()
+        })
+        .unwrap()
+}
+
+/// Two textures at different disparities (`d_near`, `d_far` px per view
+/// step), the near one in front over the left half, in colour, with a
+/// range of about 40:1.
+fn two_planes(w: usize, h: usize, n: usize, d_near: f64, d_far: f64) -> LightField {
+    let c = (n as f64 - 1.0) / 2.0;
+    let views = (0..n * n)
+        .map(|v| {
+            let (ix, iy) = ((v % n) as f64 - c, (v / n) as f64 - c);
+            (0..w * h)
+                .flat_map(|p| {
+                    let (x, y) = ((p % w) as f64, (p / w) as f64);
+                    let (xn, yn) = (x - d_near * ix, y - d_near * iy);
+                    let (xf, yf) = (x - d_far * ix, y - d_far * iy);
+                    let near = xn < w as f64 / 2.0;
+                    let (l, tint) = if near {
+                        (0.08 + 0.9 * (0.5 + 0.5 * (0.6 * xn).sin() * (0.4 * yn).cos()), 0.7)
+                    } else {
+                        (0.025 + 0.6 * (0.5 + 0.5 * (0.35 * xf + 0.2 * yf).sin()), 1.2)
+                    };
+                    let l = l as f32;
+                    [l, (l * tint as f32).min(1.0), 0.5 * l + 0.02]
+                })
+                .collect()
+        })
+        .collect();
+    LightField::new(w, h, n, views).unwrap()
+}
+
+/// Decompose here, dump the light field and the display, solve each
+/// channel with scipy (L-BFGS-B on the explicit matrix, written from
+/// docs/model.md alone; the trust-region reflective method agrees with it
+/// to 1e-9 here but takes minutes): each channel's objective is within its
+/// certificate of scipy's, and no lower than the certified bound.
+#[test]
+#[ignore = "needs Python with the reference packages (scripts/test runs it)"]
+fn each_channel_matches_scipy_on_a_small_light_field() {
+    let (w, h, n) = (64, 48, 5);
+    let d = display("paper-lf-3", n);
+    let lf = two_planes(w, h, n, 0.8, -0.5);
+    let opts = LightFieldOptions {
+        disparity_offset_px: 0.25,
+        ..Default::default()
+    };
+    let out = decompose_lightfield(&lf, &d, &opts).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let prob = dir.path().join("problem.json");
+    let res = dir.path().join("result.json");
+    let dump = serde_json::json!({
+        "width": w,
+        "height": h,
+        "depths_mm": d.layers.iter().map(|l| l.depth_mm).collect::<Vec<_>>(),
+        "pitch_mm": d.pitch_mm,
+        "spacer_index": d.spacer_index,
+        "views_per_axis": n,
+        "fov_deg": d.fov_deg,
+        "bounds": out.geometry.bounds_np,
+        "lightfield": {
+            "views": lf.views,
+            "reference_depth_mm": opts.reference_plane.depth_mm(&d),
+            "disparity_offset_px": opts.disparity_offset_px,
+            "scale": out.scale,
+            "black_cd_m2": d.black_cd_m2(),
+            "peak_cd_m2": d.peak_cd_m2(),
+            "backlight_cd_m2": d.backlight_cd_m2,
+        },
+    });
+    std::fs::write(&prob, serde_json::to_string(&dump).unwrap()).unwrap();
+    let methods = "lbfgsb";
+    common::python(
+        "solver_reference.py",
+        &[
+            &prob,
+            std::path::Path::new("--methods"),
+            std::path::Path::new(methods),
+            std::path::Path::new("--out"),
+            &res,
+        ],
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&res).unwrap()).unwrap();
+    for (c, ch) in out.channels.iter().enumerate() {
+        let info = &ch.solver;
+        assert!(info.converged, "{info:?}");
+        let gap = info.gap.unwrap();
+        for m in methods.split(',') {
+            let j_ref = r[format!("{m}_objective_{c}")].as_f64().unwrap();
+            eprintln!(
+                "channel {c}: ours {:.9e} (gap {gap:.2e}) {m} {j_ref:.9e}",
+                info.objective
+            );
+            // scipy's point is feasible, so J* <= j_ref; ours is within
+            // its certificate of J*.
+            assert!(
+                info.objective - gap <= j_ref * (1.0 + 1e-9),
+                "channel {c} {m}: {} - {gap} above {j_ref}",
+                info.objective
+            );
+            assert!(
+                info.objective <= j_ref + gap + 1e-6 * j_ref,
+                "channel {c} {m}: {} more than the gap {gap} above {j_ref}",
+                info.objective
+            );
+        }
+    }
+}
