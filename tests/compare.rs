@@ -14,38 +14,6 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// Chromium flags for this machine's closed network (see the env notes).
-fn chromium(profile: &Path) -> std::process::Command {
-    let mut c = std::process::Command::new("chromium");
-    c.args([
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--virtual-time-budget=10000",
-    ]);
-    c.arg(format!("--user-data-dir={}", profile.display()));
-    c
-}
-
-/// Recorded at load on <body>: images, images decoded, script and console
-/// errors.
-const HOOK: &str = r#"<script>
-window.__errors = [];
-window.addEventListener('error', function (e) { window.__errors.push(String(e.message)); });
-(function () { var orig = console.error; console.error = function () { window.__errors.push(Array.prototype.join.call(arguments, ' ')); orig.apply(console, arguments); }; })();
-window.addEventListener('load', function () {
-  var imgs = Array.prototype.slice.call(document.images);
-  var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
-  document.body.setAttribute('data-images', String(imgs.length));
-  document.body.setAttribute('data-images-decoded', String(ok));
-  document.body.setAttribute('data-errors', String(window.__errors.length));
-});
-</script>"#;
 
 fn run_compare(preset: &str, out: &Path) -> serde_json::Value {
     let o = bin()
@@ -99,67 +67,16 @@ fn compare_report_opens_in_headless_chromium() {
         }
 
         // Headless Chromium: every image decoded, no script or console
-        // error. The report ships without scripts; a copy with a hook that
-        // records both on its <body> at load is what the browser opens.
+        // error, and a screenshot that shows a rendered page.
         let shipped = out.join("compare.html");
-        let text = std::fs::read_to_string(&shipped).unwrap();
-        assert!(!text.contains("src=\"http") && !text.contains("src=\"file"));
-        assert!(!text.contains("<script"), "the shipped page has a script");
-        let html = out.join("compare-hooked.html");
-        std::fs::write(
-            &html,
-            text.replacen("</head>", &format!("{HOOK}</head>"), 1),
-        )
-        .unwrap();
-        let dom = chromium(&tmp.path().join(format!("profile-dom-{preset}")))
-            .arg("--dump-dom")
-            .arg(format!("file://{}", html.display()))
-            .output()
-            .expect("chromium must be installed (scripts/setup installs it)");
-        assert!(
-            dom.status.success(),
-            "{}",
-            String::from_utf8_lossy(&dom.stderr)
-        );
-        let dom = String::from_utf8_lossy(&dom.stdout).into_owned();
-        let attr = |name: &str| -> usize {
-            let key = format!("{name}=\"");
-            let at = dom
-                .find(&key)
-                .unwrap_or_else(|| panic!("no {name} in the DOM"));
-            dom[at + key.len()..]
-                .split('"')
-                .next()
-                .unwrap()
-                .parse()
-                .unwrap()
-        };
-        let images = attr("data-images");
+        let page = common::open_in_chromium(&shipped, &tmp.path().join(format!("chromium-{preset}")));
         // Target, scale bar; per mode its layers (+ backlight) and 5 views
         // with their error maps.
         let per_mode =
             10 + r["display"]["layer"].as_array().unwrap().len() + (preset == "led-lcd") as usize;
-        assert_eq!(images, 2 + 2 * per_mode, "{preset}");
-        assert_eq!(attr("data-images-decoded"), images, "{preset}");
-        assert_eq!(attr("data-errors"), 0, "{preset}");
-
-        // The screenshot shows a rendered page, not a blank one.
-        let shot = tmp.path().join(format!("{preset}.png"));
-        let s = chromium(&tmp.path().join(format!("profile-shot-{preset}")))
-            .arg("--window-size=1280,1600")
-            .arg(format!("--screenshot={}", shot.display()))
-            .arg(format!("file://{}", html.display()))
-            .output()
-            .unwrap();
-        assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-        let img = image::open(&shot).unwrap().to_luma8();
-        assert_eq!((img.width(), img.height()), (1280, 1600));
-        let px: Vec<f64> = img.pixels().map(|p| p.0[0] as f64).collect();
-        let mean = px.iter().sum::<f64>() / px.len() as f64;
-        let var = px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64;
-        assert!(var.sqrt() > 20.0, "{preset}: screenshot nearly uniform");
-        let dark = px.iter().filter(|v| **v < 40.0).count() as f64 / px.len() as f64;
-        assert!(dark > 0.05, "{preset}: no image content drawn ({dark})");
+        assert_eq!(page.images, 2 + 2 * per_mode, "{preset}");
+        assert_eq!(page.images_decoded, page.images, "{preset}");
+        assert_eq!(page.errors, 0, "{preset}");
     }
 }
 

@@ -81,3 +81,95 @@ pub fn tagged_spaces() -> Vec<(String, [f64; 8])> {
     }
     v
 }
+
+/// Chromium flags for this machine's closed network (see the env notes).
+pub fn chromium(profile: &Path) -> std::process::Command {
+    let mut c = std::process::Command::new("chromium");
+    c.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--virtual-time-budget=10000",
+    ]);
+    c.arg(format!("--user-data-dir={}", profile.display()));
+    c
+}
+
+/// Recorded at load on <body>: images, images decoded, script and console
+/// errors.
+pub const HOOK: &str = r#"<script>
+window.__errors = [];
+window.addEventListener('error', function (e) { window.__errors.push(String(e.message)); });
+(function () { var orig = console.error; console.error = function () { window.__errors.push(Array.prototype.join.call(arguments, ' ')); orig.apply(console, arguments); }; })();
+window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
+  document.body.setAttribute('data-images', String(imgs.length));
+  document.body.setAttribute('data-images-decoded', String(ok));
+  document.body.setAttribute('data-errors', String(window.__errors.length));
+});
+</script>"#;
+
+/// What [`open_in_chromium`] saw.
+#[derive(Debug)]
+pub struct PageCheck {
+    pub images: usize,
+    pub images_decoded: usize,
+    pub errors: usize,
+    /// The page's DOM after load.
+    pub dom: String,
+}
+
+/// Open the self-contained report `shipped` in headless Chromium (profiles
+/// under `work`): it must hold no script and load nothing from elsewhere;
+/// a copy with [`HOOK`] records its images, those decoded and any script
+/// or console error, and a screenshot must show a rendered page, not a
+/// blank one.
+pub fn open_in_chromium(shipped: &Path, work: &Path) -> PageCheck {
+    std::fs::create_dir_all(work).unwrap();
+    let text = std::fs::read_to_string(shipped).unwrap();
+    assert!(!text.contains("src=\"http") && !text.contains("src=\"file"));
+    assert!(!text.contains("<script"), "the shipped page has a script");
+    let html = work.join("hooked.html");
+    std::fs::write(&html, text.replacen("</head>", &format!("{HOOK}</head>"), 1)).unwrap();
+    let dom = chromium(&work.join("profile-dom"))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", html.display()))
+        .output()
+        .expect("chromium must be installed (scripts/setup installs it)");
+    assert!(dom.status.success(), "{}", String::from_utf8_lossy(&dom.stderr));
+    let dom = String::from_utf8_lossy(&dom.stdout).into_owned();
+    let attr = |name: &str| -> usize {
+        let key = format!("{name}=\"");
+        let at = dom.find(&key).unwrap_or_else(|| panic!("no {name} in the DOM"));
+        dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
+    };
+    let check = PageCheck {
+        images: attr("data-images"),
+        images_decoded: attr("data-images-decoded"),
+        errors: attr("data-errors"),
+        dom: dom.clone(),
+    };
+    let shot = work.join("shot.png");
+    let s = chromium(&work.join("profile-shot"))
+        .arg("--window-size=1280,1600")
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}", html.display()))
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let img = image::open(&shot).unwrap().to_luma8();
+    assert_eq!((img.width(), img.height()), (1280, 1600));
+    let px: Vec<f64> = img.pixels().map(|p| p.0[0] as f64).collect();
+    let mean = px.iter().sum::<f64>() / px.len() as f64;
+    let var = px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64;
+    assert!(var.sqrt() > 20.0, "{}: screenshot nearly uniform", shipped.display());
+    let dark = px.iter().filter(|v| **v < 40.0).count() as f64 / px.len() as f64;
+    assert!(dark > 0.05, "{}: no image content drawn ({dark})", shipped.display());
+    check
+}
