@@ -111,6 +111,7 @@ fn main() -> ExitCode {
         }),
         Command::DesignSweep(a) => run_sweep(a, cli.quiet),
         Command::DecomposeLightfield(a) => cli::lightfield::run_lightfield(a, cli.quiet),
+        Command::RenderLightfield(a) => cli::lightfield::run_render(a, cli.quiet),
         Command::Calibrate(a) => {
             l3d_hdr::calibrate::run(&a.measurements, &a.output, a.size, a.flare, a.force).map(|r| {
                 if !cli.quiet {

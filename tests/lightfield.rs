@@ -123,3 +123,118 @@ fn each_channel_matches_scipy_on_a_small_light_field() {
         }
     }
 }
+
+/// A light field rendered by the tool itself from `scene` (TOML, built-in
+/// textures only) on `display`, the reference plane in the middle.
+fn rendered(scene: &str, display: &Display) -> LightField {
+    use l3d_hdr::lightfield::render::{render, Scene, TextureImages};
+    use l3d_hdr::lightfield::ReferencePlane;
+    let s = Scene::from_toml(scene, std::path::Path::new("test-scene.toml")).unwrap();
+    render(&s, display, ReferencePlane::Middle, &TextureImages::new()).unwrap()
+}
+
+/// The layer positions of paper-lf-2, -3 and -5 nest (0 and 12.5 mm, then
+/// 6.25, then 3.125 and 9.375), so each optimum is feasible for the next
+/// stack: on a rendered scene of three depths whose range every display
+/// holds (the same targets for all three), `J` falls as layers are added,
+/// by more than the certificates.
+#[test]
+fn the_objective_falls_as_nested_layers_are_added() {
+    let scene = r#"
+version = 1
+width = 72
+height = 54
+background = [0.05, 0.05, 0.05]
+[aperture]
+extent_views = 1.0
+samples = 3
+[[object]]
+kind = "plane"
+depth_mm = 5.0
+texture = { kind = "noise", seed = 3, cell_px = 6, octaves = 2, colours = [[0.05, 0.06, 0.08], [0.8, 0.7, 0.5]] }
+[[object]]
+kind = "plane"
+depth_mm = 1.0
+rect = [8, 6, 40, 34]
+texture = { kind = "checker", period_px = 6, colours = [[0.9, 0.9, 0.9], [0.08, 0.08, 0.1]] }
+[[object]]
+kind = "box"
+depth_mm = -5.0
+thickness_mm = 3.0
+rect = [40, 28, 64, 48]
+texture = { kind = "stripes", period_px = 4, orientation = "horizontal", colours = [[1.0, 0.5, 0.2], [0.2, 0.1, 0.05]] }
+"#;
+    let n = 5;
+    let mut last: Option<(f64, f64)> = None;
+    let mut js = Vec::new();
+    for preset in ["paper-lf-2", "paper-lf-3", "paper-lf-5"] {
+        let d = display(preset, n);
+        let lf = rendered(scene, &d);
+        let out = decompose_lightfield(&lf, &d, &LightFieldOptions::default()).unwrap();
+        assert_eq!(out.clipped_low_fraction, 0.0, "{preset}");
+        assert_eq!(out.clipped_high_fraction, 0.0, "{preset}");
+        let j: f64 = out.channels.iter().map(|c| c.solver.objective).sum();
+        let gap: f64 = out.channels.iter().map(|c| c.solver.gap.unwrap()).sum();
+        eprintln!("{preset}: J {j:.6e} (gap {gap:.2e}), mean PSNR {:.2} dB", out.mean_psnr_db);
+        if let Some((j_prev, _)) = last {
+            // J <= J* + gap <= J*_prev + gap <= J_prev + gap, and lower
+            // than the previous stack by more than both certificates.
+            assert!(j <= j_prev + gap, "{preset}: {j} above {j_prev} + {gap}");
+            assert!(j < j_prev - gap - last.unwrap().1, "{preset}: {j} not below {j_prev}");
+        }
+        last = Some((j, gap));
+        js.push(j);
+    }
+    assert!(js[2] < 0.8 * js[0], "{js:?}");
+}
+
+/// The sign convention end to end: a textured plane rendered at the depth
+/// of layer `k` is shown by layer `k` almost alone. Each layer's detail
+/// (its absorbance less its 5x5 box mean, away from the borders) is
+/// measured; layer `k` holds at least 90 % of the detail energy.
+#[test]
+fn a_plane_at_the_depth_of_layer_k_is_shown_by_layer_k() {
+    let n = 5;
+    let d = display("paper-lf-3", n);
+    let z_ref = d.layers.last().unwrap().depth_mm / 2.0;
+    let (w, h) = (64, 48);
+    for (k, layer) in d.layers.iter().enumerate() {
+        let scene = format!(
+            r#"
+version = 1
+width = {w}
+height = {h}
+[aperture]
+samples = 1
+[[object]]
+kind = "plane"
+depth_mm = {}
+texture = {{ kind = "noise", seed = 7, cell_px = 3, octaves = 1, colours = [[0.1, 0.1, 0.1], [0.9, 0.9, 0.9]] }}
+"#,
+            layer.depth_mm - z_ref
+        );
+        let lf = rendered(&scene, &d);
+        let out = decompose_lightfield(&lf, &d, &LightFieldOptions::default()).unwrap();
+        let detail: Vec<f64> = out.absorbance[1]
+            .iter()
+            .map(|a| {
+                let mut e = 0.0;
+                for y in 8..h - 8 {
+                    for x in 8..w - 8 {
+                        let mut m = 0.0;
+                        for dy in 0..5 {
+                            for dx in 0..5 {
+                                m += a[(y + dy - 2) * w + x + dx - 2];
+                            }
+                        }
+                        e += (a[y * w + x] - m / 25.0).powi(2);
+                    }
+                }
+                e
+            })
+            .collect();
+        let total: f64 = detail.iter().sum();
+        eprintln!("plane at layer {k}: detail energy per layer {detail:?}");
+        assert!(detail[k] >= 0.9 * total, "layer {k}: {detail:?}");
+    }
+}

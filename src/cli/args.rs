@@ -135,6 +135,9 @@ pub(crate) enum Command {
     /// Decompose a light field (a folder or pattern of n x n views) into
     /// the layers of a multi-layer 3D display; default display paper-lf-5.
     DecomposeLightfield(Box<LightFieldArgs>),
+    /// Render a light field of textured planes and boxes (a scene file,
+    /// TOML) as view-IX-IY.exr files; default display paper-lf-5.
+    RenderLightfield(Box<RenderArgs>),
     /// Sweep one display parameter over images, in both modes.
     DesignSweep(Box<SweepArgs>),
     /// Response LUT tools.
@@ -846,6 +849,66 @@ impl LightFieldArgs {
                 mirror: self.mirror,
             },
             force: self.force,
+        }
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct RenderArgs {
+    /// The scene file (TOML; samples/lightfield/scene.toml is an example).
+    pub(crate) scene: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "out")]
+    pub(crate) output: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    pub(crate) force: bool,
+    /// The plane the scene's depths are measured from: front, middle (the
+    /// default) or a depth in mm behind the front layer.
+    #[arg(long, value_name = "front|middle|MM", value_parser = parse_reference_plane)]
+    pub(crate) reference_plane: Option<l3d_hdr::lightfield::ReferencePlane>,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    /// OpenColorIO config file (default: OCIO's built-in default config).
+    #[arg(long)]
+    pub(crate) ocio_config: Option<PathBuf>,
+    /// Image textures' colourspace (default: as decompose reads inputs).
+    #[arg(long)]
+    pub(crate) input_colourspace: Option<String>,
+    /// Linear working and output colourspace.
+    #[arg(long)]
+    pub(crate) working_colourspace: Option<String>,
+    /// Write no contact sheet.
+    #[arg(long)]
+    pub(crate) no_previews: bool,
+    /// Write the views as 32-bit float EXRs (default: half floats where
+    /// every value fits).
+    #[arg(long)]
+    pub(crate) float_views: bool,
+}
+
+impl RenderArgs {
+    pub(crate) fn config(&self) -> l3d_hdr::lightfield::render::RenderConfig {
+        use l3d_hdr::lightfield::render::RenderConfig;
+        let defaults = RenderConfig::default();
+        RenderConfig {
+            scene: self.scene.clone(),
+            output_dir: self.output.clone(),
+            display: if self.display.preset.is_some() || self.display.display.is_some() {
+                self.display.source()
+            } else {
+                defaults.display.clone()
+            },
+            overrides: self.display.overrides(),
+            reference_plane: self.reference_plane.unwrap_or_default(),
+            colour: ColourSettings {
+                ocio_config: self.ocio_config.clone(),
+                input_colourspace: self.input_colourspace.clone(),
+                working_colourspace: self.working_colourspace.clone(),
+            },
+            force: self.force,
+            previews: !self.no_previews,
+            float_views: self.float_views,
         }
     }
 }

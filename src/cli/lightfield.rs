@@ -1,6 +1,6 @@
 //! The light-field jobs on the command line: progress and summaries.
 
-use super::args::LightFieldArgs;
+use super::args::{LightFieldArgs, RenderArgs};
 use super::run::CertificateProgress;
 use indicatif::{ProgressBar, ProgressStyle};
 use l3d_hdr::lightfield::LightFieldProgress;
@@ -107,6 +107,36 @@ pub(crate) fn run_lightfield(args: &LightFieldArgs, quiet: bool) -> Result<(), l
             r.outputs.len(),
             outcome.output_dir.display(),
             r.total_time_s
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn run_render(args: &RenderArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    let cfg = args.config();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = super::shown(ProgressBar::new(0));
+        b.set_style(
+            ProgressStyle::with_template("{spinner} render  [{bar:30}] {pos}/{len} views")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        b
+    };
+    let outcome = l3d_hdr::lightfield::render::run(&cfg, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    if !quiet {
+        println!(
+            "l3d-hdr render-lightfield: {} -> {} ({} files)",
+            cfg.scene.display(),
+            cfg.output_dir.display(),
+            outcome.files.len()
         );
     }
     Ok(())
