@@ -7,8 +7,8 @@
 //! (bilinear, clamp-to-edge, in linear light), scaled by the one exposure
 //! of the whole light field's luminance, clipped to the display's range
 //! and taken to absorbance; then the tomographic solve of Eq. 11 with the
-//! per-view targets ([`crate::solver::views`]), started from the previous
-//! channel's rear layers. The views are then rendered at the light
+//! per-view targets ([`crate::solver::views`]), started from its own coarse
+//! solve or, where none applies, from the previous channel's rear layers. The views are then rendered at the light
 //! field's own rays (the reference plane's pixel centres), so that the
 //! error figures compare with the input samples themselves, with no
 //! resampling.
@@ -42,8 +42,11 @@ pub struct LightFieldOptions {
     /// Stopping rule and method of each channel's solve. Default
     /// [`SolverParams::default`], proven within 0.1 % of the optimum.
     pub solver: SolverParams,
-    /// Start each channel's solve from the previous channel's rear
-    /// layers (the first channel from the coarse start). Default `true`.
+    /// Start each channel's solve from the previous channel's rear layers
+    /// where no coarse start applies (light fields under
+    /// [`crate::solver::coarse::MIN_SIDE`] px a side, or the coarse start
+    /// turned off); where it applies, each channel's own coarse solve is
+    /// the better start (docs/model.md, "Light fields"). Default `true`.
     pub warm_start_channels: bool,
 }
 
@@ -344,9 +347,10 @@ pub fn decompose_lightfield_with_progress(
     let mut channels = Vec::with_capacity(3);
     let mut previous_rear: Option<Vec<Vec<f64>>> = None;
     let mut solve_time_s = 0.0;
+    let coarse = opts.solver.coarse_start && w.min(h) >= crate::solver::coarse::MIN_SIDE;
     for (c, name) in ["R", "G", "B"].iter().enumerate() {
         let (views, lo, hi) = channel_targets(lf, c, &reference, scale, display);
-        let warm = opts.warm_start_channels && previous_rear.is_some();
+        let warm = opts.warm_start_channels && !coarse && previous_rear.is_some();
         let init = if warm { previous_rear.clone() } else { None };
         let (layers, info) = tomographic::solve_views(
             &op,

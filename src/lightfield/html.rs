@@ -204,7 +204,13 @@ pub fn render(
             s.iterations,
             if s.converged { "proven" } else { "not proven" },
             s.time_s,
-            if c.warm_start { "previous channel" } else { "coarse solve" }
+            if c.warm_start {
+                "previous channel"
+            } else if s.coarse.is_some() {
+                "coarse solve"
+            } else {
+                "target split evenly"
+            }
         ));
     }
     let g = &report.geometry;
