@@ -36,8 +36,10 @@
 //!
 //! The command-line jobs are library functions too: [`pipeline::decompose`]
 //! (read, colour-manage, decompose, write layers, views and the report),
-//! [`compare::run`], [`sweep::run`], [`mtf::run`], [`calibrate::run`] and
-//! [`lut::apply_exr`]. `default-features = false` leaves out the
+//! [`compare::run`], [`sweep::run`], [`mtf::run`], [`calibrate::run`],
+//! [`lut::apply_exr`], and for light fields (the multi-layer 3D display)
+//! [`lightfield::run`] and [`lightfield::render::run`]; in memory,
+//! [`lightfield::decompose_lightfield`]. `default-features = false` leaves out the
 //! command-line dependencies (clap, indicatif, env_logger).
 //!
 //! # The stages
@@ -67,6 +69,7 @@
 //! | LED backlights: grid, PSF, field, power | `backlight` |
 //! | optimum against heuristic, side by side | [`compare`] |
 //! | one display parameter swept over images | [`sweep`] |
+//! | light fields: views, renderer, decomposition, report | [`lightfield`] |
 //!
 //! The unlinked stages are internal: the `internals` feature makes them
 //! public for this crate's own tests and benchmarks, with no stability

@@ -245,7 +245,12 @@ pub fn exposure<T: Copy + Into<f64> + Send + Sync>(
             // once (twice the light field's luminance, for a light field).
             let positive = y.par_iter().filter(|&&v| clean(v) > 0.0).count();
             let mut ln_y: Vec<f64> = Vec::with_capacity(positive);
-            ln_y.extend(y.iter().map(|&v| clean(v)).filter(|&v| v > 0.0).map(f64::ln));
+            ln_y.extend(
+                y.iter()
+                    .map(|&v| clean(v))
+                    .filter(|&v| v > 0.0)
+                    .map(f64::ln),
+            );
             let (lb, lp) = (display.black_cd_m2().ln(), display.peak_cd_m2().ln());
             match auto_log_scale(&mut ln_y, lb, lp) {
                 // The input luminance that the scale maps to the peak.
@@ -442,11 +447,21 @@ mod tests {
         // do not round-trip exactly.
         for max in [1.0, 0.7, 3.3, 1.0 / 3.0, 255.0] {
             let y: Vec<f64> = (0..400)
-                .map(|i| if i % 7 == 0 { max } else { max * (0.01 + (i % 13) as f64 / 20.0) })
+                .map(|i| {
+                    if i % 7 == 0 {
+                        max
+                    } else {
+                        max * (0.01 + (i % 13) as f64 / 20.0)
+                    }
+                })
                 .collect();
             for rule in [PeakRule::Auto, PeakRule::Max] {
                 let t = build(&y, 20, 20, &d, rule).unwrap();
-                assert_eq!(t.clipped_high_fraction, 0.0, "{max} {rule:?} scale {}", t.scale);
+                assert_eq!(
+                    t.clipped_high_fraction, 0.0,
+                    "{max} {rule:?} scale {}",
+                    t.scale
+                );
                 assert_eq!(t.clipped_low_fraction, 0.0);
             }
         }
@@ -480,7 +495,10 @@ mod tests {
             let (err, positive) = clipping_error(&y, e.scale, &d);
             let (_, lo, hi) = absorbance_of(&y, e.scale, &d);
             let n = y.len() as f64;
-            assert!((e.clipping_error - err).abs() <= 1e-12 * err.max(1e-300), "{rule:?}");
+            assert!(
+                (e.clipping_error - err).abs() <= 1e-12 * err.max(1e-300),
+                "{rule:?}"
+            );
             assert_eq!(e.zero_fraction, (y.len() - positive) as f64 / n);
             assert_eq!(e.clipped_low_fraction, lo as f64 / n);
             assert_eq!(e.clipped_high_fraction, hi as f64 / n);

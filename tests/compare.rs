@@ -14,7 +14,6 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-
 fn run_compare(preset: &str, out: &Path) -> serde_json::Value {
     let o = bin()
         .args(["compare", "-q", "--preset", preset, "--downsample", "8"])
@@ -69,7 +68,12 @@ fn compare_report_opens_in_headless_chromium() {
         // Headless Chromium: every image decoded, no script or console
         // error, and a screenshot that shows a rendered page.
         let shipped = out.join("compare.html");
-        let page = common::open_in_chromium(&shipped, &tmp.path().join(format!("chromium-{preset}")));
+        let page = common::open_in_chromium(
+            &shipped,
+            &tmp.path().join(format!("chromium-{preset}")),
+            40.0,
+            0.05,
+        );
         // Target, scale bar; per mode its layers (+ backlight) and 5 views
         // with their error maps.
         let per_mode =

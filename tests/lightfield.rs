@@ -33,9 +33,15 @@ fn two_planes(w: usize, h: usize, n: usize, d_near: f64, d_far: f64) -> LightFie
                     let (xf, yf) = (x - d_far * ix, y - d_far * iy);
                     let near = xn < w as f64 / 2.0;
                     let (l, tint) = if near {
-                        (0.08 + 0.9 * (0.5 + 0.5 * (0.6 * xn).sin() * (0.4 * yn).cos()), 0.7)
+                        (
+                            0.08 + 0.9 * (0.5 + 0.5 * (0.6 * xn).sin() * (0.4 * yn).cos()),
+                            0.7,
+                        )
                     } else {
-                        (0.025 + 0.6 * (0.5 + 0.5 * (0.35 * xf + 0.2 * yf).sin()), 1.2)
+                        (
+                            0.025 + 0.6 * (0.5 + 0.5 * (0.35 * xf + 0.2 * yf).sin()),
+                            1.2,
+                        )
                     };
                     let l = l as f32;
                     [l, (l * tint as f32).min(1.0), 0.5 * l + 0.02]
@@ -175,12 +181,18 @@ texture = { kind = "stripes", period_px = 4, orientation = "horizontal", colours
         assert_eq!(out.clipped_high_fraction, 0.0, "{preset}");
         let j: f64 = out.channels.iter().map(|c| c.solver.objective).sum();
         let gap: f64 = out.channels.iter().map(|c| c.solver.gap.unwrap()).sum();
-        eprintln!("{preset}: J {j:.6e} (gap {gap:.2e}), mean PSNR {:.2} dB", out.mean_psnr_db);
+        eprintln!(
+            "{preset}: J {j:.6e} (gap {gap:.2e}), mean PSNR {:.2} dB",
+            out.mean_psnr_db
+        );
         if let Some((j_prev, _)) = last {
             // J <= J* + gap <= J*_prev + gap <= J_prev + gap, and lower
             // than the previous stack by more than both certificates.
             assert!(j <= j_prev + gap, "{preset}: {j} above {j_prev} + {gap}");
-            assert!(j < j_prev - gap - last.unwrap().1, "{preset}: {j} not below {j_prev}");
+            assert!(
+                j < j_prev - gap - last.unwrap().1,
+                "{preset}: {j} not below {j_prev}"
+            );
         }
         last = Some((j, gap));
         js.push(j);

@@ -4,9 +4,9 @@
 //! (tests/common/broken_views.rs) refused with one line and nothing
 //! written.
 
-mod common;
 #[path = "common/broken_views.rs"]
 mod broken_views;
+mod common;
 
 use assert_cmd::Command;
 use std::path::Path;
@@ -85,7 +85,13 @@ fn the_views_written_read_back_as_a_light_field_the_display_reproduces() {
     let r = run_ok(
         &input,
         &first,
-        &["--preset", "paper-lf-3", "--reference-plane", "front", "--all-views"],
+        &[
+            "--preset",
+            "paper-lf-3",
+            "--reference-plane",
+            "front",
+            "--all-views",
+        ],
     );
     assert_eq!(r["input"]["layout"], "numbered");
     assert_eq!(r["input"]["views_per_axis"], n);
@@ -95,7 +101,13 @@ fn the_views_written_read_back_as_a_light_field_the_display_reproduces() {
         assert_eq!(c["solver"]["converged"], true, "{c}");
         assert!(c["solver"]["objective"].as_f64().unwrap() > 1e-4, "{c}");
     }
-    for f in ["layer-0.exr", "layer-2.tif", "layer-2.png", "print-layout.svg", "lightfield.html"] {
+    for f in [
+        "layer-0.exr",
+        "layer-2.tif",
+        "layer-2.png",
+        "print-layout.svg",
+        "lightfield.html",
+    ] {
         assert!(first.join(f).is_file(), "{f}");
     }
     for iy in 0..n {
@@ -138,7 +150,14 @@ fn lightfield_report_opens_in_headless_chromium() {
     write_numbered_png(&input, w, h, &views(w, h, n));
     let out = tmp.path().join("out");
     let r = run_ok(&input, &out, &["--preset", "paper-lf-3"]);
-    let page = common::open_in_chromium(&out.join("lightfield.html"), &tmp.path().join("chromium"));
+    // The test's views are bright: a drawn page has a fifth of its
+    // pixels below 200 of 255, a blank one none.
+    let page = common::open_in_chromium(
+        &out.join("lightfield.html"),
+        &tmp.path().join("chromium"),
+        200.0,
+        0.2,
+    );
     let layers = r["display"]["layer"].as_array().unwrap().len();
     assert_eq!(page.images, 9 * 2 + 2 * n + layers + 9);
     assert_eq!(page.images_decoded, page.images);
@@ -155,7 +174,10 @@ fn broken_view_folders_are_refused_with_one_line_and_nothing_written() {
     for set in sets {
         let out = tmp.path().join(format!("out-{}", set.name));
         let mut cmd = bin();
-        cmd.arg("decompose-lightfield").arg(&set.input).arg("-o").arg(&out);
+        cmd.arg("decompose-lightfield")
+            .arg(&set.input)
+            .arg("-o")
+            .arg(&out);
         if let Some(g) = set.grid {
             cmd.arg("--grid").arg(g.to_string());
         }

@@ -773,7 +773,12 @@ pub(crate) struct LightFieldArgs {
     pub(crate) reference_plane: Option<l3d_hdr::lightfield::ReferencePlane>,
     /// Shear the light field by this many pixels of disparity per view
     /// step (positive: the scene moves back into the display).
-    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "PX",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub(crate) disparity_offset: f64,
     /// Solve each channel from scratch instead of from the previous
     /// channel's layers.

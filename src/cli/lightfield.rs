@@ -75,13 +75,21 @@ pub(crate) fn run_lightfield(args: &LightFieldArgs, quiet: bool) -> Result<(), l
         println!("l3d-hdr decompose-lightfield: {}", r.input.path.display());
         println!(
             "  light field {}x{}, {} x {} views ({} layout)",
-            r.input.width, r.input.height, r.input.views_per_axis, r.input.views_per_axis, r.input.layout
+            r.input.width,
+            r.input.height,
+            r.input.views_per_axis,
+            r.input.views_per_axis,
+            r.input.layout
         );
         println!(
             "  display     {} ({} layers over {:.2} mm, reference plane {:.3} mm behind the front)",
             r.display.name,
             r.display.layer.len(),
-            r.geometry.layer_depths_from_reference_mm.last().copied().unwrap_or(0.0)
+            r.geometry
+                .layer_depths_from_reference_mm
+                .last()
+                .copied()
+                .unwrap_or(0.0)
                 - r.geometry.layer_depths_from_reference_mm[0],
             r.geometry.reference_depth_mm
         );

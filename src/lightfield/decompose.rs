@@ -172,7 +172,12 @@ pub fn reference_shifts_px(display: &Display, opts: &LightFieldOptions, n: usize
 /// less the reference shift `reference`, so that the ray through light-field
 /// pixel `x` of view column `i` crosses layer `k` at
 /// `x - (s_k(theta_i) - reference[i])`.
-pub fn lightfield_ray_geometry(display: &Display, w: usize, h: usize, reference: &[f64]) -> Geometry {
+pub fn lightfield_ray_geometry(
+    display: &Display,
+    w: usize,
+    h: usize,
+    reference: &[f64],
+) -> Geometry {
     let mut g = Geometry::new(display, w, h);
     for s in g.shifts_px.iter_mut() {
         for (v, r) in s.iter_mut().zip(reference) {
@@ -352,14 +357,10 @@ pub fn decompose_lightfield_with_progress(
         let (views, lo, hi) = channel_targets(lf, c, &reference, scale, display);
         let warm = opts.warm_start_channels && !coarse && previous_rear.is_some();
         let init = if warm { previous_rear.clone() } else { None };
-        let (layers, info) = tomographic::solve_views(
-            &op,
-            &views,
-            &bounds,
-            &opts.solver,
-            init,
-            &mut |s| progress(c, s),
-        )?;
+        let (layers, info) =
+            tomographic::solve_views(&op, &views, &bounds, &opts.solver, init, &mut |s| {
+                progress(c, s)
+            })?;
         solve_time_s += info.time_s;
         let total = (np * lf.num_views()) as f64;
         channels.push(ChannelSolve {
@@ -578,7 +579,10 @@ mod tests {
             }
             let j = s / (n * n * w * h) as f64;
             let reported = out.channels[c].solver.objective;
-            assert!((j - reported).abs() <= 1e-9 * j.max(1e-12), "{j} {reported}");
+            assert!(
+                (j - reported).abs() <= 1e-9 * j.max(1e-12),
+                "{j} {reported}"
+            );
         }
     }
 
@@ -605,7 +609,10 @@ mod tests {
                 let r: Vec<Vec<f64>> = (0..n * n)
                     .map(|v| {
                         let f = projector.forward_view(&planes, v % n, v / n);
-                        f.iter().zip(&targets.views[v]).map(|(x, &t)| x - t as f64).collect()
+                        f.iter()
+                            .zip(&targets.views[v])
+                            .map(|(x, &t)| x - t as f64)
+                            .collect()
                     })
                     .collect();
                 let j = r.iter().flatten().map(|x| x * x).sum::<f64>() / (n * n * w * h) as f64;
@@ -624,9 +631,16 @@ mod tests {
             let info = &out.channels[c].solver;
             let gap = info.gap.unwrap();
             // J - gap <= J* <= J_ref.
-            assert!(info.objective - gap <= j_ref * (1.0 + 1e-9), "{info:?} {j_ref}");
+            assert!(
+                info.objective - gap <= j_ref * (1.0 + 1e-9),
+                "{info:?} {j_ref}"
+            );
             assert!(info.converged);
-            assert!(info.objective <= j_ref * (1.0 + 2e-3), "{} {j_ref}", info.objective);
+            assert!(
+                info.objective <= j_ref * (1.0 + 2e-3),
+                "{} {j_ref}",
+                info.objective
+            );
         }
     }
 
@@ -646,14 +660,25 @@ mod tests {
         let bounds = Bounds::of_display(&d);
         for c in 0..3 {
             let t2d: Vec<f64> = (0..w * h)
-                .map(|p| target::absorbance_of_sample(lf.views[0][3 * p + c] as f64, out.scale, &d).0)
+                .map(|p| {
+                    target::absorbance_of_sample(lf.views[0][3 * p + c] as f64, out.scale, &d).0
+                })
                 .collect();
-            let (_, info) =
-                tomographic::solve(&op, &t2d, &bounds, &SolverParams::default(), None, &mut |_| {})
-                    .unwrap();
+            let (_, info) = tomographic::solve(
+                &op,
+                &t2d,
+                &bounds,
+                &SolverParams::default(),
+                None,
+                &mut |_| {},
+            )
+            .unwrap();
             let lf_info = &out.channels[c].solver;
             let slack = info.gap.unwrap() + lf_info.gap.unwrap() + 1e-12;
-            assert!((info.objective - lf_info.objective).abs() <= slack, "{info:?} {lf_info:?}");
+            assert!(
+                (info.objective - lf_info.objective).abs() <= slack,
+                "{info:?} {lf_info:?}"
+            );
         }
     }
 }

@@ -42,7 +42,9 @@ pub fn tone_map(lf: &LightField, scale: f64, display: &Display, weights: [f64; 3
             let s: f64 = t
                 .chunks_exact(3)
                 .map(|p| {
-                    let y = weights[0] * p[0] as f64 + weights[1] * p[1] as f64 + weights[2] * p[2] as f64;
+                    let y = weights[0] * p[0] as f64
+                        + weights[1] * p[1] as f64
+                        + weights[2] * p[2] as f64;
                     y.max(floor).ln()
                 })
                 .sum();
@@ -82,7 +84,9 @@ fn png(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// The page for `report`, with the pictures rendered from `lf` and `d`.
@@ -153,9 +157,12 @@ pub fn render(
 
     // The per-view PSNR map: one cell per view, shaded from the worst to
     // the best view.
-    let (lo, hi) = report.views.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v.psnr_db), b.max(v.psnr_db))
-    });
+    let (lo, hi) = report
+        .views
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v.psnr_db), b.max(v.psnr_db))
+        });
     let mut psnr = String::from("<table class=psnr><tr><th></th>");
     for ix in 0..n {
         psnr.push_str(&format!("<th>ix {ix}</th>"));

@@ -302,19 +302,15 @@ pub fn run(
     let dir = &cfg.output_dir;
     let chroma_tag = working_chroma.as_ref().map(write::exr_chromaticities);
     let outputs = write_outputs(
-        dir,
-        &lf,
-        &display,
-        &d,
-        &luts,
-        cfg,
-        chroma_tag,
-        weights,
-        progress,
+        dir, &lf, &display, &d, &luts, cfg, chroma_tag, weights, progress,
     )?;
     stage("write", t, &mut timings);
 
-    let min_psnr_db = d.views.iter().map(|v| v.psnr_db).fold(f64::INFINITY, f64::min);
+    let min_psnr_db = d
+        .views
+        .iter()
+        .map(|v| v.psnr_db)
+        .fold(f64::INFINITY, f64::min);
     let brightness_ratio =
         d.views.iter().map(|v| v.brightness_ratio).sum::<f64>() / d.views.len() as f64;
     let report = LightFieldReport {
@@ -465,10 +461,20 @@ fn write_outputs(
         let codes: Vec<u16> = inter.iter().map(|&v| lut::to_code16(v)).collect();
         let img = print::prepare(&codes, w, h, 3, display.pitch_mm, k, &cfg.print);
         for (name, f) in [
-            (format!("layer-{k}.tif"), write::write_tiff16 as fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>),
+            (
+                format!("layer-{k}.tif"),
+                write::write_tiff16 as fn(&Path, usize, usize, usize, &[u16], f64) -> Result<()>,
+            ),
             (format!("layer-{k}.png"), write::write_png16),
         ] {
-            f(&dir.join(&name), img.width, img.height, 3, &img.codes, img.pitch_mm)?;
+            f(
+                &dir.join(&name),
+                img.width,
+                img.height,
+                3,
+                &img.codes,
+                img.pitch_mm,
+            )?;
             outputs.push(name);
         }
         layout.push((

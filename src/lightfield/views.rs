@@ -39,7 +39,8 @@
 //! HCI views (`input_CamNNN.png`) first: then every other file is
 //! ignored (the benchmark's `gt_disp_lowres.pfm`, per-view depth maps,
 //! masks); else the tool's views (`view-IX-IY.exr`): then the tool's other
-//! outputs (`layer-*`, `view-*` previews, `view-centre.exr`, reports) are
+//! outputs (`layer-*`, `view-*` previews, `view-centre.exr`, the
+//! light-field job's `error-IX-IY` maps, reports) are
 //! ignored, and any other numbered image set is a mixed folder; else the
 //! one numbered set of images (files without digits, such as
 //! `preview.png`, and non-images, such as `README`, `*.json`,
@@ -889,7 +890,8 @@ fn discover_folder(dir: &Path, opts: &ViewsOptions) -> Result<Found> {
             let others = numbered_sets(
                 dir,
                 names.iter().filter(|n| {
-                    tool.captures(n).is_none() && !n.starts_with("layer-") && !n.starts_with("view-")
+                    tool.captures(n).is_none()
+                        && !["layer-", "view-", "error-"].iter().any(|p| n.starts_with(p))
                 }),
             );
             if let Some((p, set)) = others.first() {
@@ -1720,6 +1722,8 @@ mod tests {
             "layer-0-preview.png",
             "view-0-0.png",
             "view-centre.exr",
+            "error-0-0.exr",
+            "error-1-0.png",
             "report.json",
         ] {
             std::fs::write(d.path().join(f), b"not a view").unwrap();

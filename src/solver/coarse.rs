@@ -324,7 +324,8 @@ mod tests {
             rms_tolerance_np: 0.0,
             ..Default::default()
         };
-        let (rear, info) = start_nested_from(&op.geometry, &target, &bounds, &params, None, 64).unwrap();
+        let (rear, info) =
+            start_nested_from(&op.geometry, &target, &bounds, &params, None, 64).unwrap();
         let inner = info.start.as_deref().expect("a nested start");
         assert_eq!((info.width, info.height), (160, 130));
         assert_eq!((inner.width, inner.height), (80, 65));
@@ -396,7 +397,14 @@ mod tests {
     fn a_coarse_start_reaches_the_same_certified_optimum() {
         let (w, h) = (160, 130);
         let (op, bounds, target) = test_problem(w, h);
-        let (rear, info) = start(&op.geometry, &target, &bounds, &SolverParams::default(), None).unwrap();
+        let (rear, info) = start(
+            &op.geometry,
+            &target,
+            &bounds,
+            &SolverParams::default(),
+            None,
+        )
+        .unwrap();
         assert!(info.start.is_none());
         assert_eq!((info.width, info.height), (80, 65));
         for (r, b) in rear.iter().zip(&bounds[1..]) {

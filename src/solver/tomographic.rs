@@ -221,7 +221,9 @@ pub fn solve_with_prior(
     prior: Option<&Prior>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
-    solve_inner(op, target, bounds, params, init_rear, None, prior, None, callback)
+    solve_inner(
+        op, target, bounds, params, init_rear, None, prior, None, callback,
+    )
 }
 
 /// [`solve`] for a target that differs from view to view (a light
@@ -263,7 +265,9 @@ pub fn solve_with_fixed(
     fixed: Option<&[Vec<bool>]>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, SolveInfo)> {
-    solve_inner(op, target, bounds, params, init_rear, fixed, None, None, callback)
+    solve_inner(
+        op, target, bounds, params, init_rear, fixed, None, None, callback,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -129,25 +129,41 @@ pub struct PageCheck {
 /// under `work`): it must hold no script and load nothing from elsewhere;
 /// a copy with [`HOOK`] records its images, those decoded and any script
 /// or console error, and a screenshot must show a rendered page, not a
-/// blank one.
-pub fn open_in_chromium(shipped: &Path, work: &Path) -> PageCheck {
+/// blank one: more than `min_drawn` of its pixels darker than
+/// `luma_below` (8-bit grey).
+pub fn open_in_chromium(shipped: &Path, work: &Path, luma_below: f64, min_drawn: f64) -> PageCheck {
     std::fs::create_dir_all(work).unwrap();
     let text = std::fs::read_to_string(shipped).unwrap();
     assert!(!text.contains("src=\"http") && !text.contains("src=\"file"));
     assert!(!text.contains("<script"), "the shipped page has a script");
     let html = work.join("hooked.html");
-    std::fs::write(&html, text.replacen("</head>", &format!("{HOOK}</head>"), 1)).unwrap();
+    std::fs::write(
+        &html,
+        text.replacen("</head>", &format!("{HOOK}</head>"), 1),
+    )
+    .unwrap();
     let dom = chromium(&work.join("profile-dom"))
         .arg("--dump-dom")
         .arg(format!("file://{}", html.display()))
         .output()
         .expect("chromium must be installed (scripts/setup installs it)");
-    assert!(dom.status.success(), "{}", String::from_utf8_lossy(&dom.stderr));
+    assert!(
+        dom.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dom.stderr)
+    );
     let dom = String::from_utf8_lossy(&dom.stdout).into_owned();
     let attr = |name: &str| -> usize {
         let key = format!("{name}=\"");
-        let at = dom.find(&key).unwrap_or_else(|| panic!("no {name} in the DOM"));
-        dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
+        let at = dom
+            .find(&key)
+            .unwrap_or_else(|| panic!("no {name} in the DOM"));
+        dom[at + key.len()..]
+            .split('"')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
     };
     let check = PageCheck {
         images: attr("data-images"),
@@ -168,8 +184,16 @@ pub fn open_in_chromium(shipped: &Path, work: &Path) -> PageCheck {
     let px: Vec<f64> = img.pixels().map(|p| p.0[0] as f64).collect();
     let mean = px.iter().sum::<f64>() / px.len() as f64;
     let var = px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64;
-    assert!(var.sqrt() > 20.0, "{}: screenshot nearly uniform", shipped.display());
-    let dark = px.iter().filter(|v| **v < 40.0).count() as f64 / px.len() as f64;
-    assert!(dark > 0.05, "{}: no image content drawn ({dark})", shipped.display());
+    assert!(
+        var.sqrt() > 20.0,
+        "{}: screenshot nearly uniform",
+        shipped.display()
+    );
+    let dark = px.iter().filter(|v| **v < luma_below).count() as f64 / px.len() as f64;
+    assert!(
+        dark > min_drawn,
+        "{}: no image content drawn ({dark})",
+        shipped.display()
+    );
     check
 }
