@@ -112,7 +112,13 @@ fn run_case(input: &Path, preset: &str, warm: bool, out: &Path) {
 /// 2D mode's on the same display and size: both run `iterations` sweeps
 /// (no stop, no coarse start), the light field with per-view targets, the
 /// 2D mode with the centre view's; interleaved, best of `reps`.
-fn cost_per_ray(display: &Display, w: usize, h: usize, iterations: usize, reps: usize) -> (f64, f64) {
+fn cost_per_ray(
+    display: &Display,
+    w: usize,
+    h: usize,
+    iterations: usize,
+    reps: usize,
+) -> (f64, f64) {
     use l3d_hdr::model::Geometry;
     use l3d_hdr::projector::NormalOperator;
     use l3d_hdr::solver::{tomographic, Bounds};
@@ -146,8 +152,8 @@ fn cost_per_ray(display: &Display, w: usize, h: usize, iterations: usize, reps: 
     let (mut best_lf, mut best_2d) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..reps {
         let t = Instant::now();
-        let (_, info) = tomographic::solve_views(&op, &targets, &bounds, &params, None, &mut |_| {})
-            .unwrap();
+        let (_, info) =
+            tomographic::solve_views(&op, &targets, &bounds, &params, None, &mut |_| {}).unwrap();
         best_lf = best_lf.min(t.elapsed().as_secs_f64() / (info.iterations as f64 * rays));
         let t = Instant::now();
         let (_, info) =
