@@ -1,12 +1,13 @@
 //! Light-field benchmark: `decompose-lightfield` end to end on the dragon
 //! light field of *Layered 3D* (512 x 384, 7 x 7 views; read from
 //! `../shared/data/lightfields/dragon-7x7`, or the folder named by
-//! `L3D_DRAGON`), for 2, 3 and 5 layers over the same 12.5 mm stack, with
-//! the solve's cost per ray and iteration beside the 2D mode's and the
-//! peak memory against the light field's own size.
+//! `L3D_DRAGON`), for 2, 3 and 5 layers over the same 12.5 mm stack, and
+//! on the repository's rendered sample with and without the channels'
+//! warm starts; then the solve's cost per ray and iteration beside the 2D
+//! mode's, and the peak memory against the light field's own size.
 //!
-//!     cargo bench --bench lightfield              # the table
-//!     cargo bench --bench lightfield -- --scene   # the repository's rendered sample instead
+//!     cargo bench --bench lightfield              # the tables
+//!     cargo bench --bench lightfield -- --scene   # the rendered sample only
 //!
 //! Each end-to-end case runs in a child process (this binary with
 //! `--case`), so that its peak RSS (`VmHWM`) is its own. Under `cargo test`
@@ -176,67 +177,68 @@ fn main() {
     }
     let bench = args.iter().any(|a| a == "--bench");
     let tmp = tempfile::tempdir().unwrap();
-    let (input, name) = match dragon() {
-        Some(d) if bench && !args.iter().any(|a| a == "--scene") => (d, "dragon"),
-        _ => (rendered_sample(tmp.path()), "rendered sample"),
-    };
-    let presets: &[&str] = if bench {
-        &["paper-lf-2", "paper-lf-3", "paper-lf-5"]
-    } else {
-        &["paper-lf-3"]
-    };
-    let me = std::env::current_exe().unwrap();
-    println!("light field: {name} ({})", input.display());
-    println!(
-        "| display | channel start | wall (s) | read+colour (s) | solve (s) | write (s) | iterations R/G/B (+ coarse) | J R/G/B (Np^2) | mean PSNR (dB) | peak RSS (MiB) | light field f32 (MiB) |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for preset in presets {
-        for warm in [true, false] {
-            if !bench && !warm {
-                continue;
+    let sample = rendered_sample(tmp.path());
+    // (light field, its name, display, previous-channel starts allowed).
+    let mut cases: Vec<(PathBuf, &str, &str, bool)> = Vec::new();
+    match dragon() {
+        Some(d) if bench && !args.iter().any(|a| a == "--scene") => {
+            for preset in ["paper-lf-2", "paper-lf-3", "paper-lf-5"] {
+                cases.push((d.clone(), "dragon", preset, true));
             }
-            let out = tmp.path().join(format!("out-{preset}-{warm}"));
-            let o = Command::new(&me)
-                .arg("--case")
-                .arg(&input)
-                .arg(preset)
-                .arg(if warm { "warm" } else { "cold" })
-                .arg(&out)
-                .output()
-                .unwrap();
-            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-            let line = String::from_utf8_lossy(&o.stdout);
-            let r: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
-            let ch = r["channels"].as_array().unwrap();
-            let its: Vec<String> = ch
-                .iter()
-                .map(|c| match c["coarse_iterations"].as_u64() {
-                    Some(k) => format!("{} (+{k})", c["iterations"]),
-                    None => format!("{}", c["iterations"]),
-                })
-                .collect();
-            let js: Vec<String> = ch
-                .iter()
-                .map(|c| format!("{:.4e}", c["objective"].as_f64().unwrap()))
-                .collect();
-            let t = &r["timings_s"];
-            let f = |k: &str| t[k].as_f64().unwrap_or(0.0);
-            println!(
-                "| {preset} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {:.0} | {:.0} |",
-                if warm { "previous channel" } else { "own coarse solve" },
-                r["wall_s"].as_f64().unwrap(),
-                f("read") + f("colour") + f("find views"),
-                f("solve"),
-                f("write"),
-                its.join(" / "),
-                js.join(" / "),
-                r["mean_psnr_db"].as_f64().unwrap(),
-                r["peak_rss_mib"].as_f64().unwrap(),
-                r["lightfield_f32_mib"].as_f64().unwrap(),
-            );
         }
+        _ => {}
     }
+    cases.push((sample.clone(), "rendered sample", "paper-lf-5", true));
+    if bench {
+        cases.push((sample.clone(), "rendered sample", "paper-lf-5", false));
+    }
+    let me = std::env::current_exe().unwrap();
+    println!(
+        "| light field | display | channel starts | wall (s) | read+colour (s) | solve (s) | write (s) | iterations R/G/B (+ coarse) | J R/G/B (Np^2) | mean PSNR (dB) | peak RSS (MiB) | light field f32 (MiB) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (i, (input, name, preset, warm)) in cases.iter().enumerate() {
+        let out = tmp.path().join(format!("out-{i}"));
+        let o = Command::new(&me)
+            .arg("--case")
+            .arg(input)
+            .arg(preset)
+            .arg(if *warm { "warm" } else { "cold" })
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let line = String::from_utf8_lossy(&o.stdout);
+        let r: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+        let ch = r["channels"].as_array().unwrap();
+        let its: Vec<String> = ch
+            .iter()
+            .map(|c| match c["coarse_iterations"].as_u64() {
+                Some(k) => format!("{} (+{k})", c["iterations"]),
+                None => format!("{}", c["iterations"]),
+            })
+            .collect();
+        let js: Vec<String> = ch
+            .iter()
+            .map(|c| format!("{:.4e}", c["objective"].as_f64().unwrap()))
+            .collect();
+        let t = &r["timings_s"];
+        let f = |k: &str| t[k].as_f64().unwrap_or(0.0);
+        println!(
+            "| {name} | {preset} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {:.0} | {:.1} |",
+            if *warm { "default" } else { "--no-channel-warm-start" },
+            r["wall_s"].as_f64().unwrap(),
+            f("read") + f("colour") + f("find views"),
+            f("solve"),
+            f("write"),
+            its.join(" / "),
+            js.join(" / "),
+            r["mean_psnr_db"].as_f64().unwrap(),
+            r["peak_rss_mib"].as_f64().unwrap(),
+            r["lightfield_f32_mib"].as_f64().unwrap(),
+        );
+    }
+    let presets = ["paper-lf-2", "paper-lf-3", "paper-lf-5"];
     if bench {
         println!();
         println!("| display | size | ns per ray and iteration, light field | 2D mode | ratio |");

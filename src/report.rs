@@ -147,6 +147,10 @@ pub struct FrameRecord {
     pub start: FrameStart,
     pub mode: Mode,
     pub iterations: usize,
+    /// Whether the solve met its stop rule (a heuristic, which has none,
+    /// counts as met).
+    #[serde(default = "met")]
+    pub converged: bool,
     /// The same frame's iterations from a cold start, where measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cold_iterations: Option<usize>,
@@ -165,6 +169,10 @@ pub struct FrameRecord {
     /// The LED levels, exactly (the next frame continues from them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub led_levels: Option<Vec<f64>>,
+}
+
+fn met() -> bool {
+    true
 }
 
 /// RMS and 99th percentile of `|change|`, nepers.

@@ -182,10 +182,11 @@ fn worst_relative(r: &ResponseLut, codes: &[f64], truth: impl Fn(f64) -> f64) ->
 
 #[test]
 fn calibrate_keeps_the_dark_end_of_the_shipped_lcd_wedge() {
-    // The shipped wedge is synthetic: gamma 2.2, 1000:1, 0.4 % noise, 18
-    // patches every 15 codes. At every measured code the fit is within
-    // 1.5 % of the generating curve (the noise is 0.4 %), and the contrast
-    // within 3 sigma of the two end readings' noise (3 x 0.4 % x sqrt 2).
+    // The shipped wedge is synthetic: gamma 2.2, 1000:1, 0.4 % noise, 39
+    // patches laid out denser near black (round(255 u^2)). At every code
+    // 0..=255, measured or not, the fit is within 1.5 % of the generating
+    // curve (the noise is 0.4 %), and the contrast within 3 sigma of the
+    // two end readings' noise (3 x 0.4 % x sqrt 2).
     let wedge = common::root().join("calibration/samples/lcd-wedge.csv");
     let text = std::fs::read_to_string(&wedge).unwrap();
     let codes: Vec<f64> = text
@@ -193,16 +194,17 @@ fn calibrate_keeps_the_dark_end_of_the_shipped_lcd_wedge() {
         .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
         .map(|l| l.split(',').next().unwrap().parse().unwrap())
         .collect();
-    assert_eq!(codes.len(), 18);
+    assert_eq!(codes, dark_dense_codes());
     let d = tempfile::tempdir().unwrap();
     let (r, contrast, stdout) = calibrate_text(d.path(), &text);
+    let every: Vec<f64> = (0..=255).map(f64::from).collect();
     for &c in &codes {
         let e = lut_at(&r, c / 255.0) / gamma_panel(c / 255.0, 1000.0) - 1.0;
         eprintln!("code {c:3}: {:+.2} %", 100.0 * e);
     }
-    let (worst, at) = worst_relative(&r, &codes, |d| gamma_panel(d, 1000.0));
+    let (worst, at) = worst_relative(&r, &every, |d| gamma_panel(d, 1000.0));
     eprintln!(
-        "lcd wedge: worst {:.2} % at code {at}, contrast {contrast}:1",
+        "lcd wedge: worst {:.2} % at code {at} of 256, contrast {contrast}:1",
         100.0 * worst
     );
     assert!(worst < 0.015, "{:.2} % at code {at}", 100.0 * worst);
@@ -211,10 +213,10 @@ fn calibrate_keeps_the_dark_end_of_the_shipped_lcd_wedge() {
         "contrast {contrast}:1"
     );
     // The file states its noise, so the contrast carries its uncertainty;
-    // the largest step between patches (15 -> 30: 3.38x on the generating
-    // curve, against 2.96x for 0 -> 15) is named as interpolated.
+    // no step between neighbouring patches is large enough to be named
+    // as interpolated.
     assert!(stdout.contains("1 sigma"), "{stdout}");
-    assert!(stdout.contains("from drive 15 to 30"), "{stdout}");
+    assert!(!stdout.contains("interpolated"), "{stdout}");
 }
 
 /// Codes denser near black, as a wedge for a high-contrast panel is laid

@@ -681,3 +681,40 @@ fn the_slurm_array_script_runs_one_chunk_per_task() {
         .unwrap();
     assert!(!st.status.success() && String::from_utf8_lossy(&st.stderr).contains("array job"));
 }
+
+/// Frames that stop at the iteration limit are named on stderr and in the
+/// chunk's summary; frames that meet the stop rule are not.
+#[test]
+fn frames_stopped_at_the_iteration_limit_are_warned_of() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = studio(Kind::Highlight, 3, d.path());
+    let short = d.path().join("short");
+    let o = bin()
+        .args(["decompose-sequence", s(&pat), "-o", s(&short)])
+        .args(["--max-iterations", "2", "--no-previews"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("warning: 3 frames stopped at --max-iterations"),
+        "{err}"
+    );
+    let chunk = json(&short.join("chunks/chunk-1-of-1.json"));
+    assert_eq!(chunk["unconverged"].as_array().unwrap().len(), 3, "{chunk}");
+    let full = d.path().join("full");
+    let o = bin()
+        .args([
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&full),
+            "--no-previews",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("warning"));
+    let chunk = json(&full.join("chunks/chunk-1-of-1.json"));
+    assert!(chunk["unconverged"].as_array().unwrap().is_empty());
+}

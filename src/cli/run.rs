@@ -609,6 +609,13 @@ pub(crate) fn run_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr:
     let out = l3d_hdr::sequence::run(&cfg, &mut |p| on_frame(&bar, &p));
     bar.finish_and_clear();
     let c = out?;
+    if !quiet && !c.unconverged.is_empty() {
+        eprintln!(
+            "l3d-hdr: warning: {} frames stopped at --max-iterations without meeting the stop rule (frames {:?}); their reports give the bound reached",
+            c.unconverged.len(),
+            c.unconverged
+        );
+    }
     if !quiet {
         println!(
             "l3d-hdr decompose-sequence: {} (chunk {}: {} frames, {} solved, {} finished before and skipped) in {:.1} s",

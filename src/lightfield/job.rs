@@ -270,6 +270,9 @@ pub fn run(
     let lf = LightField::new(w, h, n, rgb_views)?;
     stage("colour", t, &mut timings);
 
+    // Everything is read and validated: now the output folder may be
+    // touched (a folder in the way fails here, before the solve).
+    let _lock = write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
     progress(LightFieldProgress::Stage("solve"));
     let t = Instant::now();
     let opts = LightFieldOptions {
@@ -295,8 +298,6 @@ pub fn run(
     }
     stage("solve", t, &mut timings);
 
-    // Nothing is written until here.
-    let _lock = write::prepare_output_dir(&cfg.output_dir, cfg.force)?;
     progress(LightFieldProgress::Stage("write"));
     let t = Instant::now();
     let dir = &cfg.output_dir;

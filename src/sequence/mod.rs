@@ -132,6 +132,10 @@ pub struct ChunkSummary {
     /// Frames that are not keyframes but started cold: the previous frame
     /// was not finished when they began.
     pub cold_starts: Vec<u64>,
+    /// Frames solved here whose solve stopped short of its stop rule (the
+    /// iteration limit).
+    #[serde(default)]
+    pub unconverged: Vec<u64>,
     pub time_s: f64,
 }
 
@@ -333,6 +337,7 @@ pub fn run(
         solved: Vec::new(),
         skipped: Vec::new(),
         cold_starts: Vec::new(),
+        unconverged: Vec::new(),
         time_s: 0.0,
     };
     let total = range.len();
@@ -479,6 +484,7 @@ pub fn run(
                 start: start.clone(),
                 mode: cfg.job.mode,
                 iterations: sf.info.iterations,
+                converged: sf.info.converged || cfg.job.mode == Mode::Heuristic,
                 cold_iterations,
                 objective_np2: sf.info.objective - sf.info.temporal_term.unwrap_or(0.0),
                 temporal_term_np2: sf.info.temporal_term,
@@ -499,6 +505,9 @@ pub fn run(
         })?;
         summary.solved.push(frame.number);
         let record = record_kept.expect("the hook ran");
+        if !record.converged {
+            summary.unconverged.push(frame.number);
+        }
         carry = Some(load_carry(
             &job,
             &display,
