@@ -65,13 +65,26 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         paste(&mut canvas, &tone.codes(&shown), w, h, x0, th + GAP);
     }
     for (k, layer) in d.layers.iter().enumerate() {
-        let codes: Vec<u8> = layer.iter().map(|&t| l3d_hdr::colour::srgb_encode_8bit(t as f64)).collect();
-        paste(&mut canvas, &codes, w, h, k as u32 * (tw + GAP), 2 * (th + GAP));
+        let codes: Vec<u8> = layer
+            .iter()
+            .map(|&t| l3d_hdr::colour::srgb_encode_8bit(t as f64))
+            .collect();
+        paste(
+            &mut canvas,
+            &codes,
+            w,
+            h,
+            k as u32 * (tw + GAP),
+            2 * (th + GAP),
+        );
     }
     canvas.save(&out)?;
     println!(
         "{out}: mean PSNR {:.2} dB, J {:.4e} / {:.4e} / {:.4e} Np^2",
-        d.mean_psnr_db, d.channels[0].solver.objective, d.channels[1].solver.objective, d.channels[2].solver.objective
+        d.mean_psnr_db,
+        d.channels[0].solver.objective,
+        d.channels[1].solver.objective,
+        d.channels[2].solver.objective
     );
     Ok(())
 }
