@@ -16,6 +16,7 @@
 use crate::colour::srgb_encode_8bit as srgb;
 use crate::config::DecomposeConfig;
 use crate::decomposition::Stage;
+use crate::display::Display;
 use crate::error::{Error, Result};
 use crate::io::write;
 use crate::metrics::halo;
@@ -99,6 +100,10 @@ pub struct ModeResult {
     pub power_w: Option<f64>,
     /// Power with every LED at full output, W (LED displays).
     pub full_power_w: Option<f64>,
+    /// The power cap the solve was held to, W: the heuristic's power for
+    /// the optimum at equal power, else the display's own cap, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub power_cap_w: Option<f64>,
     pub cone: ErrorStats,
     pub per_view: Vec<ViewStats>,
     /// `None` when the target has no bright source.
@@ -131,18 +136,28 @@ pub struct CompareReport {
     /// `pu21_psnr_display_peak_db`.
     #[serde(rename = "pu21_display_peak", alias = "pu21_peak")]
     pub pu21_peak: f64,
+    /// The optimum, then the heuristic. On LED displays the optimum is
+    /// solved at the heuristic's power (its `power_cap_w`), so that the
+    /// two draw the same power.
     pub modes: Vec<ModeResult>,
-    /// Heuristic minus optimum, dB, over the cone (negative: the optimum
-    /// wins).
-    pub psnr_log10_gain_db: f64,
+    /// LED displays: the optimum under the display's own power limit
+    /// (its cap, or every LED at full output), beside the equal-power one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unconstrained_optimum: Option<ModeResult>,
+    /// Optimum minus heuristic, dB, over the cone (positive: the optimum
+    /// is better).
+    pub optimum_gain_psnr_log10_db: f64,
     /// Of `pu21_psnr_peak256_db`.
-    #[serde(rename = "pu21_psnr_peak256_gain_db", alias = "pu21_psnr_gain_db")]
-    pub pu21_psnr_gain_db: f64,
+    pub optimum_gain_pu21_psnr_peak256_db: f64,
     /// Of `pu21_psnr_display_peak_db`.
-    #[serde(default)]
-    pub pu21_psnr_display_peak_gain_db: f64,
-    /// Objective of the heuristic over that of the optimum.
+    pub optimum_gain_pu21_psnr_display_peak_db: f64,
+    /// Objective of the heuristic over that of the optimum (at equal power
+    /// on LED displays).
     pub objective_ratio: f64,
+    /// LED displays: the heuristic's objective over the unconstrained
+    /// optimum's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unconstrained_objective_ratio: Option<f64>,
     pub timings_s: BTreeMap<String, f64>,
     pub outputs: Vec<String>,
 }
@@ -154,15 +169,18 @@ struct Run {
     result: ModeResult,
 }
 
+/// One mode on `display` (the prepared display, or it with the power cap
+/// of an equal-power comparison), started from `start` where given.
 fn run_mode(
     prep: &Prepared,
+    display: &Display,
     op: &NormalOperator,
     projector: &Projector,
     mode: Mode,
     cfg: &CompareConfig,
+    start: Option<&solver::Continuation>,
 ) -> Result<Run> {
     let t = Instant::now();
-    let display = &prep.display;
     let target = &prep.tgt.absorbance;
     let solution = solver::decompose_luminance(
         display,
@@ -170,7 +188,7 @@ fn run_mode(
         target,
         mode,
         &cfg.job.solver,
-        None,
+        start,
         &mut |_| {},
     )?;
     let bounds = solver::Bounds::of_display(display);
@@ -225,6 +243,7 @@ fn run_mode(
             .as_ref()
             .zip(led)
             .map(|(d, l)| d.spec.led_power_w * l.levels.len() as f64),
+        power_cap_w: display.led.as_ref().and_then(|l| l.spec.power_cap_w),
         cone,
         per_view,
         halo,
@@ -523,14 +542,69 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let geometry = Geometry::new(display, w, h);
     let op = NormalOperator::new(geometry.clone());
     let projector = Projector::new(geometry);
-    let mut runs = Vec::new();
-    for mode in [Mode::Tomographic, Mode::Heuristic] {
-        let stage = Stage::SolveMode(mode);
-        progress(Progress::Stage(stage));
-        let t = Instant::now();
-        runs.push(run_mode(&prep, &op, &projector, mode, cfg)?);
-        timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
-    }
+    // The heuristic first: on LED displays the optimum is then solved at
+    // the heuristic's power, started from the heuristic's levels and
+    // layers (a feasible point of the capped problem, so its J can only
+    // fall), and the unconstrained optimum beside it.
+    let stage = Stage::SolveMode(Mode::Heuristic);
+    progress(Progress::Stage(stage));
+    let t = Instant::now();
+    let heuristic = run_mode(&prep, display, &op, &projector, Mode::Heuristic, cfg, None)?;
+    timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
+    let stage = Stage::SolveMode(Mode::Tomographic);
+    progress(Progress::Stage(stage));
+    let t = Instant::now();
+    let (optimum, unconstrained) = match (&display.led, &heuristic.solution.led) {
+        (Some(led), Some(h)) => {
+            let mut capped = display.clone();
+            let cap = h.power_w;
+            capped.led = Some({
+                let mut l = led.clone();
+                l.spec.power_cap_w = Some(led.spec.power_cap_w.map_or(cap, |c| c.min(cap)));
+                l
+            });
+            let start = solver::Continuation {
+                rear: heuristic.solution.layers[1..].to_vec(),
+                led_levels: Some(h.levels.clone()),
+                warm_start: true,
+                temporal_weight: 0.0,
+                low_pass: 1.0,
+            };
+            let at_equal_power = run_mode(
+                &prep,
+                &capped,
+                &op,
+                &projector,
+                Mode::Tomographic,
+                cfg,
+                Some(&start),
+            )?;
+            let free = run_mode(
+                &prep,
+                display,
+                &op,
+                &projector,
+                Mode::Tomographic,
+                cfg,
+                None,
+            )?;
+            (at_equal_power, Some(free.result))
+        }
+        _ => (
+            run_mode(
+                &prep,
+                display,
+                &op,
+                &projector,
+                Mode::Tomographic,
+                cfg,
+                None,
+            )?,
+            None,
+        ),
+    };
+    timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
+    let runs = vec![optimum, heuristic];
 
     progress(Progress::Stage(Stage::Report));
     let t = Instant::now();
@@ -553,9 +627,10 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let mut sections = String::new();
     for run in &runs {
         let r = &run.result;
-        let name = match r.mode {
-            Mode::Tomographic => "Tomographic optimum",
-            Mode::Heuristic => "Seetzen-style heuristic",
+        let name = match (r.mode, unconstrained.is_some()) {
+            (Mode::Tomographic, true) => "Tomographic optimum at the heuristic's power",
+            (Mode::Tomographic, false) => "Tomographic optimum",
+            (Mode::Heuristic, _) => "Seetzen-style heuristic",
         };
         sections.push_str(&format!(
             "<section><h2>{name}</h2><p class=\"method\">{}</p>",
@@ -697,8 +772,27 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     table.push_str("</table>");
 
     let (opt, heu) = (&runs[0].result, &runs[1].result);
+    let free_rows = match &unconstrained {
+        Some(u) => format!(
+            "<p>The optimum above is solved at the heuristic's LED power ({:.2} W), so that the two are compared at equal power. Without that cap the optimum reaches J {:.4e} Np&sup2; (PSNR log10 {:.2} dB, PU21-PSNR(peak 256) {:.2} dB) at {:.2} W of {:.1} W: the heuristic's J is {:.3}x the equal-power optimum's and {:.3}x the unconstrained one's.</p>",
+            heu.power_w.unwrap_or(0.0),
+            u.objective,
+            u.cone.psnr_log10_db,
+            u.cone.pu21_psnr_db,
+            u.power_w.unwrap_or(0.0),
+            u.full_power_w.unwrap_or(0.0),
+            heu.objective / opt.objective,
+            heu.objective / u.objective,
+        ),
+        None => String::new(),
+    };
+    let optimum_label = if unconstrained.is_some() {
+        "optimum at equal power"
+    } else {
+        "optimum"
+    };
     let summary = format!(
-        "<table><tr><th></th><th>optimum</th><th>heuristic</th></tr>\
+        "<table><tr><th></th><th>{optimum_label}</th><th>heuristic</th></tr>\
 <tr><td>objective J (Np&sup2;)</td><td>{:.4e}</td><td>{:.4e}</td></tr>\
 <tr><td>optimality (Np)</td><td>{:.2e}{}</td><td>{:.2e}</td></tr>\
 <tr><td>PSNR log10, cone (dB)</td><td>{:.2}</td><td>{:.2}</td></tr>\
@@ -708,7 +802,7 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
 {}\
 <tr><td>halo extent (mm)</td><td>{}</td><td>{}</td></tr>\
 <tr><td>LED power (W)</td><td>{}</td><td>{}</td></tr>\
-<tr><td>time (s)</td><td>{:.2}</td><td>{:.2}</td></tr></table>",
+<tr><td>time (s)</td><td>{:.2}</td><td>{:.2}</td></tr></table>{free_rows}",
         opt.objective,
         heu.objective,
         opt.optimality,
@@ -825,11 +919,13 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
         clipping_error_np2: prep.tgt.clipping_error,
         zero_fraction: prep.tgt.zero_fraction,
         pu21_peak: pu21_encode(peak),
-        psnr_log10_gain_db: heu.cone.psnr_log10_db - opt.cone.psnr_log10_db,
-        pu21_psnr_gain_db: heu.cone.pu21_psnr_db - opt.cone.pu21_psnr_db,
-        pu21_psnr_display_peak_gain_db: heu.cone.pu21_psnr_display_peak_db
-            - opt.cone.pu21_psnr_display_peak_db,
+        optimum_gain_psnr_log10_db: opt.cone.psnr_log10_db - heu.cone.psnr_log10_db,
+        optimum_gain_pu21_psnr_peak256_db: opt.cone.pu21_psnr_db - heu.cone.pu21_psnr_db,
+        optimum_gain_pu21_psnr_display_peak_db: opt.cone.pu21_psnr_display_peak_db
+            - heu.cone.pu21_psnr_display_peak_db,
         objective_ratio: heu.objective / opt.objective,
+        unconstrained_objective_ratio: unconstrained.as_ref().map(|u| heu.objective / u.objective),
+        unconstrained_optimum: unconstrained.clone(),
         modes: runs.into_iter().map(|r| r.result).collect(),
         timings_s: timings,
         outputs: vec!["compare.html".into(), "compare.json".into()],

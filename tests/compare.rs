@@ -48,7 +48,7 @@ fn compare_report_opens_in_headless_chromium() {
             jh >= jo * (1.0 - 1e-9),
             "{preset}: heuristic {jh} < optimum {jo}"
         );
-        assert!(r["psnr_log10_gain_db"].as_f64().unwrap() <= 1e-9);
+        assert!(r["optimum_gain_psnr_log10_db"].as_f64().unwrap() >= -1e-9);
         // The cone's PSNR is the objective's: J = mse in nepers^2.
         let peak = (r["display_peak_cd_m2"].as_f64().unwrap()
             / r["display_black_cd_m2"].as_f64().unwrap())
@@ -61,8 +61,18 @@ fn compare_report_opens_in_headless_chromium() {
         if preset == "led-lcd" {
             assert!(opt["power_w"].as_f64().unwrap() > 0.0);
             assert!(opt["led_optimality"].as_f64().is_some());
+            // At the heuristic's power, and the unconstrained optimum beside.
+            let ph = heu["power_w"].as_f64().unwrap();
+            assert_eq!(opt["power_cap_w"].as_f64().unwrap(), ph);
+            assert!(opt["power_w"].as_f64().unwrap() <= ph * (1.0 + 1e-9));
+            let free = &r["unconstrained_optimum"];
+            assert!(
+                free["objective"].as_f64().unwrap() <= jo * (1.0 + 1e-3),
+                "{free}"
+            );
         } else {
             assert!(opt["power_w"].is_null());
+            assert!(r["unconstrained_optimum"].is_null());
         }
 
         // Headless Chromium: every image decoded, no script or console
@@ -260,4 +270,109 @@ fn pu21_psnr_figures_are_named_by_their_peak() {
     }
     let html = std::fs::read_to_string(out.join("compare.html")).unwrap();
     assert!(html.contains("PU21-PSNR(peak 256)") && html.contains("PU21-PSNR(display peak)"));
+}
+
+/// Generated HDR scenes for the equal-power check, as linear Rec.709 EXRs:
+/// a night street (dark, with small bright lamps), a sunset gradient with a
+/// sun disc, and fine text-like bars over a mid-grey.
+fn generated_scenes(dir: &Path) -> Vec<std::path::PathBuf> {
+    let (w, h) = (96, 64);
+    let scenes: [(&str, fn(f64, f64) -> f64); 3] = [
+        ("night", |x, y| {
+            let lamp = ((x * 6.0).fract() - 0.5).hypot((y * 3.0).fract() - 0.5) < 0.08;
+            0.002 + 0.01 * y + if lamp { 40.0 } else { 0.0 }
+        }),
+        ("sunset", |x, y| {
+            let sun = (x - 0.7).hypot(y - 0.35) < 0.06;
+            0.05 + 2.0 * (1.0 - y).powi(3) * (0.6 + 0.4 * x) + if sun { 300.0 } else { 0.0 }
+        }),
+        ("bars", |x, y| {
+            let bar = ((x * 40.0).floor() as i64 + (y * 6.0).floor() as i64) % 3 == 0;
+            if bar {
+                4.0
+            } else {
+                0.2
+            }
+        }),
+    ];
+    scenes
+        .iter()
+        .map(|(name, f)| {
+            let path = dir.join(format!("{name}.exr"));
+            let lum: Vec<f32> = (0..w * h)
+                .map(|p| f((p % w) as f64 / w as f64, (p / w) as f64 / h as f64) as f32)
+                .collect();
+            l3d_hdr::io::write::write_exr(
+                &path,
+                w,
+                h,
+                vec![("R", lum.clone()), ("G", lum.clone()), ("B", lum)],
+                l3d_hdr::io::write::ExrPrecision::Float,
+                l3d_hdr::ExrCompression::None,
+                None,
+            )
+            .unwrap();
+            path
+        })
+        .collect()
+}
+
+/// On an LED display the optimum is solved at the heuristic's power,
+/// started from the heuristic's levels and layers: on the bundled samples
+/// and on generated scenes it draws no more than the heuristic and its J is
+/// no higher, and the unconstrained optimum's J is no higher still.
+#[test]
+fn at_equal_power_the_optimum_is_no_worse_than_the_heuristic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut inputs: Vec<(std::path::PathBuf, &str)> = vec![
+        (common::root().join("samples/interior.exr"), "8"),
+        (common::root().join("samples/studio.exr"), "8"),
+    ];
+    for p in generated_scenes(tmp.path()) {
+        inputs.push((p, "1"));
+    }
+    for (i, (input, down)) in inputs.iter().enumerate() {
+        let out = tmp.path().join(format!("out-{i}"));
+        let o = bin()
+            .args(["compare", "-q", "--preset", "led-lcd", "--downsample", down])
+            .arg(input)
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r = json(&out.join("compare.json"));
+        let (opt, heu) = (&r["modes"][0], &r["modes"][1]);
+        let free = &r["unconstrained_optimum"];
+        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+        eprintln!(
+            "{}: heuristic J {:.4e} at {:.3} W; optimum J {:.4e} at {:.3} W (ratio {:.2}); unconstrained J {:.4e} at {:.3} W (ratio {:.2})",
+            input.display(),
+            f(heu, "objective"),
+            f(heu, "power_w"),
+            f(opt, "objective"),
+            f(opt, "power_w"),
+            f(&r, "objective_ratio"),
+            f(free, "objective"),
+            f(free, "power_w"),
+            f(&r, "unconstrained_objective_ratio"),
+        );
+        assert!(
+            f(opt, "power_w") <= f(heu, "power_w") * (1.0 + 1e-9),
+            "{}",
+            input.display()
+        );
+        assert!(
+            f(opt, "objective") <= f(heu, "objective"),
+            "{}",
+            input.display()
+        );
+        assert!(f(&r, "optimum_gain_psnr_log10_db") >= 0.0);
+        // More power can only help (to within the solves' tolerances).
+        assert!(
+            f(free, "objective") <= f(opt, "objective") * (1.0 + 1e-3),
+            "{}",
+            input.display()
+        );
+    }
 }
