@@ -81,8 +81,11 @@ fn compare_report_opens_in_headless_chromium() {
         let page = common::open_in_chromium(
             &shipped,
             &tmp.path().join(format!("chromium-{preset}")),
-            40.0,
-            0.05,
+            // The page's text and tables alone cover 7.8 % of the
+            // screenshot with grey below 200 (its images removed); drawn,
+            // 15 % and more.
+            200.0,
+            0.10,
         );
         // Target, scale bar; per mode its layers (+ backlight) and 5 views
         // with their error maps.

@@ -128,8 +128,8 @@ pub struct PageCheck {
 /// Open the self-contained report `shipped` in headless Chromium (profiles
 /// under `work`): it must hold no script and load nothing from elsewhere;
 /// a copy with [`HOOK`] records its images, those decoded and any script
-/// or console error, and a screenshot must show a rendered page, not a
-/// blank one: more than `min_drawn` of its pixels darker than
+/// or console error, and a screenshot (1280 x 1600, the top of the page) must show a
+/// rendered page, not a blank one: more than `min_drawn` of its pixels darker than
 /// `luma_below` (8-bit grey).
 pub fn open_in_chromium(shipped: &Path, work: &Path, luma_below: f64, min_drawn: f64) -> PageCheck {
     std::fs::create_dir_all(work).unwrap();
@@ -190,6 +190,11 @@ pub fn open_in_chromium(shipped: &Path, work: &Path, luma_below: f64, min_drawn:
         shipped.display()
     );
     let dark = px.iter().filter(|v| **v < luma_below).count() as f64 / px.len() as f64;
+    eprintln!(
+        "{}: {:.1} % of the screenshot below {luma_below}",
+        shipped.display(),
+        100.0 * dark
+    );
     assert!(
         dark > min_drawn,
         "{}: no image content drawn ({dark})",
