@@ -280,7 +280,9 @@ fn pu21_psnr_figures_are_named_by_their_peak() {
 /// sun disc, and fine text-like bars over a mid-grey.
 fn generated_scenes(dir: &Path) -> Vec<std::path::PathBuf> {
     let (w, h) = (96, 64);
-    let scenes: [(&str, fn(f64, f64) -> f64); 3] = [
+    // Name and luminance at (x, y) in [0, 1)^2.
+    type Scene = (&'static str, fn(f64, f64) -> f64);
+    let scenes: [Scene; 3] = [
         ("night", |x, y| {
             let lamp = ((x * 6.0).fract() - 0.5).hypot((y * 3.0).fract() - 0.5) < 0.08;
             0.002 + 0.01 * y + if lamp { 40.0 } else { 0.0 }
