@@ -251,6 +251,29 @@ pub struct ColourSummary {
     pub luminance_weights_source: String,
 }
 
+impl ColourSummary {
+    /// What a run decided: `colour`'s config, the input space, the working
+    /// space with its chromaticities (`None`: unknown, outputs untagged)
+    /// and its luminance weights with their source.
+    pub fn of(
+        colour: &Colour,
+        input_space: &InputSpace,
+        working: String,
+        working_chromaticities: Option<Chromaticities>,
+        (luminance_weights, luminance_weights_source): ([f64; 3], String),
+    ) -> Self {
+        Self {
+            ocio_version: ocio_version(),
+            config: colour.config_label().to_string(),
+            input_colourspace: input_space.label(),
+            working_colourspace: working,
+            working_chromaticities,
+            luminance_weights,
+            luminance_weights_source,
+        }
+    }
+}
+
 /// An open OCIO config.
 pub struct Colour {
     config: Config,

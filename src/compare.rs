@@ -554,6 +554,15 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     let stage = Stage::SolveMode(Mode::Tomographic);
     progress(Progress::Stage(stage));
     let t = Instant::now();
+    let free = run_mode(
+        &prep,
+        display,
+        &op,
+        &projector,
+        Mode::Tomographic,
+        cfg,
+        None,
+    )?;
     let (optimum, unconstrained) = match (&display.led, &heuristic.solution.led) {
         (Some(led), Some(h)) => {
             let mut capped = display.clone();
@@ -579,29 +588,9 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
                 cfg,
                 Some(&start),
             )?;
-            let free = run_mode(
-                &prep,
-                display,
-                &op,
-                &projector,
-                Mode::Tomographic,
-                cfg,
-                None,
-            )?;
             (at_equal_power, Some(free.result))
         }
-        _ => (
-            run_mode(
-                &prep,
-                display,
-                &op,
-                &projector,
-                Mode::Tomographic,
-                cfg,
-                None,
-            )?,
-            None,
-        ),
+        _ => (free, None),
     };
     timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
     let runs = vec![optimum, heuristic];

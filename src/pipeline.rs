@@ -765,15 +765,13 @@ pub fn decompose_frame(
             solved_height: h,
             info: input_info,
         },
-        colour: ColourSummary {
-            ocio_version: colour::ocio_version(),
-            config: colour.config_label().to_string(),
-            input_colourspace: input_space.label(),
-            working_colourspace: working,
-            working_chromaticities: working_chroma,
-            luminance_weights: weights,
-            luminance_weights_source: weights_source,
-        },
+        colour: ColourSummary::of(
+            &colour,
+            &input_space,
+            working,
+            working_chroma,
+            (weights, weights_source),
+        ),
         target: TargetSummary {
             peak_rule: cfg.peak,
             reference_peak: tgt.reference_peak,

@@ -334,15 +334,13 @@ pub fn run(
             first_view: first,
             hci: files.hci.clone(),
         },
-        colour: ColourSummary {
-            ocio_version: colour::ocio_version(),
-            config: colour.config_label().to_string(),
-            input_colourspace: input_space.label(),
-            working_colourspace: working,
-            working_chromaticities: working_chroma,
-            luminance_weights: weights,
-            luminance_weights_source: weights_source,
-        },
+        colour: ColourSummary::of(
+            &colour,
+            &input_space,
+            working,
+            working_chroma,
+            (weights, weights_source),
+        ),
         geometry: d.geometry.clone(),
         target: LightFieldTargetSummary {
             peak_rule: opts.exposure,
