@@ -170,7 +170,7 @@ struct Run {
 }
 
 /// One mode on `display` (the prepared display, or it with the power cap
-/// of an equal-power comparison), started from `start` where given.
+/// of an equal-power comparison).
 fn run_mode(
     prep: &Prepared,
     display: &Display,
@@ -178,7 +178,6 @@ fn run_mode(
     projector: &Projector,
     mode: Mode,
     cfg: &CompareConfig,
-    start: Option<&solver::Continuation>,
 ) -> Result<Run> {
     let t = Instant::now();
     let target = &prep.tgt.absorbance;
@@ -188,7 +187,7 @@ fn run_mode(
         target,
         mode,
         &cfg.job.solver,
-        start,
+        None,
         &mut |_| {},
     )?;
     let bounds = solver::Bounds::of_display(display);
@@ -545,24 +544,17 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
     // The heuristic first: on LED displays the optimum is then solved at
     // the heuristic's power, started from the heuristic's levels and
     // layers (a feasible point of the capped problem, so its J can only
-    // fall), and the unconstrained optimum beside it.
+    // fall), and the unconstrained optimum beside it. The LED solve's own
+    // start is the heuristic of the display it is given.
     let stage = Stage::SolveMode(Mode::Heuristic);
     progress(Progress::Stage(stage));
     let t = Instant::now();
-    let heuristic = run_mode(&prep, display, &op, &projector, Mode::Heuristic, cfg, None)?;
+    let heuristic = run_mode(&prep, display, &op, &projector, Mode::Heuristic, cfg)?;
     timings.insert(stage.name().into(), t.elapsed().as_secs_f64());
     let stage = Stage::SolveMode(Mode::Tomographic);
     progress(Progress::Stage(stage));
     let t = Instant::now();
-    let free = run_mode(
-        &prep,
-        display,
-        &op,
-        &projector,
-        Mode::Tomographic,
-        cfg,
-        None,
-    )?;
+    let free = run_mode(&prep, display, &op, &projector, Mode::Tomographic, cfg)?;
     let (optimum, unconstrained) = match (&display.led, &heuristic.solution.led) {
         (Some(led), Some(h)) => {
             let mut capped = display.clone();
@@ -572,22 +564,10 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
                 l.spec.power_cap_w = Some(led.spec.power_cap_w.map_or(cap, |c| c.min(cap)));
                 l
             });
-            let start = solver::Continuation {
-                rear: heuristic.solution.layers[1..].to_vec(),
-                led_levels: Some(h.levels.clone()),
-                warm_start: true,
-                temporal_weight: 0.0,
-                low_pass: 1.0,
-            };
-            let at_equal_power = run_mode(
-                &prep,
-                &capped,
-                &op,
-                &projector,
-                Mode::Tomographic,
-                cfg,
-                Some(&start),
-            )?;
+            // The LED solve starts from the heuristic on the capped
+            // display, whose levels already fit the cap: the heuristic's
+            // own levels and layers.
+            let at_equal_power = run_mode(&prep, &capped, &op, &projector, Mode::Tomographic, cfg)?;
             (at_equal_power, Some(free.result))
         }
         _ => (free, None),

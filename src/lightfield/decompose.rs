@@ -188,11 +188,6 @@ pub fn lightfield_ray_geometry(
 }
 
 fn check(lf: &LightField, display: &Display, opts: &LightFieldOptions) -> Result<()> {
-    if display.led.is_some() {
-        return Err(Error::param(
-            "the light-field mode models a uniform backlight; this display has an LED backlight",
-        ));
-    }
     if lf.views_per_axis != display.views_per_axis {
         return Err(Error::param(format!(
             "the light field has {n} x {n} views but the display {} shows {m} x {m}; set the display's views to the light field's (--views {n})",
@@ -201,7 +196,19 @@ fn check(lf: &LightField, display: &Display, opts: &LightFieldOptions) -> Result
             m = display.views_per_axis
         )));
     }
-    if lf.views_per_axis > 1 && display.fov_deg <= 0.0 {
+    validate(display, opts)
+}
+
+/// What [`decompose_lightfield`] refuses before any work, whatever the
+/// light field: an LED backlight, a field of view of 0 for several views,
+/// a shear or reference depth that is not finite, bad solver settings.
+pub fn validate(display: &Display, opts: &LightFieldOptions) -> Result<()> {
+    if display.led.is_some() {
+        return Err(Error::param(
+            "the light-field mode models a uniform backlight; this display has an LED backlight",
+        ));
+    }
+    if display.views_per_axis > 1 && display.fov_deg <= 0.0 {
         return Err(Error::param(
             "a light field of several views needs a field of view above 0 degrees",
         ));

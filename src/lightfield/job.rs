@@ -217,6 +217,7 @@ pub fn run(
     let files: ViewFiles = views::discover(&cfg.input, &cfg.views)?;
     let n = files.views_per_axis;
     let display = resolve_display(cfg, n)?;
+    super::decompose::validate(&display, &cfg.options)?;
     let colour = Colour::open(&cfg.colour)?;
     let working = colour.working_space(&cfg.colour)?;
     let luts: Vec<ResponseLut> = display
