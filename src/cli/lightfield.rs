@@ -4,18 +4,11 @@ use super::args::{LightFieldArgs, RenderArgs};
 use super::run::CertificateProgress;
 use indicatif::{ProgressBar, ProgressStyle};
 use l3d_hdr::lightfield::LightFieldProgress;
-use std::time::Duration;
 
 pub(crate) fn run_lightfield(args: &LightFieldArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     args.display.check()?;
     let cfg = args.config();
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = super::shown(ProgressBar::new_spinner());
-        b.enable_steady_tick(Duration::from_millis(120));
-        b
-    };
+    let bar = super::run::stage_spinner(quiet);
     let solve_style = ProgressStyle::with_template("{spinner} solve {prefix} [{bar:30}] {msg}")
         .expect("template")
         .progress_chars("=> ");
