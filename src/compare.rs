@@ -564,11 +564,26 @@ pub fn run(cfg: &CompareConfig, progress: &mut dyn FnMut(Progress)) -> Result<Co
                 l.spec.power_cap_w = Some(led.spec.power_cap_w.map_or(cap, |c| c.min(cap)));
                 l
             });
-            // The LED solve starts from the heuristic on the capped
-            // display, whose levels already fit the cap: the heuristic's
-            // own levels and layers.
-            let at_equal_power = run_mode(&prep, &capped, &op, &projector, Mode::Tomographic, cfg)?;
-            (at_equal_power, Some(free.result))
+            let free_power = free
+                .solution
+                .led
+                .as_ref()
+                .map_or(f64::INFINITY, |l| l.power_w);
+            if free_power <= cap {
+                // The unconstrained optimum fits under the cap: it is the
+                // optimum at equal power too.
+                let unconstrained = free.result.clone();
+                let mut at_equal_power = free;
+                at_equal_power.result.power_cap_w = Some(cap);
+                (at_equal_power, Some(unconstrained))
+            } else {
+                // The LED solve starts from the heuristic on the capped
+                // display, whose levels already fit the cap: the
+                // heuristic's own levels and layers.
+                let at_equal_power =
+                    run_mode(&prep, &capped, &op, &projector, Mode::Tomographic, cfg)?;
+                (at_equal_power, Some(free.result))
+            }
         }
         _ => (free, None),
     };
