@@ -42,6 +42,25 @@ pub struct Frame<'a> {
     pub y_range: Option<(f64, f64)>,
 }
 
+/// A tick label for `v` on an axis spanning `span`: enough decimals to
+/// tell ticks a tenth of the span apart, in scientific notation where the
+/// values are small or large (a flicker axis of 1e-4 nepers must not read
+/// 0.0 at every tick).
+pub fn tick_label(v: f64, span: f64) -> String {
+    let mag = v.abs().max(span.abs());
+    if v == 0.0 {
+        return "0".into();
+    }
+    if !(1e-2..1e5).contains(&mag) {
+        // Significant digits enough for the span's tenths.
+        let step = (span.abs() / 10.0).max(f64::MIN_POSITIVE);
+        let digits = ((v.abs() / step).log10().ceil() + 1.0).clamp(1.0, 6.0) as usize;
+        return format!("{v:.prec$e}", prec = digits.saturating_sub(1));
+    }
+    let decimals = (-(span.abs() / 10.0).log10()).ceil().max(0.0) as usize;
+    format!("{v:.decimals$}", decimals = decimals.min(6))
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     series: &[Series],
@@ -79,10 +98,12 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d(xmin..xmax, ylo..yhi)
         .map_err(|e| e.to_string())?;
+    let y_label = |v: &f64| tick_label(*v, yhi - ylo);
     chart
         .configure_mesh()
         .x_desc(frame.x_desc)
         .y_desc(frame.y_desc)
+        .y_label_formatter(&y_label)
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .draw()
@@ -427,4 +448,31 @@ pub fn panel_plots(
             .map_err(|e| fail(png, e.to_string()))?;
         wr.finish().map_err(|e| fail(png, e.to_string()))
     })
+}
+
+#[cfg(test)]
+mod tick_tests {
+    use super::tick_label;
+
+    /// Ticks a tenth of the span apart read differently, at any scale.
+    #[test]
+    fn ticks_a_tenth_of_the_span_apart_differ() {
+        for (lo, span) in [
+            (0.0, 4e-4),
+            (1e-5, 2e-5),
+            (0.0, 1.0),
+            (10.0, 3.0),
+            (0.0, 2e6),
+            (0.08, 0.02),
+        ] {
+            let labels: Vec<String> = (0..=10)
+                .map(|i| tick_label(lo + span * i as f64 / 10.0, span))
+                .collect();
+            for w in labels.windows(2) {
+                assert_ne!(w[0], w[1], "{lo} + {span}: {labels:?}");
+            }
+        }
+        assert_eq!(tick_label(0.0, 1e-4), "0");
+        assert_eq!(tick_label(0.5, 1.0), "0.5");
+    }
 }

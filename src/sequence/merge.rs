@@ -372,8 +372,8 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
             f.cold_iterations.map_or("-".into(), |c| c.to_string()),
             f.objective_np2,
             fmt_opt(f.temporal_term_np2, 6),
-            fmt_opt(f.flicker.map(|c| c.rms_np), 5),
-            fmt_opt(f.flicker.map(|c| c.p99_np), 5),
+            f.flicker.map_or("-".into(), |c| format!("{:.3e}", c.rms_np)),
+            f.flicker.map_or("-".into(), |c| format!("{:.3e}", c.p99_np)),
             fmt_opt(f.static_fraction, 3),
         ));
     }
