@@ -42,22 +42,23 @@ pub struct Frame<'a> {
     pub y_range: Option<(f64, f64)>,
 }
 
-/// A tick label for `v` on an axis spanning `span`: enough decimals to
-/// tell ticks a tenth of the span apart, in scientific notation where the
-/// values are small or large (a flicker axis of 1e-4 nepers must not read
-/// 0.0 at every tick).
-pub fn tick_label(v: f64, span: f64) -> String {
-    let mag = v.abs().max(span.abs());
+/// A tick label for `v` on an axis from `lo` to `hi`: every tick of the
+/// axis in one notation and precision, with enough digits to tell ticks a
+/// tenth of the span apart, in scientific notation where the values are
+/// small or large (a flicker axis of 1e-4 nepers must not read 0.0 at
+/// every tick).
+pub fn tick_label(v: f64, lo: f64, hi: f64) -> String {
+    let span = (hi - lo).abs();
+    let mag = lo.abs().max(hi.abs());
+    let step = (span / 10.0).max(f64::MIN_POSITIVE);
     if v == 0.0 {
         return "0".into();
     }
     if !(1e-2..1e5).contains(&mag) {
-        // Significant digits enough for the span's tenths.
-        let step = (span.abs() / 10.0).max(f64::MIN_POSITIVE);
-        let digits = ((v.abs() / step).log10().ceil() + 1.0).clamp(1.0, 6.0) as usize;
-        return format!("{v:.prec$e}", prec = digits.saturating_sub(1));
+        let digits = ((mag / step).log10().ceil() + 1.0).clamp(1.0, 6.0) as usize;
+        return format!("{v:.prec$e}", prec = digits - 1);
     }
-    let decimals = (-(span.abs() / 10.0).log10()).ceil().max(0.0) as usize;
+    let decimals = (-step.log10()).ceil().max(0.0) as usize;
     format!("{v:.decimals$}", decimals = decimals.min(6))
 }
 
@@ -98,7 +99,7 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d(xmin..xmax, ylo..yhi)
         .map_err(|e| e.to_string())?;
-    let y_label = |v: &f64| tick_label(*v, yhi - ylo);
+    let y_label = |v: &f64| tick_label(*v, ylo, yhi);
     chart
         .configure_mesh()
         .x_desc(frame.x_desc)
@@ -466,13 +467,16 @@ mod tick_tests {
             (0.08, 0.02),
         ] {
             let labels: Vec<String> = (0..=10)
-                .map(|i| tick_label(lo + span * i as f64 / 10.0, span))
+                .map(|i| tick_label(lo + span * i as f64 / 10.0, lo, lo + span))
                 .collect();
             for w in labels.windows(2) {
                 assert_ne!(w[0], w[1], "{lo} + {span}: {labels:?}");
             }
         }
-        assert_eq!(tick_label(0.0, 1e-4), "0");
-        assert_eq!(tick_label(0.5, 1.0), "0.5");
+        assert_eq!(tick_label(0.0, 0.0, 1e-4), "0");
+        assert_eq!(tick_label(0.5, 0.0, 1.0), "0.5");
+        // One precision over the axis.
+        assert_eq!(tick_label(2e-5, 1e-5, 9e-5), "2.00e-5");
+        assert_eq!(tick_label(8e-5, 1e-5, 9e-5), "8.00e-5");
     }
 }
