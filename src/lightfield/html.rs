@@ -16,6 +16,9 @@ use crate::preview::ToneMap;
 use crate::projector::Projector;
 use rayon::prelude::*;
 
+/// The parallax strip's views are embedded at most this wide, pixels.
+pub const STRIP_MAX_PX: usize = 256;
+
 /// Nepers of log error at which the error maps saturate.
 pub const ERROR_MAP_RANGE_NP: f64 = 0.5;
 
@@ -55,32 +58,55 @@ pub fn tone_map(lf: &LightField, scale: f64, display: &Display, weights: [f64; 3
     ViewToneMap(ToneMap::from_log_average(log_average, weights))
 }
 
-/// A diverging map of the per-channel log error `ln(shown / target)`
-/// (interleaved RGB, nepers), averaged over the channels: blue where the
-/// display is too dark, red where too bright, white where exact, saturating
-/// at [`ERROR_MAP_RANGE_NP`].
-pub fn error_codes(error: &[f32]) -> Vec<u8> {
+/// The error maps' colour of index `i` of 256: a diverging map of the log
+/// error from `-ERROR_MAP_RANGE_NP` (0, blue: the display too dark)
+/// through 0 (white, exact) to `+ERROR_MAP_RANGE_NP` (255, red: too
+/// bright).
+fn error_colour(i: u8) -> [u8; 3] {
+    let u = (i as f64 / 255.0) * 2.0 - 1.0;
+    let fade = (255.0 * (1.0 - u.abs())).round() as u8;
+    if u >= 0.0 {
+        [255, fade, fade]
+    } else {
+        [fade, fade, 255]
+    }
+}
+
+/// The palette index of each pixel's log error `ln(shown / target)`
+/// (interleaved RGB, nepers), averaged over the channels, saturating at
+/// [`ERROR_MAP_RANGE_NP`] ([`error_colour`]).
+pub fn error_indices(error: &[f32]) -> Vec<u8> {
     error
         .par_chunks(3)
-        .flat_map_iter(|p| {
+        .map(|p| {
             let e = (p[0] + p[1] + p[2]) as f64 / 3.0;
             let u = (e / ERROR_MAP_RANGE_NP).clamp(-1.0, 1.0);
-            let fade = |u: f64| (255.0 * (1.0 - u.abs())).round() as u8;
-            if u >= 0.0 {
-                [255, fade(u), fade(u)]
-            } else {
-                [fade(u), fade(u), 255]
-            }
+            ((u + 1.0) / 2.0 * 255.0).round() as u8
         })
         .collect()
 }
 
-fn jpeg(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
-    Img8::<3> { w, h, data }.jpeg_data_uri(JPEG_QUALITY)
+/// [`error_indices`] as RGB codes (the error maps' PNG previews).
+pub fn error_codes(error: &[f32]) -> Vec<u8> {
+    error_indices(error)
+        .into_iter()
+        .flat_map(error_colour)
+        .collect()
 }
 
-fn png(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
-    Img8::<3> { w, h, data }.png_data_uri(None)
+/// The error maps as an indexed PNG data URI (a palette of 256 colours).
+fn error_png(w: usize, h: usize, error: &[f32]) -> Result<String> {
+    let palette: Vec<u8> = (0..=255u8).flat_map(error_colour).collect();
+    Img8::<1> {
+        w,
+        h,
+        data: error_indices(error),
+    }
+    .png_data_uri(Some(&palette))
+}
+
+fn jpeg(w: usize, h: usize, data: Vec<u8>) -> Result<String> {
+    Img8::<3> { w, h, data }.jpeg_data_uri(JPEG_QUALITY)
 }
 
 fn escape(s: &str) -> String {
@@ -135,7 +161,7 @@ pub fn render(
                 .collect();
             errors.push_str(&format!(
                 "<td><img src=\"{}\" alt=\"error of view {ix},{iy}\"><p>view ({ix}, {iy})</p></td>",
-                png(w, h, error_codes(&e))?
+                error_png(w, h, &e)?
             ));
         }
         grid.push_str("</tr>\n");
@@ -150,7 +176,7 @@ pub fn render(
             .collect();
         layers.push_str(&format!(
             "<figure><img src=\"{}\" alt=\"layer {k}\"><figcaption>layer {k}, {:+.3} mm from the reference plane</figcaption></figure>",
-            png(w, h, codes)?,
+            jpeg(w, h, codes)?,
             d.geometry.layer_depths_from_reference_mm[k]
         ));
     }
@@ -184,18 +210,28 @@ pub fn render(
     }
     psnr.push_str("</table>");
 
-    // The parallax strip: the centre row of views, in order.
+    // The parallax strip: the centre row of views, in order, each shown
+    // at a fraction of the page's width, so embedded at most
+    // [`STRIP_MAX_PX`] wide (box means).
     let cy = n / 2;
+    let factor = w.div_ceil(STRIP_MAX_PX).max(1);
+    let strip_image = |rgb: &[f32]| -> Result<String> {
+        let small: Vec<f32> = crate::resample::box_mean(rgb, w, h, 3, factor)
+            .into_iter()
+            .map(|v| v as f32)
+            .collect();
+        jpeg(w.div_ceil(factor), h.div_ceil(factor), tone.codes(&small))
+    };
     let mut strip_t = String::new();
     let mut strip_s = String::new();
     for ix in 0..n {
         strip_t.push_str(&format!(
             "<img src=\"{}\" alt=\"target view {ix},{cy}\">",
-            jpeg(w, h, tone.codes(&target(ix, cy)))?
+            strip_image(&target(ix, cy))?
         ));
         strip_s.push_str(&format!(
             "<img src=\"{}\" alt=\"shown view {ix},{cy}\">",
-            jpeg(w, h, tone.codes(&shown(ix, cy)))?
+            strip_image(&shown(ix, cy))?
         ));
     }
 
