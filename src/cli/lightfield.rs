@@ -31,17 +31,7 @@ pub(crate) fn run_lightfield(args: &LightFieldArgs, quiet: bool) -> Result<(), l
                 bar.set_length(CertificateProgress::STEPS);
                 certificate = CertificateProgress::default();
             }
-            let position = certificate.update(&state);
-            if state.iteration % 16 == 1 {
-                bar.set_position(position);
-                bar.set_message(match (state.gap, state.stop_gap) {
-                    (Some(g), Some(stop)) => format!(
-                        "iter {}  gap {:.1e}, stops at {:.1e}",
-                        state.iteration, g, stop
-                    ),
-                    _ => format!("iter {}/{}", state.iteration, state.max_iterations),
-                });
-            }
+            certificate.show(&bar, &state);
         }
         LightFieldProgress::Writing { done, total } => {
             if done <= 1 {

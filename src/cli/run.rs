@@ -200,20 +200,7 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
                 bar.set_length(CertificateProgress::STEPS);
                 certificate = CertificateProgress::default();
             }
-            let position = certificate.update(&st);
-            if st.iteration % 16 == 1 {
-                bar.set_position(position);
-                bar.set_message(match (st.gap, st.stop_gap) {
-                    (Some(g), Some(stop)) => format!(
-                        "iter {}  gap {:.1e}, stops at {:.1e}",
-                        st.iteration, g, stop
-                    ),
-                    _ => format!(
-                        "iter {}/{}  optimality {:.2e}",
-                        st.iteration, st.max_iterations, st.optimality
-                    ),
-                });
-            }
+            certificate.show(&bar, &st);
         }
         Progress::Writing { done, total } => {
             if done <= 1 {
@@ -679,6 +666,26 @@ pub(crate) struct CertificateProgress {
 
 impl CertificateProgress {
     pub(crate) const STEPS: u64 = 1000;
+
+    /// Move `bar` to iteration `st` and, every 16 iterations, say where
+    /// the gap stands against its stop (else the iteration count and the
+    /// optimality measure).
+    pub(crate) fn show(&mut self, bar: &ProgressBar, st: &l3d_hdr::IterationState) {
+        let position = self.update(st);
+        if st.iteration % 16 == 1 {
+            bar.set_position(position);
+            bar.set_message(match (st.gap, st.stop_gap) {
+                (Some(g), Some(stop)) => format!(
+                    "iter {}  gap {:.1e}, stops at {:.1e}",
+                    st.iteration, g, stop
+                ),
+                _ => format!(
+                    "iter {}/{}  optimality {:.2e}",
+                    st.iteration, st.max_iterations, st.optimality
+                ),
+            });
+        }
+    }
 
     /// The bar's position after iteration `st`.
     pub(crate) fn update(&mut self, st: &l3d_hdr::IterationState) -> u64 {
