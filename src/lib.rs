@@ -71,6 +71,7 @@
 //! | one display parameter swept over images | [`sweep`] |
 //! | light fields: views, renderer, decomposition, report | [`lightfield`] |
 //! | depth-of-field bounds of layered and barrier displays | [`dof`] |
+//! | motion between sequence frames, and the warp along it | `motion` |
 //!
 //! The unlinked stages are internal: the `internals` feature makes them
 //! public for this crate's own tests and benchmarks, with no stability
@@ -115,6 +116,11 @@ pub(crate) mod metrics;
 pub mod model;
 #[cfg(not(feature = "internals"))]
 pub(crate) mod model;
+#[cfg(feature = "internals")]
+#[doc(hidden)]
+pub mod motion;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod motion;
 #[cfg(feature = "internals")]
 #[doc(hidden)]
 pub mod plot;

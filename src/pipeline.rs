@@ -523,6 +523,8 @@ pub struct SolvedFrame<'a> {
     /// The LED levels, for LED displays.
     pub led_levels: Option<&'a [f64]>,
     pub info: &'a solver::SolveInfo,
+    /// The motion followed from the previous frame, where one was.
+    pub flow: Option<&'a crate::motion::Flow>,
 }
 
 /// What the sequence job adds to a frame's report.
@@ -617,6 +619,7 @@ pub fn decompose_frame(
             planes: s.planes(),
             led_levels: s.led.as_ref().map(|l| l.levels.as_slice()),
             info: &info,
+            flow: s.flow.as_ref(),
         })?,
         Solved::Tiled(_) => None,
     };

@@ -5,6 +5,7 @@
 //! needed.
 
 use crate::error::{Error, Result};
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::Path;
@@ -40,6 +41,8 @@ pub struct Frame<'a> {
     pub y_desc: &'a str,
     /// `None`: fitted to the data.
     pub y_range: Option<(f64, f64)>,
+    /// A logarithmic y axis: only points with `y > 0` are drawn.
+    pub y_log: bool,
 }
 
 /// A tick label for `v` on an axis from `lo` to `hi`: every tick of the
@@ -73,7 +76,8 @@ where
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     // Points that are not finite (an exact reproduction's infinite PSNR)
     // cannot be drawn; they stay in the tables.
-    let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
+    let finite =
+        |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!frame.y_log || p.1 > 0.0);
     let all = || series.iter().flat_map(|c| c.points.iter().filter(finite));
     let xmin = all().map(|p| p.0).fold(f64::INFINITY, f64::min).min(0.0);
     let xmax = all().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
@@ -87,24 +91,61 @@ where
         let lo = all().map(|p| p.1).fold(f64::INFINITY, f64::min);
         let hi = all().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
         if !(lo.is_finite() && hi.is_finite()) {
-            return (0.0, 1.0);
+            return if frame.y_log { (1e-6, 1.0) } else { (0.0, 1.0) };
+        }
+        if frame.y_log {
+            // A fifth of a decade either side, at least a decade in all.
+            let (lo, hi) = (lo / 10f64.powf(0.2), hi * 10f64.powf(0.2));
+            return if hi / lo < 10.0 {
+                let mid = (lo * hi).sqrt();
+                (mid / 10f64.sqrt(), mid * 10f64.sqrt())
+            } else {
+                (lo, hi)
+            };
         }
         let pad = 0.05 * (hi - lo).max(1e-6);
         (lo - pad, hi + pad)
     });
-    let mut chart = ChartBuilder::on(&root)
+    let mut builder = ChartBuilder::on(&root);
+    builder
         .caption(frame.title, ("sans-serif", 24))
         .margin(16)
         .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(xmin..xmax, ylo..yhi)
-        .map_err(|e| e.to_string())?;
-    let y_label = |v: &f64| tick_label(*v, ylo, yhi);
+        .y_label_area_size(70);
+    if frame.y_log {
+        let chart = builder
+            .build_cartesian_2d(xmin..xmax, (ylo..yhi).log_scale())
+            .map_err(|e| e.to_string())?;
+        let y_label = |v: &f64| log_tick_label(*v);
+        draw_lines(chart, series, frame, &y_label, &finite)?;
+    } else {
+        let chart = builder
+            .build_cartesian_2d(xmin..xmax, ylo..yhi)
+            .map_err(|e| e.to_string())?;
+        let y_label = |v: &f64| tick_label(*v, ylo, yhi);
+        draw_lines(chart, series, frame, &y_label, &finite)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// The mesh, lines, points and legend of [`draw`] on `chart`, with linear
+/// or logarithmic y.
+fn draw_lines<'a, DB: DrawingBackend + 'a, Y>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+    series: &[Series],
+    frame: &Frame,
+    y_label: &dyn Fn(&f64) -> String,
+    finite: &dyn Fn(&&(f64, f64)) -> bool,
+) -> std::result::Result<(), String>
+where
+    DB::ErrorType: 'static,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
         .x_desc(frame.x_desc)
         .y_desc(frame.y_desc)
-        .y_label_formatter(&y_label)
+        .y_label_formatter(y_label)
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .draw()
@@ -138,7 +179,7 @@ where
         .position(SeriesLabelPosition::LowerLeft)
         .draw()
         .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+    Ok(())
 }
 
 /// Write `series` as an SVG and a PNG line plot, each through a temporary

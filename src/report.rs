@@ -233,6 +233,12 @@ pub struct Stability {
     /// sampled along the view's rays, over every view of the cone and
     /// every static pixel (nepers; 0.01 is a 1 % luminance step).
     pub flicker: Change,
+    /// The same figures along the motion the frame followed: the previous
+    /// frame's target, planes and LED levels carried along it first, and
+    /// the static region that of the carried target, within the pixels
+    /// the previous frame showed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub along_motion: Option<Box<Stability>>,
 }
 
 /// FNV-1a (64 bits) of `text`, as 16 hex digits: the key under which a

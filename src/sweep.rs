@@ -403,6 +403,7 @@ pub fn run(cfg: &SweepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<
             x_desc: cfg.param.label(),
             y_desc: "PSNR of log10 luminance over the cone (dB)",
             y_range,
+            y_log: false,
         },
     )?;
     let report = SweepReport {

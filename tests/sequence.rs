@@ -183,7 +183,11 @@ fn forty_eight_frames_in_both_modes_warm_started() {
         saved["cold_iterations"].as_u64().unwrap(),
     );
     assert!(warm < cold / 2, "warm {warm} vs cold {cold} iterations");
-    assert_eq!(saved["saved"].as_i64().unwrap(), cold as i64 - warm as i64);
+    let fill = saved["fill_iterations"].as_f64().unwrap();
+    assert_eq!(
+        saved["saved"].as_i64().unwrap(),
+        (cold as f64 - warm as f64 - fill).round() as i64
+    );
     // The frames' own reports say the same.
     let r2 = json(&out.join("tomographic/frame-0002/report.json"));
     assert_eq!(r2["sequence"]["start"]["warm"], true);
@@ -214,6 +218,74 @@ fn forty_eight_frames_in_both_modes_warm_started() {
         })
         .collect();
     assert!(peaks.iter().all(|p| *p == peaks[0]));
+}
+
+/// A pan of 6 px a frame: with the motion followed (the default), every
+/// continuing frame finds the pan, starts from the previous layers carried
+/// along it and takes well under the cold start's iterations; with it not
+/// followed, each frame starts from the unshifted previous layers or the
+/// cold start, whichever is lower in the objective, and none costs more
+/// than cold. The flicker along the
+/// motion sees most of the frame as static, the per-pixel flicker little.
+#[test]
+fn pans_are_followed_and_no_frame_costs_more_than_cold() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write_pan(
+        &common::root(),
+        "interior.exr",
+        6,
+        5,
+        (160, 96),
+        &d.path().join("in"),
+        4,
+    );
+    let run = |motion: &str| -> Value {
+        let out = d.path().join(motion);
+        ok(&[
+            "-q",
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&out),
+            "--cold-baseline",
+            "--motion",
+            motion,
+        ]);
+        json(&out.join("sequence.json"))
+    };
+    let flow = run("flow");
+    let none = run("none");
+    for f in &frames(&flow)[1..] {
+        let u = f["motion_px"].as_array().unwrap();
+        let (ux, uy) = (u[0].as_f64().unwrap(), u[1].as_f64().unwrap());
+        assert!((ux + 6.0).abs() < 0.1 && uy.abs() < 0.1, "{f}");
+        let fill = f["fill_iterations"].as_f64().unwrap_or(0.0);
+        let (warm, cold) = (
+            f["iterations"].as_f64().unwrap() + fill,
+            f["cold_iterations"].as_f64().unwrap(),
+        );
+        assert!(
+            warm <= 0.6 * cold,
+            "frame {}: {warm} against {cold}",
+            f["frame"]
+        );
+        let along = &f["flicker_along_motion"];
+        assert!(along["count"].as_u64().unwrap() > f["flicker"]["count"].as_u64().unwrap());
+    }
+    for f in &frames(&none)[1..] {
+        assert!(f["iterations"].as_u64().unwrap() <= f["cold_iterations"].as_u64().unwrap());
+        assert!(f["motion_px"].is_null());
+    }
+    let saved = |r: &Value| {
+        r["summary"]["iterations_saved"]["saved_fraction"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(saved(&flow) > 0.5, "{}", flow["summary"]);
+    assert!(saved(&none) >= 0.0, "{}", none["summary"]);
+    assert!(saved(&flow) > saved(&none) + 0.2);
+    let html = std::fs::read_to_string(d.path().join("flow/sequence.html")).unwrap();
+    assert!(html.contains("along the motion"), "{html}");
 }
 
 /// On an LED backlight the temporal term trades `J` for stability: with

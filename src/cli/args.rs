@@ -187,6 +187,12 @@ pub(crate) struct SequenceArgs {
     /// rear layers, new = previous + ALPHA (raw - previous); 1: none.
     #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
     pub(crate) low_pass: f64,
+    /// How a continuing frame follows the motion from the previous one:
+    /// its warm start, temporal term and low-pass carry the previous
+    /// layers and LED levels along a global translation (translation), or
+    /// along a translation refined per block (flow), or not at all (none).
+    #[arg(long, value_enum, default_value = "flow")]
+    pub(crate) motion: Motion,
     /// Start a segment cold every L frames (no warm start, no temporal
     /// term at its first frame); chunks then hold whole segments and are
     /// independent of each other.
@@ -228,6 +234,11 @@ impl SequenceArgs {
         cfg.low_pass = self.low_pass;
         cfg.frame_rate_hz = self.frame_rate;
         cfg.keyframe_interval = self.keyframe_interval;
+        cfg.motion = match self.motion {
+            Motion::None => l3d_hdr::sequence::MotionModel::None,
+            Motion::Translation => l3d_hdr::sequence::MotionModel::Translation,
+            Motion::Flow => l3d_hdr::sequence::MotionModel::Flow,
+        };
         if let Some(c) = &self.chunk {
             cfg.chunk = Chunk::parse(c)?;
         }
@@ -430,6 +441,13 @@ impl SweepArgs {
 pub(crate) enum Exposure {
     /// The scale with the least clipping error (docs/model.md, "Target").
     Auto,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum Motion {
+    None,
+    Translation,
+    Flow,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -34,6 +34,21 @@ pub struct FrameSummary {
     /// Flicker against the previous frame ([`crate::report::Stability`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flicker: Option<Change>,
+    /// Flicker along the motion the frame followed
+    /// ([`crate::report::Stability::along_motion`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_along_motion: Option<Change>,
+    /// The global translation from the previous frame, px.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_px: Option<[f64; 2]>,
+    /// Which start the solve took, where it continued.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_from: Option<crate::solver::StartFrom>,
+    /// The work of the solve of the pixels the motion brought in, before
+    /// the frame's: its iterations times its windows' share of the frame,
+    /// in iterations over the whole frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fill_iterations: Option<f64>,
     /// Per plane behind the front: its change in the static region.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plane_change: Vec<Change>,
@@ -70,6 +85,12 @@ pub struct SequenceSummary {
     pub flicker_rms_mean_np: f64,
     pub flicker_rms_max_np: f64,
     pub flicker_p99_max_np: f64,
+    /// The flicker along the motion the frames followed: mean and largest
+    /// RMS, where it was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_along_motion_rms_mean_np: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_along_motion_rms_max_np: Option<f64>,
     /// LED displays: the finished frames' LED energy (watt-seconds), the
     /// time they are shown for (s) and the mean power over it (W).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -84,6 +105,11 @@ pub struct SequenceSummary {
 pub struct IterationsSaved {
     pub frames: usize,
     pub warm_iterations: usize,
+    /// The fresh pixels' solves of those frames, in iterations over the
+    /// whole frame ([`FrameSummary::fill_iterations`]); `saved` counts
+    /// them as spent.
+    #[serde(default)]
+    pub fill_iterations: f64,
     pub cold_iterations: usize,
     pub saved: i64,
     pub saved_fraction: f64,
@@ -185,6 +211,24 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
             converged: rep.solver.converged,
             solve_time_s: rep.timings_s.get("solve").copied().unwrap_or(0.0),
             flicker: r.stability.as_ref().map(|s| s.flicker),
+            flicker_along_motion: r
+                .stability
+                .as_ref()
+                .and_then(|s| s.along_motion.as_ref())
+                .map(|m| m.flicker),
+            motion_px: rep
+                .solver
+                .start
+                .as_ref()
+                .and_then(|s| s.motion.as_ref())
+                .map(|m| m.global_px),
+            started_from: rep.solver.start.as_ref().map(|s| s.from),
+            fill_iterations: rep
+                .solver
+                .start
+                .as_ref()
+                .and_then(|s| s.fill.as_ref())
+                .map(|f| f.iterations as f64 * f.region_fraction),
             plane_change: r
                 .stability
                 .as_ref()
@@ -216,23 +260,33 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
         .collect();
     let iterations_saved = (!with_cold.is_empty()).then(|| {
         let warm: usize = with_cold.iter().map(|f| f.iterations).sum();
+        let fill: f64 = with_cold.iter().filter_map(|f| f.fill_iterations).sum();
         let cold: usize = with_cold
             .iter()
             .map(|f| f.cold_iterations.unwrap_or(0))
             .sum();
+        let spent = warm as f64 + fill;
         IterationsSaved {
             frames: with_cold.len(),
             warm_iterations: warm,
+            fill_iterations: fill,
             cold_iterations: cold,
-            saved: cold as i64 - warm as i64,
+            saved: (cold as f64 - spent).round() as i64,
             saved_fraction: if cold > 0 {
-                (cold as f64 - warm as f64) / cold as f64
+                (cold as f64 - spent) / cold as f64
             } else {
                 0.0
             },
         }
     });
     let flickers: Vec<Change> = frames.iter().filter_map(|f| f.flicker).collect();
+    let along: Vec<Change> = frames
+        .iter()
+        .filter_map(|f| f.flicker_along_motion)
+        .collect();
+    let mean_rms = |c: &[Change]| {
+        (!c.is_empty()).then(|| c.iter().map(|c| c.rms_np).sum::<f64>() / c.len() as f64)
+    };
     let n = frames.len() as f64;
     let summary = SequenceSummary {
         frames: all.len().max(frames.len()),
@@ -257,6 +311,9 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
         },
         flicker_rms_max_np: flickers.iter().map(|c| c.rms_np).fold(0.0, f64::max),
         flicker_p99_max_np: flickers.iter().map(|c| c.p99_np).fold(0.0, f64::max),
+        flicker_along_motion_rms_mean_np: mean_rms(&along),
+        flicker_along_motion_rms_max_np: (!along.is_empty())
+            .then(|| along.iter().map(|c| c.rms_np).fold(0.0, f64::max)),
         energy_ws,
         shown_for_s: energy_ws.map(|_| shown_for_s),
         mean_power_w: energy_ws.map(|e| e / shown_for_s),
@@ -294,10 +351,17 @@ pub(crate) fn series(report: &SequenceReport, label: &str) -> [Vec<Series>; 3] {
         label: format!("J {label}"),
         points: pts(&|f| Some(f.objective_np2)),
     }];
-    let flicker = vec![Series {
+    let mut flicker = vec![Series {
         label: format!("flicker RMS {label}"),
         points: pts(&|f| f.flicker.map(|c| c.rms_np)),
     }];
+    let along = pts(&|f| f.flicker_along_motion.map(|c| c.rms_np));
+    if !along.is_empty() {
+        flicker.push(Series {
+            label: format!("along the motion {label}"),
+            points: along,
+        });
+    }
     let mut iterations = vec![Series {
         label: format!("iterations {label}"),
         points: pts(&|f| Some(f.iterations as f64)),
@@ -330,6 +394,9 @@ pub(crate) fn write_plots(
     ];
     let mut names = Vec::new();
     for (s, (name, title, y)) in series.iter().zip(frames) {
+        // Flicker spans decades (a still frame's 1e-6 against a cut's
+        // 1e-1): on a log axis where every value is positive.
+        let y_log = name == "flicker" && s.iter().flat_map(|s| &s.points).any(|p| p.1 > 0.0);
         if s.iter().all(|s| s.points.is_empty()) {
             continue;
         }
@@ -343,6 +410,7 @@ pub(crate) fn write_plots(
                 x_desc: "frame",
                 y_desc: y,
                 y_range: None,
+                y_log,
             },
         )?;
         names.push(svg);
@@ -371,9 +439,18 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
         ));
     }
     html.push_str(&format!(
-        ". Mean J {:.5} Np&sup2;; flicker RMS mean {:.2e}, max {:.2e} Np; p99 max {:.2e} Np.</p>",
+        ". Mean J {:.5} Np&sup2;; flicker RMS mean {:.3e}, max {:.3e} Np; p99 max {:.3e} Np",
         s.objective_mean_np2, s.flicker_rms_mean_np, s.flicker_rms_max_np, s.flicker_p99_max_np
     ));
+    if let (Some(m), Some(x)) = (
+        s.flicker_along_motion_rms_mean_np,
+        s.flicker_along_motion_rms_max_np,
+    ) {
+        html.push_str(&format!(
+            "; along the motion, flicker RMS mean {m:.3e}, max {x:.3e} Np"
+        ));
+    }
+    html.push_str(".</p>");
     if let (Some(e), Some(t), Some(p)) = (s.energy_ws, s.shown_for_s, s.mean_power_w) {
         html.push_str(&format!(
             "<p>LED energy: {e:.4} Ws over the {t:.3} s the finished frames are shown for ({:.3} frames a second), a mean power of {p:.3} W.</p>",
@@ -391,19 +468,31 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
     }
     html.push_str(&images(&plots));
     html.push_str(
-        "<table><tr><th>frame</th><th>start</th><th>iterations</th><th>cold</th><th>J</th>\
-         <th>temporal term</th><th>flicker RMS</th><th>flicker p99</th><th>static</th><th>LED power (W)</th><th>energy (Ws)</th></tr>",
+        "<table><tr><th>frame</th><th>start</th><th>motion (px)</th><th>iterations</th><th>cold</th><th>J</th>\
+         <th>temporal term</th><th>flicker RMS</th><th>along motion</th><th>flicker p99</th><th>static</th><th>LED power (W)</th><th>energy (Ws)</th></tr>",
     );
     for f in &report.frames {
+        let from = match f.started_from {
+            Some(crate::solver::StartFrom::Cold) => " (from the cold start)",
+            Some(crate::solver::StartFrom::Blend) => " (blended with the cold start)",
+            _ => "",
+        };
         html.push_str(&format!(
-            "<tr><td>{}</td><td style=\"text-align:left\">{}</td><td>{}</td><td>{}</td><td>{:.5}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td style=\"text-align:left\">{}{from}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.5}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             f.frame,
             f.start.note,
-            f.iterations,
+            f.motion_px
+                .map_or("-".into(), |u| format!("{:.2}, {:.2}", u[0], u[1])),
+            match f.fill_iterations {
+                Some(e) => format!("{} + {e:.1}", f.iterations),
+                None => f.iterations.to_string(),
+            },
             f.cold_iterations.map_or("-".into(), |c| c.to_string()),
             f.objective_np2,
             fmt_opt(f.temporal_term_np2, 6),
             f.flicker.map_or("-".into(), |c| format!("{:.3e}", c.rms_np)),
+            f.flicker_along_motion
+                .map_or("-".into(), |c| format!("{:.3e}", c.rms_np)),
             f.flicker.map_or("-".into(), |c| format!("{:.3e}", c.p99_np)),
             fmt_opt(f.static_fraction, 3),
             fmt_opt(f.led_power_w, 3),

@@ -60,6 +60,11 @@ pub struct SequenceConfig {
     pub cold_baseline: bool,
     /// The heuristic's low-pass factor `alpha` in (0, 1] (1: none).
     pub low_pass: f64,
+    /// How a continuing frame follows the motion from the previous one
+    /// (its warm start, temporal term and low-pass, and the stability
+    /// figures along the motion).
+    #[serde(default)]
+    pub motion: MotionModel,
     /// Frames that start a segment cold, every this many frames from the
     /// range's first; `None`: only the first.
     pub keyframe_interval: Option<usize>,
@@ -72,6 +77,7 @@ pub struct SequenceConfig {
     pub force: bool,
 }
 
+pub use crate::motion::MotionModel;
 pub use crate::report::DEFAULT_FRAME_RATE_HZ;
 
 impl SequenceConfig {
@@ -87,6 +93,7 @@ impl SequenceConfig {
             warm_start: true,
             cold_baseline: false,
             low_pass: DEFAULT_LOW_PASS,
+            motion: MotionModel::default(),
             keyframe_interval: None,
             chunk: Chunk::whole(),
             frame_rate_hz: DEFAULT_FRAME_RATE_HZ,
@@ -193,6 +200,7 @@ pub fn job_key(cfg: &SequenceConfig, reference_peak: f64, first_frame: u64) -> S
         "temporal_weight": cfg.temporal_weight,
         "warm_start": cfg.warm_start,
         "low_pass": cfg.low_pass,
+        "motion": cfg.motion,
         "keyframe_interval": cfg.keyframe_interval,
         "reference_peak": reference_peak,
         "first_frame": first_frame,
@@ -441,6 +449,10 @@ pub fn run(
             warm_start: cfg.warm_start,
             temporal_weight: cfg.temporal_weight,
             low_pass: cfg.low_pass,
+            motion: (cfg.motion != MotionModel::None).then(|| solver::MotionFrom {
+                previous_target: p.target.clone(),
+                model: cfg.motion,
+            }),
         });
         let mut target_kept: Option<Vec<f64>> = None;
         let mut record_kept: Option<FrameRecord> = None;
@@ -456,7 +468,7 @@ pub fn run(
                     planes: sf.planes.clone(),
                     led_levels: sf.led_levels,
                 };
-                temporal::stability(sf.display, sf.width, sf.height, &prev, &cur)
+                temporal::stability(sf.display, sf.width, sf.height, &prev, &cur, sf.flow)
             });
             let cold_iterations = match &continuation {
                 Some(c)

@@ -5,6 +5,7 @@
 
 use crate::display::Display;
 use crate::model::Geometry;
+use crate::motion::Flow;
 use crate::projector::RowSampler;
 use crate::report::{Change, Stability};
 use rayon::prelude::*;
@@ -33,29 +34,9 @@ pub fn static_mask(
         .zip(current.par_iter())
         .map(|(a, b)| (a - b).abs() > STATIC_THRESHOLD_NP)
         .collect();
-    // Dilate the changed pixels by a square of side 2r + 1, separably:
-    // along x by prefix counts, then along y.
-    let r = radius_px;
-    let dilate_x: Vec<bool> = changed
-        .par_chunks(width)
-        .flat_map_iter(|row| {
-            let mut prefix = vec![0usize; width + 1];
-            for (i, &c) in row.iter().enumerate() {
-                prefix[i + 1] = prefix[i] + c as usize;
-            }
-            (0..width).map(move |i| {
-                let (a, b) = (i.saturating_sub(r), (i + r + 1).min(width));
-                prefix[b] > prefix[a]
-            })
-        })
-        .collect();
-    (0..height)
-        .into_par_iter()
-        .flat_map_iter(|j| {
-            let (a, b) = (j.saturating_sub(r), (j + r + 1).min(height));
-            let d = &dilate_x;
-            (0..width).map(move |i| !(a..b).any(|q| d[q * width + i]))
-        })
+    crate::motion::dilate(&changed, width, height, radius_px)
+        .into_iter()
+        .map(|near| !near)
         .collect()
 }
 
@@ -74,17 +55,63 @@ pub struct FrameSolution<'a> {
     pub led_levels: Option<&'a [f64]>,
 }
 
-/// The stability figures of one frame against the previous one.
+/// The stability figures of one frame against the previous one, and,
+/// with the motion `flow` the frame followed, the same figures along it
+/// ([`Stability::along_motion`]).
 pub fn stability(
     display: &Display,
     width: usize,
     height: usize,
     previous: &FrameSolution,
     current: &FrameSolution,
+    flow: Option<&Flow>,
+) -> Stability {
+    let mut plain = figures(display, width, height, previous, current, None);
+    if let Some(f) = flow {
+        let target = f.warp(previous.target);
+        let planes: Vec<Vec<f64>> = previous.planes.iter().map(|p| f.warp(p)).collect();
+        let levels = match (&display.led, previous.led_levels) {
+            (Some(led), Some(l)) => Some(f.warp_levels(
+                &led.positions_mm(width, height, display.pitch_mm),
+                display.pitch_mm,
+                l,
+            )),
+            _ => None,
+        };
+        let carried = FrameSolution {
+            target: &target,
+            planes: planes.iter().map(|p| p.as_slice()).collect(),
+            led_levels: levels.as_deref(),
+        };
+        let inside = f.inside();
+        plain.along_motion = Some(Box::new(figures(
+            display,
+            width,
+            height,
+            &carried,
+            current,
+            Some(&inside),
+        )));
+    }
+    plain
+}
+
+/// [`stability`]'s figures of `current` against `previous`, over the
+/// static region within `within` (every pixel: `None`).
+fn figures(
+    display: &Display,
+    width: usize,
+    height: usize,
+    previous: &FrameSolution,
+    current: &FrameSolution,
+    within: Option<&[bool]>,
 ) -> Stability {
     let geometry = Geometry::new(display, width, height);
     let radius = static_radius_px(&geometry);
-    let mask = static_mask(previous.target, current.target, width, height, radius);
+    let mut mask = static_mask(previous.target, current.target, width, height, radius);
+    if let Some(within) = within {
+        mask.iter_mut().zip(within).for_each(|(m, &w)| *m &= w);
+    }
     let n_static = mask.iter().filter(|&&m| m).count();
     let planes = (1..current.planes.len())
         .map(|k| {
@@ -127,6 +154,7 @@ pub fn stability(
         planes,
         led_levels,
         flicker,
+        along_motion: None,
     }
 }
 
@@ -224,7 +252,7 @@ mod tests {
             planes: p0.iter().map(|v| v.as_slice()).collect(),
             led_levels: None,
         };
-        let same = stability(&d, w, h, &prev, &prev);
+        let same = stability(&d, w, h, &prev, &prev, None);
         assert_eq!(same.flicker.rms_np, 0.0);
         assert_eq!(same.static_fraction, 1.0);
         p1[2].iter_mut().for_each(|v| *v += 0.05);
@@ -233,7 +261,7 @@ mod tests {
             planes: p1.iter().map(|v| v.as_slice()).collect(),
             led_levels: None,
         };
-        let s = stability(&d, w, h, &prev, &cur);
+        let s = stability(&d, w, h, &prev, &cur, None);
         assert!((s.flicker.rms_np - 0.05).abs() < 1e-12, "{:?}", s.flicker);
         assert!((s.planes[1].rms_np - 0.05).abs() < 1e-12);
         assert_eq!(s.planes[0].rms_np, 0.0);

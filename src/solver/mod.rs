@@ -19,7 +19,10 @@ pub mod tomographic;
 pub mod views;
 
 pub mod params;
-pub use params::{relative_gap, GapRule, Method, Precision, SolveInfo, SolverParams, StopRule};
+pub use params::{
+    relative_gap, FillReport, GapRule, Method, MotionSummary, Precision, SolveInfo, SolverParams,
+    StartFrom, StartReport, StopRule,
+};
 pub use tomographic::solve;
 
 /// Name of the fast method, as written into reports.
@@ -76,6 +79,19 @@ pub struct Continuation {
     /// The heuristic's first-order low-pass: a plane (or LED level) becomes
     /// `previous + alpha (raw - previous)`; `alpha` in `(0, 1]`, 1 is none.
     pub low_pass: f64,
+    /// The previous frame's target and how to follow the motion from it:
+    /// the rear layers and LED levels are carried along the motion to this
+    /// frame ([`crate::motion`]) before the warm start, the temporal term
+    /// and the low-pass use them. `None`: they are used where they are.
+    pub motion: Option<MotionFrom>,
+}
+
+/// What a continuing frame follows the motion from ([`Continuation`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionFrom {
+    /// The previous frame's target absorbance.
+    pub previous_target: Vec<f64>,
+    pub model: crate::motion::MotionModel,
 }
 
 impl Continuation {
@@ -123,6 +139,48 @@ impl Continuation {
         })
     }
 
+    /// This continuation with its planes and LED levels carried along the
+    /// motion from the previous frame's target to `target` (`width x
+    /// height`), and the motion; itself and `None` without [`Self::motion`].
+    fn follow(
+        &self,
+        display: &crate::display::Display,
+        target: &[f64],
+        width: usize,
+        height: usize,
+    ) -> Result<(Continuation, Option<(crate::motion::Flow, f64)>)> {
+        let Some(m) = &self.motion else {
+            return Ok((self.clone(), None));
+        };
+        if m.previous_target.len() != target.len() {
+            return Err(Error::param(
+                "the previous frame's target does not match this frame's size",
+            ));
+        }
+        let t = std::time::Instant::now();
+        let flow = crate::motion::estimate(&m.previous_target, target, width, height, m.model);
+        let rear = self.rear.iter().map(|p| flow.warp(p)).collect();
+        let led_levels = match (&display.led, &self.led_levels) {
+            (Some(led), Some(levels)) => {
+                let sites = led.positions_mm(width, height, display.pitch_mm);
+                if sites.len() != levels.len() {
+                    return Err(Error::param(
+                        "the previous frame's LED levels do not match this frame's display and size",
+                    ));
+                }
+                Some(flow.warp_levels(&sites, display.pitch_mm, levels))
+            }
+            (_, l) => l.clone(),
+        };
+        let followed = Continuation {
+            rear,
+            led_levels,
+            motion: None,
+            ..self.clone()
+        };
+        Ok((followed, Some((flow, t.elapsed().as_secs_f64()))))
+    }
+
     /// `previous + alpha (raw - previous)`, in place on `raw`.
     fn low_pass(&self, raw: &mut [f64], previous: &[f64]) {
         let a = self.low_pass;
@@ -144,6 +202,9 @@ pub struct LuminanceDecomposition {
     pub info: SolveInfo,
     /// The method, as written into reports.
     pub method: &'static str,
+    /// The motion the continuation followed from the previous frame, where
+    /// it followed one.
+    pub flow: Option<crate::motion::Flow>,
 }
 
 impl LuminanceDecomposition {
@@ -179,18 +240,94 @@ pub fn decompose_luminance(
     let start = std::time::Instant::now();
     let (w, h) = (op.geometry.width, op.geometry.height);
     let bounds = Bounds::of_display(display);
-    match &display.led {
+    let leds = match &display.led {
+        Some(spec) => Some(crate::backlight::LedField::new(
+            spec,
+            w,
+            h,
+            display.pitch_mm,
+        )?),
+        None => None,
+    };
+    if let Some(c) = continuation {
+        c.check(
+            bounds.len() - 1,
+            target.len(),
+            leds.as_ref().map(|f| f.num_leds()),
+        )?;
+    }
+    let (followed, flow) = match continuation {
+        Some(c) => {
+            let (c, f) = c.follow(display, target, w, h)?;
+            (Some(c), f)
+        }
+        None => (None, None),
+    };
+    let continuation = followed.as_ref();
+    let motion = flow
+        .as_ref()
+        .map(|(f, time_s)| MotionSummary::of(f, *time_s));
+    let flow = flow.map(|(f, _)| f);
+    let mut out = decompose_followed(
+        display,
+        leds.as_ref(),
+        op,
+        target,
+        mode,
+        params,
+        continuation,
+        flow.as_ref(),
+        callback,
+        start,
+    )?;
+    if let Some(m) = motion {
+        out.info
+            .start
+            .get_or_insert_with(|| StartReport::warm(f64::NAN))
+            .motion = Some(m);
+    }
+    out.flow = flow;
+    Ok(out)
+}
+
+/// [`decompose_luminance`] once the continuation follows the motion.
+#[allow(clippy::too_many_arguments)]
+fn decompose_followed(
+    display: &crate::display::Display,
+    leds: Option<&crate::backlight::LedField>,
+    op: &crate::projector::NormalOperator,
+    target: &[f64],
+    mode: Mode,
+    params: &SolverParams,
+    continuation: Option<&Continuation>,
+    flow: Option<&crate::motion::Flow>,
+    callback: &mut dyn FnMut(&IterationState),
+    start: std::time::Instant,
+) -> crate::error::Result<LuminanceDecomposition> {
+    let (w, h) = (op.geometry.width, op.geometry.height);
+    let bounds = Bounds::of_display(display);
+    match leds {
         None => {
-            if let Some(c) = continuation {
-                c.check(bounds.len() - 1, target.len(), None)?;
-            }
             let (layers, info, method) = match mode {
                 Mode::Tomographic => {
-                    let init = continuation
-                        .filter(|c| c.warm_start)
-                        .map(|c| c.rear.clone());
                     let prior = continuation.and_then(|c| c.prior(false));
-                    let (l, i) = tomographic::solve_with_prior(
+                    let (init, report, coarse) = match continuation.filter(|c| c.warm_start) {
+                        Some(c) => {
+                            let (init, report, coarse) = choose_start(
+                                display,
+                                op,
+                                target,
+                                &bounds,
+                                params,
+                                prior.as_ref(),
+                                c,
+                                flow,
+                            );
+                            (Some(init), Some(report), coarse)
+                        }
+                        None => (None, None, None),
+                    };
+                    let (l, mut i) = tomographic::solve_with_prior(
                         op,
                         target,
                         &bounds,
@@ -199,6 +336,10 @@ pub fn decompose_luminance(
                         prior.as_ref(),
                         callback,
                     )?;
+                    if coarse.is_some() {
+                        i.coarse = coarse;
+                    }
+                    i.start = report;
                     (l, i, METHOD)
                 }
                 Mode::Heuristic => {
@@ -222,55 +363,221 @@ pub fn decompose_luminance(
                 led: None,
                 info,
                 method,
+                flow: None,
             })
         }
-        Some(spec) => {
-            let field = crate::backlight::LedField::new(spec, w, h, display.pitch_mm)?;
-            match mode {
-                Mode::Tomographic => {
-                    let (layers, led, info) = led::solve_tomographic(
-                        display,
-                        &field,
-                        op,
-                        target,
-                        params,
-                        continuation,
-                        callback,
-                    )?;
-                    Ok(LuminanceDecomposition {
-                        layers,
-                        led: Some(led),
-                        info,
-                        method: led::METHOD,
-                    })
+        Some(field) => match mode {
+            Mode::Tomographic => {
+                let (layers, led, info) = led::solve_tomographic(
+                    display,
+                    field,
+                    op,
+                    target,
+                    params,
+                    continuation,
+                    callback,
+                )?;
+                Ok(LuminanceDecomposition {
+                    layers,
+                    led: Some(led),
+                    info,
+                    method: led::METHOD,
+                    flow: None,
+                })
+            }
+            Mode::Heuristic => {
+                let (mut layers, mut led) = led::solve_heuristic(display, field, op, target)?;
+                if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
+                    let mut levels = led.levels.clone();
+                    c.low_pass(&mut levels, c.led_levels.as_deref().unwrap_or(&[]));
+                    led = led::LedSolution::of_levels(field, display.backlight_cd_m2, levels);
+                    layers = led::heuristic_layers(display, field, op, target, &led);
                 }
-                Mode::Heuristic => {
-                    let (mut layers, mut led) = led::solve_heuristic(display, &field, op, target)?;
-                    if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
-                        c.check(bounds.len() - 1, target.len(), Some(field.num_leds()))?;
-                        let mut levels = led.levels.clone();
-                        c.low_pass(&mut levels, c.led_levels.as_deref().unwrap_or(&[]));
-                        led = led::LedSolution::of_levels(&field, display.backlight_cd_m2, levels);
-                        layers = led::heuristic_layers(display, &field, op, target, &led);
-                    }
-                    let mut all = layers.clone();
-                    all.push(led.absorbance.clone());
-                    let mut pb = bounds.clone();
-                    pb.push(Bounds {
-                        lo: f64::NEG_INFINITY,
-                        hi: f64::INFINITY,
-                    });
-                    let info = heuristic_info(op, target, &pb, &all, params, start);
-                    Ok(LuminanceDecomposition {
-                        layers,
-                        led: Some(led),
-                        info,
-                        method: led::HEURISTIC_METHOD,
-                    })
-                }
+                let mut all = layers.clone();
+                all.push(led.absorbance.clone());
+                let mut pb = bounds.clone();
+                pb.push(Bounds {
+                    lo: f64::NEG_INFINITY,
+                    hi: f64::INFINITY,
+                });
+                let info = heuristic_info(op, target, &pb, &all, params, start);
+                Ok(LuminanceDecomposition {
+                    layers,
+                    led: Some(led),
+                    info,
+                    method: led::HEURISTIC_METHOD,
+                    flow: None,
+                })
+            }
+        },
+    }
+}
+
+/// Where a warm stacked solve starts: the lowest in the objective (`J +
+/// T`) of the continuation's rear layers, the cold start's coarse solve,
+/// and, with the motion `flow` the continuation followed, the two blended:
+/// the carried layers where the previous frame showed the pixel and its
+/// neighbourhood within the views' reach, the coarse solve elsewhere (the
+/// content a pan brings in). A start the motion did not carry well so
+/// costs no more than a cold one. Returns the start, the account and the
+/// coarse solve's, where that was measured.
+#[allow(clippy::too_many_arguments)]
+fn choose_start(
+    display: &crate::display::Display,
+    op: &crate::projector::NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    prior: Option<&problem::Prior>,
+    c: &Continuation,
+    flow: Option<&crate::motion::Flow>,
+) -> (Vec<Vec<f64>>, StartReport, Option<coarse::CoarseInfo>) {
+    let objective =
+        |rear: &[Vec<f64>]| tomographic::start_objective(op, target, bounds, prior, rear);
+    let warm_np2 = objective(&c.rear);
+    let mut report = StartReport::warm(warm_np2);
+    if !(params.coarse_start && params.method == Method::Fista) {
+        return (c.rear.clone(), report, None);
+    }
+    let Some((cold, info)) = coarse::start(&op.geometry, target, bounds, params, None) else {
+        return (c.rear.clone(), report, None);
+    };
+    let cold_np2 = objective(&cold);
+    report.cold_objective_np2 = Some(cold_np2);
+    let blend = flow.filter(|f| !f.is_zero()).map(|f| {
+        let g = &op.geometry;
+        let reach = (2.0 * g.max_shift_px() + 1.0).ceil() as usize;
+        let fresh = f.fresh(reach);
+        let rear: Vec<Vec<f64>> = c
+            .rear
+            .iter()
+            .zip(&cold)
+            .map(|(w, k)| {
+                w.iter()
+                    .zip(k)
+                    .zip(&fresh)
+                    .map(|((&w, &k), &f)| if f { k } else { w })
+                    .collect()
+            })
+            .collect();
+        let mut rear = rear;
+        // Each part of the fresh pixels on its own window: a pan's two
+        // edges are two thin strips, not the frame between them.
+        for part in crate::motion::parts(&fresh, g.width, 2 * reach + 2) {
+            if let Some(r) = fill_fresh(
+                display, g.width, g.height, target, bounds, params, &part, &mut rear,
+            ) {
+                let f = report.fill.get_or_insert(FillReport {
+                    region_fraction: 0.0,
+                    iterations: 0,
+                    time_s: 0.0,
+                });
+                f.region_fraction += r.region_fraction;
+                f.iterations = f.iterations.max(r.iterations);
+                f.time_s += r.time_s;
+            }
+        }
+        let j = objective(&rear);
+        (rear, j)
+    });
+    report.blend_objective_np2 = blend.as_ref().map(|(_, j)| *j);
+    let blend_np2 = report.blend_objective_np2.unwrap_or(f64::INFINITY);
+    if cold_np2 < warm_np2.min(blend_np2) {
+        report.from = StartFrom::Cold;
+        (cold, report, Some(info))
+    } else if blend_np2 < warm_np2 {
+        report.from = StartFrom::Blend;
+        (blend.expect("measured").0, report, Some(info))
+    } else {
+        (c.rear.clone(), report, None)
+    }
+}
+
+/// Solve the rear layers over the `fresh` pixels of `rear` (`width x
+/// height`) with every other pixel held, on the smallest window that holds
+/// them and a ring of held pixels around them wide enough for every view
+/// of every free pixel: the content a pan brings in, fitted to the layers
+/// carried along it before the whole frame's solve. Leaves `rear` alone
+/// and returns `None` when nothing is fresh or the window is more than
+/// half the frame (where the cold start is the better place to begin).
+/// The most iterations of the fresh pixels' solve ([`fill_fresh`]): it
+/// fits them roughly to what the motion carried, and the frame's solve
+/// does the rest. On pans of the bundled sample (640x384, `paper-hdr-3`)
+/// 30 iterations took the warm frames from 19-37 % of the cold iterations
+/// to 18-33 %, counting the fill's at its windows' share of the frame; a
+/// solve of the fresh pixels to the frame's own gap rule took 70-90
+/// iterations there and saved less than it cost.
+const FILL_ITERATIONS: usize = 30;
+
+#[allow(clippy::too_many_arguments)]
+fn fill_fresh(
+    display: &crate::display::Display,
+    width: usize,
+    height: usize,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    fresh: &[bool],
+    rear: &mut [Vec<f64>],
+) -> Option<FillReport> {
+    let t = std::time::Instant::now();
+    let (mut x0, mut x1, mut y0, mut y1) = (width, 0, height, 0);
+    for (p, _) in fresh.iter().enumerate().filter(|(_, &f)| f) {
+        let (x, y) = (p % width, p / width);
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x + 1), y0.min(y), y1.max(y + 1));
+    }
+    if x1 <= x0 {
+        return None;
+    }
+    let g = crate::model::Geometry::new(display, width, height);
+    let ring = 2 * g.max_shift_px().ceil() as usize + 2;
+    let region = [
+        x0.saturating_sub(ring),
+        (x1 + ring).min(width),
+        y0.saturating_sub(ring),
+        (y1 + ring).min(height),
+    ];
+    let [rx0, rx1, ry0, ry1] = region;
+    let (tw, th) = (rx1 - rx0, ry1 - ry0);
+    if 2 * tw * th > width * height || tw.min(th) < 2 {
+        return None;
+    }
+    let sub = tiled::crop(target, width, region);
+    let init: Vec<Vec<f64>> = rear.iter().map(|r| tiled::crop(r, width, region)).collect();
+    let held_px: Vec<bool> = (0..tw * th)
+        .map(|p| !fresh[(ry0 + p / tw) * width + rx0 + p % tw])
+        .collect();
+    let held = vec![held_px; rear.len()];
+    let op = crate::projector::NormalOperator::new(crate::model::Geometry::new(display, tw, th));
+    let fill_params = SolverParams {
+        method: Method::Fista,
+        require_convergence: false,
+        max_iterations: params.max_iterations.min(FILL_ITERATIONS),
+        ..*params
+    };
+    let (layers, info) = tomographic::solve_with_fixed(
+        &op,
+        &sub,
+        bounds,
+        &fill_params,
+        Some(init),
+        Some(&held),
+        &mut |_| {},
+    )
+    .ok()?;
+    for (r, solved) in rear.iter_mut().zip(&layers[1..]) {
+        for (p, &v) in solved.iter().enumerate() {
+            let q = (ry0 + p / tw) * width + rx0 + p % tw;
+            if fresh[q] {
+                r[q] = v;
             }
         }
     }
+    Some(FillReport {
+        region_fraction: (tw * th) as f64 / (width * height) as f64,
+        iterations: info.iterations,
+        time_s: t.elapsed().as_secs_f64(),
+    })
 }
 
 /// A heuristic's report: its objective and optimality measure (how far it
@@ -459,6 +766,7 @@ mod tests {
             warm_start: true,
             temporal_weight: 0.0,
             low_pass: 0.25,
+            motion: None,
         };
         let lp = decompose_luminance(
             &d,

@@ -270,6 +270,101 @@ pub struct SolveInfo {
     /// `f64`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub single_precision_iterations: Option<usize>,
+    /// A sequence frame's start: the motion it followed from the previous
+    /// frame and, for warm starts, the objective there against the cold
+    /// start's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartReport>,
+}
+
+/// Which start a continuing frame's solve took.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartFrom {
+    /// The previous frame's solution, carried along the motion.
+    Warm,
+    /// The cold start (the coarse solve), lower in the objective.
+    Cold,
+    /// The warm start where the motion carried the previous frame's
+    /// planes, the cold start where it did not.
+    Blend,
+}
+
+/// How a continuing frame started ([`SolveInfo::start`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartReport {
+    pub from: StartFrom,
+    /// `J + T` at the warm start (nepers^2; absent where the solve was not
+    /// warm-started).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_objective_np2: Option<f64>,
+    /// `J + T` at the cold start, where it was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cold_objective_np2: Option<f64>,
+    /// `J + T` at the blend of the two, where it was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blend_objective_np2: Option<f64>,
+    /// The solve of the pixels the motion brought in, with the carried
+    /// ones held, that the blend started from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fill: Option<FillReport>,
+    /// The motion the warm start, the temporal term and the low-pass
+    /// followed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSummary>,
+}
+
+impl StartReport {
+    /// A warm start at objective `warm_np2` (NaN: not measured).
+    pub fn warm(warm_np2: f64) -> Self {
+        Self {
+            from: StartFrom::Warm,
+            warm_objective_np2: warm_np2.is_finite().then_some(warm_np2),
+            cold_objective_np2: None,
+            blend_objective_np2: None,
+            fill: None,
+            motion: None,
+        }
+    }
+}
+
+/// The solve of a blended start's fresh pixels ([`StartReport::fill`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FillReport {
+    /// Its windows' share of the frame's pixels: an iteration there costs
+    /// about this fraction of one over the frame.
+    pub region_fraction: f64,
+    /// The most iterations a window took.
+    pub iterations: usize,
+    pub time_s: f64,
+}
+
+/// The motion between two frames, in brief ([`crate::motion::Flow`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MotionSummary {
+    /// The global translation, px (x right, y down).
+    pub global_px: [f64; 2],
+    /// The fraction of blocks with a vector of their own.
+    pub local_fraction: f64,
+    /// The largest vector, px.
+    pub max_px: f64,
+    /// The estimate and the warps, seconds.
+    pub time_s: f64,
+}
+
+impl MotionSummary {
+    pub fn of(flow: &crate::motion::Flow, time_s: f64) -> Self {
+        Self {
+            global_px: flow.global_px,
+            local_fraction: flow.local_fraction(),
+            max_px: flow
+                .blocks
+                .iter()
+                .map(|u| u[0].hypot(u[1]))
+                .fold(0.0, f64::max),
+            time_s,
+        }
+    }
 }
 
 impl SolveInfo {
@@ -318,6 +413,7 @@ impl SolveInfo {
             coarse: None,
             temporal_term: None,
             single_precision_iterations: None,
+            start: None,
         }
     }
 }

@@ -178,7 +178,7 @@ pub fn blend_weight(x: usize, c0: usize, c1: usize, n: usize, b: usize) -> f64 {
 
 /// Cut rows `[y0, y1)` x columns `[x0, x1)` out of a `w`-wide image, as
 /// `f64`.
-fn crop<T: Sample>(img: &[T], w: usize, r: [usize; 4]) -> Vec<f64> {
+pub(crate) fn crop<T: Sample>(img: &[T], w: usize, r: [usize; 4]) -> Vec<f64> {
     let [x0, x1, y0, y1] = r;
     (y0..y1)
         .flat_map(|y| img[y * w + x0..y * w + x1].iter().map(|&v| v.into()))

@@ -270,6 +270,26 @@ pub fn solve_with_fixed(
     )
 }
 
+/// The reduced objective, with the temporal term `prior` where there is
+/// one (`J + T`, nepers^2), at the rear layers `rear` clamped into their
+/// bounds: what a solve started there starts from.
+pub fn start_objective(
+    op: &NormalOperator,
+    target: &[f64],
+    bounds: &[Bounds],
+    prior: Option<&Prior>,
+    rear: &[Vec<f64>],
+) -> f64 {
+    let problem = Problem::with_terms(op, target, bounds, prior, None);
+    let mut ev = Evaluator::new(&problem);
+    let clamped: Vec<Vec<f64>> = rear
+        .iter()
+        .zip(&bounds[1..])
+        .map(|(r, b)| r.iter().map(|&v| b.clamp(v)).collect())
+        .collect();
+    ev.eval(&clamped)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn solve_inner(
     op: &NormalOperator,

@@ -54,9 +54,7 @@ pub fn write_at(
 ) -> PathBuf {
     let (width, height) = (640 / downsample, 384 / downsample);
     std::fs::create_dir_all(dir).unwrap();
-    let img = read_image(&root.join("samples").join(sample), &ReadOptions::default())
-        .unwrap()
-        .into_downsampled(downsample);
+    let img = sample_image(root, sample, downsample);
     let (sw, sh) = (img.width, img.height);
     assert!(
         sw >= width + frames.min(sw - width) && sh >= height,
@@ -97,17 +95,105 @@ pub fn write_at(
                 rgb.iter_mut().for_each(|v| *v *= f);
             }
         }
-        let planar = |c: usize| rgb.iter().skip(c).step_by(3).copied().collect::<Vec<f32>>();
-        write_exr(
-            &dir.join(format!("{}.{:04}.exr", kind.name(), t + 1)),
-            width,
-            height,
-            vec![("R", planar(0)), ("G", planar(1)), ("B", planar(2))],
-            ExrPrecision::Half,
-            ExrCompression::Piz,
-            None,
-        )
-        .unwrap();
+        save(dir, kind.name(), t, width, height, &rgb);
     }
     dir.join(format!("{}.%04d.exr", kind.name()))
+}
+
+/// Frame `t` (numbered from 1) of the sequence `name` in `dir`: half
+/// floats, PIZ.
+fn save(dir: &Path, name: &str, t: usize, width: usize, height: usize, rgb: &[f32]) {
+    let planar = |c: usize| rgb.iter().skip(c).step_by(3).copied().collect::<Vec<f32>>();
+    write_exr(
+        &dir.join(format!("{name}.{:04}.exr", t + 1)),
+        width,
+        height,
+        vec![("R", planar(0)), ("G", planar(1)), ("B", planar(2))],
+        ExrPrecision::Half,
+        ExrCompression::Piz,
+        None,
+    )
+    .unwrap();
+}
+
+/// The bundled `sample` downsampled `downsample` times.
+fn sample_image(root: &Path, sample: &str, downsample: usize) -> l3d_hdr::io::InputImage {
+    read_image(&root.join("samples").join(sample), &ReadOptions::default())
+        .unwrap()
+        .into_downsampled(downsample)
+}
+
+/// A pan of `speed_px` pixels a frame to the right across the bundled
+/// `sample` downsampled `downsample` times, in frames of `width x height`
+/// from the sample's left edge: `dir/pan-{speed_px}px.%04d.exr`.
+pub fn write_pan(
+    root: &Path,
+    sample: &str,
+    speed_px: usize,
+    frames: usize,
+    (width, height): (usize, usize),
+    dir: &Path,
+    downsample: usize,
+) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let img = sample_image(root, sample, downsample);
+    let (sw, sh) = (img.width, img.height);
+    assert!(
+        width + speed_px * (frames - 1) <= sw && height <= sh,
+        "sample too small"
+    );
+    let y0 = (sh - height) / 2;
+    let name = format!("pan-{speed_px}px");
+    for t in 0..frames {
+        let x0 = t * speed_px;
+        let mut rgb = Vec::with_capacity(3 * width * height);
+        for j in 0..height {
+            let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * width];
+            rgb.extend(row.iter().map(|v| v.max(0.0)));
+        }
+        save(dir, &name, t, width, height, &rgb);
+    }
+    dir.join(format!("{name}.%04d.exr"))
+}
+
+/// A bright blob (a Gaussian of `sigma_px`, 20x the frame's peak) moving
+/// `speed_px` pixels a frame to the right across the middle of a still
+/// crop of the bundled `sample`: `dir/blob.%04d.exr`.
+#[allow(clippy::too_many_arguments)]
+pub fn write_blob(
+    root: &Path,
+    sample: &str,
+    speed_px: f32,
+    sigma_px: f32,
+    frames: usize,
+    (width, height): (usize, usize),
+    dir: &Path,
+    downsample: usize,
+) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let img = sample_image(root, sample, downsample);
+    let (sw, sh) = (img.width, img.height);
+    assert!(width <= sw && height <= sh, "sample too small");
+    let (x0, y0) = ((sw - width) / 2, (sh - height) / 2);
+    let mut still = Vec::with_capacity(3 * width * height);
+    for j in 0..height {
+        let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * width];
+        still.extend(row.iter().map(|v| v.max(0.0)));
+    }
+    let peak = still.iter().copied().fold(0.0f32, f32::max);
+    for t in 0..frames {
+        let mut rgb = still.clone();
+        let (cx, cy) = (2.0 * sigma_px + speed_px * t as f32, height as f32 / 2.0);
+        for j in 0..height {
+            for i in 0..width {
+                let d2 = (i as f32 - cx).powi(2) + (j as f32 - cy).powi(2);
+                let g = 20.0 * peak * (-d2 / (2.0 * sigma_px * sigma_px)).exp();
+                for c in 0..3 {
+                    rgb[3 * (j * width + i) + c] += g;
+                }
+            }
+        }
+        save(dir, "blob", t, width, height, &rgb);
+    }
+    dir.join("blob.%04d.exr")
 }
