@@ -171,6 +171,7 @@ pub mod mtf;
 pub mod pipeline;
 pub mod report;
 pub mod sequence;
+pub mod stream;
 pub mod sweep;
 
 pub use config::{DecomposeConfig, DisplaySource};

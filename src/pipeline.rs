@@ -372,15 +372,7 @@ impl<'a> OutputContext<'a> {
                     |(bi, out)| -> Result<()> {
                         let p0 = bi * BLOCK;
                         let n = out.len() / nch;
-                        let mut inter = if k == 0 {
-                            front_t[3 * p0..3 * (p0 + n)].to_vec()
-                        } else {
-                            a[p0..p0 + n]
-                                .iter()
-                                .flat_map(|&v| [(-v.into()).exp() as f32; 3])
-                                .collect()
-                        };
-                        lut.to_drive(&mut inter)?;
+                        let inter = layer_drive_rgb(k, a, front_t, &lut, p0..p0 + n)?;
                         for (o, px) in out.chunks_exact_mut(nch).zip(inter.chunks_exact(3)) {
                             for (c, v) in o.iter_mut().zip(px) {
                                 *c = lut::to_code16(*v);
@@ -458,6 +450,30 @@ impl<'a> OutputContext<'a> {
         }
         jobs
     }
+}
+
+/// Layer `k`'s drive values at pixels `pixels`, interleaved RGB: its
+/// transmittance (the front layer's colour `front_t`, interleaved RGB; a
+/// rear layer's `exp(-a)` as grey) through its response LUT. What the
+/// panels are driven with: `decompose`'s drive images and the stream
+/// job's drive frames are these values.
+pub fn layer_drive_rgb<T: Sample>(
+    k: usize,
+    a: &[T],
+    front_t: &[f32],
+    lut: &ResponseLut,
+    pixels: std::ops::Range<usize>,
+) -> Result<Vec<f32>> {
+    let mut inter = if k == 0 {
+        front_t[3 * pixels.start..3 * pixels.end].to_vec()
+    } else {
+        a[pixels]
+            .iter()
+            .flat_map(|&v| [(-v.into()).exp() as f32; 3])
+            .collect()
+    };
+    lut.to_drive(&mut inter)?;
+    Ok(inter)
 }
 
 /// `view-*.png`: the view's RGB planes through the run's tone map.

@@ -204,12 +204,12 @@ impl NormalOperator {
     /// Mean over views of the rear layers as seen through each front pixel,
     /// `(1/V) sum_{l>=1} F_l a_l`: what the front layer's per-pixel optimum
     /// subtracts from the target (docs/model.md, "Colour").
-    pub fn rear_view_mean(&self, rear: &[Vec<f64>]) -> Vec<f64> {
+    pub fn rear_view_mean<P: AsRef<[f64]>>(&self, rear: &[P]) -> Vec<f64> {
         let np = self.geometry.num_pixels();
         let nv = self.geometry.num_views() as f64;
         let mut out = crate::banded::zeroed(np);
         for (l, a) in rear.iter().enumerate() {
-            self.h[0][l + 1].mul_add(a, &mut out);
+            self.h[0][l + 1].mul_add(a.as_ref(), &mut out);
         }
         out.iter_mut().for_each(|v| *v /= nv);
         out

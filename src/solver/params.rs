@@ -70,6 +70,13 @@ pub struct SolverParams {
     /// [`Precision::Mixed`]; the stop is proven in `f64` either way.
     #[serde(default)]
     pub precision: Precision,
+    /// A wall-time limit on the solve (seconds), checked between FISTA's
+    /// iterations: the solve stops at the first iteration past it and
+    /// reports the certificate it reached (`converged` only if a stop rule
+    /// was met). `None` (the default): no limit. The result then depends
+    /// on the machine's speed; the stream job's `--frame-budget`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_limit_s: Option<f64>,
 }
 
 /// The arithmetic of FISTA's normal-operator products
@@ -147,6 +154,7 @@ impl Default for SolverParams {
             coarse_start: true,
             metric: StepMetric::default(),
             precision: Precision::default(),
+            time_limit_s: None,
         }
     }
 }
@@ -191,6 +199,13 @@ impl SolverParams {
                 "solver RMS tolerance must be >= 0 nepers (0: off), got {}",
                 self.rms_tolerance_np
             )));
+        }
+        if let Some(t) = self.time_limit_s {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::param(format!(
+                    "solver time limit must be > 0 s, got {t}"
+                )));
+            }
         }
         if self.max_iterations == 0 {
             return Err(Error::param("solver iterations must be >= 1, got 0"));

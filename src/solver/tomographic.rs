@@ -450,7 +450,10 @@ fn solve_inner(
             // metric: gain < 2) and the final certificate is
             // measured there.
             let stop = out.measure <= grad_tol || rule.certifies(out.objective, out.gap);
-            if iterations >= params.max_iterations || (stop && exact) {
+            let out_of_time = params
+                .time_limit_s
+                .is_some_and(|limit| start.elapsed().as_secs_f64() >= limit);
+            if iterations >= params.max_iterations || (stop && exact) || out_of_time {
                 x = x_new;
                 break;
             }
