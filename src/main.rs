@@ -15,7 +15,7 @@ use clap::Parser;
 use cli::args::{Cli, Command, LutCommand};
 use cli::run::{
     print_sequence_summary, run_compare, run_compare_sequence, run_decompose, run_dof, run_mtf,
-    run_sequence, run_sweep,
+    run_sequence, run_stream, run_sweep,
 };
 use std::process::ExitCode;
 
@@ -104,6 +104,7 @@ fn main() -> ExitCode {
         Command::Dof(a) => run_dof(a, cli.quiet),
         Command::Compare(a) => run_compare(a, cli.quiet),
         Command::DecomposeSequence(a) => run_sequence(a, cli.quiet),
+        Command::DecomposeStream(a) => run_stream(a, cli.quiet),
         Command::CompareSequence(a) => run_compare_sequence(a, cli.quiet),
         Command::SequenceReport { folder } => l3d_hdr::sequence::merge::merge(folder).map(|r| {
             if !cli.quiet {

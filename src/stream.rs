@@ -173,7 +173,19 @@ pub struct StreamConfig {
     /// Compute the cone's metrics and the flicker every this many frames
     /// (frame 0, K, 2K, ...); `None`: never.
     pub metrics_every: Option<usize>,
+    /// The luminance of one input unit after colour conversion (cd/m^2),
+    /// which turns `--peak-nits` into input units; `None`:
+    /// [`PQ_UNIT_CD_M2`] for a PQ input colourspace (absolute luminance),
+    /// else 1 (the input is taken to be in cd/m^2, as `decompose` takes
+    /// it).
+    #[serde(default)]
+    pub input_unit_cd_m2: Option<f64>,
 }
+
+/// The luminance of 1.0 in the linear light that OpenColorIO's PQ display
+/// colourspaces (`Rec.2100-PQ - Display`, `ST2084-P3-D65 - Display`)
+/// decode to: 100 cd/m^2.
+pub const PQ_UNIT_CD_M2: f64 = 100.0;
 
 impl StreamConfig {
     /// A `width x height` stream in `pix_fmt` with the defaults: drive
@@ -195,6 +207,7 @@ impl StreamConfig {
             low_pass: crate::sequence::DEFAULT_LOW_PASS,
             frame_budget_ms: None,
             metrics_every: None,
+            input_unit_cd_m2: None,
         }
     }
 
@@ -206,6 +219,17 @@ impl StreamConfig {
     /// Bytes of one input frame.
     pub fn frame_bytes(&self) -> usize {
         self.width * self.height * self.pix_fmt.bytes_per_pixel()
+    }
+
+    /// The luminance of one input unit (cd/m^2): given, or by the input
+    /// colourspace's name ([`StreamConfig::input_unit_cd_m2`]).
+    pub fn unit_cd_m2(&self) -> f64 {
+        self.input_unit_cd_m2.unwrap_or_else(|| {
+            match self.job.colour.input_colourspace.as_deref() {
+                Some(n) if n.contains("PQ") || n.contains("ST2084") => PQ_UNIT_CD_M2,
+                _ => 1.0,
+            }
+        })
     }
 
     /// Layer `k`'s output path, from [`StreamConfig::layer_out`].
@@ -260,6 +284,13 @@ impl StreamConfig {
             if !(b.is_finite() && b > 0.0) {
                 return Err(Error::param(format!(
                     "--frame-budget must be > 0 ms, got {b}"
+                )));
+            }
+        }
+        if let Some(u) = self.input_unit_cd_m2 {
+            if !(u.is_finite() && u > 0.0) {
+                return Err(Error::param(format!(
+                    "--input-unit-nits must be > 0 cd/m^2, got {u}"
                 )));
             }
         }
@@ -526,7 +557,7 @@ pub fn run(
         let y = colour::luminance(&rgb, s.weights);
         let peak = match (reference_peak, cfg.job.peak) {
             (Some(p), _) => p,
-            (None, PeakRule::Nits { peak_cd_m2 }) => peak_cd_m2,
+            (None, PeakRule::Nits { peak_cd_m2 }) => peak_cd_m2 / cfg.unit_cd_m2(),
             (None, rule) => target::build(&y, w, h, &s.display, rule)?.reference_peak,
         };
         reference_peak = Some(peak);

@@ -131,6 +131,10 @@ pub(crate) enum Command {
     /// the previous frame's solution; resumable, and cut into chunks for
     /// a scheduler with --chunk K/N.
     DecomposeSequence(Box<SequenceArgs>),
+    /// Decompose raw video frames read from standard input (or a pipe)
+    /// into each layer's drive frames, frame after frame, each continuing
+    /// from the previous one: the tool between two ffmpeg processes.
+    DecomposeStream(Box<StreamArgs>),
     /// Merge a sequence folder's finished frames (from any chunks) into
     /// sequence.json and sequence.html.
     SequenceReport {
@@ -231,6 +235,105 @@ impl SequenceArgs {
         if let Some(c) = &self.chunk {
             cfg.chunk = Chunk::parse(c)?;
         }
+        Ok(cfg)
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct StreamArgs {
+    /// Frame size in pixels, WxH (e.g. 1920x1080).
+    #[arg(long, value_name = "WxH")]
+    pub(crate) size: String,
+    /// The input frames' layout, as ffmpeg names it: gbrpf32le (planar
+    /// float G, B, R) or rgb48le (packed 16-bit RGB).
+    #[arg(long, value_name = "FMT", default_value = "gbrpf32le")]
+    pub(crate) pix_fmt: String,
+    /// The drive frames' layout (default: the input's).
+    #[arg(long, value_name = "FMT")]
+    pub(crate) out_pix_fmt: Option<String>,
+    /// Read the frames from this file or named pipe instead of standard
+    /// input.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) input: Option<PathBuf>,
+    /// Each layer's drive frames go to this file or named pipe; %d is the
+    /// layer index (front = 0).
+    #[arg(long, value_name = "PATTERN", default_value = "layer-%d.raw")]
+    pub(crate) layer_out: String,
+    /// LED displays: one text line per frame, the frame index and every
+    /// LED's 16-bit drive code, to this file or pipe.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) led_out: Option<PathBuf>,
+    /// One JSON object per frame (iterations, certificate, J, times).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) report: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) display: DisplayArgs,
+    #[command(flatten)]
+    pub(crate) shared: SharedArgs,
+    /// Decomposition: the tomographic optimum or the Seetzen-style heuristic.
+    #[arg(long, value_enum, default_value = "tomographic")]
+    pub(crate) mode: CliMode,
+    /// Weight W of the temporal term (docs/model.md); 0: none.
+    #[arg(long, value_name = "W", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub(crate) temporal_weight: f64,
+    /// Solve every frame from a cold start.
+    #[arg(long)]
+    pub(crate) no_warm_start: bool,
+    /// The heuristic's temporal low-pass, new = previous + ALPHA (raw -
+    /// previous); 1: none.
+    #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
+    pub(crate) low_pass: f64,
+    /// Stop each tomographic solve after this many milliseconds; the
+    /// report gives the certificate reached.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    pub(crate) frame_budget: Option<f64>,
+    /// Compute the cone's error and the flicker every K frames (into the
+    /// report).
+    #[arg(long, value_name = "K")]
+    pub(crate) metrics_every: Option<usize>,
+    /// The luminance of one input unit after colour conversion, cd/m^2,
+    /// for --peak-nits (default: 100 for a PQ input colourspace, whose
+    /// linear light has 1.0 = 100 cd/m^2; else 1).
+    #[arg(long, value_name = "CD_M2", allow_negative_numbers = true)]
+    pub(crate) input_unit_nits: Option<f64>,
+}
+
+impl StreamArgs {
+    pub(crate) fn config(&self) -> Result<l3d_hdr::stream::StreamConfig, l3d_hdr::Error> {
+        use l3d_hdr::stream::{PixFmt, StreamConfig};
+        let bad = || {
+            l3d_hdr::Error::param(format!(
+                "--size must be WxH (e.g. 1920x1080), got '{}'",
+                self.size
+            ))
+        };
+        let (w, h) = self.size.split_once('x').ok_or_else(bad)?;
+        let (w, h): (usize, usize) = (
+            w.trim().parse().map_err(|_| bad())?,
+            h.trim().parse().map_err(|_| bad())?,
+        );
+        let job = DecomposeConfig {
+            display: self.display.source(),
+            overrides: self.display.overrides(),
+            colour: self.shared.colour(),
+            peak: self.shared.peak(),
+            solver: self.shared.solver(),
+            mode: self.mode.into(),
+            ..DecomposeConfig::default()
+        };
+        let mut cfg = StreamConfig::new(w, h, PixFmt::parse(&self.pix_fmt)?, job);
+        cfg.out_pix_fmt = self.out_pix_fmt.as_deref().map(PixFmt::parse).transpose()?;
+        cfg.input = self.input.clone();
+        cfg.layer_out = self.layer_out.clone();
+        cfg.led_out = self.led_out.clone();
+        cfg.report = self.report.clone();
+        cfg.temporal_weight = self.temporal_weight;
+        cfg.warm_start = !self.no_warm_start;
+        cfg.low_pass = self.low_pass;
+        cfg.frame_budget_ms = self.frame_budget;
+        cfg.metrics_every = self.metrics_every;
+        cfg.input_unit_cd_m2 = self.input_unit_nits;
+        cfg.validate()?;
         Ok(cfg)
     }
 }

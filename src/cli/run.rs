@@ -732,6 +732,85 @@ pub(crate) fn run_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr:
     Ok(())
 }
 
+pub(crate) fn run_stream(a: &StreamArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
+    use std::fs::File;
+    use std::io::{BufReader, Write};
+    a.display.check()?;
+    let cfg = a.config()?;
+    let display = cfg.job.display.resolve(&cfg.job.overrides)?;
+    let input: Box<dyn std::io::Read> = match &cfg.input {
+        Some(p) => Box::new(BufReader::with_capacity(
+            1 << 20,
+            File::open(p).map_err(|e| l3d_hdr::Error::io(p, e))?,
+        )),
+        None => Box::new(std::io::stdin().lock()),
+    };
+    // Files and named pipes alike: opened for writing (a pipe's reader
+    // must be there), truncated if they are files.
+    let create = |p: &std::path::Path| -> Result<Box<dyn Write>, l3d_hdr::Error> {
+        Ok(Box::new(
+            File::create(p).map_err(|e| l3d_hdr::Error::io(p, e))?,
+        ))
+    };
+    let layers = (0..display.layers.len())
+        .map(|k| create(&cfg.layer_path(k)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let leds = match (&cfg.led_out, &display.led) {
+        (Some(p), Some(_)) => Some(create(p)?),
+        (Some(_), None) => {
+            return Err(l3d_hdr::Error::param(format!(
+                "--led-out is for LED displays; {} has a uniform backlight",
+                display.name
+            )))
+        }
+        _ => None,
+    };
+    let report = cfg.report.as_deref().map(create).transpose()?;
+    let bar = super::counting_bar(quiet, "{spinner} stream  {pos} frames {msg}");
+    let io = l3d_hdr::stream::StreamIo {
+        input,
+        layers,
+        leds,
+        report,
+    };
+    let out = l3d_hdr::stream::run(&cfg, io, &mut |r| {
+        bar.set_position(r.frame as u64 + 1);
+        bar.set_message(format!(
+            "({:.1} ms, {} iterations)",
+            1e3 * r.times.total_s,
+            r.iterations
+        ));
+    });
+    bar.finish_and_clear();
+    let s = out?;
+    if !quiet {
+        let m = &s.mean;
+        eprintln!(
+            "l3d-hdr decompose-stream: {} frames of {}x{} in {:.2} s, {:.2} frames/s, reference peak {:.6} (input units at the display peak); per frame {:.1} ms: read {:.1}, colour {:.1}, solve {:.1} ({:.1} iterations), drive {:.1}, write {:.1}, metrics {:.1}{}",
+            s.frames,
+            cfg.width,
+            cfg.height,
+            s.time_s,
+            s.frames_per_s,
+            s.reference_peak,
+            1e3 * m.total_s,
+            1e3 * m.read_s,
+            1e3 * m.colour_s,
+            1e3 * m.solve_s,
+            s.mean_iterations,
+            1e3 * m.drive_s,
+            1e3 * m.write_s,
+            1e3 * m.metrics_s,
+            if s.unconverged > 0 {
+                format!("; {} frames met no stop rule (see the report's gap)", s.unconverged)
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
+
 pub(crate) fn run_compare_sequence(a: &SequenceArgs, quiet: bool) -> Result<(), l3d_hdr::Error> {
     a.decompose.job.display.check()?;
     let cfg = a.config()?;
