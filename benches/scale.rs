@@ -11,6 +11,9 @@
 //!                                               # under the default budget
 //!     cargo bench --bench scale -- --roofline   # the machine's bandwidth and
 //!                                               # FMA rate against the sweep's
+//!     cargo bench --bench scale -- --stream [N] [PRESET MODE]
+//!                                               # decompose-stream at 1920x1080:
+//!                                               # frames/s, time per step
 //!
 //! Each case runs in a child process (this binary with `--case`), so that
 //! its peak RSS (`VmHWM`) is its own. Under `cargo test` (no `--bench`
@@ -468,6 +471,18 @@ fn main() {
         roofline(&PathBuf::from(&args[0]));
         return;
     }
+    if let Some(i) = args.iter().position(|a| a == "--stream") {
+        let frames = args
+            .get(i + 1)
+            .and_then(|v| v.parse::<usize>().ok())
+            .unwrap_or(6);
+        let only = match (args.get(i + 2), args.get(i + 3)) {
+            (Some(p), Some(m)) => Some((p.clone(), m.clone())),
+            _ => None,
+        };
+        stream(1920, 1080, frames, only);
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--make-input") {
         let n = |k: usize| args[i + k].parse::<usize>().expect("size");
         synthetic_exr_streamed(Path::new(&args[i + 1]), n(2), n(3));
@@ -860,5 +875,75 @@ fn scipy_side_by_side() {
             "| {n}x{n}, 2 layers | scipy {method} | {ts:.3} | {js:.9e} | {:.0}x |",
             ts / ours
         );
+    }
+}
+
+/// `decompose-stream` at `w x h`: `frames` synthetic frames (the pattern
+/// of [`synthetic_pixel`] panning two pixels a frame) as gbrpf32le in
+/// memory, drive frames to a sink, for `paper-hdr-3`, `dual-lcd` and
+/// `led-lcd` in both modes (or the one `only` names). Prints frames per
+/// second end to end and each step's mean milliseconds per frame.
+fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
+    use l3d_hdr::solver::Mode;
+    use l3d_hdr::stream::{self, PixFmt, StreamConfig, StreamIo};
+    let fmt = PixFmt::Gbrpf32le;
+    let mut input = Vec::with_capacity(frames * w * h * fmt.bytes_per_pixel());
+    let mut rgb = vec![0f32; 3 * w * h];
+    for f in 0..frames {
+        for (p, px) in rgb.chunks_exact_mut(3).enumerate() {
+            let x = ((p % w) as f32 + 2.0 * f as f32) / w as f32;
+            px.copy_from_slice(&synthetic_pixel(x, (p / w) as f32 / h as f32));
+        }
+        let mut b = vec![0u8; w * h * fmt.bytes_per_pixel()];
+        fmt.encode(&rgb, &mut b);
+        input.extend_from_slice(&b);
+    }
+    println!("| display | mode | size | frames | frames/s | total (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for preset in ["paper-hdr-3", "dual-lcd", "led-lcd"] {
+        for (mode, name) in [(Mode::Heuristic, "heuristic"), (Mode::Tomographic, "tomographic")] {
+            if only
+                .as_ref()
+                .is_some_and(|(p, m)| p != preset || m != name)
+            {
+                continue;
+            }
+            let job = DecomposeConfig {
+                display: DisplaySource::Preset(preset.into()),
+                mode,
+                ..DecomposeConfig::default()
+            };
+            let mut cfg = StreamConfig::new(w, h, fmt, job);
+            cfg.job.colour.input_colourspace = Some("Linear Rec.709 (sRGB)".into());
+            let layers = cfg
+                .job
+                .display
+                .resolve(&cfg.job.overrides)
+                .expect("preset")
+                .layers
+                .len();
+            let io = StreamIo {
+                input: Box::new(std::io::Cursor::new(&input)),
+                layers: (0..layers)
+                    .map(|_| Box::new(std::io::sink()) as Box<dyn std::io::Write>)
+                    .collect(),
+                leds: Some(Box::new(std::io::sink())),
+                report: None,
+            };
+            let s = stream::run(&cfg, io, &mut |_| {}).expect("stream");
+            let ms = |v: f64| format!("{:.1}", 1e3 * v);
+            println!(
+                "| {preset} | {name} | {w}x{h} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                s.frames,
+                s.frames_per_s,
+                ms(s.mean.total_s),
+                ms(s.mean.read_s),
+                ms(s.mean.colour_s),
+                ms(s.mean.solve_s),
+                ms(s.mean.drive_s),
+                ms(s.mean.write_s),
+                s.mean_iterations
+            );
+        }
     }
 }
