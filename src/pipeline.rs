@@ -372,7 +372,8 @@ impl<'a> OutputContext<'a> {
                     |(bi, out)| -> Result<()> {
                         let p0 = bi * BLOCK;
                         let n = out.len() / nch;
-                        let inter = layer_drive_rgb(k, a, front_t, &lut, p0..p0 + n)?;
+                        let mut inter = vec![0f32; 3 * n];
+                        layer_drive_rgb(k, a, front_t, &lut, p0..p0 + n, &mut inter)?;
                         for (o, px) in out.chunks_exact_mut(nch).zip(inter.chunks_exact(3)) {
                             for (c, v) in o.iter_mut().zip(px) {
                                 *c = lut::to_code16(*v);
@@ -463,17 +464,19 @@ pub fn layer_drive_rgb<T: Sample>(
     front_t: &[f32],
     lut: &ResponseLut,
     pixels: std::ops::Range<usize>,
-) -> Result<Vec<f32>> {
-    let mut inter = if k == 0 {
-        front_t[3 * pixels.start..3 * pixels.end].to_vec()
+    out: &mut [f32],
+) -> Result<()> {
+    use rayon::prelude::*;
+    assert_eq!(out.len(), 3 * pixels.len());
+    if k == 0 {
+        out.copy_from_slice(&front_t[3 * pixels.start..3 * pixels.end]);
     } else {
-        a[pixels]
-            .iter()
-            .flat_map(|&v| [(-v.into()).exp() as f32; 3])
-            .collect()
-    };
-    lut.to_drive(&mut inter)?;
-    Ok(inter)
+        out.par_chunks_mut(3)
+            .zip(a[pixels].par_iter())
+            .for_each(|(o, &v)| o.fill((-v.into()).exp() as f32));
+    }
+    // (The LUT's processor is not shared between threads.)
+    lut.to_drive(out)
 }
 
 /// `view-*.png`: the view's RGB planes through the run's tone map.

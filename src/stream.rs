@@ -510,6 +510,7 @@ pub fn run(
     let frame_len = cfg.frame_bytes();
     let mut in_buf = vec![0u8; frame_len];
     let mut rgb = vec![0f32; 3 * np];
+    let mut drive = vec![0f32; 3 * np];
     let mut out_bufs: Vec<Vec<u8>> = (0..nlcd)
         .map(|_| vec![0u8; np * out_fmt.bytes_per_pixel()])
         .collect();
@@ -596,7 +597,7 @@ pub fn run(
         let planes = sol.planes();
         chroma_in_place(&mut rgb, &s, &planes[1..], tgt.scale);
         for (k, (lut, buf)) in s.luts.iter().zip(out_bufs.iter_mut()).enumerate() {
-            let drive = crate::pipeline::layer_drive_rgb(k, planes[k], &rgb, lut, 0..np)?;
+            crate::pipeline::layer_drive_rgb(k, planes[k], &rgb, lut, 0..np, &mut drive)?;
             out_fmt.encode(&drive, buf);
         }
         let led_line = match (&s.led_lut, &sol.led) {
