@@ -901,11 +901,11 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
     println!("| display | mode | size | frames | frames/s | total (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for preset in ["paper-hdr-3", "dual-lcd", "led-lcd"] {
-        for (mode, name) in [(Mode::Heuristic, "heuristic"), (Mode::Tomographic, "tomographic")] {
-            if only
-                .as_ref()
-                .is_some_and(|(p, m)| p != preset || m != name)
-            {
+        for (mode, name) in [
+            (Mode::Heuristic, "heuristic"),
+            (Mode::Tomographic, "tomographic"),
+        ] {
+            if only.as_ref().is_some_and(|(p, m)| p != preset || m != name) {
                 continue;
             }
             let job = DecomposeConfig {

@@ -130,7 +130,8 @@ impl PixFmt {
                     .zip(rgb.par_chunks(3))
                     .for_each(|(o, px)| {
                         for c in 0..3 {
-                            o[2 * c..2 * c + 2].copy_from_slice(&lut::to_code16(px[c]).to_le_bytes());
+                            o[2 * c..2 * c + 2]
+                                .copy_from_slice(&lut::to_code16(px[c]).to_le_bytes());
                         }
                     });
             }
@@ -562,13 +563,7 @@ pub fn run(
             (None, rule) => target::build(&y, w, h, &s.display, rule)?.reference_peak,
         };
         reference_peak = Some(peak);
-        let tgt = target::build(
-            &y,
-            w,
-            h,
-            &s.display,
-            PeakRule::Nits { peak_cd_m2: peak },
-        )?;
+        let tgt = target::build(&y, w, h, &s.display, PeakRule::Nits { peak_cd_m2: peak })?;
         drop(y);
         times.colour_s = t.elapsed().as_secs_f64();
 
@@ -640,12 +635,8 @@ pub fn run(
         let metrics_now = cfg.metrics_every.is_some_and(|k| frame % k == 0);
         let (cone_mse, stability) = if metrics_now {
             let planes = sol.planes();
-            let m = crate::simulate::cone_metrics(
-                &s.op.geometry,
-                &planes,
-                &tgt.absorbance,
-                &s.display,
-            );
+            let m =
+                crate::simulate::cone_metrics(&s.op.geometry, &planes, &tgt.absorbance, &s.display);
             let st = previous.as_ref().map(|p| {
                 let prev = FrameSolution {
                     target: &p.target,
@@ -786,7 +777,10 @@ mod tests {
         PixFmt::Gbrpf32le.encode(&rgb, &mut bytes);
         // The first plane holds G: pixel 0's G is rgb[1].
         assert_eq!(f32::from_le_bytes(bytes[0..4].try_into().unwrap()), rgb[1]);
-        assert_eq!(f32::from_le_bytes(bytes[32..36].try_into().unwrap()), rgb[0]);
+        assert_eq!(
+            f32::from_le_bytes(bytes[32..36].try_into().unwrap()),
+            rgb[0]
+        );
         assert!(PixFmt::parse("yuv420p").is_err());
     }
 }

@@ -246,12 +246,7 @@ fn led_levels_one_line_per_frame() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), n);
     let d = display(&cfg);
-    let leds = d
-        .led
-        .as_ref()
-        .unwrap()
-        .positions_mm(w, h, d.pitch_mm)
-        .len();
+    let leds = d.led.as_ref().unwrap().positions_mm(w, h, d.pitch_mm).len();
     for (f, l) in lines.iter().enumerate() {
         let v: Vec<u64> = l.split(' ').map(|s| s.parse().unwrap()).collect();
         assert_eq!(v[0], f as u64);
@@ -304,7 +299,10 @@ fn check_against_sequence(preset: &str, mode: Mode, temporal_weight: f64) {
         for (k, bytes) in out.layers.iter().enumerate() {
             let lut = ResponseLut::for_layer(d.layers[k].lut.as_deref()).unwrap();
             for (f, got) in decode(bytes, fmt, w * h).iter().enumerate() {
-                let dir = tmp.path().join("out").join(frame_dir_name(f as u64 + 1, n as u64));
+                let dir = tmp
+                    .path()
+                    .join("out")
+                    .join(frame_dir_name(f as u64 + 1, n as u64));
                 let report: serde_json::Value =
                     serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap())
                         .unwrap();
@@ -323,7 +321,9 @@ fn check_against_sequence(preset: &str, mode: Mode, temporal_weight: f64) {
                                 .2
                         })
                         .collect();
-                    (0..w * h).flat_map(|p| [ch[0][p], ch[1][p], ch[2][p]]).collect()
+                    (0..w * h)
+                        .flat_map(|p| [ch[0][p], ch[1][p], ch[2][p]])
+                        .collect()
                 } else {
                     let y = l3d_hdr::io::read::read_exr_channel(&exr, "Y", 1 << 30)
                         .unwrap()
@@ -495,22 +495,44 @@ fn have_ffmpeg() -> bool {
 #[ignore = "needs ffmpeg"]
 fn ffmpeg_round_trip() {
     use std::process::{Command, Stdio};
-    assert!(have_ffmpeg(), "ffmpeg must be installed (scripts/setup --with-python)");
+    assert!(
+        have_ffmpeg(),
+        "ffmpeg must be installed (scripts/setup --with-python)"
+    );
     let tmp = tempfile::tempdir().unwrap();
     let (w, h, n) = (64, 48, 4);
     for fmt in ["gbrpf32le", "rgb48le"] {
         let src = Command::new("ffmpeg")
             .args(["-loglevel", "error", "-f", "lavfi", "-i"])
             .arg(format!("testsrc2=size={w}x{h}:rate=24"))
-            .args(["-frames:v", &n.to_string(), "-pix_fmt", fmt, "-f", "rawvideo", "-"])
+            .args([
+                "-frames:v",
+                &n.to_string(),
+                "-pix_fmt",
+                fmt,
+                "-f",
+                "rawvideo",
+                "-",
+            ])
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();
         let pattern = tmp.path().join(format!("{fmt}-layer-%d.raw"));
         let report = tmp.path().join(format!("{fmt}.jsonl"));
         let o = Command::new(env!("CARGO_BIN_EXE_l3d-hdr"))
-            .args(["decompose-stream", "--size", &format!("{w}x{h}"), "--pix-fmt", fmt])
-            .args(["--preset", "dual-lcd", "--input-colourspace", "sRGB - Texture"])
+            .args([
+                "decompose-stream",
+                "--size",
+                &format!("{w}x{h}"),
+                "--pix-fmt",
+                fmt,
+            ])
+            .args([
+                "--preset",
+                "dual-lcd",
+                "--input-colourspace",
+                "sRGB - Texture",
+            ])
             .arg("--layer-out")
             .arg(&pattern)
             .arg("--report")
@@ -525,7 +547,15 @@ fn ffmpeg_round_trip() {
             let layer = tmp.path().join(format!("{fmt}-layer-{k}.raw"));
             let png = tmp.path().join(format!("{fmt}-{k}-%02d.png"));
             let o = Command::new("ffmpeg")
-                .args(["-loglevel", "error", "-f", "rawvideo", "-pix_fmt", fmt, "-s"])
+                .args([
+                    "-loglevel",
+                    "error",
+                    "-f",
+                    "rawvideo",
+                    "-pix_fmt",
+                    fmt,
+                    "-s",
+                ])
                 .arg(format!("{w}x{h}"))
                 .arg("-i")
                 .arg(&layer)
@@ -538,7 +568,10 @@ fn ffmpeg_round_trip() {
                 let img = image::open(&p).unwrap();
                 assert_eq!((img.width() as usize, img.height() as usize), (w, h));
             }
-            assert!(!tmp.path().join(format!("{fmt}-{k}-{:02}.png", n + 1)).exists());
+            assert!(!tmp
+                .path()
+                .join(format!("{fmt}-{k}-{:02}.png", n + 1))
+                .exists());
         }
     }
 }

@@ -274,7 +274,12 @@ pub(crate) struct StreamArgs {
     #[arg(long, value_enum, default_value = "tomographic")]
     pub(crate) mode: CliMode,
     /// Weight W of the temporal term (docs/model.md); 0: none.
-    #[arg(long, value_name = "W", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "W",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub(crate) temporal_weight: f64,
     /// Solve every frame from a cold start.
     #[arg(long)]
