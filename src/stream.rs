@@ -632,7 +632,7 @@ pub fn run(
         times.write_s = t.elapsed().as_secs_f64();
 
         let t = Instant::now();
-        let metrics_now = cfg.metrics_every.is_some_and(|k| frame % k == 0);
+        let metrics_now = cfg.metrics_every.is_some_and(|k| frame.is_multiple_of(k));
         let (cone_mse, stability) = if metrics_now {
             let planes = sol.planes();
             let m =

@@ -85,47 +85,36 @@ struct Outputs {
     layers: Vec<Vec<u8>>,
     leds: Vec<u8>,
     report: Vec<u8>,
-    summary: stream::StreamSummary,
 }
 
-fn run_stream(cfg: &StreamConfig, input: Vec<u8>) -> Result<Outputs, (l3d_hdr::Error, Outputs)> {
+/// Run `cfg` on `input` in memory: its result, and what it wrote.
+fn run_stream(cfg: &StreamConfig, input: Vec<u8>) -> (l3d_hdr::Result<StreamSummary>, Outputs) {
     let n = display(cfg).layers.len();
-    let mut layers = vec![Vec::new(); n];
-    let mut leds = Vec::new();
-    let mut report = Vec::new();
+    let mut out = Outputs {
+        layers: vec![Vec::new(); n],
+        leds: Vec::new(),
+        report: Vec::new(),
+    };
     let r = {
         let io = StreamIo {
             input: Box::new(std::io::Cursor::new(input)),
-            layers: layers
+            layers: out
+                .layers
                 .iter_mut()
                 .map(|b| Box::new(b) as Box<dyn Write>)
                 .collect(),
-            leds: Some(Box::new(&mut leds)),
-            report: Some(Box::new(&mut report)),
+            leds: Some(Box::new(&mut out.leds)),
+            report: Some(Box::new(&mut out.report)),
         };
         stream::run(cfg, io, &mut |_| {})
     };
-    let mut out = Outputs {
-        layers,
-        leds,
-        report,
-        summary: StreamSummary {
-            frames: 0,
-            reference_peak: 0.0,
-            unconverged: 0,
-            time_s: 0.0,
-            frames_per_s: 0.0,
-            mean: Default::default(),
-            mean_iterations: 0.0,
-        },
-    };
-    match r {
-        Ok(s) => {
-            out.summary = s;
-            Ok(out)
-        }
-        Err(e) => Err((e, out)),
-    }
+    (r, out)
+}
+
+/// [`run_stream`] that must succeed.
+fn run_ok(cfg: &StreamConfig, input: Vec<u8>) -> (StreamSummary, Outputs) {
+    let (r, out) = run_stream(cfg, input);
+    (r.unwrap_or_else(|e| panic!("{e}")), out)
 }
 
 fn records(report: &[u8]) -> Vec<StreamFrameRecord> {
@@ -161,12 +150,12 @@ fn check_round_trip(preset: &str, mode: Mode, fmt: PixFmt) {
     }
     let mut cfg = StreamConfig::new(w, h, fmt, job(preset, mode));
     cfg.temporal_weight = 0.2;
-    let out = run_stream(&cfg, encode(&src, fmt)).unwrap_or_else(|(e, _)| panic!("{e}"));
+    let (summary, out) = run_ok(&cfg, encode(&src, fmt));
     let d = display(&cfg);
-    assert_eq!(out.summary.frames, n);
+    assert_eq!(summary.frames, n);
     let recs = records(&out.report);
     assert_eq!(recs.len(), n);
-    let scale = d.peak_cd_m2() / out.summary.reference_peak;
+    let scale = d.peak_cd_m2() / summary.reference_peak;
     let layers: Vec<Vec<Vec<f32>>> = out
         .layers
         .iter()
@@ -240,8 +229,7 @@ fn round_trip_heuristic_both_formats() {
 fn led_levels_one_line_per_frame() {
     let (w, h, n) = (40, 30, 3);
     let cfg = StreamConfig::new(w, h, PixFmt::Gbrpf32le, job("led-lcd", Mode::Heuristic));
-    let out = run_stream(&cfg, encode(&frames(w, h, n), PixFmt::Gbrpf32le))
-        .unwrap_or_else(|(e, _)| panic!("{e}"));
+    let (_, out) = run_ok(&cfg, encode(&frames(w, h, n), PixFmt::Gbrpf32le));
     let text = String::from_utf8(out.leds).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), n);
@@ -294,7 +282,7 @@ fn check_against_sequence(preset: &str, mode: Mode, temporal_weight: f64) {
     for fmt in [PixFmt::Gbrpf32le, PixFmt::Rgb48le] {
         let mut cfg = StreamConfig::new(w, h, fmt, job(preset, mode));
         cfg.temporal_weight = temporal_weight;
-        let out = run_stream(&cfg, encode(&src, fmt)).unwrap_or_else(|(e, _)| panic!("{e}"));
+        let (summary, out) = run_ok(&cfg, encode(&src, fmt));
         let recs = records(&out.report);
         for (k, bytes) in out.layers.iter().enumerate() {
             let lut = ResponseLut::for_layer(d.layers[k].lut.as_deref()).unwrap();
@@ -306,6 +294,11 @@ fn check_against_sequence(preset: &str, mode: Mode, temporal_weight: f64) {
                 let report: serde_json::Value =
                     serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap())
                         .unwrap();
+                assert_eq!(
+                    report["target"]["reference_peak"].as_f64().unwrap(),
+                    summary.reference_peak,
+                    "{preset} frame {f}: the held exposure"
+                );
                 assert_eq!(
                     report["solver"]["iterations"].as_u64().unwrap() as usize,
                     recs[f].iterations,
@@ -379,7 +372,8 @@ fn short_read_keeps_whole_frames() {
     let mut bytes = encode(&quantised(&frames(w, h, 3)), PixFmt::Rgb48le);
     let frame = w * h * 6;
     bytes.truncate(2 * frame + 100);
-    let (e, out) = run_stream(&cfg, bytes).err().expect("a short read fails");
+    let (r, out) = run_stream(&cfg, bytes);
+    let e = r.expect_err("a short read fails");
     let msg = e.to_string();
     assert!(
         msg.contains("frame 2") && msg.contains(&format!("100 of its {frame} bytes")),
@@ -397,13 +391,14 @@ fn short_read_keeps_whole_frames() {
 fn bad_streams_are_errors() {
     let (w, h) = (24, 16);
     let cfg = StreamConfig::new(w, h, PixFmt::Gbrpf32le, job("dual-lcd", Mode::Heuristic));
-    let (e, _) = run_stream(&cfg, Vec::new()).err().expect("no frames");
+    let e = run_stream(&cfg, Vec::new()).0.expect_err("no frames");
     assert!(e.to_string().contains("no frames"), "{e}");
 
     // Three 24x16 frames read as 25x16: two frames, then a short one.
     let bytes = encode(&frames(w, h, 3), PixFmt::Gbrpf32le);
     let wrong = StreamConfig::new(25, h, PixFmt::Gbrpf32le, job("dual-lcd", Mode::Heuristic));
-    let (e, out) = run_stream(&wrong, bytes).err().expect("wrong size");
+    let (r, out) = run_stream(&wrong, bytes);
+    let e = r.expect_err("wrong size");
     assert!(e.to_string().contains("frame 2 is cut short"), "{e}");
     assert_eq!(out.layers[0].len(), 2 * 25 * h * 12);
 
@@ -502,7 +497,7 @@ fn ffmpeg_round_trip() {
     let tmp = tempfile::tempdir().unwrap();
     let (w, h, n) = (64, 48, 4);
     for fmt in ["gbrpf32le", "rgb48le"] {
-        let src = Command::new("ffmpeg")
+        let mut src = Command::new("ffmpeg")
             .args(["-loglevel", "error", "-f", "lavfi", "-i"])
             .arg(format!("testsrc2=size={w}x{h}:rate=24"))
             .args([
@@ -537,9 +532,10 @@ fn ffmpeg_round_trip() {
             .arg(&pattern)
             .arg("--report")
             .arg(&report)
-            .stdin(src.stdout.unwrap())
+            .stdin(src.stdout.take().unwrap())
             .output()
             .unwrap();
+        assert!(src.wait().unwrap().success(), "ffmpeg's clip");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("{n} frames of {w}x{h}")));
         assert_eq!(std::fs::read_to_string(&report).unwrap().lines().count(), n);
@@ -587,7 +583,6 @@ fn pq_peak_nits_are_cd_m2() {
     let cfg = StreamConfig::new(w, h, PixFmt::Rgb48le, j);
     assert_eq!(cfg.unit_cd_m2(), stream::PQ_UNIT_CD_M2);
     let frame = vec![0.5f32; 3 * w * h];
-    let out = run_stream(&cfg, encode(&quantised(&[frame]), PixFmt::Rgb48le))
-        .unwrap_or_else(|(e, _)| panic!("{e}"));
-    assert!((out.summary.reference_peak - 10.0).abs() < 1e-9);
+    let (summary, _) = run_ok(&cfg, encode(&quantised(&[frame]), PixFmt::Rgb48le));
+    assert!((summary.reference_peak - 10.0).abs() < 1e-9);
 }
