@@ -43,11 +43,13 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
 /// Convolve rows (`along_x`) or columns with the odd kernel `k`, clamping
 /// at the edges.
 fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f64> {
+    use rayon::prelude::*;
     let r = (k.len() / 2) as isize;
     let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            out[y * w + x] = (-r..=r)
+    // Rows in parallel: each output sums its taps in the same order.
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            *o = (-r..=r)
                 .map(|d| {
                     let q = if along_x {
                         y * w + (x as isize + d).clamp(0, w as isize - 1) as usize
@@ -58,7 +60,7 @@ fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> V
                 })
                 .sum();
         }
-    }
+    });
     out
 }
 
@@ -73,7 +75,8 @@ pub fn solve(
 ) -> Vec<Vec<f64>> {
     let n = display.num_layers();
     let geometry = Geometry::new(display, width, height);
-    let root: Vec<f64> = target.iter().map(|a| (-a / n as f64).exp()).collect();
+    use rayon::prelude::*;
+    let root: Vec<f64> = target.par_iter().map(|a| (-a / n as f64).exp()).collect();
     let mut rear = Vec::with_capacity(n.saturating_sub(1));
     for (k, b) in bounds.iter().enumerate().skip(1) {
         let sigma = geometry.shifts_px[k]
@@ -82,7 +85,7 @@ pub fn solve(
         let blurred = gaussian_blur(&root, width, height, sigma);
         rear.push(
             blurred
-                .iter()
+                .par_iter()
                 .map(|t| b.clamp(-t.max(1e-300).ln()))
                 .collect::<Vec<f64>>(),
         );
