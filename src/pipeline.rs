@@ -466,6 +466,22 @@ pub fn layer_drive_rgb<T: Sample>(
     pixels: std::ops::Range<usize>,
     out: &mut [f32],
 ) -> Result<()> {
+    layer_transmittance_rgb(k, a, front_t, pixels, out);
+    // (The LUT's processor is not shared between threads.)
+    lut.to_drive(out)
+}
+
+/// Layer `k`'s transmittance at pixels `pixels` into `out`, interleaved
+/// RGB, as [`layer_drive_rgb`] sends it through the LUT: the front
+/// layer's colour `front_t`, a rear layer's `exp(-a)` (as `f32`, the value
+/// its EXR holds) in all three channels.
+pub fn layer_transmittance_rgb<T: Sample>(
+    k: usize,
+    a: &[T],
+    front_t: &[f32],
+    pixels: std::ops::Range<usize>,
+    out: &mut [f32],
+) {
     use rayon::prelude::*;
     assert_eq!(out.len(), 3 * pixels.len());
     if k == 0 {
@@ -475,8 +491,6 @@ pub fn layer_drive_rgb<T: Sample>(
             .zip(a[pixels].par_iter())
             .for_each(|(o, &v)| o.fill((-v.into()).exp() as f32));
     }
-    // (The LUT's processor is not shared between threads.)
-    lut.to_drive(out)
 }
 
 /// `view-*.png`: the view's RGB planes through the run's tone map.

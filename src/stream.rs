@@ -8,7 +8,7 @@
 //! ([`crate::solver::Continuation`], as `decompose-sequence` continues
 //! from its written frames), its front layer given the colour
 //! ([`crate::chroma`]), and every layer's drive values (through its
-//! response LUT, [`crate::pipeline::layer_drive_rgb`]) written to that
+//! response LUT, as [`crate::pipeline::layer_drive_rgb`] gives them) written to that
 //! layer's output in one `write_all`. Nothing else is computed per frame:
 //! no views, previews or EXR files; the cone's metrics and the flicker
 //! only every `metrics_every` frames.
@@ -591,22 +591,26 @@ pub fn run(
         let t = Instant::now();
         let planes = sol.planes();
         chroma_in_place(&mut rgb, &s, &planes[1..], tgt.scale);
+        // The rear layers' transmittances, as the drive frames show them,
+        // are what the next frame continues from.
+        let mut rear: Vec<Vec<f64>> = Vec::with_capacity(nlcd - 1);
         for (k, (lut, buf)) in s.luts.iter().zip(out_bufs.iter_mut()).enumerate() {
-            crate::pipeline::layer_drive_rgb(k, planes[k], &rgb, lut, 0..np, &mut drive)?;
+            crate::pipeline::layer_transmittance_rgb(k, planes[k], &rgb, 0..np, &mut drive);
+            if k > 0 {
+                rear.push(
+                    drive
+                        .par_chunks_exact(3)
+                        .map(|t| -(t[0] as f64).ln())
+                        .collect(),
+                );
+            }
+            lut.to_drive(&mut drive)?;
             out_fmt.encode(&drive, buf);
         }
         let led_line = match (&s.led_lut, &sol.led) {
             (Some((_, lut)), Some(l)) if leds.is_some() => Some(led_line(frame, &l.levels, lut)?),
             _ => None,
         };
-        let rear: Vec<Vec<f64>> = planes[1..nlcd]
-            .iter()
-            .map(|a| {
-                a.par_iter()
-                    .map(|&v| -(((-v).exp() as f32) as f64).ln())
-                    .collect()
-            })
-            .collect();
         drop(planes);
         times.drive_s = t.elapsed().as_secs_f64();
 

@@ -41,24 +41,38 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
 }
 
 /// Convolve rows (`along_x`) or columns with the odd kernel `k`, clamping
-/// at the edges.
+/// at the edges. Each output sums its taps `k[0] img[q_0] + k[1] img[q_1]
+/// + ...` in kernel order, whatever the loop order: rows run in parallel
+/// and each tap is added across a whole row (a shifted slice away from
+/// the edges), so that the sums vectorise across pixels.
 fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f64> {
     use rayon::prelude::*;
     let r = (k.len() / 2) as isize;
     let mut out = vec![0.0; w * h];
-    // Rows in parallel: each output sums its taps in the same order.
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, o) in row.iter_mut().enumerate() {
-            *o = (-r..=r)
-                .map(|d| {
-                    let q = if along_x {
-                        y * w + (x as isize + d).clamp(0, w as isize - 1) as usize
-                    } else {
-                        (y as isize + d).clamp(0, h as isize - 1) as usize * w + x
-                    };
-                    k[(d + r) as usize] * img[q]
-                })
-                .sum();
+        for (t, &kt) in k.iter().enumerate() {
+            let d = t as isize - r;
+            if along_x {
+                let src = &img[y * w..(y + 1) * w];
+                // Columns whose tap `x + d` lies inside the row.
+                let lo = (-d).clamp(0, w as isize) as usize;
+                let hi = (w as isize - d).clamp(lo as isize, w as isize) as usize;
+                for x in (0..lo).chain(hi..w) {
+                    let q = (x as isize + d).clamp(0, w as isize - 1) as usize;
+                    row[x] += kt * src[q];
+                }
+                if lo < hi {
+                    let shifted = &src[(lo as isize + d) as usize..(hi as isize + d) as usize];
+                    for (o, &v) in row[lo..hi].iter_mut().zip(shifted) {
+                        *o += kt * v;
+                    }
+                }
+            } else {
+                let q = (y as isize + d).clamp(0, h as isize - 1) as usize;
+                for (o, &v) in row.iter_mut().zip(&img[q * w..(q + 1) * w]) {
+                    *o += kt * v;
+                }
+            }
         }
     });
     out
@@ -99,4 +113,41 @@ pub fn solve(
     let mut layers = vec![front];
     layers.extend(rear);
     layers
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row-at-a-time convolution equals the per-pixel definition
+    /// (taps summed in kernel order, clamp-to-edge) bit for bit, on a
+    /// kernel wider than the image too.
+    #[test]
+    fn convolution_equals_the_definition() {
+        let (w, h) = (23, 9);
+        let img: Vec<f64> = (0..w * h)
+            .map(|p| 0.1 + ((p * 37) % 17) as f64 / 7.0)
+            .collect();
+        for r in [1usize, 4, 30] {
+            let k: Vec<f64> = (0..2 * r + 1).map(|i| 1.0 / (1.0 + i as f64)).collect();
+            for along_x in [true, false] {
+                let got = convolve_axis(&img, w, h, &k, along_x);
+                for y in 0..h {
+                    for x in 0..w {
+                        let want: f64 = (-(r as isize)..=r as isize)
+                            .map(|d| {
+                                let q = if along_x {
+                                    y * w + (x as isize + d).clamp(0, w as isize - 1) as usize
+                                } else {
+                                    (y as isize + d).clamp(0, h as isize - 1) as usize * w + x
+                                };
+                                k[(d + r as isize) as usize] * img[q]
+                            })
+                            .sum();
+                        assert_eq!(got[y * w + x].to_bits(), want.to_bits(), "{x} {y} r {r}");
+                    }
+                }
+            }
+        }
+    }
 }
