@@ -586,3 +586,27 @@ fn pq_peak_nits_are_cd_m2() {
     let (summary, _) = run_ok(&cfg, encode(&quantised(&[frame]), PixFmt::Rgb48le));
     assert!((summary.reference_peak - 10.0).abs() < 1e-9);
 }
+
+/// A frame budget too short for the proof stops each solve after its
+/// first iteration: the report gives the gap reached, above the gap the
+/// rule asks for, and claims no convergence.
+#[test]
+fn frame_budget_reports_the_gap_reached() {
+    let (w, h, n) = (40, 30, 2);
+    let mut cfg = StreamConfig::new(
+        w,
+        h,
+        PixFmt::Gbrpf32le,
+        job("paper-hdr-3", Mode::Tomographic),
+    );
+    cfg.frame_budget_ms = Some(1e-6);
+    let (summary, out) = run_ok(&cfg, encode(&frames(w, h, n), PixFmt::Gbrpf32le));
+    assert_eq!(summary.unconverged, n);
+    for r in records(&out.report) {
+        assert!(r.budget_reached && !r.converged, "{r:?}");
+        assert_eq!(r.iterations, 1);
+        assert!(r.gap.unwrap() > r.stop_gap.unwrap(), "{r:?}");
+    }
+    cfg.frame_budget_ms = Some(-1.0);
+    assert!(cfg.validate().is_err());
+}
