@@ -898,8 +898,8 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
         fmt.encode(&rgb, &mut b);
         input.extend_from_slice(&b);
     }
-    println!("| display | mode | size | frames | frames/s | total (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| display | mode | size | frames | frames/s | first frame (ms, iterations) | later frames (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for preset in ["paper-hdr-3", "dual-lcd", "led-lcd"] {
         for (mode, name) in [
             (Mode::Heuristic, "heuristic"),
@@ -930,19 +930,28 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
                 leds: Some(Box::new(std::io::sink())),
                 report: None,
             };
-            let s = stream::run(&cfg, io, &mut |_| {}).expect("stream");
+            let mut records = Vec::new();
+            let s = stream::run(&cfg, io, &mut |r| records.push(r.clone())).expect("stream");
+            // The first frame starts cold and sets the exposure; the
+            // later ones continue.
+            let later = &records[1.min(records.len() - 1)..];
+            let mean = |f: fn(&stream::FrameTimes) -> f64| {
+                later.iter().map(|r| f(&r.times)).sum::<f64>() / later.len() as f64
+            };
             let ms = |v: f64| format!("{:.1}", 1e3 * v);
             println!(
-                "| {preset} | {name} | {w}x{h} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                "| {preset} | {name} | {w}x{h} | {} | {:.2} | {}, {} | {} | {} | {} | {} | {} | {} | {:.1} |",
                 s.frames,
                 s.frames_per_s,
-                ms(s.mean.total_s),
-                ms(s.mean.read_s),
-                ms(s.mean.colour_s),
-                ms(s.mean.solve_s),
-                ms(s.mean.drive_s),
-                ms(s.mean.write_s),
-                s.mean_iterations
+                ms(records[0].times.total_s),
+                records[0].iterations,
+                ms(mean(|t| t.total_s)),
+                ms(mean(|t| t.read_s)),
+                ms(mean(|t| t.colour_s)),
+                ms(mean(|t| t.solve_s)),
+                ms(mean(|t| t.drive_s)),
+                ms(mean(|t| t.write_s)),
+                later.iter().map(|r| r.iterations as f64).sum::<f64>() / later.len() as f64
             );
         }
     }
