@@ -288,8 +288,8 @@ pub(crate) struct StreamArgs {
     /// previous); 1: none.
     #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
     pub(crate) low_pass: f64,
-    /// Stop each tomographic solve after this many milliseconds; the
-    /// report gives the certificate reached.
+    /// Stop each FISTA solve (stacked displays) after this many
+    /// milliseconds; the report gives the certificate reached.
     #[arg(long, value_name = "MS", allow_negative_numbers = true)]
     pub(crate) frame_budget: Option<f64>,
     /// Compute the cone's error and the flicker every K frames (into the

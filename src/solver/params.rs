@@ -71,7 +71,7 @@ pub struct SolverParams {
     #[serde(default)]
     pub precision: Precision,
     /// A wall-time limit on the solve (seconds), checked between FISTA's
-    /// iterations: the solve stops at the first iteration past it and
+    /// iterations (L-BFGS and the LED solves do not read it): the solve stops at the first iteration past it and
     /// reports the certificate it reached (`converged` only if a stop rule
     /// was met). `None` (the default): no limit. The result then depends
     /// on the machine's speed; the stream job's `--frame-budget`.
