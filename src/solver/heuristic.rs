@@ -41,8 +41,8 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
 }
 
 /// Convolve rows (`along_x`) or columns with the odd kernel `k`, clamping
-/// at the edges. Each output sums its taps `k[0] img[q_0] + k[1] img[q_1]
-/// + ...` in kernel order, whatever the loop order: rows run in parallel
+/// at the edges. Each output sums its taps (`k[0] img[q_0]`, then
+/// `k[1] img[q_1]`, ...) in kernel order, whatever the loop order: rows run in parallel
 /// and each tap is added across a whole row (a shifted slice away from
 /// the edges), so that the sums vectorise across pixels.
 fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f64> {
