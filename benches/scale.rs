@@ -575,6 +575,7 @@ fn main() {
         }
     }
     if !bench {
+        stream(64, 48, 2, Some(("paper-hdr-3".into(), "heuristic".into())));
         println!("bench smoke: ok (run `cargo bench --bench scale` for the table)");
     }
     if args.iter().any(|a| a == "--scipy") {

@@ -17,7 +17,6 @@
 //! exposure rule applied to the first frame and that frame's reference
 //! peak held.
 
-use crate::backlight::Led;
 use crate::colour::{self, Colour};
 use crate::config::DecomposeConfig;
 use crate::display::Display;
@@ -387,7 +386,8 @@ struct Setup {
     input_space: colour::InputSpace,
     weights: [f64; 3],
     luts: Vec<ResponseLut>,
-    led_lut: Option<(Led, ResponseLut)>,
+    /// LED displays: the LEDs' drive LUT.
+    led_lut: Option<ResponseLut>,
     op: NormalOperator,
     front_bounds: Bounds,
 }
@@ -411,10 +411,7 @@ fn setup(cfg: &StreamConfig) -> Result<Setup> {
         .map(|l| ResponseLut::for_layer(l.lut.as_deref()))
         .collect::<Result<Vec<_>>>()?;
     let led_lut = match &display.led {
-        Some(led) => Some((
-            led.clone(),
-            ResponseLut::for_layer(led.spec.drive_lut.as_deref())?,
-        )),
+        Some(led) => Some(ResponseLut::for_layer(led.spec.drive_lut.as_deref())?),
         None => None,
     };
     let op = NormalOperator::new(Geometry::new(&display, cfg.width, cfg.height));
@@ -608,7 +605,7 @@ pub fn run(
             out_fmt.encode(&drive, buf);
         }
         let led_line = match (&s.led_lut, &sol.led) {
-            (Some((_, lut)), Some(l)) if leds.is_some() => Some(led_line(frame, &l.levels, lut)?),
+            (Some(lut), Some(l)) if leds.is_some() => Some(led_line(frame, &l.levels, lut)?),
             _ => None,
         };
         drop(planes);
