@@ -429,6 +429,27 @@ fn setup(cfg: &StreamConfig) -> Result<Setup> {
     })
 }
 
+/// A frame's job must fit the memory budget (`job.max_memory_mib`): the
+/// whole-frame job's bytes per pixel ([`crate::memory::bytes_per_pixel`]),
+/// the previous frame's solution and continuation, and the frame buffers.
+fn check_memory(cfg: &StreamConfig) -> Result<()> {
+    let display = cfg.job.display.resolve(&cfg.job.overrides)?;
+    let planes = display.num_planes();
+    let per_pixel = crate::memory::bytes_per_pixel(planes)
+        + 16 * planes as u64
+        + (cfg.pix_fmt.bytes_per_pixel() + (display.layers.len() + 1) * 12) as u64;
+    let needed = per_pixel.saturating_mul((cfg.width * cfg.height) as u64);
+    let limit = cfg.job.max_memory_mib << 20;
+    if needed > limit {
+        return Err(Error::TooLarge {
+            what: format!("a {}x{} stream", cfg.width, cfg.height),
+            needed_mib: needed >> 20,
+            limit_mib: cfg.job.max_memory_mib,
+        });
+    }
+    Ok(())
+}
+
 /// Read one frame into `buf`: its length, or fewer bytes where the stream
 /// ended (0: it ended at the frame boundary).
 fn read_frame(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
@@ -488,6 +509,7 @@ pub fn run(
         mut leds,
         mut report,
     } = io;
+    check_memory(cfg)?;
     let s = setup(cfg)?;
     let nlcd = s.display.layers.len();
     if layers.len() != nlcd {

@@ -402,6 +402,15 @@ fn bad_streams_are_errors() {
     assert!(e.to_string().contains("frame 2 is cut short"), "{e}");
     assert_eq!(out.layers[0].len(), 2 * 25 * h * 12);
 
+    let huge = StreamConfig::new(
+        100_000,
+        100_000,
+        PixFmt::Gbrpf32le,
+        job("dual-lcd", Mode::Heuristic),
+    );
+    let e = run_stream(&huge, Vec::new()).0.expect_err("too large");
+    assert!(e.to_string().contains("memory limit"), "{e}");
+
     let zero = StreamConfig::new(0, h, PixFmt::Gbrpf32le, job("dual-lcd", Mode::Heuristic));
     assert!(zero.validate().unwrap_err().to_string().contains("--size"));
     assert!(PixFmt::parse("yuv420p")

@@ -301,6 +301,9 @@ pub(crate) struct StreamArgs {
     /// linear light has 1.0 = 100 cd/m^2; else 1).
     #[arg(long, value_name = "CD_M2", allow_negative_numbers = true)]
     pub(crate) input_unit_nits: Option<f64>,
+    /// Memory budget in MiB (default: half the machine's memory).
+    #[arg(long, value_name = "MIB")]
+    pub(crate) max_memory: Option<u64>,
 }
 
 impl StreamArgs {
@@ -324,6 +327,9 @@ impl StreamArgs {
             peak: self.shared.peak(),
             solver: self.shared.solver(),
             mode: self.mode.into(),
+            max_memory_mib: self
+                .max_memory
+                .unwrap_or_else(l3d_hdr::default_max_memory_mib),
             ..DecomposeConfig::default()
         };
         let mut cfg = StreamConfig::new(w, h, PixFmt::parse(&self.pix_fmt)?, job);
