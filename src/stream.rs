@@ -378,8 +378,8 @@ pub struct StreamSummary {
     pub mean_iterations: f64,
 }
 
-/// The colour setup, display and buffers a run keeps across frames.
-struct Setup {
+/// The colour setup, display and operator a run keeps across frames.
+pub struct Setup {
     display: Display,
     colour: Colour,
     working: String,
@@ -427,6 +427,15 @@ fn setup(cfg: &StreamConfig) -> Result<Setup> {
         op,
         front_bounds,
     })
+}
+
+/// Everything about `cfg` that can be checked before a frame is read:
+/// its ranges, the memory budget, the display, the colour spaces and the
+/// LUTs. What the binary runs before it opens any output.
+pub fn check(cfg: &StreamConfig) -> Result<Setup> {
+    cfg.validate()?;
+    check_memory(cfg)?;
+    setup(cfg)
 }
 
 /// A frame's job must fit the memory budget (`job.max_memory_mib`): the
@@ -502,15 +511,13 @@ pub fn run(
     io: StreamIo<'_>,
     progress: &mut dyn FnMut(&StreamFrameRecord),
 ) -> Result<StreamSummary> {
-    cfg.validate()?;
+    let s = check(cfg)?;
     let StreamIo {
         mut input,
         mut layers,
         mut leds,
         mut report,
     } = io;
-    check_memory(cfg)?;
-    let s = setup(cfg)?;
     let nlcd = s.display.layers.len();
     if layers.len() != nlcd {
         return Err(Error::param(format!(

@@ -737,6 +737,8 @@ pub(crate) fn run_stream(a: &StreamArgs, quiet: bool) -> Result<(), l3d_hdr::Err
     use std::io::{BufReader, Write};
     a.display.check()?;
     let cfg = a.config()?;
+    // Nothing is opened or created before the run is known to be possible.
+    l3d_hdr::stream::check(&cfg)?;
     let display = cfg.job.display.resolve(&cfg.job.overrides)?;
     let input: Box<dyn std::io::Read> = match &cfg.input {
         Some(p) => Box::new(BufReader::with_capacity(
