@@ -619,3 +619,28 @@ fn frame_budget_reports_the_gap_reached() {
     cfg.frame_budget_ms = Some(-1.0);
     assert!(cfg.validate().is_err());
 }
+
+/// A run the binary refuses (an unknown colourspace, too large a frame)
+/// creates no output.
+#[test]
+fn a_refused_run_opens_no_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    for args in [
+        vec!["--size", "8x8", "--input-colourspace", "no such space"],
+        vec!["--size", "100000x100000"],
+    ] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_l3d-hdr"))
+            .arg("decompose-stream")
+            .args(&args)
+            .current_dir(tmp.path())
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        assert_eq!(
+            std::fs::read_dir(tmp.path()).unwrap().count(),
+            0,
+            "{args:?}"
+        );
+    }
+}
