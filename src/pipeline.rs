@@ -372,15 +372,8 @@ impl<'a> OutputContext<'a> {
                     |(bi, out)| -> Result<()> {
                         let p0 = bi * BLOCK;
                         let n = out.len() / nch;
-                        let mut inter = if k == 0 {
-                            front_t[3 * p0..3 * (p0 + n)].to_vec()
-                        } else {
-                            a[p0..p0 + n]
-                                .iter()
-                                .flat_map(|&v| [(-v.into()).exp() as f32; 3])
-                                .collect()
-                        };
-                        lut.to_drive(&mut inter)?;
+                        let mut inter = vec![0f32; 3 * n];
+                        layer_drive_rgb(k, a, front_t, &lut, p0..p0 + n, &mut inter)?;
                         for (o, px) in out.chunks_exact_mut(nch).zip(inter.chunks_exact(3)) {
                             for (c, v) in o.iter_mut().zip(px) {
                                 *c = lut::to_code16(*v);
@@ -457,6 +450,46 @@ impl<'a> OutputContext<'a> {
             }
         }
         jobs
+    }
+}
+
+/// Layer `k`'s drive values at pixels `pixels`, interleaved RGB: its
+/// transmittance (the front layer's colour `front_t`, interleaved RGB; a
+/// rear layer's `exp(-a)` as grey) through its response LUT. What the
+/// panels are driven with: `decompose`'s drive images and the stream
+/// job's drive frames are these values.
+pub fn layer_drive_rgb<T: Sample>(
+    k: usize,
+    a: &[T],
+    front_t: &[f32],
+    lut: &ResponseLut,
+    pixels: std::ops::Range<usize>,
+    out: &mut [f32],
+) -> Result<()> {
+    layer_transmittance_rgb(k, a, front_t, pixels, out);
+    // (The LUT's processor is not shared between threads.)
+    lut.to_drive(out)
+}
+
+/// Layer `k`'s transmittance at pixels `pixels` into `out`, interleaved
+/// RGB, as [`layer_drive_rgb`] sends it through the LUT: the front
+/// layer's colour `front_t`, a rear layer's `exp(-a)` (as `f32`, the value
+/// its EXR holds) in all three channels.
+pub fn layer_transmittance_rgb<T: Sample>(
+    k: usize,
+    a: &[T],
+    front_t: &[f32],
+    pixels: std::ops::Range<usize>,
+    out: &mut [f32],
+) {
+    use rayon::prelude::*;
+    assert_eq!(out.len(), 3 * pixels.len());
+    if k == 0 {
+        out.copy_from_slice(&front_t[3 * pixels.start..3 * pixels.end]);
+    } else {
+        out.par_chunks_mut(3)
+            .zip(a[pixels].par_iter())
+            .for_each(|(o, &v)| o.fill((-v.into()).exp() as f32));
     }
 }
 
