@@ -168,6 +168,9 @@ pub struct StreamConfig {
     pub warm_start: bool,
     /// The heuristic's low-pass factor `alpha` in (0, 1] (1: none).
     pub low_pass: f64,
+    /// How a frame follows the motion from the previous one.
+    #[serde(default)]
+    pub motion: crate::sequence::MotionModel,
     /// A wall-time budget for each tomographic solve, milliseconds.
     pub frame_budget_ms: Option<f64>,
     /// Compute the cone's metrics and the flicker every this many frames
@@ -205,6 +208,7 @@ impl StreamConfig {
             temporal_weight: 0.0,
             warm_start: true,
             low_pass: crate::sequence::DEFAULT_LOW_PASS,
+            motion: crate::sequence::MotionModel::default(),
             frame_budget_ms: None,
             metrics_every: None,
             input_unit_cd_m2: None,
@@ -359,6 +363,10 @@ pub struct StreamFrameRecord {
     /// flicker ([`temporal::stability`]), on the frames that compute
     /// metrics.
     pub stability: Option<Stability>,
+    /// How the frame started: the motion it followed from the previous
+    /// frame and which start it took ([`solver::StartReport`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<solver::StartReport>,
     pub times: FrameTimes,
 }
 
@@ -600,6 +608,12 @@ pub fn run(
             warm_start: cfg.warm_start,
             temporal_weight: cfg.temporal_weight,
             low_pass: cfg.low_pass,
+            motion: (cfg.motion != crate::sequence::MotionModel::None).then(|| {
+                solver::MotionFrom {
+                    previous_target: p.target.clone(),
+                    model: cfg.motion,
+                }
+            }),
         });
         let sol = solver::decompose_luminance(
             &s.display,
@@ -678,7 +692,7 @@ pub fn run(
                     planes: planes.clone(),
                     led_levels: sol.led.as_ref().map(|l| l.levels.as_slice()),
                 };
-                temporal::stability(&s.display, w, h, &prev, &cur)
+                temporal::stability(&s.display, w, h, &prev, &cur, sol.flow.as_ref())
             });
             (Some(m.mse_log), st)
         } else {
@@ -705,6 +719,7 @@ pub fn run(
             temporal_term_np2: info.temporal_term,
             cone_mse_log_np2: cone_mse,
             stability,
+            start: info.start.clone(),
             times,
         };
         if let Some(out) = report.as_mut() {

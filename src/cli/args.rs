@@ -238,11 +238,7 @@ impl SequenceArgs {
         cfg.low_pass = self.low_pass;
         cfg.frame_rate_hz = self.frame_rate;
         cfg.keyframe_interval = self.keyframe_interval;
-        cfg.motion = match self.motion {
-            Motion::None => l3d_hdr::sequence::MotionModel::None,
-            Motion::Translation => l3d_hdr::sequence::MotionModel::Translation,
-            Motion::Flow => l3d_hdr::sequence::MotionModel::Flow,
-        };
+        cfg.motion = self.motion.into();
         if let Some(c) = &self.chunk {
             cfg.chunk = Chunk::parse(c)?;
         }
@@ -299,6 +295,10 @@ pub(crate) struct StreamArgs {
     /// previous); 1: none.
     #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
     pub(crate) low_pass: f64,
+    /// How a frame follows the motion from the previous one (its warm
+    /// start, temporal term and low-pass), as for decompose-sequence.
+    #[arg(long, value_enum, default_value = "flow")]
+    pub(crate) motion: Motion,
     /// Stop each FISTA solve (stacked displays) after this many
     /// milliseconds; the report gives the certificate reached.
     #[arg(long, value_name = "MS", allow_negative_numbers = true)]
@@ -352,6 +352,7 @@ impl StreamArgs {
         cfg.temporal_weight = self.temporal_weight;
         cfg.warm_start = !self.no_warm_start;
         cfg.low_pass = self.low_pass;
+        cfg.motion = self.motion.into();
         cfg.frame_budget_ms = self.frame_budget;
         cfg.metrics_every = self.metrics_every;
         cfg.input_unit_cd_m2 = self.input_unit_nits;
@@ -562,6 +563,16 @@ pub(crate) enum Motion {
     None,
     Translation,
     Flow,
+}
+
+impl From<Motion> for l3d_hdr::sequence::MotionModel {
+    fn from(m: Motion) -> Self {
+        match m {
+            Motion::None => Self::None,
+            Motion::Translation => Self::Translation,
+            Motion::Flow => Self::Flow,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
