@@ -154,6 +154,10 @@ pub struct FrameRecord {
     /// The same frame's iterations from a cold start, where measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cold_iterations: Option<usize>,
+    /// The same frame solved without the temporal term, where measured
+    /// (`--temporal-baseline`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub without_temporal: Option<WithoutTemporal>,
     /// `J` without the temporal term, nepers^2.
     pub objective_np2: f64,
     /// The temporal term's value (its `W` below), where there was one.
@@ -239,6 +243,19 @@ pub struct Stability {
     /// the previous frame showed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub along_motion: Option<Box<Stability>>,
+}
+
+/// A sequence frame solved without its temporal term, from the same
+/// start ([`FrameRecord::without_temporal`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WithoutTemporal {
+    /// Its `J`, nepers^2.
+    pub objective_np2: f64,
+    /// Its flicker against the previous frame, per pixel and along the
+    /// motion ([`Stability`]).
+    pub flicker: Change,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_along_motion: Option<Change>,
 }
 
 /// FNV-1a (64 bits) of `text`, as 16 hex digits: the key under which a

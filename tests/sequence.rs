@@ -288,6 +288,79 @@ fn pans_are_followed_and_no_frame_costs_more_than_cold() {
     assert!(html.contains("along the motion"), "{html}");
 }
 
+/// `--temporal-baseline` solves the clip without the temporal term beside
+/// the real one: its figures are those of a run with `W = 0` (to the
+/// rounding of the written layers the run reads back), and the report and
+/// the warning say whether the weight lowered the flicker.
+#[test]
+fn the_temporal_baseline_is_the_clip_without_the_term() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write_blob(
+        &common::root(),
+        "interior.exr",
+        10.0,
+        4.0,
+        5,
+        (160, 96),
+        &d.path().join("in"),
+        4,
+    );
+    let run = |w: &str, extra: &[&str]| -> (Value, String) {
+        let out = d.path().join(format!("w{w}"));
+        let mut args = vec![
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&out),
+            "--no-previews",
+            "--temporal-weight",
+            w,
+        ];
+        args.extend_from_slice(extra);
+        let o = bin().args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            json(&out.join("sequence.json")),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (free, _) = run("0", &[]);
+    let free_flicker: Vec<f64> = frames(&free)[1..]
+        .iter()
+        .map(|f| f["flicker_along_motion"]["rms_np"].as_f64().unwrap())
+        .collect();
+    for w in ["0.1", "3"] {
+        let (r, stderr) = run(w, &["--temporal-baseline"]);
+        let e = &r["summary"]["temporal_effect"];
+        assert_eq!(e["frames"], 4, "{e}");
+        assert_eq!(e["flicker_measure"], "along the motion");
+        for (f, want) in frames(&r)[1..].iter().zip(&free_flicker) {
+            let got = f["without_temporal"]["flicker_along_motion"]["rms_np"]
+                .as_f64()
+                .unwrap();
+            assert!(
+                (got - want).abs() <= 0.02 * want + 1e-7,
+                "W {w}: {got} against {want}"
+            );
+        }
+        let (with, without) = (
+            e["flicker_rms_mean_np"].as_f64().unwrap(),
+            e["flicker_rms_mean_without_np"].as_f64().unwrap(),
+        );
+        assert!(
+            e["objective_mean_np2"].as_f64().unwrap()
+                > e["objective_mean_without_np2"].as_f64().unwrap()
+        );
+        assert_eq!(
+            stderr.contains("raised the flicker"),
+            with >= without,
+            "W {w}: {stderr}"
+        );
+        let html = std::fs::read_to_string(d.path().join(format!("w{w}/sequence.html"))).unwrap();
+        assert!(html.contains("The temporal term"), "{html}");
+    }
+}
+
 /// On an LED backlight the temporal term trades `J` for stability: with
 /// `W = 10` the flicker and the LED levels' change in the static region
 /// fall to under half of theirs without it, while `J` rises, and each

@@ -187,6 +187,11 @@ pub(crate) struct SequenceArgs {
     /// iterations the warm start saved (the outputs are the warm solve's).
     #[arg(long)]
     pub(crate) cold_baseline: bool,
+    /// With --temporal-weight, also solve each continuing frame without
+    /// the temporal term and report what the term changed: J and flicker
+    /// with and without it (the outputs are the solve with it).
+    #[arg(long)]
+    pub(crate) temporal_baseline: bool,
     /// The heuristic's first-order temporal low-pass of LED levels and
     /// rear layers, new = previous + ALPHA (raw - previous); 1: none.
     #[arg(long, value_name = "ALPHA", default_value_t = l3d_hdr::sequence::DEFAULT_LOW_PASS, allow_negative_numbers = true)]
@@ -235,6 +240,7 @@ impl SequenceArgs {
         cfg.temporal_weight = self.temporal_weight;
         cfg.warm_start = !self.no_warm_start;
         cfg.cold_baseline = self.cold_baseline;
+        cfg.temporal_baseline = self.temporal_baseline;
         cfg.low_pass = self.low_pass;
         cfg.frame_rate_hz = self.frame_rate;
         cfg.keyframe_interval = self.keyframe_interval;

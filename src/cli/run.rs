@@ -672,6 +672,32 @@ pub(crate) fn print_sequence_summary(
             x.frames
         );
     }
+    if let Some(a) = s.flicker_along_motion_rms_mean_np {
+        println!("  along      the motion, flicker RMS mean {a:.2e} nepers");
+    }
+    if let Some(e) = &s.temporal_effect {
+        println!(
+            "  temporal   W = {} {} the flicker {} ({:.2e} against {:.2e} nepers without it; lower on {} of {} frames) for J {:+.1} %",
+            r.temporal_weight,
+            if e.flicker_rms_mean_np < e.flicker_rms_mean_without_np {
+                "lowered"
+            } else {
+                "RAISED"
+            },
+            e.flicker_measure,
+            e.flicker_rms_mean_np,
+            e.flicker_rms_mean_without_np,
+            e.lowered_on,
+            e.frames,
+            100.0 * (e.objective_mean_np2 / e.objective_mean_without_np2 - 1.0)
+        );
+        if e.flicker_rms_mean_np >= e.flicker_rms_mean_without_np {
+            eprintln!(
+                "l3d-hdr: warning: --temporal-weight {} raised the flicker on this clip; a smaller weight, or none, flickers less",
+                r.temporal_weight
+            );
+        }
+    }
     if !r.missing.is_empty() {
         println!("  missing    {} frames: {:?}", r.missing.len(), r.missing);
     }

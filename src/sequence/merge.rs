@@ -49,6 +49,9 @@ pub struct FrameSummary {
     /// in iterations over the whole frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fill_iterations: Option<f64>,
+    /// The frame solved without its temporal term, where measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub without_temporal: Option<crate::report::WithoutTemporal>,
     /// Per plane behind the front: its change in the static region.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plane_change: Vec<Change>,
@@ -91,6 +94,10 @@ pub struct SequenceSummary {
     pub flicker_along_motion_rms_mean_np: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flicker_along_motion_rms_max_np: Option<f64>,
+    /// What the temporal term did, over the frames solved without it too
+    /// (`--temporal-baseline`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal_effect: Option<TemporalEffect>,
     /// LED displays: the finished frames' LED energy (watt-seconds), the
     /// time they are shown for (s) and the mean power over it (W).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -99,6 +106,70 @@ pub struct SequenceSummary {
     pub shown_for_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_power_w: Option<f64>,
+}
+
+/// The temporal term's effect over the frames measured without it: mean
+/// `J` and flicker RMS (along the motion where it was measured, else per
+/// pixel) with and without the term.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TemporalEffect {
+    pub frames: usize,
+    /// Which flicker: "along the motion" or "per pixel".
+    pub flicker_measure: String,
+    pub flicker_rms_mean_np: f64,
+    pub flicker_rms_mean_without_np: f64,
+    pub objective_mean_np2: f64,
+    pub objective_mean_without_np2: f64,
+    /// Frames on which the term lowered the flicker.
+    pub lowered_on: usize,
+}
+
+impl TemporalEffect {
+    fn of(frames: &[FrameSummary]) -> Option<Self> {
+        let with: Vec<&FrameSummary> = frames
+            .iter()
+            .filter(|f| f.without_temporal.is_some())
+            .collect();
+        if with.is_empty() {
+            return None;
+        }
+        let along = with.iter().all(|f| {
+            f.flicker_along_motion.is_some()
+                && f.without_temporal
+                    .as_ref()
+                    .is_some_and(|w| w.flicker_along_motion.is_some())
+        });
+        let pair = |f: &FrameSummary| -> (f64, f64) {
+            let w = f.without_temporal.as_ref().expect("filtered");
+            if along {
+                (
+                    f.flicker_along_motion.map_or(0.0, |c| c.rms_np),
+                    w.flicker_along_motion.map_or(0.0, |c| c.rms_np),
+                )
+            } else {
+                (f.flicker.map_or(0.0, |c| c.rms_np), w.flicker.rms_np)
+            }
+        };
+        let n = with.len() as f64;
+        Some(Self {
+            frames: with.len(),
+            flicker_measure: if along {
+                "along the motion"
+            } else {
+                "per pixel"
+            }
+            .into(),
+            flicker_rms_mean_np: with.iter().map(|f| pair(f).0).sum::<f64>() / n,
+            flicker_rms_mean_without_np: with.iter().map(|f| pair(f).1).sum::<f64>() / n,
+            objective_mean_np2: with.iter().map(|f| f.objective_np2).sum::<f64>() / n,
+            objective_mean_without_np2: with
+                .iter()
+                .map(|f| f.without_temporal.as_ref().expect("filtered").objective_np2)
+                .sum::<f64>()
+                / n,
+            lowered_on: with.iter().filter(|f| pair(f).0 < pair(f).1).count(),
+        })
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -229,6 +300,7 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
                 .as_ref()
                 .and_then(|s| s.fill.as_ref())
                 .map(|f| f.iterations as f64 * f.region_fraction),
+            without_temporal: r.without_temporal.clone(),
             plane_change: r
                 .stability
                 .as_ref()
@@ -314,6 +386,7 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
         flicker_along_motion_rms_mean_np: mean_rms(&along),
         flicker_along_motion_rms_max_np: (!along.is_empty())
             .then(|| along.iter().map(|c| c.rms_np).fold(0.0, f64::max)),
+        temporal_effect: TemporalEffect::of(&frames),
         energy_ws,
         shown_for_s: energy_ws.map(|_| shown_for_s),
         mean_power_w: energy_ws.map(|e| e / shown_for_s),
@@ -451,6 +524,36 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
         ));
     }
     html.push_str(".</p>");
+    match &s.temporal_effect {
+        Some(e) => {
+            let verdict = if e.flicker_rms_mean_np < e.flicker_rms_mean_without_np {
+                "lowered"
+            } else {
+                "<strong>raised</strong>"
+            };
+            html.push_str(&format!(
+                "<p>The temporal term (W = {}) {verdict} the flicker {} on this clip: mean RMS {:.3e} Np against {:.3e} Np without it, lower on {} of {} frames, for a mean J of {:.5} Np&sup2; against {:.5} Np&sup2; ({:+.1} %).{}</p>",
+                report.temporal_weight,
+                e.flicker_measure,
+                e.flicker_rms_mean_np,
+                e.flicker_rms_mean_without_np,
+                e.lowered_on,
+                e.frames,
+                e.objective_mean_np2,
+                e.objective_mean_without_np2,
+                100.0 * (e.objective_mean_np2 / e.objective_mean_without_np2 - 1.0),
+                if e.flicker_rms_mean_np < e.flicker_rms_mean_without_np {
+                    ""
+                } else {
+                    " This weight does not help here: a smaller one, or none, flickers less."
+                }
+            ));
+        }
+        None if report.temporal_weight > 0.0 => html.push_str(
+            "<p>What the temporal term changed was not measured: <code>--temporal-baseline</code> solves each frame without it too and reports the flicker and J of both.</p>",
+        ),
+        None => {}
+    }
     if let (Some(e), Some(t), Some(p)) = (s.energy_ws, s.shown_for_s, s.mean_power_w) {
         html.push_str(&format!(
             "<p>LED energy: {e:.4} Ws over the {t:.3} s the finished frames are shown for ({:.3} frames a second), a mean power of {p:.3} W.</p>",

@@ -58,6 +58,13 @@ pub struct SequenceConfig {
     /// iterations the warm start saves (the outputs are the warm
     /// solve's).
     pub cold_baseline: bool,
+    /// With a temporal term, also solve the clip without it, frame by frame
+    /// beside the real one (each frame continuing from the previous frame
+    /// of that clip), and report each frame's `J` and flicker in both, to
+    /// measure what the term does (the outputs are the solve with it). A
+    /// run's first frame after a skipped one is not measured.
+    #[serde(default)]
+    pub temporal_baseline: bool,
     /// The heuristic's low-pass factor `alpha` in (0, 1] (1: none).
     pub low_pass: f64,
     /// How a continuing frame follows the motion from the previous one
@@ -92,6 +99,7 @@ impl SequenceConfig {
             temporal_weight: 0.0,
             warm_start: true,
             cold_baseline: false,
+            temporal_baseline: false,
             low_pass: DEFAULT_LOW_PASS,
             motion: MotionModel::default(),
             keyframe_interval: None,
@@ -179,6 +187,16 @@ struct Carry {
     number: u64,
     target: Vec<f64>,
     /// Every plane: layers (front first), then any backlight plane.
+    planes: Vec<Vec<f64>>,
+    led_levels: Option<Vec<f64>>,
+}
+
+/// A frame of the clip solved without the temporal term
+/// ([`SequenceConfig::temporal_baseline`]), held in memory.
+struct Baseline {
+    index: usize,
+    target: Vec<f64>,
+    /// Every plane, front first.
     planes: Vec<Vec<f64>>,
     led_levels: Option<Vec<f64>>,
 }
@@ -357,6 +375,9 @@ pub fn run(
     };
     let total = range.len();
     let mut carry: Option<Carry> = None;
+    // The clip as solved without the temporal term (`temporal_baseline`),
+    // frame by frame beside the real one: its last frame.
+    let mut baseline: Option<Baseline> = None;
     for (done, i) in range.clone().enumerate() {
         let frame = &frames[i];
         let dir = dir_of(i);
@@ -370,6 +391,7 @@ pub fn run(
             });
             summary.skipped.push(frame.number);
             carry = None;
+            baseline = None;
             continue;
         }
         progress(SequenceProgress::Frame {
@@ -456,6 +478,7 @@ pub fn run(
         });
         let mut target_kept: Option<Vec<f64>> = None;
         let mut record_kept: Option<FrameRecord> = None;
+        let mut baseline_next: Option<Baseline> = None;
         let mut hook = |sf: &SolvedFrame| -> Result<Option<FrameRecord>> {
             let stability = previous.as_ref().map(|p| {
                 let prev = FrameSolution {
@@ -494,8 +517,84 @@ pub fn run(
                 }
                 _ => None,
             };
+            // The same frame without the temporal term, continuing the clip
+            // solved without it: what the term changed.
+            let without_temporal = match (&continuation, baseline.as_ref()) {
+                (Some(c), Some(base))
+                    if cfg.temporal_baseline && c.temporal_weight > 0.0 && base.index + 1 == i =>
+                {
+                    let op = NormalOperator::new(crate::model::Geometry::new(
+                        sf.display, sf.width, sf.height,
+                    ));
+                    let free = Continuation {
+                        rear: base.planes[1..nlcd].to_vec(),
+                        led_levels: base.led_levels.clone(),
+                        temporal_weight: 0.0,
+                        motion: c.motion.as_ref().map(|m| solver::MotionFrom {
+                            previous_target: base.target.clone(),
+                            model: m.model,
+                        }),
+                        ..c.clone()
+                    };
+                    let s = solver::decompose_luminance(
+                        sf.display,
+                        &op,
+                        sf.target,
+                        cfg.job.mode,
+                        &cfg.job.solver,
+                        Some(&free),
+                        &mut |_| {},
+                    )?;
+                    let prev = FrameSolution {
+                        target: &base.target,
+                        planes: base.planes.iter().map(|v| v.as_slice()).collect(),
+                        led_levels: base.led_levels.as_deref(),
+                    };
+                    let planes = s.planes();
+                    let cur = FrameSolution {
+                        target: sf.target,
+                        planes: planes.clone(),
+                        led_levels: s.led.as_ref().map(|l| l.levels.as_slice()),
+                    };
+                    let st = temporal::stability(
+                        sf.display,
+                        sf.width,
+                        sf.height,
+                        &prev,
+                        &cur,
+                        s.flow.as_ref(),
+                    );
+                    baseline_next = Some(Baseline {
+                        index: i,
+                        target: sf.target.to_vec(),
+                        planes: planes.iter().map(|p| p.to_vec()).collect(),
+                        led_levels: s.led.as_ref().map(|l| l.levels.clone()),
+                    });
+                    Some(crate::report::WithoutTemporal {
+                        objective_np2: s.info.objective,
+                        flicker: st.flicker,
+                        flicker_along_motion: st.along_motion.map(|m| m.flicker),
+                    })
+                }
+                _ => None,
+            };
+            // Where the frame has no temporal term (a keyframe, the first
+            // frame), the clip without it is the clip itself.
+            if cfg.temporal_baseline
+                && continuation
+                    .as_ref()
+                    .is_none_or(|c| c.temporal_weight == 0.0)
+            {
+                baseline_next = Some(Baseline {
+                    index: i,
+                    target: sf.target.to_vec(),
+                    planes: sf.planes.iter().map(|p| p.to_vec()).collect(),
+                    led_levels: sf.led_levels.map(|l| l.to_vec()),
+                });
+            }
             target_kept = Some(sf.target.to_vec());
             let record = FrameRecord {
+                without_temporal,
                 job_key: key.clone(),
                 frame: frame.number,
                 index: i,
@@ -528,6 +627,7 @@ pub fn run(
         if !record.converged {
             summary.unconverged.push(frame.number);
         }
+        baseline = baseline_next;
         carry = Some(load_carry(
             &job,
             &display,
@@ -587,6 +687,7 @@ mod tests {
         same.force = true;
         same.job.force = true;
         same.cold_baseline = true;
+        same.temporal_baseline = true;
         assert_eq!(job_key(&same, 2.0, 1), k);
         let mut other = base.clone();
         other.temporal_weight = 0.5;

@@ -156,7 +156,8 @@ pub fn write_pan(
     dir.join(format!("{name}.%04d.exr"))
 }
 
-/// A bright blob (a Gaussian of `sigma_px`, 20x the frame's peak) moving
+/// A bright blob (a Gaussian of `sigma_px`, 20x the frame's peak, within
+/// half floats' range) moving
 /// `speed_px` pixels a frame to the right across the middle of a still
 /// crop of the bundled `sample`: `dir/blob.%04d.exr`.
 #[allow(clippy::too_many_arguments)]
@@ -193,6 +194,7 @@ pub fn write_blob(
                 }
             }
         }
+        rgb.iter_mut().for_each(|v| *v = v.min(65000.0));
         save(dir, "blob", t, width, height, &rgb);
     }
     dir.join("blob.%04d.exr")
