@@ -885,6 +885,7 @@ fn scipy_side_by_side() {
 /// `led-lcd` in both modes (or the one `only` names). Prints frames per
 /// second end to end and each step's mean milliseconds per frame.
 fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
+    use l3d_hdr::sequence::MotionModel;
     use l3d_hdr::solver::Mode;
     use l3d_hdr::stream::{self, PixFmt, StreamConfig, StreamIo};
     let fmt = PixFmt::Gbrpf32le;
@@ -899,12 +900,13 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
         fmt.encode(&rgb, &mut b);
         input.extend_from_slice(&b);
     }
-    println!("| display | mode | size | frames | frames/s | first frame (ms, iterations) | later frames (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| display | mode | motion | size | frames | frames/s | first frame (ms, iterations) | later frames (ms/frame) | read | colour | solve | drive | write | iterations/frame |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for preset in ["paper-hdr-3", "dual-lcd", "led-lcd"] {
-        for (mode, name) in [
-            (Mode::Heuristic, "heuristic"),
-            (Mode::Tomographic, "tomographic"),
+        for (mode, name, motion) in [
+            (Mode::Heuristic, "heuristic", MotionModel::Flow),
+            (Mode::Tomographic, "tomographic", MotionModel::Flow),
+            (Mode::Tomographic, "tomographic", MotionModel::None),
         ] {
             if only.as_ref().is_some_and(|(p, m)| p != preset || m != name) {
                 continue;
@@ -915,6 +917,7 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
                 ..DecomposeConfig::default()
             };
             let mut cfg = StreamConfig::new(w, h, fmt, job);
+            cfg.motion = motion;
             cfg.job.colour.input_colourspace = Some("Linear Rec.709 (sRGB)".into());
             let layers = cfg
                 .job
@@ -941,7 +944,8 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
             };
             let ms = |v: f64| format!("{:.1}", 1e3 * v);
             println!(
-                "| {preset} | {name} | {w}x{h} | {} | {:.2} | {}, {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                "| {preset} | {name} | {} | {w}x{h} | {} | {:.2} | {}, {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                motion.name(),
                 s.frames,
                 s.frames_per_s,
                 ms(records[0].times.total_s),
@@ -954,6 +958,23 @@ fn stream(w: usize, h: usize, frames: usize, only: Option<(String, String)>) {
                 ms(mean(|t| t.write_s)),
                 later.iter().map(|r| r.iterations as f64).sum::<f64>() / later.len() as f64
             );
+            // Where a continuing frame's solve time goes before its
+            // iterations: the motion, and choosing the start (the cold
+            // start's coarse solve, the objectives and the fill).
+            let starts: Vec<_> = later.iter().filter_map(|r| r.start.as_ref()).collect();
+            if !starts.is_empty() {
+                let n = starts.len() as f64;
+                println!(
+                    "|   | start: motion {} ms, choosing the start {} ms, fill {:.1} frame-iterations a frame |",
+                    ms(starts.iter().map(|s| s.motion.as_ref().map_or(0.0, |m| m.time_s)).sum::<f64>() / n),
+                    ms(starts.iter().map(|s| s.time_s).sum::<f64>() / n),
+                    starts
+                        .iter()
+                        .map(|s| s.fill.as_ref().map_or(0.0, |f| f.iterations as f64 * f.region_fraction))
+                        .sum::<f64>()
+                        / n
+                );
+            }
         }
     }
 }

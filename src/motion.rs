@@ -48,8 +48,9 @@ impl MotionModel {
 /// many pixels on its long side.
 pub const CORRELATION_SIDE_PX: usize = 256;
 
-/// The global Lucas-Kanade refinement runs at most at this long side.
-const REFINE_SIDE_PX: usize = 1024;
+/// The global Lucas-Kanade refinement samples the full-size frame on a
+/// grid of at most this many points along its long side.
+const REFINE_SIDE_PX: usize = 512;
 
 /// How far (px, full size) a block's own motion may differ from the
 /// global translation.
@@ -162,6 +163,26 @@ impl Flow {
             return plane.to_vec();
         }
         let mut out = vec![0.0; w * h];
+        let u = self.blocks[0];
+        if self.blocks.len() == 1 && self.pixels.is_none() {
+            // One translation: the same weights at every pixel.
+            let (fx, fy) = (u[0].floor(), u[1].floor());
+            let (tx, ty) = (u[0] - fx, u[1] - fy);
+            let (dx, dy) = (fx as i64, fy as i64);
+            let clamp = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
+            out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+                // x - u = (i - dx - 1) + (1 - tx): between i - dx - 1 and i - dx.
+                let (ya, yb) = (clamp(j as i64 - dy - 1, h), clamp(j as i64 - dy, h));
+                let (ra, rb) = (&plane[ya * w..][..w], &plane[yb * w..][..w]);
+                for (i, o) in row.iter_mut().enumerate() {
+                    let (xa, xb) = (clamp(i as i64 - dx - 1, w), clamp(i as i64 - dx, w));
+                    let top = ra[xa] * tx + ra[xb] * (1.0 - tx);
+                    let bottom = rb[xa] * tx + rb[xb] * (1.0 - tx);
+                    *o = top * ty + bottom * (1.0 - ty);
+                }
+            });
+            return out;
+        }
         out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
             for (i, o) in row.iter_mut().enumerate() {
                 let u = self.at(i as f64, j as f64);
@@ -450,16 +471,16 @@ fn global_translation(prev: &Image, cur: &Image) -> [f64; 2] {
     let f = prev.w.max(prev.h).div_ceil(CORRELATION_SIDE_PX).max(1);
     let coarse = phase_correlation(&prev.downsample(f), &cur.downsample(f));
     let u0 = [coarse[0] * f as f64, coarse[1] * f as f64];
+    // Full-size samples on a sparse grid: the precision of the full size
+    // at the cost of at most REFINE_SIDE_PX a side.
     let r = prev.w.max(prev.h).div_ceil(REFINE_SIDE_PX).max(1);
-    let (p, c) = (prev.downsample(r), cur.downsample(r));
-    let window = (0, 0, p.w, p.h);
-    let start = [u0[0] / r as f64, u0[1] / r as f64];
-    let refined = lucas_kanade(&p, &c, window, start, 8);
-    let refined = [refined[0] * r as f64, refined[1] * r as f64];
-    // Keep the best of rest, the correlation peak and its refinement.
-    let cost = |u: [f64; 2]| zssd(&p, &c, window, [u[0] / r as f64, u[1] / r as f64]);
+    let window = (0, 0, prev.w, prev.h);
+    let refined = lucas_kanade(prev, cur, window, u0, 8, r);
+    // Keep the best of rest, the correlation peak, its refinement and the
+    // whole pixel nearest that (a whole-pixel pan is then exact).
+    let cost = |u: [f64; 2]| zssd(prev, cur, window, u, r);
     let mut best = ([0.0, 0.0], cost([0.0, 0.0]));
-    for u in [u0, refined] {
+    for u in [u0, refined, [refined[0].round(), refined[1].round()]] {
         let k = cost(u);
         if k < best.1 {
             best = (u, k);
@@ -566,11 +587,35 @@ type Window = (usize, usize, usize, usize);
 /// The mean squared residual, its mean removed, of `cur - prev(x - u)`
 /// over the pixels of `win` whose source lies inside `prev` (infinite
 /// when they are fewer than half the window).
-fn zssd(prev: &Image, cur: &Image, win: Window, u: [f64; 2]) -> f64 {
+fn zssd(prev: &Image, cur: &Image, win: Window, u: [f64; 2], stride: usize) -> f64 {
     let (x0, y0, x1, y1) = win;
     let (mut s, mut s2, mut n) = (0.0, 0.0, 0.0);
-    for y in y0..y1 {
-        for x in x0..x1 {
+    if u[0].fract() == 0.0 && u[1].fract() == 0.0 {
+        // A whole-pixel shift: the samples themselves.
+        let (dx, dy) = (u[0] as i64, u[1] as i64);
+        for y in (y0..y1).step_by(stride) {
+            let sy = y as i64 - dy;
+            if sy < 0 || sy >= prev.h as i64 {
+                continue;
+            }
+            for x in (x0..x1).step_by(stride) {
+                let sx = x as i64 - dx;
+                if sx < 0 || sx >= prev.w as i64 {
+                    continue;
+                }
+                let e = cur.v[y * cur.w + x] - prev.v[sy as usize * prev.w + sx as usize];
+                s += e;
+                s2 += e * e;
+                n += 1.0;
+            }
+        }
+        if n < 0.5 * ((x1 - x0).div_ceil(stride) * (y1 - y0).div_ceil(stride)) as f64 {
+            return f64::INFINITY;
+        }
+        return (s2 - s * s / n) / n;
+    }
+    for y in (y0..y1).step_by(stride) {
+        for x in (x0..x1).step_by(stride) {
             let (sx, sy) = (x as f64 - u[0], y as f64 - u[1]);
             if sx < 0.0 || sy < 0.0 || sx > (prev.w - 1) as f64 || sy > (prev.h - 1) as f64 {
                 continue;
@@ -583,63 +628,88 @@ fn zssd(prev: &Image, cur: &Image, win: Window, u: [f64; 2]) -> f64 {
     }
     // A shift that leaves less than half the window overlapping fits
     // too few pixels to say anything.
-    if n < 0.5 * ((x1 - x0) * (y1 - y0)) as f64 {
+    if n < 0.5 * ((x1 - x0).div_ceil(stride) * (y1 - y0).div_ceil(stride)) as f64 {
         return f64::INFINITY;
     }
     (s2 - s * s / n) / n
 }
 
 /// Lucas-Kanade for a translation and an offset over `win`, from `u`:
-/// `cur(x) ~ prev(x - u) + c`, Gauss-Newton with the mean of both images'
-/// gradients, `iterations` steps at most.
+/// `cur(x) ~ prev(x - u) + c`, Gauss-Newton with the current image's
+/// gradient (fixed, so each step samples `prev` once a pixel), `iterations`
+/// steps at most. Rows are summed in parallel for large windows, in row
+/// order, so the result does not depend on the threads.
 fn lucas_kanade(
     prev: &Image,
     cur: &Image,
     win: Window,
     u: [f64; 2],
     iterations: usize,
+    stride: usize,
 ) -> [f64; 2] {
     let (x0, y0, x1, y1) = win;
-    let mut u = u;
-    let grad = |img: &dyn Fn(f64, f64) -> f64, x: f64, y: f64| {
+    let w = cur.w;
+    let px = |x: usize, y: usize| cur.v[y * w + x];
+    let gradient = |x: usize, y: usize| -> [f64; 2] {
+        let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let (yu, yd) = (y.saturating_sub(1), (y + 1).min(cur.h - 1));
         [
-            0.5 * (img(x + 1.0, y) - img(x - 1.0, y)),
-            0.5 * (img(x, y + 1.0) - img(x, y - 1.0)),
+            (px(xr, y) - px(xl, y)) / (xr - xl).max(1) as f64,
+            (px(x, yd) - px(x, yu)) / (yd - yu).max(1) as f64,
         ]
     };
-    let cur_at = |x: f64, y: f64| cur.at(x, y);
+    // One row's sums: the normal matrix of [-gx -gy 1] and its right side.
+    let row_sums = |y: usize, u: [f64; 2]| -> [f64; 9] {
+        let mut s = [0.0f64; 9];
+        for x in (x0..x1).step_by(stride) {
+            let (sx, sy) = (x as f64 - u[0], y as f64 - u[1]);
+            if sx < 0.0 || sy < 0.0 || sx > (prev.w - 1) as f64 || sy > (prev.h - 1) as f64 {
+                continue;
+            }
+            let g = gradient(x, y);
+            // cur(x) ~ prev(x - u - du) + c ~ prev(x - u) - g . du + c
+            let e = px(x, y) - prev.at(sx, sy);
+            let (a, b) = (-g[0], -g[1]);
+            s[0] += a * a;
+            s[1] += a * b;
+            s[2] += a;
+            s[3] += b * b;
+            s[4] += b;
+            s[5] += 1.0;
+            s[6] += a * e;
+            s[7] += b * e;
+            s[8] += e;
+        }
+        s
+    };
+    let large = (x1 - x0) * (y1 - y0) / (stride * stride) > 1 << 16;
+    let mut u = u;
     for _ in 0..iterations {
-        // Normal equations of [gx gy 1] [du; c] = -e.
-        let mut a = [[0.0f64; 3]; 3];
-        let mut b = [0.0f64; 3];
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let (sx, sy) = (x as f64 - u[0], y as f64 - u[1]);
-                if sx < 1.0 || sy < 1.0 || sx > (prev.w - 2) as f64 || sy > (prev.h - 2) as f64 {
-                    continue;
-                }
-                let prev_at = |x: f64, y: f64| prev.at(x, y);
-                let gp = grad(&prev_at, sx, sy);
-                let gc = grad(&cur_at, x as f64, y as f64);
-                let g = [0.5 * (gp[0] + gc[0]), 0.5 * (gp[1] + gc[1]), 1.0];
-                // cur(x) ~ prev(x - u - du) + c ~ prev(x - u) - g . du + c
-                let e = cur.v[y * cur.w + x] - prev.at(sx, sy);
-                let row = [-g[0], -g[1], 1.0];
-                for r in 0..3 {
-                    for c in 0..3 {
-                        a[r][c] += row[r] * row[c];
-                    }
-                    b[r] += row[r] * e;
-                }
+        let rows: Vec<[f64; 9]> = if large {
+            (y0..y1)
+                .into_par_iter()
+                .step_by(stride)
+                .map(|y| row_sums(y, u))
+                .collect()
+        } else {
+            (y0..y1).step_by(stride).map(|y| row_sums(y, u)).collect()
+        };
+        let mut s = [0.0f64; 9];
+        for r in &rows {
+            for (t, v) in s.iter_mut().zip(r) {
+                *t += v;
             }
         }
-        let m = nalgebra::Matrix3::from_fn(|r, c| a[r][c]);
-        let rhs = nalgebra::Vector3::new(b[0], b[1], b[2]);
+        let m = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[3], s[4], s[2], s[4], s[5]);
+        let rhs = nalgebra::Vector3::new(s[6], s[7], s[8]);
+        // A flat window has no translation to find.
+        if s[0] * s[3] - s[1] * s[1] < 1e-12 {
+            break;
+        }
         let Some(step) = m.lu().solve(&rhs) else {
             break;
         };
-        // A flat window has no translation to find.
-        if !step.iter().all(|v| v.is_finite()) || a[0][0] * a[1][1] - a[0][1] * a[1][0] < 1e-12 {
+        if !step.iter().all(|v| v.is_finite()) {
             break;
         }
         let du = [step[0].clamp(-2.0, 2.0), step[1].clamp(-2.0, 2.0)];
@@ -686,7 +756,7 @@ fn refine_blocks(prev: &Image, cur: &Image, flow: &mut Flow) {
                 ((i + 1) * lb + lm).min(p.w),
                 ((j + 1) * lb + lm).min(p.h),
             );
-            let base_cost = zssd(prev, cur, full, global);
+            let base_cost = zssd(prev, cur, full, global, 1);
             // A block the global translation fits exactly keeps it.
             if base_cost.is_nan() || base_cost <= 1e-10 {
                 return global;
@@ -701,11 +771,12 @@ fn refine_blocks(prev: &Image, cur: &Image, flow: &mut Flow) {
                 ],
                 [0.0, 0.0],
             ];
-            for centre in centres {
+            let distinct = if centres[0] == centres[1] { 1 } else { 2 };
+            for centre in &centres[..distinct] {
                 for dy in -reach..=reach {
                     for dx in -reach..=reach {
                         let u = [centre[0] + dx as f64, centre[1] + dy as f64];
-                        let k = zssd(&p, &c, lwin, u);
+                        let k = zssd(&p, &c, lwin, u, 1);
                         if k < best_cost {
                             (best, best_cost) = (u, k);
                         }
@@ -713,8 +784,8 @@ fn refine_blocks(prev: &Image, cur: &Image, flow: &mut Flow) {
                 }
             }
             let start = [best[0] * level as f64, best[1] * level as f64];
-            let refined = lucas_kanade(prev, cur, full, start, 5);
-            let cost = zssd(prev, cur, full, refined);
+            let refined = lucas_kanade(prev, cur, full, start, 5, 1);
+            let cost = zssd(prev, cur, full, refined, 1);
             if cost < BLOCK_GAIN * base_cost {
                 refined
             } else {
@@ -765,6 +836,8 @@ fn refine_blocks(prev: &Image, cur: &Image, flow: &mut Flow) {
             .for_each(|u| *u = median);
     }
     if flow.blocks.iter().all(|u| *u == flow.global_px) {
+        // One translation after all.
+        *flow = Flow::translation(w, h, flow.global_px);
         return;
     }
     flow.pixels = Some(pixel_vectors(prev, cur, flow));
@@ -884,7 +957,7 @@ mod tests {
             for dy in -14..=14 {
                 for dx in -14..=14 {
                     let u = [dx as f64, dy as f64];
-                    let k = zssd(&p, &c, (0, 0, w, h), u);
+                    let k = zssd(&p, &c, (0, 0, w, h), u, 1);
                     if k < best.1 {
                         best = (u, k);
                     }
@@ -987,6 +1060,29 @@ mod tests {
                 if ok {
                     assert_eq!(out[j * w + i], plane[sj as usize * w + si as usize]);
                 }
+            }
+        }
+    }
+
+    /// A translation's warp (one set of weights for every pixel) against
+    /// the per-pixel bilinear warp of the same field held per block, at
+    /// fractional and negative shifts and at the edges.
+    #[test]
+    fn translation_warp_against_the_per_pixel_warp() {
+        let (w, h) = (17, 11);
+        let plane: Vec<f64> = (0..w * h).map(|p| ((p * 37) % 23) as f64 * 0.1).collect();
+        for u in [[0.25, 0.5], [-1.75, 2.2], [3.0, -0.4], [-20.0, 0.7]] {
+            let fast = Flow::translation(w, h, u).warp(&plane);
+            let slow = Flow {
+                blocks_x: 2,
+                blocks_y: 2,
+                block_px: 9,
+                blocks: vec![u; 4],
+                ..Flow::translation(w, h, u)
+            }
+            .warp(&plane);
+            for (a, b) in fast.iter().zip(&slow) {
+                assert!((a - b).abs() < 1e-12, "{u:?}: {a} against {b}");
             }
         }
     }

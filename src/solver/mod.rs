@@ -313,7 +313,8 @@ fn decompose_followed(
                     let prior = continuation.and_then(|c| c.prior(false));
                     let (init, report, coarse) = match continuation.filter(|c| c.warm_start) {
                         Some(c) => {
-                            let (init, report, coarse) = choose_start(
+                            let t = std::time::Instant::now();
+                            let (init, mut report, coarse) = choose_start(
                                 display,
                                 op,
                                 target,
@@ -323,6 +324,7 @@ fn decompose_followed(
                                 c,
                                 flow,
                             );
+                            report.time_s = t.elapsed().as_secs_f64();
                             (Some(init), Some(report), coarse)
                         }
                         None => (None, None, None),
@@ -433,9 +435,10 @@ fn choose_start(
     flow: Option<&crate::motion::Flow>,
 ) -> (Vec<Vec<f64>>, StartReport, Option<coarse::CoarseInfo>) {
     let objective =
-        |rear: &[Vec<f64>]| tomographic::start_objective(op, target, bounds, prior, rear);
-    let warm_np2 = objective(&c.rear);
+        |rear: &[Vec<f64>]| tomographic::start_objective(op, target, bounds, prior, rear).0;
+    let (warm_np2, warm_gap) = tomographic::start_objective(op, target, bounds, prior, &c.rear);
     let mut report = StartReport::warm(warm_np2);
+    report.warm_gap_np2 = Some(warm_gap);
     if !(params.coarse_start && params.method == Method::Fista) {
         return (c.rear.clone(), report, None);
     }

@@ -313,6 +313,10 @@ pub struct StartReport {
     /// warm-started).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub warm_objective_np2: Option<f64>,
+    /// The duality gap at the warm start (nepers^2), where it was
+    /// measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_gap_np2: Option<f64>,
     /// `J + T` at the cold start, where it was measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cold_objective_np2: Option<f64>,
@@ -323,6 +327,10 @@ pub struct StartReport {
     /// ones held, that the blend started from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fill: Option<FillReport>,
+    /// Choosing the start: the cold start's coarse solve, the objectives
+    /// and the fill, seconds (the motion's own time is its own).
+    #[serde(default)]
+    pub time_s: f64,
     /// The motion the warm start, the temporal term and the low-pass
     /// followed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -335,9 +343,11 @@ impl StartReport {
         Self {
             from: StartFrom::Warm,
             warm_objective_np2: warm_np2.is_finite().then_some(warm_np2),
+            warm_gap_np2: None,
             cold_objective_np2: None,
             blend_objective_np2: None,
             fill: None,
+            time_s: 0.0,
             motion: None,
         }
     }

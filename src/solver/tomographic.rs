@@ -271,15 +271,16 @@ pub fn solve_with_fixed(
 }
 
 /// The reduced objective, with the temporal term `prior` where there is
-/// one (`J + T`, nepers^2), at the rear layers `rear` clamped into their
-/// bounds: what a solve started there starts from.
+/// one (`J + T`, nepers^2), and its duality gap (the certificate, as the
+/// solve measures it: `J - J* <= gap`), at the rear layers `rear` clamped
+/// into their bounds: where a solve started there starts.
 pub fn start_objective(
     op: &NormalOperator,
     target: &[f64],
     bounds: &[Bounds],
     prior: Option<&Prior>,
     rear: &[Vec<f64>],
-) -> f64 {
+) -> (f64, f64) {
     let problem = Problem::with_terms(op, target, bounds, prior, None);
     let mut ev = Evaluator::new(&problem);
     let clamped: Vec<Vec<f64>> = rear
@@ -287,7 +288,13 @@ pub fn start_objective(
         .zip(&bounds[1..])
         .map(|(r, b)| r.iter().map(|&v| b.clamp(v)).collect())
         .collect();
-    ev.eval(&clamped)
+    let objective = ev.eval(&clamped);
+    let all = std::iter::once(&ev.front).chain(clamped.iter());
+    let gap: f64 = all
+        .enumerate()
+        .map(|(k, a)| measure_and_gap(a, &ev.grad[k], bounds[k], |_| false).1)
+        .sum();
+    (objective, gap / target.len() as f64)
 }
 
 #[allow(clippy::too_many_arguments)]
