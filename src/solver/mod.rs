@@ -439,7 +439,10 @@ fn choose_start(
     let (warm_np2, warm_gap) = tomographic::start_objective(op, target, bounds, prior, &c.rear);
     let mut report = StartReport::warm(warm_np2);
     report.warm_gap_np2 = Some(warm_gap);
-    if !(params.coarse_start && params.method == Method::Fista) {
+    // A warm start certified within a few times the stop rule's gap is
+    // within that of the optimum, which no cold start can beat by more.
+    let certified = warm_gap <= WARM_ENOUGH * params.gap_rule().threshold(warm_np2);
+    if certified || !(params.coarse_start && params.method == Method::Fista) {
         return (c.rear.clone(), report, None);
     }
     let Some((cold, info)) = coarse::start(&op.geometry, target, bounds, params, None) else {
@@ -503,6 +506,14 @@ fn choose_start(
 /// carried along it before the whole frame's solve. Leaves `rear` alone
 /// and returns `None` when nothing is fresh or the window is more than
 /// half the frame (where the cold start is the better place to begin).
+/// A warm start whose certificate is within this many times the stop
+/// rule's gap is taken without measuring the cold start: it is proven
+/// within that many times the stop's tolerance of the optimum, so a cold
+/// start could be at most that much nearer, and measuring one (a coarse
+/// solve) costs more than such a frame's whole solve (on `dual-lcd` at
+/// 1920x1080, 0.95 s against 2 iterations).
+const WARM_ENOUGH: f64 = 10.0;
+
 /// The most iterations of the fresh pixels' solve ([`fill_fresh`]): it
 /// fits them roughly to what the motion carried, and the frame's solve
 /// does the rest. On pans of the bundled sample (640x384, `paper-hdr-3`)
