@@ -272,18 +272,7 @@ impl StreamConfig {
                 self.layer_out
             )));
         }
-        if !(self.temporal_weight.is_finite() && self.temporal_weight >= 0.0) {
-            return Err(Error::param(format!(
-                "--temporal-weight must be finite and >= 0, got {}",
-                self.temporal_weight
-            )));
-        }
-        if !(self.low_pass > 0.0 && self.low_pass <= 1.0) {
-            return Err(Error::param(format!(
-                "--low-pass must lie in (0, 1], got {}",
-                self.low_pass
-            )));
-        }
+        crate::sequence::check_continuation(self.temporal_weight, self.low_pass)?;
         if let Some(b) = self.frame_budget_ms {
             if !(b.is_finite() && b > 0.0) {
                 return Err(Error::param(format!(

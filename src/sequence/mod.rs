@@ -116,18 +116,7 @@ impl SequenceConfig {
                 self.frame_rate_hz
             )));
         }
-        if !(self.temporal_weight.is_finite() && self.temporal_weight >= 0.0) {
-            return Err(Error::param(format!(
-                "--temporal-weight must be finite and >= 0, got {}",
-                self.temporal_weight
-            )));
-        }
-        if !(self.low_pass > 0.0 && self.low_pass <= 1.0) {
-            return Err(Error::param(format!(
-                "--low-pass must lie in (0, 1], got {}",
-                self.low_pass
-            )));
-        }
+        check_continuation(self.temporal_weight, self.low_pass)?;
         if self.keyframe_interval == Some(0) {
             return Err(Error::param("--keyframe-interval must be >= 1, got 0"));
         }
@@ -143,6 +132,23 @@ impl SequenceConfig {
         }
         self.job.validate()
     }
+}
+
+/// The settings of how a frame continues from the previous one, as the
+/// sequence and stream jobs take them: `--temporal-weight` finite and
+/// `>= 0`, `--low-pass` in `(0, 1]`.
+pub fn check_continuation(temporal_weight: f64, low_pass: f64) -> Result<()> {
+    if !(temporal_weight.is_finite() && temporal_weight >= 0.0) {
+        return Err(Error::param(format!(
+            "--temporal-weight must be finite and >= 0, got {temporal_weight}"
+        )));
+    }
+    if !(low_pass > 0.0 && low_pass <= 1.0) {
+        return Err(Error::param(format!(
+            "--low-pass must lie in (0, 1], got {low_pass}"
+        )));
+    }
+    Ok(())
 }
 
 /// What one chunk's run did, written to `chunks/chunk-K-of-N.json`.

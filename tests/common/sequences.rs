@@ -116,6 +116,21 @@ fn save(dir: &Path, name: &str, t: usize, width: usize, height: usize, rgb: &[f3
     .unwrap();
 }
 
+/// The `width x height` window of `img` from `(x0, y0)`, RGB, negatives
+/// set to 0.
+fn crop(
+    img: &l3d_hdr::io::InputImage,
+    (x0, y0): (usize, usize),
+    (width, height): (usize, usize),
+) -> Vec<f32> {
+    let mut out = Vec::with_capacity(3 * width * height);
+    for j in 0..height {
+        let row = &img.rgb[3 * ((y0 + j) * img.width + x0)..][..3 * width];
+        out.extend(row.iter().map(|v| v.max(0.0)));
+    }
+    out
+}
+
 /// The bundled `sample` downsampled `downsample` times.
 fn sample_image(root: &Path, sample: &str, downsample: usize) -> l3d_hdr::io::InputImage {
     read_image(&root.join("samples").join(sample), &ReadOptions::default())
@@ -145,12 +160,7 @@ pub fn write_pan(
     let y0 = (sh - height) / 2;
     let name = format!("pan-{speed_px}px");
     for t in 0..frames {
-        let x0 = t * speed_px;
-        let mut rgb = Vec::with_capacity(3 * width * height);
-        for j in 0..height {
-            let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * width];
-            rgb.extend(row.iter().map(|v| v.max(0.0)));
-        }
+        let rgb = crop(&img, (t * speed_px, y0), (width, height));
         save(dir, &name, t, width, height, &rgb);
     }
     dir.join(format!("{name}.%04d.exr"))
@@ -175,12 +185,7 @@ pub fn write_blob(
     let img = sample_image(root, sample, downsample);
     let (sw, sh) = (img.width, img.height);
     assert!(width <= sw && height <= sh, "sample too small");
-    let (x0, y0) = ((sw - width) / 2, (sh - height) / 2);
-    let mut still = Vec::with_capacity(3 * width * height);
-    for j in 0..height {
-        let row = &img.rgb[3 * ((y0 + j) * sw + x0)..][..3 * width];
-        still.extend(row.iter().map(|v| v.max(0.0)));
-    }
+    let still = crop(&img, ((sw - width) / 2, (sh - height) / 2), (width, height));
     let peak = still.iter().copied().fold(0.0f32, f32::max);
     for t in 0..frames {
         let mut rgb = still.clone();
