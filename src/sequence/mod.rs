@@ -499,20 +499,27 @@ pub fn run(
                 };
                 temporal::stability(sf.display, sf.width, sf.height, &prev, &cur, sf.flow)
             });
+            // The frame's operator, for the baseline solves: built once,
+            // when one runs.
+            let cell = std::cell::OnceCell::new();
+            let op = || {
+                cell.get_or_init(|| {
+                    NormalOperator::new(crate::model::Geometry::new(
+                        sf.display, sf.width, sf.height,
+                    ))
+                })
+            };
             let cold_iterations = match &continuation {
                 Some(c)
                     if cfg.cold_baseline && c.warm_start && cfg.job.mode == Mode::Tomographic =>
                 {
-                    let op = NormalOperator::new(crate::model::Geometry::new(
-                        sf.display, sf.width, sf.height,
-                    ));
                     let cold = Continuation {
                         warm_start: false,
                         ..c.clone()
                     };
                     let s = solver::decompose_luminance(
                         sf.display,
-                        &op,
+                        op(),
                         sf.target,
                         cfg.job.mode,
                         &cfg.job.solver,
@@ -529,9 +536,6 @@ pub fn run(
                 (Some(c), Some(base))
                     if cfg.temporal_baseline && c.temporal_weight > 0.0 && base.index + 1 == i =>
                 {
-                    let op = NormalOperator::new(crate::model::Geometry::new(
-                        sf.display, sf.width, sf.height,
-                    ));
                     let free = Continuation {
                         rear: base.planes[1..nlcd].to_vec(),
                         led_levels: base.led_levels.clone(),
@@ -544,7 +548,7 @@ pub fn run(
                     };
                     let s = solver::decompose_luminance(
                         sf.display,
-                        &op,
+                        op(),
                         sf.target,
                         cfg.job.mode,
                         &cfg.job.solver,

@@ -167,9 +167,9 @@ pub fn write_pan(
 }
 
 /// A bright blob (a Gaussian of `sigma_px`, 20x the frame's peak, within
-/// half floats' range) moving
-/// `speed_px` pixels a frame to the right across the middle of a still
-/// crop of the bundled `sample`: `dir/blob.%04d.exr`.
+/// half floats' range) moving `speed_px` pixels a frame to the right
+/// across the middle of a still crop of the bundled `sample`:
+/// `dir/blob.%04d.exr`.
 #[allow(clippy::too_many_arguments)]
 pub fn write_blob(
     root: &Path,
