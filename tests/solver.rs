@@ -997,6 +997,46 @@ fn the_block_metric_proves_sooner_than_the_row_sums() {
     }
 }
 
+/// For two layers close together (`dual-lcd`: 0.2 px of parallax at the
+/// cone's edge) the default metric steps rear pixels behind a free front
+/// by the parallax's curvature alone, about 20 times further than the row
+/// sums: it proves the stop in at most a third of the row sums'
+/// iterations, and both certificates bracket the same optimum.
+#[test]
+fn the_front_aware_metric_proves_two_close_layers_sooner() {
+    use l3d_hdr::solver::metric::StepMetric;
+    let d = display("dual-lcd", DisplayOverrides::default());
+    let b = bounds(&d);
+    let (lo, hi) = range(&b);
+    for (w, h, seed) in [(96, 64, 5), (128, 96, 9)] {
+        let t = test_target(w, h, lo, hi, seed);
+        let op = NormalOperator::new(Geometry::new(&d, w, h));
+        let run = |metric| {
+            let p = SolverParams {
+                coarse_start: false,
+                metric,
+                ..Default::default()
+            };
+            solver::solve(&op, &t, &b, &p, None, &mut |_| {}).unwrap().1
+        };
+        let (front, rows) = (run(StepMetric::Blocks), run(StepMetric::RowSums));
+        assert!(front.converged && rows.converged, "{front:?} {rows:?}");
+        let (gf, gr) = (front.gap.unwrap(), rows.gap.unwrap());
+        assert!(front.objective - gf <= rows.objective, "{front:?} {rows:?}");
+        assert!(rows.objective - gr <= front.objective, "{front:?} {rows:?}");
+        eprintln!(
+            "{w}x{h}: front-aware {} row sums {}",
+            front.iterations, rows.iterations
+        );
+        assert!(
+            front.iterations * 3 <= rows.iterations,
+            "{w}x{h}: front-aware {} row sums {}",
+            front.iterations,
+            rows.iterations
+        );
+    }
+}
+
 /// Mixed precision (the default) sweeps in `f32` until its estimates
 /// meet the stop, then proves it in `f64`: the same optimum as `f64`
 /// sweeps throughout (each certificate's lower bound below the other's

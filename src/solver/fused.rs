@@ -43,7 +43,7 @@
 //! the momentum recurrence's stable range), with a stall rule that falls
 //! back to the metric's own step.
 
-use super::metric::{block_step, BlockRow, BlockSource, Metric, StepMetric};
+use super::metric::{block_step, BlockRow, BlockSource, FrontAware, Metric, StepMetric};
 use super::problem::Problem;
 use super::Bounds;
 use crate::banded::Real;
@@ -131,6 +131,11 @@ pub struct FusedStep<'a> {
     pub front: Vec<f64>,
     /// The step's metric.
     pub(crate) metric: Metric,
+    /// With the front-aware metric: per front pixel, the sweeps in a row
+    /// that found it free, as the next sweep reads them and as the
+    /// running one writes them ([`Self::observe_front`] swaps them).
+    front_counts: Vec<u16>,
+    next_counts: Vec<u16>,
     /// Multiplies every step (1: the metric's; see
     /// [`super::params::SolverParams::step_gain`]).
     pub(crate) step_gain: f64,
@@ -155,6 +160,13 @@ pub struct Scratch<T> {
     /// Per rear layer, a ring of rows of the extrapolated point `y`: those
     /// the front rows and the rear row being formed read.
     y: Vec<Vec<T>>,
+    /// The front-aware metric's ring of front rows (beside `front`):
+    /// whether each front pixel counts clamped.
+    clamped: Vec<bool>,
+    /// Its row for the rear row being formed: the rear pixels seen
+    /// through a clamped front pixel (and a scratch row).
+    near: Vec<bool>,
+    near_tmp: Vec<bool>,
 }
 
 /// Each thread's scratch rows, one set per precision.
@@ -194,6 +206,11 @@ impl SweepReal for f32 {
 
 impl<'a> FusedStep<'a> {
     pub(crate) fn new(problem: &'a Problem<'a>, metric: StepMetric) -> Self {
+        let metric = Metric::new(problem.op, &problem.diagonal, metric);
+        let counts = match metric {
+            Metric::FrontAware(_) => vec![0; problem.target.len()],
+            _ => Vec::new(),
+        };
         Self {
             op: problem.op,
             target: problem.target,
@@ -203,7 +220,9 @@ impl<'a> FusedStep<'a> {
             c: problem.c,
             diagonal: &problem.diagonal,
             front: vec![0.0; problem.target.len()],
-            metric: Metric::new(problem.op, &problem.diagonal, metric),
+            metric,
+            next_counts: counts.clone(),
+            front_counts: counts,
             step_gain: 1.0,
             band_rows: BAND_ROWS,
             scratch: Pools::new(),
@@ -240,6 +259,14 @@ impl<'a> FusedStep<'a> {
         self.sweep::<T, false>(x, x_prev, beta, x_new, held)
     }
 
+    /// After a FISTA iteration's step: the front-aware metric's counts of
+    /// free sweeps that it formed become the ones the next step reads.
+    /// Once per iteration (a step taken twice at one point, as the
+    /// precision's calibration does, forms the same counts twice).
+    pub(crate) fn observe_front(&mut self) {
+        std::mem::swap(&mut self.front_counts, &mut self.next_counts);
+    }
+
     /// [`Self::step`] at `x` itself (`beta = 0`; its step written into
     /// `scratch`), with the report's optimality measure too: the
     /// certificate of `x`.
@@ -274,6 +301,19 @@ impl<'a> FusedStep<'a> {
         let step_gain = self.step_gain;
         let band_rows = self.band_rows;
         let band_px = band_rows * w;
+        let bands = h.div_ceil(band_rows);
+        // The front-aware metric's counts: read from the last iteration's,
+        // written by the band that owns each row.
+        let front_aware = match metric {
+            Metric::FrontAware(m) => Some(m),
+            _ => None,
+        };
+        let counts = &self.front_counts;
+        let count_bands: Vec<Option<&mut [u16]>> = if front_aware.is_some() {
+            self.next_counts.chunks_mut(band_px).map(Some).collect()
+        } else {
+            (0..bands).map(|_| None).collect()
+        };
         // Front rows that rear row p reads: within the union of H_k0's
         // source rows.
         let halo = (1..nl).map(|k| op.h[k][0].y.half()).max().unwrap_or(0);
@@ -287,9 +327,8 @@ impl<'a> FusedStep<'a> {
         let y_halo = (halo + front_y_half).max(rear_y_half);
 
         // Each band's slices of the outputs.
-        let mut new_bands: Vec<Vec<&mut [f64]>> = (0..h.div_ceil(band_rows))
-            .map(|_| Vec::with_capacity(free))
-            .collect();
+        let mut new_bands: Vec<Vec<&mut [f64]>> =
+            (0..bands).map(|_| Vec::with_capacity(free)).collect();
         for xk in x_new.iter_mut() {
             for (band, chunk) in new_bands.iter_mut().zip(xk.chunks_mut(band_px)) {
                 band.push(chunk);
@@ -298,8 +337,9 @@ impl<'a> FusedStep<'a> {
         let per_band: Vec<StepSums> = new_bands
             .into_par_iter()
             .zip(self.front.par_chunks_mut(band_px))
+            .zip(count_bands)
             .enumerate()
-            .map(|(band, (mut new_rows, front_out))| {
+            .map(|(band, ((mut new_rows, front_out), mut counts_out))| {
                 // This thread's scratch rows, kept from band to band and
                 // from sweep to sweep (every value is written before it
                 // is read, so what they held does not matter).
@@ -332,9 +372,17 @@ impl<'a> FusedStep<'a> {
                     acc,
                     front: front_ring,
                     y: y_ring,
+                    clamped: clamped_ring,
+                    near,
+                    near_tmp,
                 } = s;
                 y_ring.iter_mut().for_each(|r| r.resize(ry * w, T::ZERO));
                 front_ring.resize(rf * w, T::ZERO);
+                if front_aware.is_some() {
+                    clamped_ring.resize(rf * w, false);
+                    near.resize(w, false);
+                    near_tmp.resize(w, false);
+                }
                 let (mut y_next, mut f_next) = (y0, f0);
                 let mut sums = StepSums::default();
                 // y = clamp(x + beta (x - x_prev)) on rows up to `end`.
@@ -365,7 +413,8 @@ impl<'a> FusedStep<'a> {
                         // front part less H_k0 A* = b_k).
                         let res = &mut front_ring[(pf % rf) * w..][..w];
                         let t = &target[pf * w..][..w];
-                        if (j0..j1).contains(&pf) {
+                        let own = (j0..j1).contains(&pf);
+                        if own {
                             let fr = &mut front_out[(pf - j0) * w..][..w];
                             for ((f, &r), &tv) in fr.iter_mut().zip(acc.iter()).zip(t) {
                                 *f = bounds[0].clamp(tv - r.f64() / nv);
@@ -380,6 +429,33 @@ impl<'a> FusedStep<'a> {
                                 *e = T::of(bounds[0].clamp(tv - r.f64() / nv) - tv);
                             }
                         }
+                        if front_aware.is_some() {
+                            // Which front pixels count clamped: from the
+                            // front as formed (the same bits whichever
+                            // band forms the row).
+                            let cl = &mut clamped_ring[(pf % rf) * w..][..w];
+                            let old = &counts[pf * w..][..w];
+                            let b0 = bounds[0];
+                            match counts_out.as_deref_mut().filter(|_| own) {
+                                Some(out) => {
+                                    let fr = &front_out[(pf - j0) * w..][..w];
+                                    let out = &mut out[(pf - j0) * w..][..w];
+                                    for (((c, o), &s), &a) in
+                                        cl.iter_mut().zip(out.iter_mut()).zip(old).zip(fr)
+                                    {
+                                        (*o, *c) = FrontAware::counts_clamped(s, a, b0);
+                                    }
+                                }
+                                None => {
+                                    for (((c, &s), &r), &tv) in
+                                        cl.iter_mut().zip(old).zip(acc.iter()).zip(t)
+                                    {
+                                        let a = b0.clamp(tv - r.f64() / nv);
+                                        *c = FrontAware::counts_clamped(s, a, b0).1;
+                                    }
+                                }
+                            }
+                        }
                         f_next += 1;
                     }
                     // The rear rows: H a, gradient, J's terms, the step.
@@ -390,6 +466,28 @@ impl<'a> FusedStep<'a> {
                     // The rear row's step starts from the ring's row
                     // of y, in T: the point whose products these are.
                     let y_own = |l: usize| y_row(l, p);
+                    if let Some(m) = front_aware {
+                        // The rear pixels seen through a front pixel that
+                        // counts clamped: its rows within reach, then
+                        // along x.
+                        let (rx, ryf) = m.reach;
+                        near_tmp.fill(false);
+                        for q in p.saturating_sub(ryf)..(p + ryf + 1).min(h) {
+                            let cl = &clamped_ring[(q % rf) * w..][..w];
+                            for (n, &c) in near_tmp.iter_mut().zip(cl) {
+                                *n |= c;
+                            }
+                        }
+                        near.copy_from_slice(near_tmp);
+                        for d in 1..=rx.min(w) {
+                            for (n, &c) in near[d..].iter_mut().zip(&near_tmp[..w - d]) {
+                                *n |= c;
+                            }
+                            for (n, &c) in near[..w - d].iter_mut().zip(&near_tmp[d..]) {
+                                *n |= c;
+                            }
+                        }
+                    }
                     for k in 1..nl {
                         let acc = &mut acc[k - 1];
                         op.h[k][0].mul_row(p, front_row, tmp, acc);
@@ -403,18 +501,28 @@ impl<'a> FusedStep<'a> {
                                 *a = *a + d * yv;
                             }
                         }
-                        let Metric::Diagonal(metric) = metric else {
-                            continue;
-                        };
                         // b_k beyond H_k0 A* (a temporal term's), if any.
                         let ek = extra[k].as_deref().map_or(&zeros[..], |e| &e[row.clone()]);
                         let (yk, xo) = (y_own(k - 1), &x[k - 1][row.clone()]);
                         let xn = &mut new_rows[k - 1][(p - j0) * w..][..w];
                         let hk = held.map(|hd| &hd[k - 1][row.clone()]);
-                        let st = metric.row(k - 1, p);
-                        let r = rear_step::<T, CERT>(
-                            acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
-                        );
+                        let r = if let Some(m) = front_aware {
+                            let (clamped, free) = m.row(p);
+                            let st = SelectedRow {
+                                near,
+                                clamped,
+                                free,
+                            };
+                            rear_step::<T, _, CERT>(
+                                acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                            )
+                        } else if let Some(st) = metric.diagonal_row(k - 1, p) {
+                            rear_step::<T, _, CERT>(
+                                acc, ek, yk, xo, xn, hk, bounds[k], st, nv, step_gain,
+                            )
+                        } else {
+                            continue;
+                        };
                         sums.merge(r);
                     }
                     if let Metric::Blocks(blocks) = metric {
@@ -529,7 +637,7 @@ fn front_quad<T: Real>(f: &[f64], acc: &[T], t: &[f64], nv: f64) -> f64 {
 /// ([`super::metric::Diagonal::row`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step<T: Real, const CERT: bool>(
+fn rear_step<T: Real, M: MetricRow, const CERT: bool>(
     ha: &[T],
     b: &[f64],
     y: &[T],
@@ -537,23 +645,32 @@ fn rear_step<T: Real, const CERT: bool>(
     x_new: &mut [f64],
     held: Option<&[bool]>,
     bound: Bounds,
-    metric: (&[f64], &[f64]),
+    metric: M,
     nv: f64,
     gain: f64,
 ) -> StepSums {
     match held {
-        None => {
-            rear_step_lanes::<T, false, CERT>(ha, b, y, x_old, x_new, &[], bound, metric, nv, gain)
-        }
+        None => rear_step_lanes::<T, M, false, CERT>(
+            ha,
+            b,
+            y,
+            x_old,
+            x_new,
+            &[],
+            bound,
+            metric,
+            nv,
+            gain,
+        ),
         Some(hd) => {
-            rear_step_lanes::<T, true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv, gain)
+            rear_step_lanes::<T, M, true, CERT>(ha, b, y, x_old, x_new, hd, bound, metric, nv, gain)
         }
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
+fn rear_step_lanes<T: Real, M: MetricRow, const HELD: bool, const CERT: bool>(
     ha: &[T],
     b: &[f64],
     y: &[T],
@@ -561,14 +678,14 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     x_new: &mut [f64],
     held: &[bool],
     bound: Bounds,
-    (step, curv): (&[f64], &[f64]),
+    metric: M,
     nv: f64,
     gain: f64,
 ) -> StepSums {
     let n = ha.len();
     // One length for every row, so that the indexing below needs no checks.
     let (b, y, x_old, x_new) = (&b[..n], &y[..n], &x_old[..n], &mut x_new[..n]);
-    let (step, curv) = (&step[..n], &curv[..n]);
+    let metric = metric.prefix(n);
     let held = if HELD { &held[..n] } else { held };
     let k = LaneConstants {
         g: 2.0 / nv,
@@ -583,7 +700,8 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     let group = |v: &[f64], i: usize| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
     for i in (0..full).step_by(LANES) {
         let (h, bv, yv) = (group_f64(ha, i), group(b, i), group_f64(y, i));
-        let (xo, st, cv) = (group(x_old, i), group(step, i), group(curv, i));
+        let xo = group(x_old, i);
+        let (st, cv) = metric.group(i);
         let mut nx = [0.0; LANES];
         for j in 0..LANES {
             let hold = HELD && held[i + j];
@@ -593,19 +711,77 @@ fn rear_step_lanes<T: Real, const HELD: bool, const CERT: bool>(
     }
     for (j, p) in (full..n).enumerate() {
         let hold = HELD && held[p];
-        x_new[p] = acc.add::<CERT>(
-            j,
-            &k,
-            hold,
-            ha[p].f64(),
-            b[p],
-            y[p].f64(),
-            x_old[p],
-            step[p],
-            curv[p],
-        );
+        let (st, cv) = metric.at(p);
+        x_new[p] = acc.add::<CERT>(j, &k, hold, ha[p].f64(), b[p], y[p].f64(), x_old[p], st, cv);
     }
     acc.totals()
+}
+
+/// A row of a diagonal metric: each pixel's step and curvature bound.
+trait MetricRow: Copy {
+    /// The row's first `n` pixels (so that the lanes need no checks).
+    fn prefix(self, n: usize) -> Self;
+    fn at(&self, i: usize) -> (f64, f64);
+    fn group(&self, i: usize) -> ([f64; LANES], [f64; LANES]);
+}
+
+/// A fixed row of steps and curvature bounds ([`Metric::diagonal_row`]).
+impl MetricRow for (&[f64], &[f64]) {
+    #[inline(always)]
+    fn prefix(self, n: usize) -> Self {
+        (&self.0[..n], &self.1[..n])
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> (f64, f64) {
+        (self.0[i], self.1[i])
+    }
+    #[inline(always)]
+    fn group(&self, i: usize) -> ([f64; LANES], [f64; LANES]) {
+        let g = |v: &[f64]| -> [f64; LANES] { v[i..i + LANES].try_into().unwrap() };
+        (g(self.0), g(self.1))
+    }
+}
+
+/// The front-aware metric's row ([`super::metric::FrontAware::row`]): per
+/// pixel the clamped row's values where `near`, else the free row's.
+#[derive(Clone, Copy)]
+struct SelectedRow<'a> {
+    near: &'a [bool],
+    clamped: (&'a [f64], &'a [f64]),
+    free: (&'a [f64], &'a [f64]),
+}
+
+impl MetricRow for SelectedRow<'_> {
+    #[inline(always)]
+    fn prefix(self, n: usize) -> Self {
+        Self {
+            near: &self.near[..n],
+            clamped: self.clamped.prefix(n),
+            free: self.free.prefix(n),
+        }
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> (f64, f64) {
+        if self.near[i] {
+            self.clamped.at(i)
+        } else {
+            self.free.at(i)
+        }
+    }
+    #[inline(always)]
+    fn group(&self, i: usize) -> ([f64; LANES], [f64; LANES]) {
+        let ((cs, cc), (fs, fc)) = (self.clamped.group(i), self.free.group(i));
+        let near: &[bool; LANES] = self.near[i..i + LANES].try_into().unwrap();
+        let (mut s, mut c) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            (s[j], c[j]) = if near[j] {
+                (cs[j], cc[j])
+            } else {
+                (fs[j], fc[j])
+            };
+        }
+        (s, c)
+    }
 }
 
 /// One row of both rear layers for [`rear_step_blocks`]: the rows' values
@@ -952,6 +1128,7 @@ mod tests {
     use super::*;
     use crate::display::{DisplayFile, DisplayOverrides};
     use crate::model::Geometry;
+    use crate::solver::metric::FREE_SWEEPS;
     use crate::solver::problem::Evaluator;
 
     /// `paper-hdr-3` with `layers` layers (and a gap override).
@@ -974,8 +1151,15 @@ mod tests {
     /// extrapolation clamped on some pixels.
     #[test]
     fn fused_step_equals_the_evaluator() {
-        for (layers, w, h) in [(3, 37, 150), (2, 20, 64), (4, 9, 7)] {
-            let d = paper(layers, Some(1.5));
+        // The last case is two layers close enough for the front-aware
+        // metric (a 0.05 mm spacer).
+        for (layers, w, h, gap_mm) in [
+            (3, 37, 150, 1.5),
+            (2, 20, 64, 1.5),
+            (4, 9, 7, 1.5),
+            (2, 24, 70, 0.05),
+        ] {
+            let d = paper(layers, Some(gap_mm));
             let op = NormalOperator::new(Geometry::new(&d, w, h));
             let bounds = Bounds::of_display(&d);
             let np = w * h;
@@ -1063,6 +1247,19 @@ mod tests {
                     let mut fused = FusedStep::new(&problem, kind);
                     fused.step_gain = gain;
                     let mut x_new = vec![vec![f64::NAN; np]; layers - 1];
+                    assert_eq!(
+                        matches!(fused.metric, Metric::FrontAware(_)),
+                        kind == StepMetric::Blocks && gap_mm < 1.0 && prior.is_none(),
+                        "the front-aware metric on close layers without a strong temporal term"
+                    );
+                    if let Metric::FrontAware(_) = fused.metric {
+                        // Sweeps at the same point until the free front
+                        // pixels count free.
+                        for _ in 0..FREE_SWEEPS {
+                            fused.step::<f64>(&x_old, &x_prev, beta, &mut x_new, hold);
+                            fused.observe_front();
+                        }
+                    }
                     let out = fused.step::<f64>(&x_old, &x_prev, beta, &mut x_new, hold);
                     assert_eq!(fused.front, ev.front, "{layers} layers {w}x{h}");
                     let (mut measure, mut uphill, mut gap) = (0.0f64, 0.0, 0.0);
@@ -1073,6 +1270,41 @@ mod tests {
                     let mut want = vec![vec![0.0; np]; layers - 1];
                     let mut mapping = vec![vec![0.0; np]; layers - 1];
                     match &fused.metric {
+                        Metric::FrontAware(m) => {
+                            // Near: seen through a front pixel at a bound.
+                            let (rx, ry) = m.reach;
+                            let at_bound = |q: usize| {
+                                let a = ev.front[q];
+                                a <= bounds[0].lo || a >= bounds[0].hi
+                            };
+                            let mut near_count = 0;
+                            for p in 0..np {
+                                let (i, j) = (p % w, p / w);
+                                let near = (j.saturating_sub(ry)..(j + ry + 1).min(h)).any(|jj| {
+                                    (i.saturating_sub(rx)..(i + rx + 1).min(w))
+                                        .any(|ii| at_bound(jj * w + ii))
+                                });
+                                near_count += usize::from(near);
+                                let ((cs, cc), (fs, fc)) = m.row(j);
+                                let (step, c) = if near { (cs[i], cc[i]) } else { (fs[i], fc[i]) };
+                                assert!(near || c < cc[i] / 4.0, "free pixels step further");
+                                want[0][p] = if is_held(0, p) {
+                                    x_old[0][p]
+                                } else {
+                                    bounds[1].clamp(y[0][p] - gain * step * ev.grad[1][p])
+                                };
+                                let d = if is_held(0, p) {
+                                    0.0
+                                } else {
+                                    y[0][p] - want[0][p]
+                                };
+                                mapping[0][p] = d * c;
+                            }
+                            assert!(
+                                near_count > 0 && near_count < np,
+                                "both kinds of pixel: {near_count} of {np} near a clamped front"
+                            );
+                        }
                         Metric::Diagonal(m) => {
                             assert!(kind == StepMetric::RowSums || layers != 3);
                             for k in 0..layers - 1 {
@@ -1187,6 +1419,31 @@ mod tests {
                             .fold(0.0, f64::max)
                     };
                     let front_err = worst(&fused.front, &ev.front);
+                    // The front-aware metric's pattern may differ where the
+                    // rounding moves a front pixel onto or off a bound:
+                    // those pixels' rear neighbours step in the other
+                    // metric, so they are left out.
+                    if let Metric::FrontAware(m) = &fused.metric {
+                        let (rx, ry) = m.reach;
+                        let at = |f: &[f64], q: usize| f[q] <= bounds[0].lo || f[q] >= bounds[0].hi;
+                        for p in 0..np {
+                            let (i, j) = (p % w, p / w);
+                            let flips = (j.saturating_sub(ry)..(j + ry + 1).min(h)).any(|jj| {
+                                (i.saturating_sub(rx)..(i + rx + 1).min(w)).any(|ii| {
+                                    at(&fused.front, jj * w + ii) != at(&ev.front, jj * w + ii)
+                                })
+                            });
+                            // The step amplifies the gradient's rounding
+                            // by its length: measured in the clamped step.
+                            let ((_, cc), (_, fc)) = m.row(j);
+                            let ratio = cc[i] / fc[i];
+                            if flips {
+                                x32[0][p] = x_new[0][p];
+                            } else if (x32[0][p] - x_new[0][p]).abs() <= 2e-6 * ratio {
+                                x32[0][p] = x_new[0][p];
+                            }
+                        }
+                    }
                     let step_err = (0..layers - 1)
                         .map(|k| worst(&x32[k], &x_new[k]))
                         .fold(0.0, f64::max);

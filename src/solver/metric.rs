@@ -26,6 +26,8 @@
 //! with equal y factors share one row of values (all the interior rows
 //! do): a metric costs a few rows, not an image.
 
+use super::Bounds;
+use crate::banded::Separable;
 use crate::model::Geometry;
 use crate::projector::NormalOperator;
 use serde::{Deserialize, Serialize};
@@ -48,6 +50,7 @@ pub enum StepMetric {
 pub(crate) enum Metric {
     Diagonal(Diagonal),
     Blocks(Blocks),
+    FrontAware(FrontAware),
 }
 
 impl Metric {
@@ -55,11 +58,24 @@ impl Metric {
     /// to plane `k`'s diagonal (a temporal term's `V W`,
     /// [`super::problem::Problem::diagonal`]).
     pub(crate) fn new(op: &NormalOperator, diagonal: &[f64], kind: StepMetric) -> Self {
-        match kind {
-            StepMetric::Blocks if op.geometry.num_layers() == 3 => {
-                Self::Blocks(Blocks::new(op, diagonal))
-            }
+        match (kind, op.geometry.num_layers()) {
+            (StepMetric::Blocks, 3) => Self::Blocks(Blocks::new(op, diagonal)),
+            (StepMetric::Blocks, 2) => match FrontAware::new(op, diagonal) {
+                Some(m) => Self::FrontAware(m),
+                None => Self::Diagonal(Diagonal::new(op, diagonal)),
+            },
             _ => Self::Diagonal(Diagonal::new(op, diagonal)),
+        }
+    }
+
+    /// Rear layer `k`'s steps and curvature bounds along image row `j`,
+    /// for the metrics that are fixed rows (`None`: the block metric, and
+    /// the front-aware one, which the sweep forms row by row).
+    #[inline]
+    pub(crate) fn diagonal_row(&self, k: usize, j: usize) -> Option<(&[f64], &[f64])> {
+        match self {
+            Self::Diagonal(m) => Some(m.row(k, j)),
+            Self::FrontAware(_) | Self::Blocks(_) => None,
         }
     }
 }
@@ -139,6 +155,238 @@ impl Diagonal {
         let (s, c) = &self.rows[k][self.row_of[k][j]];
         (s, c)
     }
+}
+
+/// Sweeps in a row that must find a front pixel inside its bounds before
+/// [`FrontAware`] counts it free.
+pub const FREE_SWEEPS: u8 = 5;
+
+/// How much further, at least, a rear pixel behind free front pixels must
+/// step in [`FrontAware`] than in the row sums for the solve to use it.
+pub const FREE_STEP_RATIO: f64 = 4.0;
+
+/// The most times [`FrontAware`] doubles a front pixel's wait
+/// (`5 * 2^5 = 160` sweeps).
+pub const MAX_STRIKES: u16 = 5;
+
+/// The front-aware diagonal metric of a stack's single rear layer.
+///
+/// On a pattern of free front pixels `Pi` (1 where the eliminated front
+/// is inside its bounds) the reduced Hessian is
+/// `2/V [sum_v S_v^T (I - Pi) S_v + sum_v (S_v - S)^T Pi (S_v - S)]`,
+/// `S` the views' mean shift. The first term has no negative entries, so
+/// its row sums `H_10 (1 - Pi)` majorise it (the Schur test), and they are
+/// at most `H_10 1` (the row sums of [`Diagonal`]) where any front pixel
+/// a rear pixel is seen through is clamped, else 0. The second is below
+/// `Q = sum_v (S_v - S)^T (S_v - S) = H_11 - H_10 H_01 / V`, which its
+/// absolute row sums majorise (Gershgorin). So
+/// `c_p = 1.01 * 2/V * ((H_10 1)_p [any clamped] + sum_q |Q_pq| + d)`
+/// majorises the reduced Hessian on that pattern. Behind free front
+/// pixels it is the parallax alone: on `dual-lcd` (0.2 px at the cone's
+/// edge) `sum_q |Q_pq|` is 2.2-2.8 against the row sum's `V = 49`, so
+/// such a rear pixel steps about 20 times further than in the row sums,
+/// which bound every pattern.
+///
+/// The pattern is the front's at the point the sweep evaluates, with
+/// hysteresis ([`FrontAware::counts_clamped`]): a front pixel found at a
+/// bound counts clamped in that same sweep, and free only after
+/// [`FREE_SWEEPS`] sweeps in a row found it free, so that the pixels the
+/// steps move across a bound keep the clamped curvature. The metric
+/// majorises the Hessian of the pattern at the evaluated point, not of
+/// every pattern a step reaches; FISTA's restarts and stall rule hold the
+/// rest, and the stop's certificate does not depend on the metric.
+#[derive(Debug, Clone)]
+pub(crate) struct FrontAware {
+    /// Per distinct row: the steps and curvature bounds behind clamped
+    /// front pixels and behind free ones.
+    clamped: Vec<(Vec<f64>, Vec<f64>)>,
+    free: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Each image row's index into both.
+    row_of: Vec<usize>,
+    /// The reach of `H_10` (the front pixels a rear pixel is seen
+    /// through) along x and y.
+    pub(crate) reach: (usize, usize),
+}
+
+impl FrontAware {
+    /// The metric of `op`'s single rear layer with `diagonal[1]` added to
+    /// its diagonal, where it pays: where `sum_q |Q_pq| + d` is at most
+    /// [`FREE_STEP_RATIO`]`^-1` of the row sums plus `d` everywhere (else
+    /// `None`: with a wide parallax `Q` is as large as the row sums, and
+    /// a strong temporal term's `d` outweighs both, so the row-sum metric
+    /// steps about as far).
+    pub(crate) fn new(op: &NormalOperator, diagonal: &[f64]) -> Option<Self> {
+        let g = &op.geometry;
+        assert_eq!(
+            g.num_layers(),
+            2,
+            "the front-aware metric is for one rear layer"
+        );
+        let (w, h) = (g.width, g.height);
+        let nv = g.num_views() as f64;
+        let (h10, h11, h01) = (&op.h[1][0], &op.h[1][1], &op.h[0][1]);
+        let (q_rows, q_row_of) = q_row_sums(h11, h10, h01, nv, w, h);
+        let (sx, sy) = (h10.x.row_sums(), h10.y.row_sums());
+        let max = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, f64::max);
+        let min = |v: &mut dyn Iterator<Item = f64>| v.fold(f64::INFINITY, f64::min);
+        let q_max = max(&mut q_rows.iter().flatten().copied());
+        let row_sum_min = min(&mut sx.iter().copied()) * min(&mut sy.iter().copied());
+        log::debug!(
+            "front-aware metric at {w}x{h}: sum |Q| up to {q_max:.4} against row sums from {row_sum_min:.4}"
+        );
+        let d = diagonal[1];
+        if !((q_max + d) * FREE_STEP_RATIO <= row_sum_min + d) {
+            return None;
+        }
+        let scale = 1.01 * 2.0 / nv;
+        let steps = |curv: Vec<f64>| -> (Vec<f64>, Vec<f64>) {
+            // A pixel no view samples has no gradient: it stays.
+            let step = curv
+                .iter()
+                .map(|&c| if c > 0.0 { 1.0 / c } else { 0.0 })
+                .collect();
+            (step, curv)
+        };
+        let (mut clamped, mut free, mut row_of) = (Vec::new(), Vec::new(), Vec::with_capacity(h));
+        let mut keys: Vec<(usize, u64)> = Vec::new();
+        for (j, &qj) in q_row_of.iter().enumerate() {
+            let key = (qj, sy[j].to_bits());
+            let idx = match keys.iter().position(|k| *k == key) {
+                Some(i) => i,
+                None => {
+                    let q = &q_rows[qj];
+                    clamped.push(steps(
+                        (0..w).map(|i| scale * (sx[i] * sy[j] + q[i] + d)).collect(),
+                    ));
+                    free.push(steps((0..w).map(|i| scale * (q[i] + d)).collect()));
+                    keys.push(key);
+                    keys.len() - 1
+                }
+            };
+            row_of.push(idx);
+        }
+        Some(Self {
+            clamped,
+            free,
+            row_of,
+            reach: (h10.x.half(), h10.y.half()),
+        })
+    }
+
+    /// A front pixel's state after a sweep found its value `a`, from its
+    /// state before (low byte: the sweeps in a row that found it free;
+    /// high byte: how often a pixel counted free was then found at a
+    /// bound), and whether it counts clamped. It counts free after
+    /// `FREE_SWEEPS * 2^strikes` free sweeps in a row (strikes up to
+    /// [`MAX_STRIKES`]), so a pixel that the long steps keep carrying
+    /// across its bound waits longer each time and in the end keeps the
+    /// clamped curvature: without that, such pixels cycle (clamped, free,
+    /// stepped across, clamped) and the momentum restarts every few
+    /// iterations.
+    #[inline]
+    pub(crate) fn counts_clamped(state: u16, a: f64, bound: Bounds) -> (u16, bool) {
+        let (count, strikes) = (state & 0xff, state >> 8);
+        let need = |strikes: u16| u16::from(FREE_SWEEPS) << strikes;
+        let (count, strikes) = if a > bound.lo && a < bound.hi {
+            ((count + 1).min(0xff), strikes)
+        } else if count >= need(strikes) {
+            (0, (strikes + 1).min(MAX_STRIKES))
+        } else {
+            (0, strikes)
+        };
+        ((strikes << 8) | count, count < need(strikes))
+    }
+
+    /// Image row `j`'s steps and curvature bounds behind clamped and
+    /// behind free front pixels.
+    #[inline]
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn row(&self, j: usize) -> ((&[f64], &[f64]), (&[f64], &[f64])) {
+        let r = self.row_of[j];
+        let ((cs, cc), (fs, fc)) = (&self.clamped[r], &self.free[r]);
+        ((cs, cc), (fs, fc))
+    }
+}
+
+/// `sum_q |Q_pq|` for `Q = H_11 - H_10 H_01 / V`, each factor separable:
+/// `Q_pq = H11x_ii' H11y_jj' - Nx_ii' Ny_jj' / V` with `N = H_10 H_01`
+/// along each axis. Rows with equal y factors share one row of values.
+fn q_row_sums(
+    h11: &Separable,
+    h10: &Separable,
+    h01: &Separable,
+    nv: f64,
+    w: usize,
+    h: usize,
+) -> (Vec<Vec<f64>>, Vec<usize>) {
+    // N = H_10 H_01 along one axis, as dense bands: n[i][d + half].
+    let product = |a: &crate::banded::Banded, b: &crate::banded::Banded, n: usize| {
+        let half = a.half() + b.half();
+        (0..n)
+            .map(|i| {
+                (0..=2 * half)
+                    .map(|d| {
+                        let Some(c) = (i + d).checked_sub(half).filter(|&c| c < n) else {
+                            return 0.0;
+                        };
+                        let m0 = i.saturating_sub(a.half());
+                        let m1 = (i + a.half() + 1).min(n);
+                        (m0..m1).map(|m| a.get(i, m) * b.get(m, c)).sum()
+                    })
+                    .collect::<Vec<f64>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    let nx = product(&h10.x, &h01.x, w);
+    let ny = product(&h10.y, &h01.y, h);
+    let half_x = h10.x.half() + h01.x.half();
+    let half_y = h10.y.half() + h01.y.half();
+    let reach_x = half_x.max(h11.x.half());
+    let reach_y = half_y.max(h11.y.half());
+    let band = |n: &[Vec<f64>], half: usize, i: usize, c: usize| -> f64 {
+        (c + half)
+            .checked_sub(i)
+            .and_then(|d| n[i].get(d))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut keys: Vec<Vec<u64>> = Vec::new();
+    let mut row_of = Vec::with_capacity(h);
+    for j in 0..h {
+        let js = j.saturating_sub(reach_y)..(j + reach_y + 1).min(h);
+        let ys: Vec<(f64, f64)> = js
+            .clone()
+            .map(|c| (h11.y.get(j, c), band(&ny, half_y, j, c)))
+            .collect();
+        let key: Vec<u64> = ys
+            .iter()
+            .flat_map(|&(a, b)| [a.to_bits(), b.to_bits()])
+            .chain([js.start.abs_diff(j) as u64])
+            .collect();
+        let idx = match keys.iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                let row = (0..w)
+                    .map(|i| {
+                        let is = i.saturating_sub(reach_x)..(i + reach_x + 1).min(w);
+                        is.map(|c| {
+                            let (ax, bx) = (h11.x.get(i, c), band(&nx, half_x, i, c));
+                            ys.iter()
+                                .map(|&(ay, by)| (ax * ay - bx * by / nv).abs())
+                                .sum::<f64>()
+                        })
+                        .sum()
+                    })
+                    .collect();
+                rows.push(row);
+                keys.push(key);
+                rows.len() - 1
+            }
+        };
+        row_of.push(idx);
+    }
+    (rows, row_of)
 }
 
 /// The side of the proxy frame on which [`Blocks`] measures its scale
@@ -759,6 +1007,89 @@ mod tests {
     /// is at most 1, and the proxy's scale is within a few per cent of the
     /// frame's own (the metric is tight). The Lanczos estimate itself is
     /// checked against power iteration on a small frame.
+    /// The front-aware metric against the exact reduced Hessian of a
+    /// rear layer, `2/V (H_11 - H_10 Pi H_01 / V)`, formed column by column
+    /// on a small frame, for clamp patterns from none to all: `diag(c) -
+    /// H_red` is positive semi-definite (`c` from the pattern, as the sweep
+    /// selects it), and the free pixels' bound is not slack by more than
+    /// the Gershgorin bound's own factor.
+    #[test]
+    fn front_aware_metric_majorises_the_reduced_hessian() {
+        let d = DisplayFile::preset("dual-lcd")
+            .unwrap()
+            .resolve(&DisplayOverrides::default())
+            .unwrap();
+        let (w, h) = (14, 11);
+        let np = w * h;
+        let g = Geometry::new(&d, w, h);
+        let nv = g.num_views() as f64;
+        let op = NormalOperator::new(g);
+        let m = FrontAware::new(&op, &[0.0, 0.0]).expect("dual-lcd's parallax is small");
+        let unit =
+            |p: usize| -> Vec<f64> { (0..np).map(|q| f64::from(u8::from(q == p))).collect() };
+        let (rx, ry) = m.reach;
+        for (pattern, seed) in [("none", 0usize), ("some", 23), ("half", 2), ("all", 1)] {
+            // Front pixel q is free where this holds.
+            let free = |q: usize| match seed {
+                0 => true,
+                1 => false,
+                2 => q % w < w / 2,
+                s => (q * 7 + q / w) % s != 0,
+            };
+            let mut hred = nalgebra::DMatrix::<f64>::zeros(np, np);
+            for p in 0..np {
+                let col11 = op.h[1][1].apply(&unit(p));
+                let mut front = op.h[0][1].apply(&unit(p));
+                for (q, f) in front.iter_mut().enumerate() {
+                    if !free(q) {
+                        *f = 0.0;
+                    }
+                }
+                let col10 = op.h[1][0].apply(&front);
+                for q in 0..np {
+                    hred[(q, p)] = 2.0 / nv * (col11[q] - col10[q] / nv);
+                }
+            }
+            let mut c = vec![0.0; np];
+            let mut near_count = 0;
+            for p in 0..np {
+                let (i, j) = (p % w, p / w);
+                let near = (j.saturating_sub(ry)..(j + ry + 1).min(h)).any(|jj| {
+                    (i.saturating_sub(rx)..(i + rx + 1).min(w)).any(|ii| !free(jj * w + ii))
+                });
+                near_count += usize::from(near);
+                let ((_, cc), (_, fc)) = m.row(j);
+                c[p] = if near { cc[i] } else { fc[i] };
+            }
+            let diff =
+                nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(c.clone())) - &hred;
+            let lowest = diff.symmetric_eigen().eigenvalues.min();
+            let scale = hred.diagonal().max();
+            assert!(
+                lowest >= -1e-12 * scale,
+                "{pattern}: lowest eigenvalue {lowest:e}"
+            );
+            if pattern == "none" {
+                assert_eq!(near_count, 0);
+                // Behind a free front the bound is within a few times the
+                // reduced Hessian's own diagonal, and far below the row sums.
+                for p in 0..np {
+                    let ((_, cc), _) = m.row(p / w);
+                    assert!(
+                        c[p] <= 6.0 * hred[(p, p)],
+                        "pixel {p}: {} against {}",
+                        c[p],
+                        hred[(p, p)]
+                    );
+                    assert!(c[p] * FREE_STEP_RATIO <= cc[p % w]);
+                }
+            }
+            if pattern == "half" || pattern == "some" {
+                assert!(near_count > 0 && near_count < np, "{pattern}: {near_count}");
+            }
+        }
+    }
+
     #[test]
     fn block_scale_from_the_proxy_majorises_the_frame() {
         // The default stack, a wider gap, a temporal term, and a deep

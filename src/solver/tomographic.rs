@@ -61,11 +61,23 @@ struct MixedStop {
     /// The lowest `f32` gap and `J`, and the last iteration that lowered
     /// either.
     best: Option<(f64, f64, usize)>,
+    /// The lowest `f32` gap alone and when it fell (or was last probed).
+    gap_low: Option<(f64, usize)>,
+    /// The next iteration also sweeps in `f64` at the same point, its
+    /// step not taken: whether the `f32` gap is mostly rounding.
+    probing: bool,
+    /// The probe found it so: sweep in `f64` from here on.
+    rounding_bound: bool,
 }
 
 impl MixedStop {
     /// Within this factor of the stop's threshold, the bias is measured.
     const NEAR: f64 = 1.3;
+
+    /// A probed bias of this share of the `f32` gap or of the threshold
+    /// hands over to `f64` sweeps (on the 1920x1080 bench frame the bias
+    /// is about 4 % of the threshold).
+    const ROUNDING: f64 = 0.5;
 
     /// Whether neither the `f32` gap nor the `f32` `J` has reached a new
     /// low in [`STALL_ITERATIONS`] (after recording this iteration's).
@@ -81,6 +93,33 @@ impl MixedStop {
         });
         self.best
             .is_some_and(|(_, _, at)| iteration - at >= STALL_ITERATIONS)
+    }
+
+    /// Whether the `f32` gap has not reached a new low in
+    /// [`STALL_ITERATIONS`] (nor been probed since): time to probe. A
+    /// small `J` (a display that reproduces the target almost exactly)
+    /// can put the `f32` gap's rounding above the stop's threshold, where
+    /// the gap stops falling while `J` still creeps down, so that
+    /// [`Self::stalled`] waits on `J`.
+    fn gap_stalled(&mut self, gap: f64, iteration: usize) -> bool {
+        let (low, at) = match self.gap_low {
+            Some((low, at)) if gap >= low => (low, at),
+            _ => (gap, iteration),
+        };
+        let stalled = iteration - at >= STALL_ITERATIONS;
+        self.gap_low = Some((low, if stalled { iteration } else { at }));
+        stalled
+    }
+
+    /// The probe's result: the `f64` gap at the `f32` sweep's point, and
+    /// the stop's threshold there. The rounding holds the `f32` sweeps
+    /// back where it is at least [`Self::ROUNDING`] of the `f32` gap or of
+    /// the threshold: near the stop the `f32` gradient's error is then as
+    /// large as the gradient the last iterations follow.
+    fn probed(&mut self, single_gap: f64, double_gap: f64, threshold: f64) {
+        self.probing = false;
+        let bias = single_gap - double_gap;
+        self.rounding_bound = bias >= Self::ROUNDING * single_gap.min(threshold);
     }
 
     /// Record the measured bias.
@@ -343,6 +382,8 @@ struct Fista<'a> {
     iterations: usize,
     single_iterations: usize,
     restarts: usize,
+    /// The probe's step, not taken ([`MixedStop::probing`]).
+    probe: Vec<Vec<f64>>,
 }
 
 impl<'a> Fista<'a> {
@@ -369,6 +410,7 @@ impl<'a> Fista<'a> {
             iterations: 0,
             single_iterations: 0,
             restarts: 0,
+            probe: Vec::new(),
         }
     }
 
@@ -392,12 +434,34 @@ impl<'a> Fista<'a> {
                 .step::<f64>(x, x_prev, beta, &mut self.x_new, fixed);
             self.precision.calibrated(estimate.gap - out.gap);
             out
+        } else if self.precision.probing {
+            // The f64 sweep first, so that the front (and the metric's
+            // counts) are those of the f32 sweep, whose step is taken.
+            if self.probe.is_empty() {
+                self.probe = self.x.clone();
+            }
+            let exact = self
+                .fused
+                .step::<f64>(x, x_prev, beta, &mut self.probe, fixed);
+            let out = self
+                .fused
+                .step::<f32>(x, x_prev, beta, &mut self.x_new, fixed);
+            log::debug!(
+                "FISTA: probe at iteration {}: f32 gap {:.3e}, f64 gap {:.3e}",
+                self.iterations + 1,
+                out.gap,
+                exact.gap
+            );
+            let threshold = self.rule.threshold(exact.objective);
+            self.precision.probed(out.gap, exact.gap, threshold);
+            out
         } else {
             self.fused
                 .step::<f32>(x, x_prev, beta, &mut self.x_new, fixed)
         };
         let exact = !self.single || self.precision.calibrating;
         self.precision.calibrating = false;
+        self.fused.observe_front();
         self.iterations += 1;
         self.single_iterations += usize::from(!exact);
         (out, exact)
@@ -451,6 +515,13 @@ impl<'a> Fista<'a> {
                 "FISTA: no lower f32 gap or J in {STALL_ITERATIONS} iterations; f64 sweeps from iteration {iterations}"
             );
             self.switch_to_f64();
+        } else if std::mem::take(&mut self.precision.rounding_bound) {
+            log::debug!(
+                "FISTA: the f32 gap is mostly rounding at iteration {iterations}; f64 sweeps from here"
+            );
+            self.switch_to_f64();
+        } else if self.precision.gap_stalled(out.gap, iterations) {
+            self.precision.probing = true;
         }
     }
 
