@@ -235,7 +235,7 @@ impl FrontAware {
             "front-aware metric at {w}x{h}: sum |Q| up to {q_max:.4} against row sums from {row_sum_min:.4}"
         );
         let d = diagonal[1];
-        if !((q_max + d) * FREE_STEP_RATIO <= row_sum_min + d) {
+        if (q_max + d) * FREE_STEP_RATIO > row_sum_min + d {
             return None;
         }
         let scale = 1.01 * 2.0 / nv;
