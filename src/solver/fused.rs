@@ -1437,9 +1437,7 @@ mod tests {
                             // by its length: measured in the clamped step.
                             let ((_, cc), (_, fc)) = m.row(j);
                             let ratio = cc[i] / fc[i];
-                            if flips {
-                                x32[0][p] = x_new[0][p];
-                            } else if (x32[0][p] - x_new[0][p]).abs() <= 2e-6 * ratio {
+                            if flips || (x32[0][p] - x_new[0][p]).abs() <= 2e-6 * ratio {
                                 x32[0][p] = x_new[0][p];
                             }
                         }

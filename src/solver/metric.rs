@@ -1034,7 +1034,7 @@ mod tests {
                 0 => true,
                 1 => false,
                 2 => q % w < w / 2,
-                s => (q * 7 + q / w) % s != 0,
+                s => !(q * 7 + q / w).is_multiple_of(s),
             };
             let mut hred = nalgebra::DMatrix::<f64>::zeros(np, np);
             for p in 0..np {
@@ -1050,17 +1050,22 @@ mod tests {
                     hred[(q, p)] = 2.0 / nv * (col11[q] - col10[q] / nv);
                 }
             }
-            let mut c = vec![0.0; np];
             let mut near_count = 0;
-            for p in 0..np {
-                let (i, j) = (p % w, p / w);
-                let near = (j.saturating_sub(ry)..(j + ry + 1).min(h)).any(|jj| {
-                    (i.saturating_sub(rx)..(i + rx + 1).min(w)).any(|ii| !free(jj * w + ii))
-                });
-                near_count += usize::from(near);
-                let ((_, cc), (_, fc)) = m.row(j);
-                c[p] = if near { cc[i] } else { fc[i] };
-            }
+            let c: Vec<f64> = (0..np)
+                .map(|p| {
+                    let (i, j) = (p % w, p / w);
+                    let near = (j.saturating_sub(ry)..(j + ry + 1).min(h)).any(|jj| {
+                        (i.saturating_sub(rx)..(i + rx + 1).min(w)).any(|ii| !free(jj * w + ii))
+                    });
+                    near_count += usize::from(near);
+                    let ((_, cc), (_, fc)) = m.row(j);
+                    if near {
+                        cc[i]
+                    } else {
+                        fc[i]
+                    }
+                })
+                .collect();
             let diff =
                 nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(c.clone())) - &hred;
             let lowest = diff.symmetric_eigen().eigenvalues.min();
