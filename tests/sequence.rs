@@ -288,6 +288,88 @@ fn pans_are_followed_and_no_frame_costs_more_than_cold() {
     assert!(html.contains("along the motion"), "{html}");
 }
 
+/// An LED display on a pan of 6 px a frame: each warm frame measures
+/// `J + T` at the LED levels and layers carried along the motion, at the
+/// previous frame's where they were, and at the heuristic, and starts from
+/// the lowest. Following the motion then costs no more iterations than
+/// not following it, and no frame more than its cold count.
+#[test]
+fn led_frames_start_from_the_lowest_of_carried_unshifted_and_heuristic() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = sequences::write_pan(
+        &common::root(),
+        "interior.exr",
+        6,
+        5,
+        (160, 96),
+        &d.path().join("in"),
+        4,
+    );
+    let run = |motion: &str| -> (PathBuf, Value) {
+        let out = d.path().join(motion);
+        ok(&[
+            "-q",
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&out),
+            "--preset",
+            "led-lcd",
+            "--cold-baseline",
+            "--motion",
+            motion,
+        ]);
+        let r = json(&out.join("sequence.json"));
+        (out, r)
+    };
+    let (flow_dir, flow) = run("flow");
+    let (_, none) = run("none");
+    let warm_iterations = |r: &Value| -> u64 {
+        frames(r)[1..]
+            .iter()
+            .map(|f| f["iterations"].as_u64().unwrap())
+            .sum()
+    };
+    for f in &frames(&flow)[1..] {
+        let rep = json(
+            &flow_dir
+                .join(f["dir"].as_str().unwrap())
+                .join("report.json"),
+        );
+        let st = &rep["solver"]["start"];
+        let j = |k: &str| {
+            st[k]
+                .as_f64()
+                .unwrap_or_else(|| panic!("frame {}: no {k} in {st}", f["frame"]))
+        };
+        let (carried, unshifted, cold) = (
+            j("warm_objective_np2"),
+            j("unshifted_objective_np2"),
+            j("cold_objective_np2"),
+        );
+        let lowest = carried.min(unshifted).min(cold);
+        let taken = match st["from"].as_str().unwrap() {
+            "warm" => carried,
+            "unshifted" => unshifted,
+            "cold" => cold,
+            other => panic!("frame {}: start {other}", f["frame"]),
+        };
+        assert_eq!(taken, lowest, "frame {}: {st}", f["frame"]);
+        assert_eq!(f["started_from"], st["from"]);
+        assert!(
+            f["iterations"].as_u64().unwrap() <= f["cold_iterations"].as_u64().unwrap(),
+            "frame {}: {f}",
+            f["frame"]
+        );
+    }
+    assert!(
+        warm_iterations(&flow) <= warm_iterations(&none),
+        "motion followed: {} iterations, not followed: {}",
+        warm_iterations(&flow),
+        warm_iterations(&none)
+    );
+}
+
 /// `--temporal-baseline` solves the clip without the temporal term beside
 /// the real one: its figures are those of a run with `W = 0` (to the
 /// rounding of the written layers the run reads back), and the report and

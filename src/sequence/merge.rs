@@ -578,6 +578,7 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
         let from = match f.started_from {
             Some(crate::solver::StartFrom::Cold) => " (from the cold start)",
             Some(crate::solver::StartFrom::Blend) => " (blended with the cold start)",
+            Some(crate::solver::StartFrom::Unshifted) => " (from the previous frame, unshifted)",
             _ => "",
         };
         html.push_str(&format!(

@@ -572,8 +572,14 @@ pub const WARM_START_ITERATIONS: usize = 400;
 /// first), the LED solution, and the solver's report. `op` is the normal
 /// operator of all planes (`Geometry::new` of the display).
 /// `continuation`: a sequence frame's warm start (the previous frame's
-/// rear layers and levels, given [`WARM_START_ITERATIONS`] to converge)
-/// and temporal term.
+/// rear layers and levels, carried along the motion where it was
+/// followed) and temporal term; `unshifted`: the previous frame's
+/// solution where it was, where the motion moved it. A warm solve starts
+/// from the lowest in `J + T` of the carried start, the unshifted one and
+/// the heuristic ([`choose_start`]); one that starts from either of the
+/// first two gets [`WARM_START_ITERATIONS`] to converge before it starts
+/// again from the heuristic.
+#[allow(clippy::too_many_arguments)]
 pub fn solve_tomographic(
     display: &Display,
     field: &LedField,
@@ -581,6 +587,7 @@ pub fn solve_tomographic(
     target: &[f64],
     params: &SolverParams,
     continuation: Option<&super::Continuation>,
+    unshifted: Option<&super::Continuation>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<(Vec<Vec<f64>>, LedSolution, SolveInfo)> {
     let Some(c) = continuation.filter(|c| c.warm_start) else {
@@ -592,16 +599,38 @@ pub fn solve_tomographic(
             params,
             continuation,
             None,
+            None,
             callback,
         )
         .map(|s| s.parts());
     };
+    let t = Instant::now();
+    let (init, heuristic, mut report) = choose_start(display, field, op, target, c, unshifted)?;
+    report.time_s = t.elapsed().as_secs_f64();
+    if report.from == super::StartFrom::Cold {
+        // The heuristic is the start: a cold solve, with nothing to fall
+        // back to.
+        let (layers, led, mut info) = solve_from(
+            display,
+            field,
+            op,
+            target,
+            params,
+            Some(c),
+            None,
+            Some(heuristic),
+            callback,
+        )?
+        .parts();
+        info.start = Some(report);
+        return Ok((layers, led, info));
+    }
     let warm_params = SolverParams {
         max_iterations: params.max_iterations.min(WARM_START_ITERATIONS),
         require_convergence: false,
         ..*params
     };
-    let warm = solve_from(
+    let mut warm = solve_from(
         display,
         field,
         op,
@@ -609,20 +638,18 @@ pub fn solve_tomographic(
         &warm_params,
         Some(c),
         None,
+        Some(init),
         callback,
     )?
     .parts();
     if warm.2.converged || params.max_iterations <= WARM_START_ITERATIONS {
+        warm.2.start = Some(report);
         return Ok(warm);
     }
     let used = warm.2.iterations;
     log::debug!(
         "LED solve: the warm start did not converge in {used} iterations; from the heuristic"
     );
-    let cold = super::Continuation {
-        warm_start: false,
-        ..c.clone()
-    };
     let rest = SolverParams {
         max_iterations: params.max_iterations - used,
         ..*params
@@ -633,8 +660,9 @@ pub fn solve_tomographic(
         op,
         target,
         &rest,
-        Some(&cold),
+        Some(c),
         None,
+        Some(heuristic),
         &mut |s: &IterationState| {
             callback(&IterationState {
                 iteration: used + s.iteration,
@@ -646,7 +674,90 @@ pub fn solve_tomographic(
     .parts();
     info.iterations += used;
     info.time_s += warm.2.time_s;
+    info.start = Some(report);
     Ok((layers, led, info))
+}
+
+/// Where a warm LED solve starts, as the solve's variables `[rear layers
+/// | sigma ln u]` (projected): the lowest in `J + T` (the temporal term of
+/// `c`) of `c`'s carried rear layers and levels, `unshifted`'s (the
+/// previous frame's where they were, where the motion moved them) and the
+/// heuristic's. On a pan the levels carried along the motion (a tent
+/// interpolation of `ln u` over the LED lattice) can start worse than the
+/// unshifted ones (docs/performance.md, "Streaming"). Returns the start,
+/// the heuristic's point (the fallback's start) and the account.
+fn choose_start(
+    display: &Display,
+    field: &LedField,
+    op: &NormalOperator,
+    target: &[f64],
+    c: &super::Continuation,
+    unshifted: Option<&super::Continuation>,
+) -> Result<(Vec<f64>, Vec<f64>, super::StartReport)> {
+    let bounds = super::Bounds::of_display(display);
+    let pb = plane_bounds(&bounds);
+    let np = target.len();
+    let sigma = level_scale(np, field.num_leds());
+    let prior = c.prior(true);
+    let problem = Problem::with_prior(op, target, &pb, prior.as_ref());
+    let mut obj = Joint::new(
+        field,
+        display.backlight_cd_m2,
+        &problem,
+        bounds.clone(),
+        None,
+        level_prior(c),
+    );
+    let point = |rear: &[Vec<f64>], levels: &[f64]| -> Vec<f64> {
+        let mut x: Vec<f64> = rear.iter().flatten().copied().collect();
+        x.extend(levels.iter().map(|u| u.ln() * sigma));
+        x
+    };
+    let mut objective = |x: &mut Vec<f64>| -> f64 {
+        obj.project(x);
+        obj.eval(x).2
+    };
+    let carried_levels = c.led_levels.as_deref().ok_or_else(|| {
+        Error::param("the previous frame's solution does not match this frame's display and size")
+    })?;
+    let mut carried = point(&c.rear, carried_levels);
+    let carried_np2 = objective(&mut carried);
+    let mut report = super::StartReport::warm(carried_np2);
+    let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
+    let mut heuristic = point(&h_layers[1..], &h_led.levels);
+    let cold_np2 = objective(&mut heuristic);
+    report.cold_objective_np2 = Some(cold_np2);
+    let unshifted = match unshifted.and_then(|u| u.led_levels.as_deref().map(|l| (u, l))) {
+        Some((u, levels)) => {
+            let mut x = point(&u.rear, levels);
+            let j = objective(&mut x);
+            report.unshifted_objective_np2 = Some(j);
+            Some((x, j))
+        }
+        None => None,
+    };
+    let unshifted_np2 = unshifted.as_ref().map_or(f64::INFINITY, |(_, j)| *j);
+    let init = if cold_np2 < carried_np2.min(unshifted_np2) {
+        report.from = super::StartFrom::Cold;
+        heuristic.clone()
+    } else if unshifted_np2 < carried_np2 {
+        report.from = super::StartFrom::Unshifted;
+        unshifted.expect("measured").0
+    } else {
+        carried
+    };
+    Ok((init, heuristic, report))
+}
+
+/// The temporal term on the log levels of a continuation, `(W, ln u')`,
+/// where `W > 0`.
+fn level_prior(c: &super::Continuation) -> Option<(f64, Vec<f64>)> {
+    match &c.led_levels {
+        Some(levels) if c.temporal_weight > 0.0 => {
+            Some((c.temporal_weight, levels.iter().map(|u| u.ln()).collect()))
+        }
+        _ => None,
+    }
 }
 
 /// Where a priced LED solve ([`solve_at_price`]) starts: rear LCD layers
@@ -704,6 +815,7 @@ pub fn solve_at_price(
         params,
         None,
         Some(start),
+        None,
         callback,
     )
 }
@@ -717,6 +829,7 @@ fn solve_from(
     params: &SolverParams,
     continuation: Option<&super::Continuation>,
     start_at: Option<&PriceStart>,
+    init: Option<Vec<f64>>,
     callback: &mut dyn FnMut(&IterationState),
 ) -> Result<PricedSolution> {
     let priced = start_at.is_some();
@@ -738,8 +851,6 @@ fn solve_from(
     let problem = Problem::with_prior(op, target, &pb, prior.as_ref());
     let sigma = level_scale(np, field.num_leds());
 
-    // Start from the given point, the previous frame's solution, or the
-    // heuristic.
     if let Some(s) = start_at {
         let ok = s.rear.len() == nlcd - 1
             && s.rear.iter().all(|p| p.len() == np)
@@ -753,23 +864,28 @@ fn solve_from(
             ));
         }
     }
-    let mut x: Vec<f64> = match (start_at, continuation, levels_prev) {
-        (Some(s), _, _) => {
-            let mut x: Vec<f64> = s.rear.iter().flatten().copied().collect();
-            x.extend(s.levels.iter().map(|u| u.ln() * sigma));
-            x
-        }
-        (None, Some(c), Some(levels)) if c.warm_start => {
-            let mut x: Vec<f64> = c.rear.iter().flatten().copied().collect();
-            x.extend(levels.iter().map(|u| u.ln() * sigma));
-            x
-        }
-        _ => {
-            let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
-            let mut x: Vec<f64> = h_layers[1..].iter().flatten().copied().collect();
-            x.extend(h_led.levels.iter().map(|u| u.ln() * sigma));
-            x
-        }
+    // Start from the chosen point, the given point, the previous frame's
+    // solution, or the heuristic.
+    let mut x: Vec<f64> = match init {
+        Some(x) => x,
+        None => match (start_at, continuation, levels_prev) {
+            (Some(s), _, _) => {
+                let mut x: Vec<f64> = s.rear.iter().flatten().copied().collect();
+                x.extend(s.levels.iter().map(|u| u.ln() * sigma));
+                x
+            }
+            (None, Some(c), Some(levels)) if c.warm_start => {
+                let mut x: Vec<f64> = c.rear.iter().flatten().copied().collect();
+                x.extend(levels.iter().map(|u| u.ln() * sigma));
+                x
+            }
+            _ => {
+                let (h_layers, h_led) = solve_heuristic(display, field, op, target)?;
+                let mut x: Vec<f64> = h_layers[1..].iter().flatten().copied().collect();
+                x.extend(h_led.levels.iter().map(|u| u.ln() * sigma));
+                x
+            }
+        },
     };
     let mut obj = Joint::new(
         field,
@@ -777,12 +893,7 @@ fn solve_from(
         &problem,
         bounds.clone(),
         (nlcd == 1).then(|| Curvature::new(field, op)).flatten(),
-        match (continuation, levels_prev) {
-            (Some(c), Some(levels)) if c.temporal_weight > 0.0 => {
-                Some((c.temporal_weight, levels.iter().map(|u| u.ln()).collect()))
-            }
-            _ => None,
-        },
+        continuation.and_then(level_prior),
     );
     // The price in f's units (J * pixels per unit of sum u).
     let per_w = np as f64 * field.led.spec.led_power_w;
@@ -1150,9 +1261,19 @@ mod tests {
         );
         let (_, h_led) = solve_heuristic(&d, &field, &op, &target).unwrap();
         let params = SolverParams::default();
-        let led = solve_from(&d, &field, &op, &target, &params, None, None, &mut |_| {})
-            .unwrap()
-            .led;
+        let led = solve_from(
+            &d,
+            &field,
+            &op,
+            &target,
+            &params,
+            None,
+            None,
+            None,
+            &mut |_| {},
+        )
+        .unwrap()
+        .led;
         let mut ev = Evaluator::new(&problem);
         for u in [h_led.levels, led.levels] {
             let x: Vec<f64> = u.iter().map(|v| sigma * v.ln()).collect();

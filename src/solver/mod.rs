@@ -263,6 +263,9 @@ pub fn decompose_luminance(
         }
         None => (None, None),
     };
+    // The previous frame's solution where it was, beside the one carried
+    // along a motion that moved something: the LED solve's other start.
+    let unshifted = continuation.filter(|_| flow.as_ref().is_some_and(|(f, _)| !f.is_zero()));
     let continuation = followed.as_ref();
     let motion = flow
         .as_ref()
@@ -276,6 +279,7 @@ pub fn decompose_luminance(
         mode,
         params,
         continuation,
+        unshifted,
         flow.as_ref(),
         callback,
         start,
@@ -300,6 +304,7 @@ fn decompose_followed(
     mode: Mode,
     params: &SolverParams,
     continuation: Option<&Continuation>,
+    unshifted: Option<&Continuation>,
     flow: Option<&crate::motion::Flow>,
     callback: &mut dyn FnMut(&IterationState),
     start: std::time::Instant,
@@ -377,6 +382,7 @@ fn decompose_followed(
                     target,
                     params,
                     continuation,
+                    unshifted,
                     callback,
                 )?;
                 Ok(LuminanceDecomposition {

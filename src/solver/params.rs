@@ -298,11 +298,15 @@ pub struct SolveInfo {
 pub enum StartFrom {
     /// The previous frame's solution, carried along the motion.
     Warm,
-    /// The cold start (the coarse solve), lower in the objective.
+    /// The cold start (the coarse solve; the heuristic on LED displays),
+    /// lower in the objective.
     Cold,
     /// The warm start where the motion carried the previous frame's
     /// planes, the cold start where it did not.
     Blend,
+    /// The previous frame's solution where it was, not carried along the
+    /// motion, lower in the objective (LED displays).
+    Unshifted,
 }
 
 /// How a continuing frame started ([`SolveInfo::start`]).
@@ -323,6 +327,10 @@ pub struct StartReport {
     /// `J + T` at the blend of the two, where it was measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blend_objective_np2: Option<f64>,
+    /// `J + T` at the previous frame's solution not carried along the
+    /// motion, where it was measured (LED displays).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unshifted_objective_np2: Option<f64>,
     /// The solve of the pixels the motion brought in, with the carried
     /// ones held, that the blend started from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -346,6 +354,7 @@ impl StartReport {
             warm_gap_np2: None,
             cold_objective_np2: None,
             blend_objective_np2: None,
+            unshifted_objective_np2: None,
             fill: None,
             time_s: 0.0,
             motion: None,
