@@ -190,6 +190,7 @@ pub fn decompose_image(
         &options.solver,
         None,
         None,
+        true,
         &mut |_| {},
     )?;
     let Stages {
@@ -227,7 +228,7 @@ pub fn decompose_image(
         clipping_error_np2: tgt.clipping_error,
         solver: info,
         method,
-        metrics,
+        metrics: metrics.expect("the cone is simulated"),
         rear,
     })
 }
@@ -289,7 +290,8 @@ pub(crate) struct Stages {
     pub solved: Solved,
     pub info: SolveInfo,
     pub method: &'static str,
-    pub metrics: ConeMetrics,
+    /// The cone's error, where it was simulated.
+    pub metrics: Option<ConeMetrics>,
 }
 
 /// Events of [`solve_stages`], for progress reports.
@@ -301,7 +303,8 @@ pub(crate) enum StageEvent<'a> {
 
 /// Solve the luminance target on `display` (whole, or in the tiles of
 /// `plan`), turn `rgb` (the working-space image, interleaved) into the
-/// front layer's colour transmittance in place, and measure the cone.
+/// front layer's colour transmittance in place, and measure the cone
+/// where `simulate` says so.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_stages(
     display: &Display,
@@ -311,6 +314,7 @@ pub(crate) fn solve_stages(
     params: &SolverParams,
     plan: Option<solver::tiled::TilePlan>,
     continuation: Option<&solver::Continuation>,
+    simulate: bool,
     progress: &mut dyn FnMut(StageEvent),
 ) -> Result<Stages> {
     if plan.is_some() && continuation.is_some() {
@@ -366,7 +370,7 @@ pub(crate) fn solve_stages(
     }
 
     progress(StageEvent::Stage(Stage::Simulate));
-    let metrics = match &solved {
+    let metrics = simulate.then(|| match &solved {
         Solved::Tiled(s) => {
             let planes: Vec<&[f32]> = s.layers.iter().map(|l| l.as_slice()).collect();
             simulate::cone_metrics(&geometry, &planes, &tgt.absorbance, display)
@@ -374,7 +378,7 @@ pub(crate) fn solve_stages(
         Solved::Whole(s) => {
             simulate::cone_metrics(&geometry, &s.planes(), &tgt.absorbance, display)
         }
-    };
+    });
     Ok(Stages {
         solved,
         info,

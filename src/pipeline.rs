@@ -539,7 +539,19 @@ fn write_layer_preview<T: Sample>(
 
 /// Run `decompose`.
 pub fn decompose(cfg: &DecomposeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Outcome> {
-    decompose_frame(cfg, None, &mut |_| Ok(None), progress)
+    decompose_frame(cfg, None, FrameOutputs::All, &mut |_| Ok(None), progress)
+}
+
+/// What a frame writes beside its layers and its report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameOutputs {
+    /// Everything `decompose` writes: the cone simulated (the report's
+    /// `metrics`), the views and the previews.
+    All,
+    /// Only what a display loads: the layers, their drive images, the
+    /// print layout and any LED outputs. No cone simulation, views or
+    /// previews: a sequence's frames between those of `--views-every`.
+    Layers,
 }
 
 /// A frame's solution as the sequence job sees it, between the solve and
@@ -570,13 +582,15 @@ pub type FrameHook<'a> = dyn FnMut(&SolvedFrame) -> Result<Option<crate::report:
 pub fn decompose_frame(
     cfg: &DecomposeConfig,
     continuation: Option<&solver::Continuation>,
+    outputs: FrameOutputs,
     hook: &mut FrameHook,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Outcome> {
     let t_all = Instant::now();
     let mut timings = BTreeMap::new();
     // The output folder stays held until the report is written.
-    let (mut frame, _held) = solve_frame(cfg, continuation, progress, &mut timings)?;
+    let simulate = outputs == FrameOutputs::All;
+    let (mut frame, _held) = solve_frame(cfg, continuation, simulate, progress, &mut timings)?;
     let record = match &frame.solved {
         Solved::Whole(s) => hook(&SolvedFrame {
             display: &frame.prep.display,
@@ -590,7 +604,11 @@ pub fn decompose_frame(
         })?,
         Solved::Tiled(_) => None,
     };
-    let views = views_to_write(cfg, &frame.prep.display);
+    let views = if simulate {
+        views_to_write(cfg, &frame.prep.display)
+    } else {
+        Vec::new()
+    };
     timings.insert(
         "simulate".to_string(),
         frame.t_simulate.elapsed().as_secs_f64(),
@@ -598,7 +616,7 @@ pub fn decompose_frame(
 
     let t = Instant::now();
     progress(Progress::Stage(Stage::Write));
-    let written = write_frame_outputs(cfg, &mut frame, &views, progress)?;
+    let written = write_frame_outputs(cfg, &mut frame, &views, simulate, progress)?;
     timings.insert("write".to_string(), t.elapsed().as_secs_f64());
 
     let total = written.total;
@@ -631,7 +649,7 @@ struct FrameSolve {
     solved: Solved,
     info: solver::SolveInfo,
     method: &'static str,
-    metrics: simulate::ConeMetrics,
+    metrics: Option<simulate::ConeMetrics>,
     /// When the simulate stage began.
     t_simulate: Instant,
 }
@@ -643,6 +661,7 @@ struct FrameSolve {
 fn solve_frame(
     cfg: &DecomposeConfig,
     continuation: Option<&solver::Continuation>,
+    simulate: bool,
     progress: &mut dyn FnMut(Progress),
     timings: &mut BTreeMap<String, f64>,
 ) -> Result<(FrameSolve, write::OutputLock)> {
@@ -671,6 +690,7 @@ fn solve_frame(
         &cfg.solver,
         plan,
         continuation,
+        simulate,
         &mut |e| match e {
             StageEvent::Stage(stage) => {
                 if let Some((prev, t)) = current.replace((stage, Instant::now())) {
@@ -742,6 +762,7 @@ fn write_frame_outputs(
     cfg: &DecomposeConfig,
     frame: &mut FrameSolve,
     views: &[(String, f64, f64)],
+    previews: bool,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<FrameWrites> {
     let (w, h) = (frame.w, frame.h);
@@ -759,7 +780,7 @@ fn write_frame_outputs(
             ),
         )
     });
-    let previews = (!cfg.no_previews).then(|| {
+    let previews = (previews && !cfg.no_previews).then(|| {
         let la = crate::preview::log_average_of_target(
             &frame.prep.tgt.absorbance,
             frame.prep.display.backlight_cd_m2,

@@ -84,7 +84,10 @@ pub struct Report {
     pub objective: f64,
     /// Infinity norm of the projected gradient (nepers).
     pub optimality: f64,
-    pub metrics: ConeMetrics,
+    /// The cone's error; absent on a sequence frame whose cone was not
+    /// simulated (`--views-every`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metrics: Option<ConeMetrics>,
     /// How the 8-bit previews (`view-*.png`, `layer-K-preview.png`) were
     /// made; absent when none were written (`--no-previews`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -170,6 +173,11 @@ pub struct FrameRecord {
     /// Change from the previous frame, where there is one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stability: Option<Stability>,
+    /// Whether the cone was simulated on this frame: the report's
+    /// `metrics`, the views, the previews and `stability` (on every
+    /// `--views-every`-th frame).
+    #[serde(default = "met")]
+    pub views_simulated: bool,
     /// The LED levels, exactly (the next frame continues from them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub led_levels: Option<Vec<f64>>,

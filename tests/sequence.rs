@@ -370,6 +370,106 @@ fn led_frames_start_from_the_lowest_of_carried_unshifted_and_heuristic() {
     );
 }
 
+/// `--views-every 3` on a 7-frame clip: frames 1, 4 and 7 (indices 0, 3
+/// and 6) simulate the cone and write the views, previews and flicker; the
+/// others write only the layers, their drive images and the report, which
+/// says so and lists just those files. The layers are those of a run with
+/// views on every frame, byte for byte, and `sequence-report` merges the
+/// frames with and without views into the same `sequence.json`.
+#[test]
+fn views_every_k_frames_and_only_the_layers_between() {
+    let d = tempfile::tempdir().unwrap();
+    let pat = studio(Kind::Highlight, 7, d.path());
+    let (every, sparse) = (d.path().join("every"), d.path().join("sparse"));
+    ok(&["-q", "decompose-sequence", s(&pat), "-o", s(&every)]);
+    ok(&[
+        "-q",
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&sparse),
+        "--views-every",
+        "3",
+    ]);
+    let (all, some) = (outputs(&every), outputs(&sparse));
+    let seq = json(&sparse.join("sequence.json"));
+    assert_eq!(seq["summary"]["finished"], 7);
+    assert_eq!(seq["summary"]["flicker_frames"], 2, "{}", seq["summary"]);
+    for (i, f) in frames(&seq).iter().enumerate() {
+        let name = f["dir"].as_str().unwrap();
+        let rep = json(&sparse.join(name).join("report.json"));
+        let views = i % 3 == 0;
+        assert_eq!(rep["sequence"]["views_simulated"], views, "{name}");
+        assert_eq!(f["views_simulated"], views, "{name}");
+        assert_eq!(rep["metrics"].is_object(), views, "{name}");
+        assert_eq!(rep["previews"].is_object(), views, "{name}");
+        assert_eq!(
+            rep["sequence"]["stability"].is_object(),
+            views && i > 0,
+            "{name}"
+        );
+        assert_eq!(f["flicker"].is_object(), views && i > 0, "{name}");
+        let files: Vec<&String> = some
+            .keys()
+            .filter(|k| k.starts_with(&format!("{name}/")))
+            .collect();
+        let expected: Vec<&String> = all
+            .keys()
+            .filter(|k| k.starts_with(&format!("{name}/")))
+            .filter(|k| views || !(k.contains("/view-") || k.ends_with("-preview.png")))
+            .collect();
+        assert_eq!(files, expected, "{name}");
+        assert!(files.iter().any(|k| k.ends_with("/view-3-3.exr")) == views);
+        // The report lists what the folder holds.
+        let listed: Vec<String> = rep["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| format!("{name}/{}", v.as_str().unwrap()))
+            .filter(|k| !k.ends_with("/report.json"))
+            .collect();
+        let mut listed_sorted = listed.clone();
+        listed_sorted.sort();
+        assert_eq!(
+            listed_sorted.iter().collect::<Vec<_>>(),
+            files,
+            "{name} report outputs"
+        );
+        for k in &files {
+            if k.contains("/layer-") && !k.ends_with("-preview.png") {
+                assert!(
+                    some[*k] == all[*k],
+                    "{k} differs from the run with every frame's views"
+                );
+            }
+        }
+    }
+    let html = std::fs::read_to_string(sparse.join("sequence.html")).unwrap();
+    assert!(html.contains("over 2 frames"), "{html}");
+    // The merge of the written frames gives the same summary.
+    let before = seq.clone();
+    std::fs::remove_file(sparse.join("sequence.json")).unwrap();
+    ok(&["-q", "sequence-report", s(&sparse)]);
+    assert_eq!(
+        normalised(&json(&sparse.join("sequence.json"))),
+        normalised(&before)
+    );
+    // Another cadence is another job: the folder is refused.
+    let o = bin()
+        .args([
+            "-q",
+            "decompose-sequence",
+            s(&pat),
+            "-o",
+            s(&sparse),
+            "--views-every",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{o:?}");
+}
+
 /// `--temporal-baseline` solves the clip without the temporal term beside
 /// the real one: its figures are those of a run with `W = 0` (to the
 /// rounding of the written layers the run reads back), and the report and
@@ -831,6 +931,7 @@ fn other_settings_and_bad_requests_are_refused() {
         (vec!["--frames", "3-1"], "empty"),
         (vec!["--chunk", "5/4"], "chunk must be K/N"),
         (vec!["--keyframe-interval", "0"], "keyframe-interval"),
+        (vec!["--views-every", "0"], "views-every"),
         (vec!["--low-pass", "0"], "low-pass"),
         (vec!["--tile", "64"], "solved whole"),
     ] {

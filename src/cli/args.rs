@@ -230,6 +230,12 @@ pub(crate) struct SequenceArgs {
     /// frame's LED energy is its power over this rate.
     #[arg(long, value_name = "HZ", default_value_t = l3d_hdr::sequence::DEFAULT_FRAME_RATE_HZ, allow_negative_numbers = true)]
     pub(crate) frame_rate: f64,
+    /// Simulate the cone (its error and the flicker figures) and write the
+    /// views and previews on every K-th frame only (0, K, 2K, ... of the
+    /// range); the others write the layers, their drive images, any LED
+    /// outputs and the report.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub(crate) views_every: usize,
 }
 
 impl SequenceArgs {
@@ -259,6 +265,7 @@ impl SequenceArgs {
         cfg.temporal_baseline = self.temporal_baseline;
         cfg.low_pass = self.low_pass;
         cfg.frame_rate_hz = self.frame_rate;
+        cfg.views_every = self.views_every;
         cfg.keyframe_interval = self.keyframe_interval;
         cfg.motion = self.motion.into();
         if let Some(c) = &self.chunk {

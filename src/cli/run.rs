@@ -417,11 +417,13 @@ pub(crate) fn run_decompose(args: &DecomposeArgs, quiet: bool) -> Result<(), l3d
                 }
             );
         }
-        println!(
-            "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
-            r.metrics.rms_log_error, r.metrics.psnr_log10_db, r.metrics.max_abs_error_log10
-        );
-        print_error_sources(&r.metrics.error_sources);
+        if let Some(m) = &r.metrics {
+            println!(
+                "  error      RMS {:.4} nepers, PSNR(log10 Y) {:.2} dB over the cone, max {:.3} log10",
+                m.rms_log_error, m.psnr_log10_db, m.max_abs_error_log10
+            );
+            print_error_sources(&m.error_sources);
+        }
         if let Some(t) = &r.solver.tiles {
             println!(
                 "  tiles      {} tiles of {} px (+{} px halo), slowest {} iterations, {} iterations in all, {}",

@@ -31,6 +31,10 @@ pub struct FrameSummary {
     pub relative_gap: Option<f64>,
     pub converged: bool,
     pub solve_time_s: f64,
+    /// Whether the frame's cone was simulated: its views, previews and
+    /// flicker (`--views-every`).
+    #[serde(default = "simulated")]
+    pub views_simulated: bool,
     /// Flicker against the previous frame ([`crate::report::Stability`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flicker: Option<Change>,
@@ -85,6 +89,11 @@ pub struct SequenceSummary {
     /// frame was not finished when they began).
     pub unplanned_cold_starts: Vec<u64>,
     pub objective_mean_np2: f64,
+    /// Frames whose flicker was measured: those with a previous frame
+    /// whose cone was simulated (`--views-every`). The flicker figures
+    /// are over them, 0 where there are none.
+    #[serde(default)]
+    pub flicker_frames: usize,
     pub flicker_rms_mean_np: f64,
     pub flicker_rms_max_np: f64,
     pub flicker_p99_max_np: f64,
@@ -122,6 +131,10 @@ pub struct TemporalEffect {
     pub objective_mean_without_np2: f64,
     /// Frames on which the term lowered the flicker.
     pub lowered_on: usize,
+}
+
+fn simulated() -> bool {
+    true
 }
 
 impl TemporalEffect {
@@ -281,6 +294,7 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
             relative_gap: rep.solver.relative_gap,
             converged: rep.solver.converged,
             solve_time_s: rep.timings_s.get("solve").copied().unwrap_or(0.0),
+            views_simulated: r.views_simulated,
             flicker: r.stability.as_ref().map(|s| s.flicker),
             flicker_along_motion: r
                 .stability
@@ -376,6 +390,7 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
             .map(|f| f.frame)
             .collect(),
         objective_mean_np2: frames.iter().map(|f| f.objective_np2).sum::<f64>() / n,
+        flicker_frames: flickers.len(),
         flicker_rms_mean_np: if flickers.is_empty() {
             0.0
         } else {
@@ -511,10 +526,15 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
             saved.frames
         ));
     }
-    html.push_str(&format!(
-        ". Mean J {:.5} Np&sup2;; flicker RMS mean {:.3e}, max {:.3e} Np; p99 max {:.3e} Np",
-        s.objective_mean_np2, s.flicker_rms_mean_np, s.flicker_rms_max_np, s.flicker_p99_max_np
-    ));
+    html.push_str(&format!(". Mean J {:.5} Np&sup2;", s.objective_mean_np2));
+    if s.flicker_frames == 0 {
+        html.push_str("; no frame's flicker measured");
+    } else {
+        html.push_str(&format!(
+            "; flicker RMS mean {:.3e}, max {:.3e} Np; p99 max {:.3e} Np, over {} frames",
+            s.flicker_rms_mean_np, s.flicker_rms_max_np, s.flicker_p99_max_np, s.flicker_frames
+        ));
+    }
     if let (Some(m), Some(x)) = (
         s.flicker_along_motion_rms_mean_np,
         s.flicker_along_motion_rms_max_np,

@@ -81,8 +81,18 @@ pub struct SequenceConfig {
     /// frame's LED energy is its power over this rate. It does not change
     /// a frame's result, so it is not part of the job's key.
     pub frame_rate_hz: f64,
+    /// Simulate the cone (the report's metrics and the stability figures)
+    /// and write the views and previews on every this many frames from
+    /// the range's first (frames 0, K, 2K, ...); the others write only what
+    /// a display loads and their report. 1: every frame.
+    #[serde(default = "every_frame")]
+    pub views_every: usize,
     /// Solve finished frames again.
     pub force: bool,
+}
+
+fn every_frame() -> usize {
+    1
 }
 
 pub use crate::motion::MotionModel;
@@ -106,6 +116,7 @@ impl SequenceConfig {
             keyframe_interval: None,
             chunk: Chunk::whole(),
             frame_rate_hz: DEFAULT_FRAME_RATE_HZ,
+            views_every: 1,
             force: false,
         }
     }
@@ -120,6 +131,9 @@ impl SequenceConfig {
         check_continuation(self.temporal_weight, self.low_pass)?;
         if self.keyframe_interval == Some(0) {
             return Err(Error::param("--keyframe-interval must be >= 1, got 0"));
+        }
+        if self.views_every == 0 {
+            return Err(Error::param("--views-every must be >= 1, got 0"));
         }
         if self.job.tile_px.is_some() {
             return Err(Error::param(
@@ -220,7 +234,7 @@ pub fn job_key(cfg: &SequenceConfig, reference_peak: f64, first_frame: u64) -> S
     // The memory budget defaults to half of each machine's memory; a
     // sequence frame is never tiled, so it does not change the result.
     job.max_memory_mib = 0;
-    let text = serde_json::json!({
+    let mut text = serde_json::json!({
         "job": job,
         "temporal_weight": cfg.temporal_weight,
         "warm_start": cfg.warm_start,
@@ -229,9 +243,13 @@ pub fn job_key(cfg: &SequenceConfig, reference_peak: f64, first_frame: u64) -> S
         "keyframe_interval": cfg.keyframe_interval,
         "reference_peak": reference_peak,
         "first_frame": first_frame,
-    })
-    .to_string();
-    crate::report::fnv1a_64_hex(&text)
+    });
+    // Which frames hold views decides which files a frame writes (the
+    // default, every frame, leaves the key as it was without the option).
+    if cfg.views_every != 1 {
+        text["views_every"] = cfg.views_every.into();
+    }
+    crate::report::fnv1a_64_hex(&text.to_string())
 }
 
 /// A frame folder's state.
@@ -408,6 +426,9 @@ pub fn run(
             skipped: false,
         });
         let keyframe = frames::is_keyframe(i, cfg.keyframe_interval);
+        // The cone, its views and the stability figures on every
+        // `views_every`-th frame of the range.
+        let views = i % cfg.views_every == 0;
         // The previous frame's solution: the one just solved, or read back
         // from its folder when another run finished it.
         let previous = if keyframe {
@@ -487,7 +508,7 @@ pub fn run(
         let mut record_kept: Option<FrameRecord> = None;
         let mut baseline_next: Option<Baseline> = None;
         let mut hook = |sf: &SolvedFrame| -> Result<Option<FrameRecord>> {
-            let stability = previous.as_ref().map(|p| {
+            let stability = previous.as_ref().filter(|_| views).map(|p| {
                 let prev = FrameSolution {
                     target: &p.target,
                     planes: p.planes.iter().map(|v| v.as_slice()).collect(),
@@ -567,21 +588,24 @@ pub fn run(
                         planes: planes.clone(),
                         led_levels: s.led.as_ref().map(|l| l.levels.as_slice()),
                     };
-                    let st = temporal::stability(
-                        sf.display,
-                        sf.width,
-                        sf.height,
-                        &prev,
-                        &cur,
-                        s.flow.as_ref(),
-                    );
+                    let st = views.then(|| {
+                        temporal::stability(
+                            sf.display,
+                            sf.width,
+                            sf.height,
+                            &prev,
+                            &cur,
+                            s.flow.as_ref(),
+                        )
+                    });
                     baseline_next = Some(Baseline {
                         index: i,
                         target: sf.target.to_vec(),
                         planes: planes.iter().map(|p| p.to_vec()).collect(),
                         led_levels: s.led.as_ref().map(|l| l.levels.clone()),
                     });
-                    Some(crate::report::WithoutTemporal {
+                    // Compared where the frame's own flicker is measured.
+                    st.map(|st| crate::report::WithoutTemporal {
                         objective_np2: s.info.objective,
                         flicker: st.flicker,
                         flicker_along_motion: st.along_motion.map(|m| m.flicker),
@@ -624,13 +648,19 @@ pub fn run(
                 },
                 reference_peak,
                 stability,
+                views_simulated: views,
                 led_levels: sf.led_levels.map(|l| l.to_vec()),
                 frame_rate_hz: cfg.frame_rate_hz,
             };
             record_kept = Some(record.clone());
             Ok(Some(record))
         };
-        pipeline::decompose_frame(&job, continuation.as_ref(), &mut hook, &mut |p| {
+        let outputs = if views {
+            pipeline::FrameOutputs::All
+        } else {
+            pipeline::FrameOutputs::Layers
+        };
+        pipeline::decompose_frame(&job, continuation.as_ref(), outputs, &mut hook, &mut |p| {
             progress(SequenceProgress::Job(p))
         })?;
         summary.solved.push(frame.number);
@@ -708,6 +738,9 @@ mod tests {
         assert_ne!(job_key(&other, 2.0, 1), k);
         let mut other = base.clone();
         other.job.mode = Mode::Heuristic;
+        assert_ne!(job_key(&other, 2.0, 1), k);
+        let mut other = base.clone();
+        other.views_every = 4;
         assert_ne!(job_key(&other, 2.0, 1), k);
         assert_ne!(job_key(&base, 2.5, 1), k);
         assert_ne!(job_key(&base, 2.0, 7), k);
