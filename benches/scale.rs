@@ -14,6 +14,10 @@
 //!     cargo bench --bench scale -- --stream [N] [PRESET MODE]
 //!                                               # decompose-stream at 1920x1080:
 //!                                               # frames/s, time per step
+//!     cargo bench --bench scale -- --make-pan DIR [N] [PX]
+//!                                               # the stream's pan as N EXR frames
+//!                                               # of 1920x1080, DIR/pan.%04d.exr,
+//!                                               # for decompose-sequence
 //!
 //! Each case runs in a child process (this binary with `--case`), so that
 //! its peak RSS (`VmHWM`) is its own. Under `cargo test` (no `--bench`
@@ -452,6 +456,15 @@ fn main() {
         synthetic_exr_streamed(Path::new(&args[i + 1]), n(2), n(3));
         return;
     }
+    if let Some(i) = args.iter().position(|a| a == "--make-pan") {
+        let num = |k: usize, d: usize| {
+            args.get(i + k)
+                .and_then(|v| v.parse::<usize>().ok())
+                .unwrap_or(d)
+        };
+        make_pan(Path::new(&args[i + 1]), 1920, 1080, num(2, 4), num(3, 2));
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--huge") {
         let num = |k: usize, d: usize| {
             args.get(i + k)
@@ -840,6 +853,41 @@ fn scipy_side_by_side() {
             "| {n}x{n}, 2 layers | scipy {method} | {ts:.3} | {js:.9e} | {:.0}x |",
             ts / ours
         );
+    }
+}
+
+/// The synthetic frame at `(x + px t, y)` for frame `t`: the stream's pan
+/// ([`stream`]) of `px` pixels a frame, `frames` float EXR files of `w x
+/// h`, `dir/pan.0001.exr` on.
+fn make_pan(dir: &Path, w: usize, h: usize, frames: usize, px: usize) {
+    use exr::prelude::*;
+    std::fs::create_dir_all(dir).expect("the folder");
+    for t in 0..frames {
+        let mut c = [Vec::new(), Vec::new(), Vec::new()];
+        for p in 0..w * h {
+            let x = ((p % w) as f32 + (px * t) as f32) / w as f32;
+            let rgb = synthetic_pixel(x, (p / w) as f32 / h as f32);
+            for (c, v) in c.iter_mut().zip(rgb) {
+                c.push(v);
+            }
+        }
+        let [r, g, b] = c;
+        let layer = Layer::new(
+            (w, h),
+            LayerAttributes::default(),
+            Encoding::FAST_LOSSLESS,
+            AnyChannels::sort(smallvec::smallvec![
+                AnyChannel::new("R", FlatSamples::F32(r)),
+                AnyChannel::new("G", FlatSamples::F32(g)),
+                AnyChannel::new("B", FlatSamples::F32(b)),
+            ]),
+        );
+        let path = dir.join(format!("pan.{:04}.exr", t + 1));
+        Image::from_layer(layer)
+            .write()
+            .to_file(&path)
+            .expect("written");
+        println!("{}", path.display());
     }
 }
 
