@@ -132,6 +132,73 @@ pub fn start(
     start_nested_from(g, target, bounds, params, views, NESTED_MIN_SIDE)
 }
 
+/// [`start`] with the coarse solve started from `rear` (rear layers on
+/// the full grid, block-averaged onto the coarse one) instead of from
+/// its own coarse start or FISTA's: a sequence frame's carried layers.
+/// The coarse problem is convex and solved to the same certified
+/// tolerance, so the start changes the coarse solve's iterations, not
+/// how near its optimum it ends.
+pub fn start_from(
+    g: &Geometry,
+    target: &[f64],
+    bounds: &[Bounds],
+    params: &SolverParams,
+    rear: &[Vec<f64>],
+) -> Option<(Vec<Vec<f64>>, CoarseInfo)> {
+    let (w, h) = (g.width, g.height);
+    if w.min(h) < MIN_SIDE || g.num_layers() < 2 || rear.len() + 1 != g.num_layers() {
+        return None;
+    }
+    let cg = coarse_geometry(g);
+    let (wc, hc) = (cg.width, cg.height);
+    let coarse_target = downsample(target, w, h);
+    let factor = if nests(g, NESTED_MIN_SIDE) {
+        NESTED_TOLERANCE_FACTOR
+    } else {
+        TOLERANCE_FACTOR
+    };
+    let loose = params.gap_rule().loosened(factor);
+    let coarse_params = SolverParams {
+        gap_tolerance: loose.relative,
+        rms_tolerance_np: loose.rms_np,
+        require_convergence: false,
+        coarse_start: false,
+        ..*params
+    };
+    let init: Vec<Vec<f64>> = rear.iter().map(|r| downsample(r, w, h)).collect();
+    let op = NormalOperator::new(cg);
+    let (layers, info) = solve(
+        &op,
+        &coarse_target,
+        bounds,
+        &coarse_params,
+        Some(init),
+        &mut |_| {},
+    )
+    .ok()?;
+    let rear = layers[1..]
+        .iter()
+        .zip(&bounds[1..])
+        .map(|(l, b)| {
+            let mut r = upsample(l, wc, hc, w, h);
+            r.iter_mut().for_each(|v| *v = b.clamp(*v));
+            r
+        })
+        .collect();
+    Some((
+        rear,
+        CoarseInfo {
+            width: wc,
+            height: hc,
+            iterations: info.iterations,
+            objective: info.objective,
+            relative_gap: info.relative_gap,
+            time_s: info.time_s,
+            start: None,
+        },
+    ))
+}
+
 /// Whether the coarse solve for a frame of geometry `g` gets a coarse
 /// start of its own: the grid below the coarse one is at least
 /// `nested_min_side` pixels on its short side.
@@ -428,5 +495,39 @@ mod tests {
         }
         let rel = (warm.objective - cold.objective).abs() / cold.objective;
         assert!(rel <= 1e-3, "{} vs {}", warm.objective, cold.objective);
+    }
+    /// A coarse solve started from a frame's layers (here the full-size
+    /// optimum of a target one pixel to the left, as a pan carries it)
+    /// meets the coarse tolerance a cold coarse solve meets, in fewer
+    /// iterations, and the two certified coarse objectives agree to
+    /// within it.
+    #[test]
+    fn a_coarse_solve_from_carried_layers_meets_the_cold_tolerance_sooner() {
+        let (w, h) = (160, 130);
+        let (op, bounds, target) = test_problem(w, h);
+        let params = SolverParams::default();
+        let shifted: Vec<f64> = (0..w * h)
+            .map(|p| target[(p / w) * w + (p % w).saturating_sub(1)])
+            .collect();
+        let (previous, _) = solve(&op, &shifted, &bounds, &params, None, &mut |_| {}).unwrap();
+        let (_, cold) = start(&op.geometry, &target, &bounds, &params, None).unwrap();
+        let (rear, carried) =
+            start_from(&op.geometry, &target, &bounds, &params, &previous[1..]).unwrap();
+        assert!(carried.start.is_none());
+        for (r, b) in rear.iter().zip(&bounds[1..]) {
+            assert!(r.iter().all(|&v| v >= b.lo && v <= b.hi));
+        }
+        let tol = params.gap_tolerance * TOLERANCE_FACTOR;
+        for i in [&cold, &carried] {
+            assert!(i.relative_gap.unwrap() <= tol, "{i:?}");
+        }
+        assert!(
+            carried.iterations < cold.iterations,
+            "{} against {} cold",
+            carried.iterations,
+            cold.iterations
+        );
+        let rel = (carried.objective - cold.objective).abs() / cold.objective;
+        assert!(rel <= tol, "{} vs {}", carried.objective, cold.objective);
     }
 }

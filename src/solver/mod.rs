@@ -451,7 +451,10 @@ fn choose_start(
     if certified || !(params.coarse_start && params.method == Method::Fista) {
         return (c.rear.clone(), report, None);
     }
-    let Some((cold, info)) = coarse::start(&op.geometry, target, bounds, params, None) else {
+    // The coarse solve from the carried layers: the same certified coarse
+    // tolerance as a cold one, in fewer iterations.
+    let Some((cold, info)) = coarse::start_from(&op.geometry, target, bounds, params, &c.rear)
+    else {
         return (c.rear.clone(), report, None);
     };
     let cold_np2 = objective(&cold);
