@@ -14,7 +14,7 @@ use crate::model::{Geometry, Interp1};
 use rayon::prelude::*;
 
 /// A stored plane's sample type: the solver's `f64`, or the `f32` that
-/// memory-bound jobs keep their assembled layers in ("Tiled solves").
+/// memory-bound jobs keep their assembled layers in (`docs/tiles.md`).
 /// Every reader widens to `f64`, so an `f64` plane gives the same bits as
 /// before.
 pub trait Sample: Copy + Into<f64> + Send + Sync + 'static {}

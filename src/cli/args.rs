@@ -52,7 +52,8 @@ cli_enum!(CliMethod => l3d_hdr::Method {
     Lbfgs,
 });
 cli_enum!(CliMetric => l3d_hdr::StepMetric {
-    /// The pixels' 2x2 rear blocks for three layers, row sums otherwise.
+    /// The pixels' 2x2 rear blocks for three layers, the front-aware
+    /// diagonal for two close layers, row sums otherwise.
     Blocks,
     /// Each rear pixel's own row sum of the rear Hessian.
     RowSums,

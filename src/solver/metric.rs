@@ -6,11 +6,16 @@
 //! Hessian in per-pixel units; the reduced Hessian is no larger than the
 //! rear block `2/V H_rr` (eliminating the front subtracts a positive
 //! semi-definite term), so a `B >= 2/V H_rr` serves every front clamp
-//! pattern. Two metrics:
+//! pattern. Three metrics:
 //!
 //! - [`Diagonal`]: each rear pixel's own row sum of the rear block. It
 //!   majorises by the Schur test, and the prox is a clamp. Any number of
 //!   rear layers.
+//! - [`FrontAware`]: for one rear layer close behind the front, each
+//!   rear pixel's bound on the reduced Hessian of the front's clamp
+//!   pattern at the evaluated point: where every front pixel that sees
+//!   it is free, the parallax's curvature alone (the row sum's twentieth
+//!   on `dual-lcd`).
 //! - [`Blocks`]: for two rear layers, each pixel's own 2x2 block of
 //!   `2/V H_rr` (the pair of its two rear layers), scaled by the largest
 //!   eigenvalue of the block-scaled rear Hessian so that it majorises. The
@@ -37,8 +42,9 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "kebab-case")]
 pub enum StepMetric {
     /// The pixels' own 2x2 blocks of the rear Hessian, scaled to majorise
-    /// it, for stacks of three layers (two rear); the row sums for any
-    /// other number of layers.
+    /// it, for stacks of three layers (two rear); for two layers the
+    /// front-aware diagonal ([`FrontAware`]) where the parallax is small
+    /// enough for it to pay; the row sums otherwise.
     #[default]
     Blocks,
     /// Each rear pixel's own row sum of the rear Hessian.

@@ -63,7 +63,8 @@ pub struct SolverParams {
     pub coarse_start: bool,
     /// FISTA's metric ([`super::metric`]). Default
     /// [`StepMetric::Blocks`]: the pixels' 2x2 rear blocks for three
-    /// layers, the row sums otherwise.
+    /// layers, the front-aware diagonal for two close layers, the row sums
+    /// otherwise.
     #[serde(default)]
     pub metric: StepMetric,
     /// The precision of FISTA's sweeps ([`Precision`]). Default

@@ -16,7 +16,7 @@
 //!    artificial border reaches far into a tile through pixels where the
 //!    front layer is clamped and cannot compensate the rear layers, so
 //!    step 1 alone leaves seams of a few 1e-3 nepers; the pass removes
-//!    them (`docs/solver.md`, "Tiled solves").
+//!    them (`docs/tiles.md`).
 //! 3. The front layer is recomputed over the whole image as its exact
 //!    per-pixel optimum given the assembled rear layers
 //!    (`clamp(A* - mean over views of the rear layers)`), and the
