@@ -176,6 +176,20 @@ pub fn start_from(
         &mut |_| {},
     )
     .ok()?;
+    Some(lift(&layers, bounds, &info, (wc, hc), (w, h), None))
+}
+
+/// A coarse solve's rear layers interpolated onto the full grid and
+/// clamped to their bounds, with the solve's record (`start`: the start
+/// of the coarse solve's own coarse solve, if it had one).
+fn lift(
+    layers: &[Vec<f64>],
+    bounds: &[Bounds],
+    info: &super::SolveInfo,
+    (wc, hc): (usize, usize),
+    (w, h): (usize, usize),
+    start: Option<Box<CoarseInfo>>,
+) -> (Vec<Vec<f64>>, CoarseInfo) {
     let rear = layers[1..]
         .iter()
         .zip(&bounds[1..])
@@ -185,18 +199,16 @@ pub fn start_from(
             r
         })
         .collect();
-    Some((
-        rear,
-        CoarseInfo {
-            width: wc,
-            height: hc,
-            iterations: info.iterations,
-            objective: info.objective,
-            relative_gap: info.relative_gap,
-            time_s: info.time_s,
-            start: None,
-        },
-    ))
+    let info = CoarseInfo {
+        width: wc,
+        height: hc,
+        iterations: info.iterations,
+        objective: info.objective,
+        relative_gap: info.relative_gap,
+        time_s: info.time_s,
+        start,
+    };
+    (rear, info)
 }
 
 /// Whether the coarse solve for a frame of geometry `g` gets a coarse
@@ -277,27 +289,7 @@ fn start_nested_from(
         info.objective,
         info.time_s
     );
-    let rear = layers[1..]
-        .iter()
-        .zip(&bounds[1..])
-        .map(|(l, b)| {
-            let mut r = upsample(l, wc, hc, w, h);
-            r.iter_mut().for_each(|v| *v = b.clamp(*v));
-            r
-        })
-        .collect();
-    Some((
-        rear,
-        CoarseInfo {
-            width: wc,
-            height: hc,
-            iterations: info.iterations,
-            objective: info.objective,
-            relative_gap: info.relative_gap,
-            time_s: info.time_s,
-            start: inner,
-        },
-    ))
+    Some(lift(&layers, bounds, &info, (wc, hc), (w, h), inner))
 }
 
 #[cfg(test)]

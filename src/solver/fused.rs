@@ -424,36 +424,42 @@ impl<'a> FusedStep<'a> {
                             for ((e, &f), &tv) in res.iter_mut().zip(fr.iter()).zip(t) {
                                 *e = T::of(f - tv);
                             }
+                        } else if front_aware.is_some() {
+                            // A halo row: its residual and which of its
+                            // front pixels count clamped, from one front
+                            // value each (no count is written here).
+                            let cl = &mut clamped_ring[(pf % rf) * w..][..w];
+                            let old = &counts[pf * w..][..w];
+                            for ((((e, c), &st), &r), &tv) in res
+                                .iter_mut()
+                                .zip(cl.iter_mut())
+                                .zip(old)
+                                .zip(acc.iter())
+                                .zip(t)
+                            {
+                                let a = bounds[0].clamp(tv - r.f64() / nv);
+                                *e = T::of(a - tv);
+                                *c = FrontAware::counts_clamped(st, a, bounds[0]).1;
+                            }
                         } else {
                             for ((e, &r), &tv) in res.iter_mut().zip(acc.iter()).zip(t) {
                                 *e = T::of(bounds[0].clamp(tv - r.f64() / nv) - tv);
                             }
                         }
-                        if front_aware.is_some() {
-                            // Which front pixels count clamped: from the
-                            // front as formed (the same bits whichever
-                            // band forms the row).
+                        if own && front_aware.is_some() {
+                            // An owned row: which front pixels count
+                            // clamped, and their counts for the next sweep.
                             let cl = &mut clamped_ring[(pf % rf) * w..][..w];
                             let old = &counts[pf * w..][..w];
-                            let b0 = bounds[0];
-                            match counts_out.as_deref_mut().filter(|_| own) {
-                                Some(out) => {
-                                    let fr = &front_out[(pf - j0) * w..][..w];
-                                    let out = &mut out[(pf - j0) * w..][..w];
-                                    for (((c, o), &s), &a) in
-                                        cl.iter_mut().zip(out.iter_mut()).zip(old).zip(fr)
-                                    {
-                                        (*o, *c) = FrontAware::counts_clamped(s, a, b0);
-                                    }
-                                }
-                                None => {
-                                    for (((c, &s), &r), &tv) in
-                                        cl.iter_mut().zip(old).zip(acc.iter()).zip(t)
-                                    {
-                                        let a = b0.clamp(tv - r.f64() / nv);
-                                        *c = FrontAware::counts_clamped(s, a, b0).1;
-                                    }
-                                }
+                            let fr = &front_out[(pf - j0) * w..][..w];
+                            let out = counts_out
+                                .as_deref_mut()
+                                .map(|c| &mut c[(pf - j0) * w..][..w])
+                                .expect("the front-aware metric's counts");
+                            for (((c, o), &st), &a) in
+                                cl.iter_mut().zip(out.iter_mut()).zip(old).zip(fr)
+                            {
+                                (*o, *c) = FrontAware::counts_clamped(st, a, bounds[0]);
                             }
                         }
                         f_next += 1;
