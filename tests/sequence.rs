@@ -468,6 +468,31 @@ fn views_every_k_frames_and_only_the_layers_between() {
         .output()
         .unwrap();
     assert!(!o.status.success(), "{o:?}");
+    // With views on the first frame only, no frame's flicker is measured:
+    // the summary's flicker figures are absent, not zero.
+    let first = d.path().join("first");
+    ok(&[
+        "-q",
+        "decompose-sequence",
+        s(&pat),
+        "-o",
+        s(&first),
+        "--frames",
+        "1-3",
+        "--views-every",
+        "7",
+    ]);
+    let summary = &json(&first.join("sequence.json"))["summary"];
+    assert_eq!(summary["flicker_frames"], 0, "{summary}");
+    for k in [
+        "flicker_rms_mean_np",
+        "flicker_rms_max_np",
+        "flicker_p99_max_np",
+    ] {
+        assert!(summary[k].is_null(), "{k}: {summary}");
+    }
+    let html = std::fs::read_to_string(first.join("sequence.html")).unwrap();
+    assert!(html.contains("no frame's flicker measured"), "{html}");
 }
 
 /// `--temporal-baseline` solves the clip without the temporal term beside

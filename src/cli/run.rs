@@ -705,15 +705,17 @@ pub(crate) fn print_sequence_summary(
     dir: &std::path::Path,
 ) {
     let s = &r.summary;
+    let flicker = match (s.flicker_rms_mean_np, s.flicker_rms_max_np) {
+        (Some(mean), Some(max)) => format!("flicker RMS mean {mean:.2e} max {max:.2e} nepers"),
+        _ => "no frame's flicker measured".into(),
+    };
     println!(
-        "  {:<12} {} of {} frames finished, {} iterations, mean J {:.4e}, flicker RMS mean {:.2e} max {:.2e} nepers",
+        "  {:<12} {} of {} frames finished, {} iterations, mean J {:.4e}, {flicker}",
         format!("{:?}", r.mode).to_lowercase(),
         s.finished,
         s.frames,
         s.iterations,
         s.objective_mean_np2,
-        s.flicker_rms_mean_np,
-        s.flicker_rms_max_np
     );
     if let Some(x) = &s.iterations_saved {
         println!(

@@ -111,12 +111,12 @@ pub fn run(
     ] {
         let s = &r.summary;
         html.push_str(&format!(
-            "<tr><td>{name}</td><td>{}</td><td>{:.5}</td><td>{:.2e}</td><td>{:.2e}</td><td>{:.2e}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{name}</td><td>{}</td><td>{:.5}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             s.finished,
             s.objective_mean_np2,
-            s.flicker_rms_mean_np,
-            s.flicker_rms_max_np,
-            s.flicker_p99_max_np,
+            s.flicker_rms_mean_np.map_or("-".into(), |v| format!("{v:.2e}")),
+            s.flicker_rms_max_np.map_or("-".into(), |v| format!("{v:.2e}")),
+            s.flicker_p99_max_np.map_or("-".into(), |v| format!("{v:.2e}")),
             s.iterations,
             s.iterations_saved.as_ref().map_or("-".into(), |x| format!(
                 "{} of {} ({:.1} %)",

@@ -91,12 +91,12 @@ pub struct SequenceSummary {
     pub objective_mean_np2: f64,
     /// Frames whose flicker was measured: those with a previous frame
     /// whose cone was simulated (`--views-every`). The flicker figures
-    /// are over them, 0 where there are none.
+    /// are over them, and absent (`null`) where there are none.
     #[serde(default)]
     pub flicker_frames: usize,
-    pub flicker_rms_mean_np: f64,
-    pub flicker_rms_max_np: f64,
-    pub flicker_p99_max_np: f64,
+    pub flicker_rms_mean_np: Option<f64>,
+    pub flicker_rms_max_np: Option<f64>,
+    pub flicker_p99_max_np: Option<f64>,
     /// The flicker along the motion the frames followed: mean and largest
     /// RMS, where it was measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -391,13 +391,11 @@ pub fn merge(dir: &Path) -> Result<SequenceReport> {
             .collect(),
         objective_mean_np2: frames.iter().map(|f| f.objective_np2).sum::<f64>() / n,
         flicker_frames: flickers.len(),
-        flicker_rms_mean_np: if flickers.is_empty() {
-            0.0
-        } else {
-            flickers.iter().map(|c| c.rms_np).sum::<f64>() / flickers.len() as f64
-        },
-        flicker_rms_max_np: flickers.iter().map(|c| c.rms_np).fold(0.0, f64::max),
-        flicker_p99_max_np: flickers.iter().map(|c| c.p99_np).fold(0.0, f64::max),
+        flicker_rms_mean_np: mean_rms(&flickers),
+        flicker_rms_max_np: (!flickers.is_empty())
+            .then(|| flickers.iter().map(|c| c.rms_np).fold(0.0, f64::max)),
+        flicker_p99_max_np: (!flickers.is_empty())
+            .then(|| flickers.iter().map(|c| c.p99_np).fold(0.0, f64::max)),
         flicker_along_motion_rms_mean_np: mean_rms(&along),
         flicker_along_motion_rms_max_np: (!along.is_empty())
             .then(|| along.iter().map(|c| c.rms_np).fold(0.0, f64::max)),
@@ -527,13 +525,16 @@ fn write_html(dir: &Path, report: &SequenceReport) -> Result<()> {
         ));
     }
     html.push_str(&format!(". Mean J {:.5} Np&sup2;", s.objective_mean_np2));
-    if s.flicker_frames == 0 {
-        html.push_str("; no frame's flicker measured");
-    } else {
-        html.push_str(&format!(
-            "; flicker RMS mean {:.3e}, max {:.3e} Np; p99 max {:.3e} Np, over {} frames",
-            s.flicker_rms_mean_np, s.flicker_rms_max_np, s.flicker_p99_max_np, s.flicker_frames
-        ));
+    match (
+        s.flicker_rms_mean_np,
+        s.flicker_rms_max_np,
+        s.flicker_p99_max_np,
+    ) {
+        (Some(mean), Some(max), Some(p99)) => html.push_str(&format!(
+            "; flicker RMS mean {mean:.3e}, max {max:.3e} Np; p99 max {p99:.3e} Np, over {} frames",
+            s.flicker_frames
+        )),
+        _ => html.push_str("; no frame's flicker measured"),
     }
     if let (Some(m), Some(x)) = (
         s.flicker_along_motion_rms_mean_np,
