@@ -530,6 +530,8 @@ pub fn run(
     let out_fmt = cfg.output_format();
     let mut params = cfg.job.solver;
     params.time_limit_s = cfg.frame_budget_ms.map(|ms| ms / 1000.0);
+    // The records give the heuristic's J and no gap.
+    params.heuristic_objective_only = true;
     let rule = params.gap_rule();
     let frame_len = cfg.frame_bytes();
     let mut in_buf = vec![0u8; frame_len];

@@ -401,6 +401,14 @@ pub fn absorbance_of_sample(v: f64, scale: f64, display: &Display) -> (f64, i8) 
     (-(l.clamp(black, peak) / b).ln(), clip_sign(l, black, peak))
 }
 
+/// One sample's target transmittance `clip(scale * v) / B`, the `exp(-A*)`
+/// of [`absorbance_of_sample`].
+#[inline]
+pub fn transmittance_of_sample(v: f64, scale: f64, display: &Display) -> f64 {
+    let l = scale * clean_sample(v);
+    l.clamp(display.black_cd_m2(), display.peak_cd_m2()) / display.backlight_cd_m2
+}
+
 /// A sample as the target counts it: non-finite and negative samples are 0.
 #[inline]
 fn clean_sample(v: f64) -> f64 {

@@ -80,6 +80,7 @@ fn convolve_axis(img: &[f64], w: usize, h: usize, k: &[f64], along_x: bool) -> V
 
 /// The heuristic layers (absorbance, front first) for target absorbance
 /// `target` of a `width x height` image.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn solve(
     display: &Display,
     target: &[f64],
@@ -87,9 +88,26 @@ pub fn solve(
     height: usize,
     bounds: &[Bounds],
 ) -> Vec<Vec<f64>> {
-    let n = display.num_layers();
     let geometry = Geometry::new(display, width, height);
+    let rear = rear_layers(&geometry, target, bounds);
+    let front = if rear.is_empty() {
+        target.iter().map(|&a| bounds[0].clamp(a)).collect()
+    } else {
+        let op = NormalOperator::new(geometry);
+        super::front::front_channel(target, &op.rear_view_mean(&rear), bounds[0])
+    };
+    let mut layers = vec![front];
+    layers.extend(rear);
+    layers
+}
+
+/// Step 1 alone: the rear layers' absorbances (layers `1..` of
+/// [`solve`]), for a caller that forms the front itself from the rear
+/// layers it keeps (the sequence's low-pass).
+pub fn rear_layers(geometry: &Geometry, target: &[f64], bounds: &[Bounds]) -> Vec<Vec<f64>> {
     use rayon::prelude::*;
+    let (width, height) = (geometry.width, geometry.height);
+    let n = bounds.len();
     let root: Vec<f64> = target.par_iter().map(|a| (-a / n as f64).exp()).collect();
     let mut rear = Vec::with_capacity(n.saturating_sub(1));
     for (k, b) in bounds.iter().enumerate().skip(1) {
@@ -104,15 +122,7 @@ pub fn solve(
                 .collect::<Vec<f64>>(),
         );
     }
-    let front = if n > 1 {
-        let op = NormalOperator::new(geometry);
-        super::front::front_channel(target, &op.rear_view_mean(&rear), bounds[0])
-    } else {
-        target.iter().map(|&a| bounds[0].clamp(a)).collect()
-    };
-    let mut layers = vec![front];
-    layers.extend(rear);
-    layers
+    rear
 }
 
 #[cfg(test)]

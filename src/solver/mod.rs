@@ -309,7 +309,6 @@ fn decompose_followed(
     callback: &mut dyn FnMut(&IterationState),
     start: std::time::Instant,
 ) -> crate::error::Result<LuminanceDecomposition> {
-    let (w, h) = (op.geometry.width, op.geometry.height);
     let bounds = Bounds::of_display(display);
     match leds {
         None => {
@@ -350,18 +349,27 @@ fn decompose_followed(
                     (l, i, METHOD)
                 }
                 Mode::Heuristic => {
-                    let mut layers = heuristic::solve(display, target, w, h, &bounds);
+                    let mut rear = heuristic::rear_layers(&op.geometry, target, &bounds);
                     if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
-                        for (k, prev) in c.rear.iter().enumerate() {
-                            c.low_pass(&mut layers[k + 1], prev);
+                        for (layer, prev) in rear.iter_mut().zip(&c.rear) {
+                            c.low_pass(layer, prev);
                         }
-                        layers[0] = front::front_channel(
-                            target,
-                            &op.rear_view_mean(&layers[1..]),
-                            bounds[0],
-                        );
                     }
-                    let info = heuristic_info(op, target, &bounds, &layers, params, start);
+                    let (front, mean) = if rear.is_empty() {
+                        let front = target.iter().map(|&a| bounds[0].clamp(a)).collect();
+                        (front, vec![0.0; target.len()])
+                    } else {
+                        let mean = op.rear_view_mean(&rear);
+                        (front::front_channel(target, &mean, bounds[0]), mean)
+                    };
+                    let mut layers = vec![front];
+                    layers.extend(rear);
+                    let info = if params.heuristic_objective_only {
+                        let objective = problem::objective_given_mean(op, target, &layers, &mean);
+                        heuristic_objective_info(objective, params, start)
+                    } else {
+                        heuristic_info(op, target, &bounds, &layers, params, start)
+                    };
                     (layers, info, heuristic::METHOD)
                 }
             };
@@ -408,7 +416,13 @@ fn decompose_followed(
                     lo: f64::NEG_INFINITY,
                     hi: f64::INFINITY,
                 });
-                let info = heuristic_info(op, target, &pb, &all, params, start);
+                let info = if params.heuristic_objective_only {
+                    let mean = op.rear_view_mean(&all[1..]);
+                    let objective = problem::objective_given_mean(op, target, &all, &mean);
+                    heuristic_objective_info(objective, params, start)
+                } else {
+                    heuristic_info(op, target, &pb, &all, params, start)
+                };
                 Ok(LuminanceDecomposition {
                     layers,
                     led: Some(led),
@@ -622,6 +636,22 @@ fn heuristic_info(
     }
 }
 
+/// The heuristic's account when only its `J` was measured
+/// ([`SolverParams::heuristic_objective_only`]): no optimality (`NaN`) and
+/// no gap.
+fn heuristic_objective_info(
+    objective: f64,
+    params: &SolverParams,
+    start: std::time::Instant,
+) -> SolveInfo {
+    SolveInfo {
+        converged: false,
+        stop_rule: None,
+        time_s: start.elapsed().as_secs_f64(),
+        ..SolveInfo::measured(params, 0, objective, f64::NAN, None)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -664,6 +694,81 @@ mod tests {
             })
             .collect();
         (d, op, target)
+    }
+
+    /// `J` from the rear layers' view mean is the evaluator's `J` (the
+    /// reference, which sums `a^T H a` over every pair of planes), on the
+    /// heuristic's layers and on layers off its structure; and the stream's
+    /// objective-only heuristic reports that `J` and no gap.
+    #[test]
+    fn objective_from_the_rear_mean_is_the_evaluators() {
+        let (w, h) = (48, 32);
+        let (d, op, target) = stacked(w, h);
+        let bounds = Bounds::of_display(&d);
+        let heuristic = heuristic::solve(&d, &target, w, h, &bounds);
+        let rough: Vec<Vec<f64>> = (0..3)
+            .map(|k| {
+                (0..w * h)
+                    .map(|p| 0.2 + 0.8 * (((p * (5 + 3 * k)) % 17) as f64 / 16.0))
+                    .collect()
+            })
+            .collect();
+        for layers in [&heuristic, &rough] {
+            let want = problem::evaluate(&op, &target, &bounds, layers).0;
+            let got = problem::objective_given_mean(
+                &op,
+                &target,
+                layers,
+                &op.rear_view_mean(&layers[1..]),
+            );
+            assert!((got - want).abs() <= 1e-12 * want, "{got} against {want}");
+        }
+        let params = SolverParams {
+            heuristic_objective_only: true,
+            ..Default::default()
+        };
+        let fast = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Heuristic,
+            &params,
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
+        let full = decompose_luminance(
+            &d,
+            &op,
+            &target,
+            Mode::Heuristic,
+            &Default::default(),
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(fast.layers, full.layers);
+        assert_eq!(fast.layers, heuristic);
+        assert!((fast.info.objective - full.info.objective).abs() <= 1e-12 * full.info.objective);
+        assert!(fast.info.gap.is_none() && full.info.gap.is_some());
+        // An LED display: the backlight is a plane behind the front too.
+        let d = crate::display::DisplayFile::preset("led-lcd")
+            .unwrap()
+            .resolve(&Default::default())
+            .unwrap();
+        let op = crate::projector::NormalOperator::new(crate::model::Geometry::new(&d, w, h));
+        let run = |params: &SolverParams| {
+            decompose_luminance(&d, &op, &target, Mode::Heuristic, params, None, &mut |_| {})
+                .unwrap()
+        };
+        let (fast, full) = (run(&params), run(&Default::default()));
+        assert_eq!(fast.layers, full.layers);
+        assert!(
+            (fast.info.objective - full.info.objective).abs() <= 1e-12 * full.info.objective,
+            "{} against {}",
+            fast.info.objective,
+            full.info.objective
+        );
     }
 
     /// With a temporal term, FISTA and L-BFGS (two methods, each stopped

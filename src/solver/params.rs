@@ -78,6 +78,11 @@ pub struct SolverParams {
     /// on the machine's speed; the stream job's `--frame-budget`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_limit_s: Option<f64>,
+    /// The heuristic's frames measure `J` alone, without the certificate
+    /// (its gradient, optimality and duality gap): the stream job, whose
+    /// records give the heuristic's `J` and no gap. Default false.
+    #[serde(skip)]
+    pub heuristic_objective_only: bool,
 }
 
 /// The arithmetic of FISTA's normal-operator products
@@ -156,6 +161,7 @@ impl Default for SolverParams {
             metric: StepMetric::default(),
             precision: Precision::default(),
             time_limit_s: None,
+            heuristic_objective_only: false,
         }
     }
 }

@@ -317,6 +317,65 @@ pub fn evaluate(
     sums.finish(nv, target.len() as f64)
 }
 
+/// `J` alone at `planes` (front first), given the planes behind the
+/// front's view mean `mean = (1/V) sum_v R_v` ([`NormalOperator::rear_view_mean`]),
+/// `R_v = sum_{k>=1} S_kv a_k`. The front is unshifted in every view, so
+///
+/// `V P J = sum_v |a_0 - A* + R_v|^2
+///        = V sum_p [(a_0 - A*)^2 + 2 (a_0 - A*) mean] + sum_{k,l>=1} a_k^T H_kl a_l`,
+///
+/// and the last sum takes `H_kl` for `k <= l` only (`H_lk = H_kl^T`):
+/// `m (m + 1) / 2` products for `m` planes behind the front, against
+/// [`evaluate`]'s `(m + 1)^2 + m + 1`, which also forms the gradient and
+/// the certificate. The same `J` to rounding ([`evaluate`] is the
+/// reference).
+pub fn objective_given_mean(
+    op: &NormalOperator,
+    target: &[f64],
+    planes: &[Vec<f64>],
+    mean: &[f64],
+) -> f64 {
+    let nv = op.geometry.num_views() as f64;
+    let np = target.len();
+    let chunk = 1 << 14;
+    let dot = |a: &[f64], b: &[f64]| -> f64 {
+        a.par_chunks(chunk)
+            .zip(b.par_chunks(chunk))
+            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>())
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum()
+    };
+    let front: f64 = planes[0]
+        .par_chunks(chunk)
+        .zip(target.par_chunks(chunk))
+        .zip(mean.par_chunks(chunk))
+        .map(|((a, t), m)| {
+            a.iter()
+                .zip(t)
+                .zip(m)
+                .map(|((a, t), m)| {
+                    let r = a - t;
+                    r * (r + 2.0 * m)
+                })
+                .sum::<f64>()
+        })
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum();
+    let mut quad = 0.0;
+    let mut product = crate::banded::zeroed(np);
+    for k in 1..planes.len() {
+        for l in k..planes.len() {
+            product.par_iter_mut().for_each(|v| *v = 0.0);
+            op.h[k][l].mul_add(&planes[l], &mut product);
+            let twice = if l == k { 1.0 } else { 2.0 };
+            quad += twice * dot(&planes[k], &product);
+        }
+    }
+    ((nv * front + quad) / (nv * np as f64)).max(0.0)
+}
+
 /// [`evaluate`]'s sums over pixels, taken in order: what the whole-image
 /// evaluation and the strip-wise one ([`super::strips`]) share.
 #[derive(Debug, Default)]
