@@ -328,7 +328,7 @@ impl<'a> OutputContext<'a> {
             let name = format!("layer-{k}.exr");
             jobs.push(OutputJob::new(vec![name.clone()], move || {
                 // Pulled per pixel by the writer: no image-sized copy.
-                let y_t = |p: usize| (-a[p].into()).exp() as f32;
+                let y_t = |p: usize| written_transmittance(a[p].into());
                 if k == 0 {
                     write::write_exr_pixels(
                         &dir.join(&name),
@@ -475,6 +475,21 @@ pub fn layer_drive_rgb<T: Sample>(
 /// RGB, as [`layer_drive_rgb`] sends it through the LUT: the front
 /// layer's colour `front_t`, a rear layer's `exp(-a)` (as `f32`, the value
 /// its EXR holds) in all three channels.
+/// A layer's transmittance as `layer-K.exr`'s `Y` channel holds it, from
+/// its absorbance.
+#[inline]
+pub fn written_transmittance(a: f64) -> f32 {
+    (-a).exp() as f32
+}
+
+/// The absorbance a sequence's next frame continues from: that of the
+/// transmittance `layer-K.exr` holds ([`written_transmittance`]), whether
+/// read back from the file or kept from the write.
+#[inline]
+pub fn absorbance_as_written(t: f32) -> f64 {
+    -(t as f64).ln()
+}
+
 pub fn layer_transmittance_rgb<T: Sample>(
     k: usize,
     a: &[T],

@@ -108,6 +108,7 @@ pub fn equal_quality(
             &dir,
             record,
             Some(prep.tgt.absorbance.clone()),
+            None,
         )?;
         let (w, h) = (prep.img.width, prep.img.height);
         let geometry = Geometry::new(&prep.display, w, h);

@@ -28,6 +28,7 @@ use crate::report::{FrameRecord, FrameStart};
 use crate::solver::{self, Continuation, Mode};
 use crate::target::PeakRule;
 use frames::{Chunk, Frame};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -312,8 +313,11 @@ fn frame_job(
     job
 }
 
-/// Read a finished frame's solution back from its layers (and its
-/// report's LED levels), and its target from its input.
+/// A finished frame's solution as its layers hold it (and its report's LED
+/// levels), and its target from its input. `kept` are the layers' planes
+/// as written ([`kept_as_written`]) with their size, from the run that
+/// just wrote them; otherwise they are read back from the folder.
+#[allow(clippy::too_many_arguments)]
 fn load_carry(
     job: &DecomposeConfig,
     display: &Display,
@@ -322,16 +326,27 @@ fn load_carry(
     dir: &Path,
     record: &FrameRecord,
     target: Option<Vec<f64>>,
+    kept: Option<(usize, usize, Vec<Vec<f64>>)>,
 ) -> Result<Carry> {
     let budget = job.max_memory_mib << 20;
-    let mut planes = Vec::new();
-    let (mut w, mut h) = (0, 0);
-    for k in 0..display.layers.len() {
-        let (lw, lh, t) =
-            io::read::read_exr_channel(&dir.join(format!("layer-{k}.exr")), "Y", budget)?;
-        (w, h) = (lw, lh);
-        planes.push(t.iter().map(|&v| -(v as f64).ln()).collect::<Vec<f64>>());
-    }
+    let (w, h, mut planes) = match kept {
+        Some(k) => k,
+        None => {
+            let mut planes = Vec::new();
+            let (mut w, mut h) = (0, 0);
+            for k in 0..display.layers.len() {
+                let (lw, lh, t) =
+                    io::read::read_exr_channel(&dir.join(format!("layer-{k}.exr")), "Y", budget)?;
+                (w, h) = (lw, lh);
+                planes.push(
+                    t.par_iter()
+                        .map(|&v| pipeline::absorbance_as_written(v))
+                        .collect::<Vec<f64>>(),
+                );
+            }
+            (w, h, planes)
+        }
+    };
     if let Some(led) = &display.led {
         let levels = record.led_levels.clone().ok_or_else(|| {
             Error::bad_input(
@@ -364,6 +379,20 @@ fn load_carry(
         planes,
         led_levels: record.led_levels.clone(),
     })
+}
+
+/// The layers' planes (`planes[..layers]`) as `layer-K.exr` holds them: the
+/// absorbances of their written transmittances, the values a later run
+/// reads back ([`load_carry`]).
+fn kept_as_written(planes: &[&[f64]], layers: usize) -> Vec<Vec<f64>> {
+    planes[..layers]
+        .iter()
+        .map(|a| {
+            a.par_iter()
+                .map(|&v| pipeline::absorbance_as_written(pipeline::written_transmittance(v)))
+                .collect()
+        })
+        .collect()
 }
 
 /// Run `cfg`'s chunk: every unfinished frame of it, in order. Writes the
@@ -450,6 +479,7 @@ pub fn run(
                                 &pdir,
                                 &record,
                                 None,
+                                None,
                             )?)
                         }
                         _ => None,
@@ -505,6 +535,7 @@ pub fn run(
             }),
         });
         let mut target_kept: Option<Vec<f64>> = None;
+        let mut layers_kept: Option<(usize, usize, Vec<Vec<f64>>)> = None;
         let mut record_kept: Option<FrameRecord> = None;
         let mut baseline_next: Option<Baseline> = None;
         let mut hook = |sf: &SolvedFrame| -> Result<Option<FrameRecord>> {
@@ -628,6 +659,7 @@ pub fn run(
                 });
             }
             target_kept = Some(sf.target.to_vec());
+            layers_kept = Some((sf.width, sf.height, kept_as_written(&sf.planes, nlcd)));
             let record = FrameRecord {
                 without_temporal,
                 job_key: key.clone(),
@@ -677,6 +709,7 @@ pub fn run(
             &dir,
             &record,
             target_kept,
+            layers_kept,
         )?);
     }
     progress(SequenceProgress::Frame {
