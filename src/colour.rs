@@ -566,7 +566,35 @@ impl Colour {
 
 /// The sRGB encoding (IEC 61966-2-1) of a linear value, clamped to
 /// [0, 1], as an 8-bit code: what previews and figures are drawn with.
+///
+/// The code is a step function of `v`: the number of the 255 linear
+/// values where it steps ([`srgb_8bit_steps`], found once from
+/// [`srgb_encode_8bit_reference`] itself) that are at most `v`. A table
+/// over [`SRGB_BUCKETS`] equal buckets of [0, 1] gives a count that is at
+/// most one short for any `v` in the bucket, and the steps above it are
+/// counted from there: a load and one or two comparisons a sample where
+/// the definition takes a `powf`, and the same code for every `v`.
 pub fn srgb_encode_8bit(v: f64) -> u8 {
+    if v.is_nan() {
+        return srgb_encode_8bit_reference(v);
+    }
+    let (steps, floor) = srgb_8bit_steps();
+    let b = (v.clamp(0.0, 1.0) * SRGB_BUCKETS as f64) as usize;
+    let mut code = floor[b.min(SRGB_BUCKETS)] as usize;
+    while code < 255 && steps[code] <= v {
+        code += 1;
+    }
+    code as u8
+}
+
+/// The buckets of [`srgb_encode_8bit`]'s table; the curve's steepest
+/// slope, `12.92 x 255` codes per unit at black, puts at most one step in
+/// each.
+const SRGB_BUCKETS: usize = 8192;
+
+/// [`srgb_encode_8bit`] by its definition: the sRGB curve, then rounding
+/// to the nearest of 256 codes.
+pub fn srgb_encode_8bit_reference(v: f64) -> u8 {
     let v = v.clamp(0.0, 1.0);
     let e = if v <= 0.0031308 {
         12.92 * v
@@ -574,6 +602,47 @@ pub fn srgb_encode_8bit(v: f64) -> u8 {
         1.055 * v.powf(1.0 / 2.4) - 0.055
     };
     (e * 255.0 + 0.5) as u8
+}
+
+/// `steps[c - 1]`, for codes `c` in 1..=255: the least `f64` whose
+/// [`srgb_encode_8bit_reference`] is at least `c` (bisection on the
+/// ordered bits of the non-negative doubles in [0, 1]; the curve is
+/// non-decreasing). And per bucket `b` of [`SRGB_BUCKETS`] (and one for
+/// `v = 1`), the code at `b / SRGB_BUCKETS` less one (at least 0): no more
+/// than the code of any `v` that `v * SRGB_BUCKETS` rounds into the bucket.
+#[allow(clippy::type_complexity)]
+fn srgb_8bit_steps() -> &'static ([f64; 255], Vec<u8>) {
+    static TABLES: std::sync::OnceLock<([f64; 255], Vec<u8>)> = std::sync::OnceLock::new();
+    TABLES.get_or_init(|| {
+        let steps = srgb_steps();
+        let floor = (0..=SRGB_BUCKETS)
+            .map(|b| {
+                let start = b as f64 / SRGB_BUCKETS as f64;
+                (steps.partition_point(|&t| t <= start) as u8).saturating_sub(1)
+            })
+            .collect();
+        (steps, floor)
+    })
+}
+
+/// The steps of [`srgb_8bit_steps`].
+fn srgb_steps() -> [f64; 255] {
+    let mut steps = [0.0; 255];
+    for (i, t) in steps.iter_mut().enumerate() {
+        let c = i as u8 + 1;
+        // Bits of non-negative doubles order as the values do.
+        let (mut lo, mut hi) = (0.0f64.to_bits(), 1.0f64.to_bits());
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if srgb_encode_8bit_reference(f64::from_bits(mid)) >= c {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        *t = f64::from_bits(lo);
+    }
+    steps
 }
 
 /// Luminance `Y = w . RGB` of interleaved RGB.
@@ -587,6 +656,39 @@ pub fn luminance(rgb: &[f32], weights: [f64; 3]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The step search gives the definition's code on both sides of every
+    /// step, at the ends, outside [0, 1], and on a dense sweep.
+    #[test]
+    fn srgb_codes_by_their_steps_are_the_definition() {
+        let mut samples = vec![
+            -1.0,
+            -0.0,
+            0.0,
+            1.0,
+            1.5,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            0.0031308,
+        ];
+        for &t in &srgb_8bit_steps().0 {
+            samples.extend([t, t.next_down(), t.next_up()]);
+        }
+        for b in 0..=SRGB_BUCKETS {
+            let t = b as f64 / SRGB_BUCKETS as f64;
+            samples.extend([t, t.next_down(), t.next_up()]);
+        }
+        samples.extend((0..200_000).map(|i| (i as f64 / 199_999.0).powi(3)));
+        let mut codes = std::collections::BTreeSet::new();
+        for v in samples {
+            let want = srgb_encode_8bit_reference(v);
+            assert_eq!(srgb_encode_8bit(v), want, "{v:e}");
+            codes.insert(want);
+        }
+        assert_eq!(codes.len(), 256);
+    }
 
     #[test]
     fn rec709_weights_come_out_of_ocio() {
