@@ -227,7 +227,9 @@ impl InputSpace {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub struct ColourSettings {
-    /// An OCIO config file; `None` = the built-in default config.
+    /// An OCIO config file, or one of OpenColorIO's built-in configs by its
+    /// URI (`ocio://studio-config-latest`, whose displays include
+    /// `Rec.2100-HLG - Display`); `None` = the built-in default config.
     pub ocio_config: Option<PathBuf>,
     /// Input colourspace; `None` = what the file declares, else the default.
     pub input_colourspace: Option<String>,
@@ -299,6 +301,14 @@ impl Colour {
             ));
         }
         let (config, config_label) = match &settings.ocio_config {
+            Some(p) if p.to_string_lossy().starts_with("ocio://") => {
+                let uri = p.to_string_lossy();
+                let c = Config::create_from_builtin_config(&uri).map_err(|e| {
+                    ocio_err(&format!("cannot load OCIO's built-in config {uri}"), e)
+                })?;
+                let name = c.name().unwrap_or_default();
+                (c, format!("{uri} ({name})"))
+            }
             Some(p) => {
                 if !p.is_file() {
                     return Err(Error::Colour(format!(
@@ -688,6 +698,52 @@ mod tests {
             codes.insert(want);
         }
         assert_eq!(codes.len(), 256);
+    }
+
+    /// `--ocio-config` takes OpenColorIO's built-in configs by URI: the
+    /// studio config's `Rec.2100-HLG - Display` decodes grey HLG signals to
+    /// ITU-R BT.2100's display light on a 1000 cd/m^2 display (inverse
+    /// OETF, then the OOTF with system gamma 1.2), 1.0 = 100 cd/m^2.
+    #[test]
+    fn hlg_through_the_builtin_studio_config_is_bt2100() {
+        let mut s = ColourSettings::default();
+        s.ocio_config = Some("ocio://studio-config-latest".into());
+        let c = Colour::open(&s).unwrap();
+        assert!(c.config_label().starts_with("ocio://studio-config-latest"));
+        let ws = c.working_space(&s).unwrap();
+        let signals = [0.0f32, 0.1, 0.25, 0.5, 0.6, 0.75, 0.9, 1.0];
+        let mut rgb: Vec<f32> = signals.iter().flat_map(|&v| [v; 3]).collect();
+        c.convert_input(
+            &mut rgb,
+            &InputSpace::Named("Rec.2100-HLG - Display".into()),
+            &ws,
+        )
+        .unwrap();
+        let (a, b, cc) = (0.17883277, 1.0 - 4.0 * 0.17883277, 0.55991073);
+        for (px, &e) in rgb.chunks(3).zip(&signals) {
+            let e = e as f64;
+            let scene = if e <= 0.5 {
+                e * e / 3.0
+            } else {
+                (((e - cc) / a).exp() + b) / 12.0
+            };
+            let display_cd_m2 = 1000.0 * scene.powf(1.2);
+            let want = display_cd_m2 / 100.0;
+            for &v in px {
+                assert!(
+                    (v as f64 - want).abs() <= 1e-4 * want + 1e-6,
+                    "HLG {e}: {v} against {want}"
+                );
+            }
+        }
+        let missing = ColourSettings {
+            ocio_config: Some("ocio://no-such-config".into()),
+            ..s.clone()
+        };
+        let err = Colour::open(&missing)
+            .err()
+            .expect("an unknown built-in config");
+        assert!(err.to_string().contains("ocio://no-such-config"), "{err}");
     }
 
     #[test]

@@ -178,17 +178,20 @@ pub struct StreamConfig {
     pub metrics_every: Option<usize>,
     /// The luminance of one input unit after colour conversion (cd/m^2),
     /// which turns `--peak-nits` into input units; `None`:
-    /// [`PQ_UNIT_CD_M2`] for a PQ input colourspace (absolute luminance),
+    /// [`HDR_VIDEO_UNIT_CD_M2`] for a PQ or HLG input colourspace (display
+    /// light),
     /// else 1 (the input is taken to be in cd/m^2, as `decompose` takes
     /// it).
     #[serde(default)]
     pub input_unit_cd_m2: Option<f64>,
 }
 
-/// The luminance of 1.0 in the linear light that OpenColorIO's PQ display
-/// colourspaces (`Rec.2100-PQ - Display`, `ST2084-P3-D65 - Display`)
-/// decode to: 100 cd/m^2.
-pub const PQ_UNIT_CD_M2: f64 = 100.0;
+/// The luminance of 1.0 in the linear light that OpenColorIO's PQ and HLG
+/// display colourspaces (`Rec.2100-PQ - Display`, `ST2084-P3-D65 -
+/// Display`, and `Rec.2100-HLG - Display` of the studio config, whose
+/// 1000 cd/m^2 display decodes HLG's full signal to 10) decode to: 100
+/// cd/m^2.
+pub const HDR_VIDEO_UNIT_CD_M2: f64 = 100.0;
 
 impl StreamConfig {
     /// A `width x height` stream in `pix_fmt` with the defaults: drive
@@ -230,7 +233,9 @@ impl StreamConfig {
     pub fn unit_cd_m2(&self) -> f64 {
         self.input_unit_cd_m2.unwrap_or_else(|| {
             match self.job.colour.input_colourspace.as_deref() {
-                Some(n) if n.contains("PQ") || n.contains("ST2084") => PQ_UNIT_CD_M2,
+                Some(n) if n.contains("PQ") || n.contains("ST2084") || n.contains("HLG") => {
+                    HDR_VIDEO_UNIT_CD_M2
+                }
                 _ => 1.0,
             }
         })

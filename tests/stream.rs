@@ -588,10 +588,34 @@ fn pq_peak_nits_are_cd_m2() {
     j.colour.input_colourspace = Some("Rec.2100-PQ - Display".into());
     j.peak = l3d_hdr::target::PeakRule::Nits { peak_cd_m2: 1000.0 };
     let cfg = StreamConfig::new(w, h, PixFmt::Rgb48le, j);
-    assert_eq!(cfg.unit_cd_m2(), stream::PQ_UNIT_CD_M2);
+    assert_eq!(cfg.unit_cd_m2(), stream::HDR_VIDEO_UNIT_CD_M2);
     let frame = vec![0.5f32; 3 * w * h];
     let (summary, _) = run_ok(&cfg, encode(&quantised(&[frame]), PixFmt::Rgb48le));
     assert!((summary.reference_peak - 10.0).abs() < 1e-9);
+}
+
+/// An HLG stream through OpenColorIO's built-in studio config: the
+/// signal decodes to display light in the same units as PQ, so
+/// `--peak-nits` is in cd/m^2, and HLG's full signal (1000 cd/m^2 on the
+/// config's display) is 10 units.
+#[test]
+fn hlg_through_the_studio_config_peak_nits_are_cd_m2() {
+    let (w, h) = (16, 16);
+    let mut j = job("dual-lcd", Mode::Heuristic);
+    j.colour.ocio_config = Some("ocio://studio-config-latest".into());
+    j.colour.input_colourspace = Some("Rec.2100-HLG - Display".into());
+    j.peak = l3d_hdr::target::PeakRule::Max;
+    let cfg = StreamConfig::new(w, h, PixFmt::Rgb48le, j);
+    assert_eq!(cfg.unit_cd_m2(), stream::HDR_VIDEO_UNIT_CD_M2);
+    // Full signal at one pixel: its display light is the frame's maximum.
+    let mut frame = vec![0.25f32; 3 * w * h];
+    frame[..3].fill(1.0);
+    let (summary, _) = run_ok(&cfg, encode(&quantised(&[frame]), PixFmt::Rgb48le));
+    assert!(
+        (summary.reference_peak - 10.0).abs() < 1e-3,
+        "{}",
+        summary.reference_peak
+    );
 }
 
 /// A frame budget too short for the proof stops each solve after its

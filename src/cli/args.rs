@@ -888,7 +888,8 @@ impl DisplayArgs {
 /// Colour, target and solver options every decomposing job takes.
 #[derive(Args)]
 pub(crate) struct SharedArgs {
-    /// OpenColorIO config file (default: OCIO's built-in default config).
+    /// OpenColorIO config: a file, or a built-in config's URI such as
+    /// ocio://studio-config-latest (default: ocio://default).
     #[arg(long)]
     pub(crate) ocio_config: Option<PathBuf>,
     /// Input colourspace (default: the EXR's chromaticities, else
@@ -1377,7 +1378,8 @@ pub(crate) struct RenderArgs {
     pub(crate) reference_plane: Option<l3d_hdr::lightfield::ReferencePlane>,
     #[command(flatten)]
     pub(crate) display: DisplayArgs,
-    /// OpenColorIO config file (default: OCIO's built-in default config).
+    /// OpenColorIO config: a file, or a built-in config's URI such as
+    /// ocio://studio-config-latest (default: ocio://default).
     #[arg(long)]
     pub(crate) ocio_config: Option<PathBuf>,
     /// Image textures' colourspace (default: as decompose reads inputs).
