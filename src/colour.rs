@@ -706,8 +706,10 @@ mod tests {
     /// OETF, then the OOTF with system gamma 1.2), 1.0 = 100 cd/m^2.
     #[test]
     fn hlg_through_the_builtin_studio_config_is_bt2100() {
-        let mut s = ColourSettings::default();
-        s.ocio_config = Some("ocio://studio-config-latest".into());
+        let s = ColourSettings {
+            ocio_config: Some("ocio://studio-config-latest".into()),
+            ..Default::default()
+        };
         let c = Colour::open(&s).unwrap();
         assert!(c.config_label().starts_with("ocio://studio-config-latest"));
         let ws = c.working_space(&s).unwrap();
