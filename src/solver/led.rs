@@ -1066,6 +1066,18 @@ pub fn solve_heuristic(
     op: &NormalOperator,
     target: &[f64],
 ) -> Result<(Vec<Vec<f64>>, LedSolution)> {
+    let led = heuristic_levels(display, field, target)?;
+    Ok((heuristic_layers(display, field, op, target, &led), led))
+}
+
+/// The heuristic's LED levels alone (the first part of
+/// [`solve_heuristic`]), for a caller that forms the LCD layers itself
+/// from levels it changes (the sequence's low-pass).
+pub fn heuristic_levels(
+    display: &Display,
+    field: &LedField,
+    target: &[f64],
+) -> Result<LedSolution> {
     field.check_feasible()?;
     let bounds = super::Bounds::of_display(display);
     let nlcd = bounds.len();
@@ -1095,8 +1107,7 @@ pub fn solve_heuristic(
         }
     }
     global_dim(field, &mut u);
-    let led = LedSolution::of_levels(field, b_cd_m2, u);
-    Ok((heuristic_layers(display, field, op, target, &led), led))
+    Ok(LedSolution::of_levels(field, b_cd_m2, u))
 }
 
 /// The heuristic's LCD layers (absorbance, front first) for LED levels
@@ -1115,13 +1126,12 @@ pub fn heuristic_layers(
     let (w, h) = (field.width, field.height);
     let mut rear: Vec<Vec<f64>> = Vec::with_capacity(nlcd);
     if nlcd > 1 {
-        let residual: Vec<f64> = target
-            .iter()
-            .zip(&led.absorbance)
-            .map(|(t, a)| t - a)
-            .collect();
         let n = nlcd as f64;
-        let rooted: Vec<f64> = residual.iter().map(|a| (-a / n).exp()).collect();
+        let rooted: Vec<f64> = target
+            .par_iter()
+            .zip(&led.absorbance)
+            .map(|(t, a)| (-(t - a) / n).exp())
+            .collect();
         for (k, bk) in bounds.iter().enumerate().skip(1) {
             let sigma = op.geometry.shifts_px[k]
                 .iter()
@@ -1129,7 +1139,7 @@ pub fn heuristic_layers(
             let blurred = super::heuristic::gaussian_blur(&rooted, w, h, sigma);
             rear.push(
                 blurred
-                    .iter()
+                    .par_iter()
                     .map(|t| bk.clamp(-t.max(1e-300).ln()))
                     .collect(),
             );

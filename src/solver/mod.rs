@@ -402,13 +402,13 @@ fn decompose_followed(
                 })
             }
             Mode::Heuristic => {
-                let (mut layers, mut led) = led::solve_heuristic(display, field, op, target)?;
+                let mut led = led::heuristic_levels(display, field, target)?;
                 if let Some(c) = continuation.filter(|c| c.low_pass < 1.0) {
                     let mut levels = led.levels.clone();
                     c.low_pass(&mut levels, c.led_levels.as_deref().unwrap_or(&[]));
                     led = led::LedSolution::of_levels(field, display.backlight_cd_m2, levels);
-                    layers = led::heuristic_layers(display, field, op, target, &led);
                 }
+                let layers = led::heuristic_layers(display, field, op, target, &led);
                 let mut all = layers.clone();
                 all.push(led.absorbance.clone());
                 let mut pb = bounds.clone();
