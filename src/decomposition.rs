@@ -362,7 +362,7 @@ pub(crate) fn solve_stages(
         }
         Solved::Whole(s) => chroma::front_transmittance_in_place(
             rgb,
-            &op.rear_view_mean(&s.rear_planes()),
+            &s.rear_view_mean(&op),
             tgt.scale,
             display,
             bounds[0],

@@ -626,7 +626,13 @@ pub fn run(
         // The front layer's colour, then every layer's drive values.
         let t = Instant::now();
         let planes = sol.planes();
-        chroma_in_place(&mut rgb, &s, &planes[1..], tgt.scale);
+        crate::chroma::front_transmittance_in_place(
+            &mut rgb,
+            &sol.rear_view_mean(&s.op),
+            tgt.scale,
+            &s.display,
+            s.front_bounds,
+        );
         // The rear layers' transmittances, as the drive frames show them,
         // are what the next frame continues from.
         let mut rear: Vec<Vec<f64>> = Vec::with_capacity(nlcd - 1);
@@ -772,14 +778,6 @@ pub fn run(
         },
         mean_iterations: iterations as f64 / n,
     })
-}
-
-/// The working-space image `rgb` becomes the front layer's colour
-/// transmittance, given the planes behind the front (as `decompose`'s
-/// chroma stage does).
-fn chroma_in_place(rgb: &mut [f32], s: &Setup, rear: &[&[f64]], scale: f64) {
-    let mean = s.op.rear_view_mean(rear);
-    crate::chroma::front_transmittance_in_place(rgb, &mean, scale, &s.display, s.front_bounds);
 }
 
 /// One frame's LED line: the frame index, then every LED's 16-bit drive

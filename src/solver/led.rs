@@ -1120,6 +1120,18 @@ pub fn heuristic_layers(
     target: &[f64],
     led: &LedSolution,
 ) -> Vec<Vec<f64>> {
+    heuristic_layers_and_mean(display, field, op, target, led).0
+}
+
+/// [`heuristic_layers`], and the view mean of the planes behind the front
+/// (the rear LCD layers and the backlight) that the front compensates.
+pub fn heuristic_layers_and_mean(
+    display: &Display,
+    field: &LedField,
+    op: &NormalOperator,
+    target: &[f64],
+    led: &LedSolution,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
     let bounds = super::Bounds::of_display(display);
     let nlcd = bounds.len();
     // Rear LCD layers: the stacked heuristic on what the backlight leaves.
@@ -1145,12 +1157,15 @@ pub fn heuristic_layers(
             );
         }
     }
-    rear.push(led.absorbance.clone());
-    let front = super::front::front_channel(target, &op.rear_view_mean(&rear), bounds[0]);
-    rear.pop();
+    let mean = {
+        let mut planes: Vec<&[f64]> = rear.iter().map(|l| l.as_slice()).collect();
+        planes.push(&led.absorbance);
+        op.rear_view_mean(&planes)
+    };
+    let front = super::front::front_channel(target, &mean, bounds[0]);
     let mut layers = vec![front];
     layers.extend(rear);
-    layers
+    (layers, mean)
 }
 
 #[cfg(test)]

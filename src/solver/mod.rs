@@ -205,9 +205,28 @@ pub struct LuminanceDecomposition {
     /// The motion the continuation followed from the previous frame, where
     /// it followed one.
     pub flow: Option<crate::motion::Flow>,
+    /// The view mean of the planes behind the front at the solution
+    /// ([`NormalOperator::rear_view_mean`] of `planes()[1..]`), where the
+    /// solve formed it for the front (the heuristics);
+    /// [`LuminanceDecomposition::rear_view_mean`] gives it either way.
+    ///
+    /// [`NormalOperator::rear_view_mean`]: crate::projector::NormalOperator::rear_view_mean
+    pub rear_mean: Option<Vec<f64>>,
 }
 
 impl LuminanceDecomposition {
+    /// The view mean of the planes behind the front (what the front's
+    /// colour compensates): the one the solve formed, else formed now.
+    pub fn rear_view_mean(
+        &self,
+        op: &crate::projector::NormalOperator,
+    ) -> std::borrow::Cow<'_, [f64]> {
+        match &self.rear_mean {
+            Some(m) => std::borrow::Cow::Borrowed(m),
+            None => std::borrow::Cow::Owned(op.rear_view_mean(&self.planes()[1..])),
+        }
+    }
+
     /// Every plane of the model: the layers, then the backlight plane.
     pub fn planes(&self) -> Vec<&[f64]> {
         let mut p: Vec<&[f64]> = self.layers.iter().map(|l| l.as_slice()).collect();
@@ -312,7 +331,7 @@ fn decompose_followed(
     let bounds = Bounds::of_display(display);
     match leds {
         None => {
-            let (layers, info, method) = match mode {
+            let (layers, info, method, rear_mean) = match mode {
                 Mode::Tomographic => {
                     let prior = continuation.and_then(|c| c.prior(false));
                     let (init, report, coarse) = match continuation.filter(|c| c.warm_start) {
@@ -346,7 +365,7 @@ fn decompose_followed(
                         i.coarse = coarse;
                     }
                     i.start = report;
-                    (l, i, METHOD)
+                    (l, i, METHOD, None)
                 }
                 Mode::Heuristic => {
                     let mut rear = heuristic::rear_layers(&op.geometry, target, &bounds);
@@ -365,12 +384,13 @@ fn decompose_followed(
                     let mut layers = vec![front];
                     layers.extend(rear);
                     let info = if params.heuristic_objective_only {
-                        let objective = problem::objective_given_mean(op, target, &layers, &mean);
+                        let planes: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+                        let objective = problem::objective_given_mean(op, target, &planes, &mean);
                         heuristic_objective_info(objective, params, start)
                     } else {
                         heuristic_info(op, target, &bounds, &layers, params, start)
                     };
-                    (layers, info, heuristic::METHOD)
+                    (layers, info, heuristic::METHOD, Some(mean))
                 }
             };
             Ok(LuminanceDecomposition {
@@ -379,6 +399,7 @@ fn decompose_followed(
                 info,
                 method,
                 flow: None,
+                rear_mean,
             })
         }
         Some(field) => match mode {
@@ -399,6 +420,7 @@ fn decompose_followed(
                     info,
                     method: led::METHOD,
                     flow: None,
+                    rear_mean: None,
                 })
             }
             Mode::Heuristic => {
@@ -408,19 +430,21 @@ fn decompose_followed(
                     c.low_pass(&mut levels, c.led_levels.as_deref().unwrap_or(&[]));
                     led = led::LedSolution::of_levels(field, display.backlight_cd_m2, levels);
                 }
-                let layers = led::heuristic_layers(display, field, op, target, &led);
-                let mut all = layers.clone();
-                all.push(led.absorbance.clone());
-                let mut pb = bounds.clone();
-                pb.push(Bounds {
-                    lo: f64::NEG_INFINITY,
-                    hi: f64::INFINITY,
-                });
+                let (layers, mean) =
+                    led::heuristic_layers_and_mean(display, field, op, target, &led);
                 let info = if params.heuristic_objective_only {
-                    let mean = op.rear_view_mean(&all[1..]);
-                    let objective = problem::objective_given_mean(op, target, &all, &mean);
+                    let mut planes: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
+                    planes.push(&led.absorbance);
+                    let objective = problem::objective_given_mean(op, target, &planes, &mean);
                     heuristic_objective_info(objective, params, start)
                 } else {
+                    let mut all = layers.clone();
+                    all.push(led.absorbance.clone());
+                    let mut pb = bounds.clone();
+                    pb.push(Bounds {
+                        lo: f64::NEG_INFINITY,
+                        hi: f64::INFINITY,
+                    });
                     heuristic_info(op, target, &pb, &all, params, start)
                 };
                 Ok(LuminanceDecomposition {
@@ -429,6 +453,7 @@ fn decompose_followed(
                     info,
                     method: led::HEURISTIC_METHOD,
                     flow: None,
+                    rear_mean: Some(mean),
                 })
             }
         },
@@ -715,10 +740,11 @@ mod tests {
             .collect();
         for layers in [&heuristic, &rough] {
             let want = problem::evaluate(&op, &target, &bounds, layers).0;
+            let planes: Vec<&[f64]> = layers.iter().map(|l| l.as_slice()).collect();
             let got = problem::objective_given_mean(
                 &op,
                 &target,
-                layers,
+                &planes,
                 &op.rear_view_mean(&layers[1..]),
             );
             assert!((got - want).abs() <= 1e-12 * want, "{got} against {want}");
@@ -727,26 +753,19 @@ mod tests {
             heuristic_objective_only: true,
             ..Default::default()
         };
-        let fast = decompose_luminance(
-            &d,
-            &op,
-            &target,
-            Mode::Heuristic,
-            &params,
-            None,
-            &mut |_| {},
-        )
-        .unwrap();
-        let full = decompose_luminance(
-            &d,
-            &op,
-            &target,
-            Mode::Heuristic,
-            &Default::default(),
-            None,
-            &mut |_| {},
-        )
-        .unwrap();
+        let run = |d: &crate::display::Display,
+                   op: &crate::projector::NormalOperator,
+                   params: &SolverParams| {
+            let s = decompose_luminance(d, op, &target, Mode::Heuristic, params, None, &mut |_| {})
+                .unwrap();
+            // The rear mean the solve kept is the one its planes give.
+            assert_eq!(
+                s.rear_mean.as_deref(),
+                Some(op.rear_view_mean(&s.planes()[1..]).as_slice())
+            );
+            s
+        };
+        let (fast, full) = (run(&d, &op, &params), run(&d, &op, &Default::default()));
         assert_eq!(fast.layers, full.layers);
         assert_eq!(fast.layers, heuristic);
         assert!((fast.info.objective - full.info.objective).abs() <= 1e-12 * full.info.objective);
@@ -757,11 +776,7 @@ mod tests {
             .resolve(&Default::default())
             .unwrap();
         let op = crate::projector::NormalOperator::new(crate::model::Geometry::new(&d, w, h));
-        let run = |params: &SolverParams| {
-            decompose_luminance(&d, &op, &target, Mode::Heuristic, params, None, &mut |_| {})
-                .unwrap()
-        };
-        let (fast, full) = (run(&params), run(&Default::default()));
+        let (fast, full) = (run(&d, &op, &params), run(&d, &op, &Default::default()));
         assert_eq!(fast.layers, full.layers);
         assert!(
             (fast.info.objective - full.info.objective).abs() <= 1e-12 * full.info.objective,

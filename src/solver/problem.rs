@@ -332,7 +332,7 @@ pub fn evaluate(
 pub fn objective_given_mean(
     op: &NormalOperator,
     target: &[f64],
-    planes: &[Vec<f64>],
+    planes: &[&[f64]],
     mean: &[f64],
 ) -> f64 {
     let nv = op.geometry.num_views() as f64;
@@ -368,9 +368,9 @@ pub fn objective_given_mean(
     for k in 1..planes.len() {
         for l in k..planes.len() {
             product.par_iter_mut().for_each(|v| *v = 0.0);
-            op.h[k][l].mul_add(&planes[l], &mut product);
+            op.h[k][l].mul_add(planes[l], &mut product);
             let twice = if l == k { 1.0 } else { 2.0 };
-            quad += twice * dot(&planes[k], &product);
+            quad += twice * dot(planes[k], &product);
         }
     }
     ((nv * front + quad) / (nv * np as f64)).max(0.0)
