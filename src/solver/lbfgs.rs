@@ -26,9 +26,17 @@ pub(crate) trait Problem {
     }
     /// An estimate of the Hessian's diagonal at the last evaluated point,
     /// where the problem has one: the initial inverse Hessian becomes
-    /// `gamma D^-1` instead of `gamma I`.
-    fn diagonal(&self) -> Option<&[f64]> {
+    /// `gamma D^-1` instead of `gamma I`. Asked for once an iteration, at
+    /// its point, so a problem may form it here rather than in every
+    /// evaluation of the line search.
+    fn diagonal(&mut self) -> Option<&[f64]> {
         None
+    }
+    /// The longest fraction of direction `d` that the problem's own model
+    /// trusts, in `(0, 1]`: the line search's first trial step. By default
+    /// the whole quasi-Newton step.
+    fn step_limit(&self, _d: &[f64]) -> f64 {
+        1.0
     }
 }
 
@@ -47,10 +55,29 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Projected L-BFGS on `x` (updated in place): L-BFGS directions (memory
 /// 10) on the variables not held at a bound, a projected backtracking
-/// (Armijo) line search, and a projected-gradient step whenever the
-/// quasi-Newton direction does not descend. Stops when the problem's
+/// (Armijo) line search from the problem's [`Problem::step_limit`], each
+/// trial at the minimum of the quadratic through the last (kept within
+/// 0.1-0.5 of it, Nocedal and Wright's safeguarded interpolation), and a
+/// projected-gradient step whenever the quasi-Newton direction does not
+/// descend. Stops when the problem's
 /// stationarity measure is at most `tol` or the problem's gap proves its
 /// objective within [`Problem::gap_rule`] of the optimum.
+/// The next trial step of a backtracking line search whose trial `alpha`
+/// gave `ft` against `f` at the start, `slope` being `g . step` at that
+/// trial: the minimiser `-slope alpha / (2 (ft - f - slope))` of the
+/// quadratic in the step length through `f`, that slope and `ft`, kept
+/// within `[0.1, 0.5] alpha` (half the step where the quadratic has no
+/// minimum, such as a `ft` that is not finite).
+fn backtrack(alpha: f64, f: f64, slope: f64, ft: f64) -> f64 {
+    let curvature = ft - f - slope;
+    let q = -slope * alpha / (2.0 * curvature);
+    if q.is_finite() && curvature > 0.0 {
+        q.clamp(0.1 * alpha, 0.5 * alpha)
+    } else {
+        0.5 * alpha
+    }
+}
+
 pub(crate) fn lbfgs(
     obj: &mut dyn Problem,
     x: &mut Vec<f64>,
@@ -90,7 +117,7 @@ pub(crate) fn lbfgs(
                 .for_each(|(qv, yv)| *qv -= a * yv);
             alphas.push(a);
         }
-        match obj.diagonal().filter(|_| use_diagonal) {
+        match use_diagonal.then(|| obj.diagonal()).flatten() {
             Some(d) => {
                 // D^-1, floored at 1e-9 of the largest curvature, scaled so
                 // that the last pair's curvature s.y / y.D^-1 y is met.
@@ -128,7 +155,7 @@ pub(crate) fn lbfgs(
             hist.clear();
             d = g.iter().map(|v| -v / m.max(1e-12)).collect();
         }
-        let mut alpha = 1.0;
+        let mut alpha = obj.step_limit(&d).clamp(1e-12, 1.0);
         let (x_new, f_new, g_new, j_new) = loop {
             let mut t: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + alpha * b).collect();
             obj.project(&mut t);
@@ -136,10 +163,11 @@ pub(crate) fn lbfgs(
             let (ft, gt, jt) = obj.eval(&t);
             // A step the projection cancels is no step.
             let moved = step.iter().any(|&v| v != 0.0);
-            if (moved && ft <= f + 1e-4 * dot(&g, &step)) || alpha < 1e-12 {
+            let slope = dot(&g, &step);
+            if (moved && ft <= f + 1e-4 * slope) || alpha < 1e-12 {
                 break (t, ft, gt, jt);
             }
-            alpha *= 0.5;
+            alpha = backtrack(alpha, f, slope, ft);
         };
         let s: Vec<f64> = x_new.iter().zip(x.iter()).map(|(a, b)| a - b).collect();
         let y: Vec<f64> = g_new.iter().zip(&g).map(|(a, b)| a - b).collect();

@@ -100,6 +100,18 @@ fn level_scale(pixels: usize, leds: usize) -> f64 {
 /// Pixels per task of the per-pixel passes.
 const CHUNK: usize = 4096;
 
+/// The largest change of an LED's log level (nepers) that a first trial
+/// step of the LED solve's line search makes. L-BFGS's quadratic model
+/// of `J` in the log levels holds over a small change only: the
+/// backlight is linear in the levels, not in their logarithms, and the
+/// front's clamps move with it. Early quasi-Newton steps asked for
+/// changes that the line search then cut by 10-1000x, one evaluation a
+/// halving. A cap of 2 nepers (a factor 7.4 in level) halved the
+/// evaluations of a cold 1920x1080 `led-lcd` solve at the same
+/// iterations; 0.3 nepers doubled the iterations, 4 took 3x the
+/// backtracking (docs/performance.md, "LED frames: the line search").
+const MAX_LEVEL_STEP_NP: f64 = 2.0;
+
 /// `out = -ln(l / b)`, the backlight plane's absorbance, four lanes at a
 /// time (`wide`'s logarithm, within a few ulp of `f64::ln`; a lane that is
 /// not a positive normal number goes through `f64::ln`). Every lane is
@@ -150,7 +162,12 @@ struct Joint<'a> {
     /// (LED-only problems with a Gaussian PSF; see [`Curvature`]), and its
     /// value at the last evaluated point.
     curvature: Option<Curvature>,
+    /// The curvature estimate at the last evaluated point, formed when
+    /// L-BFGS asks for it (once an iteration, not in every trial of its
+    /// line search), and the levels it is formed at.
     diagonal: Vec<f64>,
+    diagonal_levels: Vec<f64>,
+    diagonal_formed: bool,
     /// Augmented-Lagrangian term for the power cap, `(lambda, rho)`: while
     /// it is set, the cap is not part of the projection.
     penalty: Option<(f64, f64)>,
@@ -191,6 +208,8 @@ impl<'a> Joint<'a> {
             weights: vec![0.0; np],
             curvature,
             diagonal: Vec::new(),
+            diagonal_levels: Vec::new(),
+            diagonal_formed: false,
             penalty: None,
             price: None,
             level_prior,
@@ -237,19 +256,9 @@ impl<'a> Joint<'a> {
                 }
             });
         let gu = self.field.adjoint(&self.weights);
-        if let Some(c) = &self.curvature {
-            self.diagonal = c.levels(
-                &self.ev.front,
-                self.bounds[0],
-                &self.field_cd_m2,
-                &u,
-                self.sigma,
-            );
-            if let Some((weight, prev)) = &self.level_prior {
-                let extra =
-                    2.0 * weight * np as f64 / prev.len() as f64 / (self.sigma * self.sigma);
-                self.diagonal.iter_mut().for_each(|d| *d += extra);
-            }
+        if self.curvature.is_some() {
+            self.diagonal_levels.clone_from(&u);
+            self.diagonal_formed = false;
         }
         // d/dx_v = (1/sigma) u d/du.
         let mut j = j;
@@ -387,8 +396,38 @@ impl<'a> super::lbfgs::Problem for Joint<'a> {
     fn held(&self, x: &[f64], g: &[f64]) -> Vec<bool> {
         Joint::held(self, x, g)
     }
-    fn diagonal(&self) -> Option<&[f64]> {
-        (!self.diagonal.is_empty()).then_some(self.diagonal.as_slice())
+    fn diagonal(&mut self) -> Option<&[f64]> {
+        let c = self.curvature.as_ref()?;
+        if self.diagonal_levels.is_empty() {
+            return None;
+        }
+        if !self.diagonal_formed {
+            // The front and the backlight are still the last evaluation's.
+            self.diagonal = c.levels(
+                &self.ev.front,
+                self.bounds[0],
+                &self.field_cd_m2,
+                &self.diagonal_levels,
+                self.sigma,
+            );
+            if let Some((weight, prev)) = &self.level_prior {
+                let extra =
+                    2.0 * weight * self.np as f64 / prev.len() as f64 / (self.sigma * self.sigma);
+                self.diagonal.iter_mut().for_each(|d| *d += extra);
+            }
+            self.diagonal_formed = true;
+        }
+        Some(self.diagonal.as_slice())
+    }
+    /// At most [`MAX_LEVEL_STEP_NP`] of change in any LED's log level.
+    fn step_limit(&self, d: &[f64]) -> f64 {
+        let off = self.nrear() * self.np;
+        let largest_np = d[off..].iter().fold(0.0f64, |a, v| a.max(v.abs())) / self.sigma;
+        if largest_np > MAX_LEVEL_STEP_NP {
+            MAX_LEVEL_STEP_NP / largest_np
+        } else {
+            1.0
+        }
     }
 }
 
@@ -1303,7 +1342,9 @@ mod tests {
         for u in [h_led.levels, led.levels] {
             let x: Vec<f64> = u.iter().map(|v| sigma * v.ln()).collect();
             obj.eval(&x);
-            let diag = obj.diagonal.clone();
+            let diag = super::super::lbfgs::Problem::diagonal(&mut obj)
+                .expect("a Gaussian PSF has a curvature")
+                .to_vec();
             assert_eq!(diag.len(), n);
             let top = diag.iter().fold(0.0f64, |a, &v| a.max(v));
             let l = field.synthesize(&u);
