@@ -1043,9 +1043,65 @@ fn solve_from(
     })
 }
 
-/// Pixels of each LED's cell (within half a pitch), or the nearest pixel
-/// for an LED whose cell misses the image.
-fn cells(field: &LedField) -> Vec<Vec<usize>> {
+/// Pixels of each LED's cell (within half a pitch), as runs of one row
+/// `(first pixel, past the last)`, or the nearest pixel for an LED whose
+/// cell misses the image.
+fn cells(field: &LedField) -> Vec<Vec<(usize, usize)>> {
+    let (w, h, p) = (field.width, field.height, field.pitch_mm);
+    let r = field.led.spec.pitch_mm / 2.0;
+    field
+        .sites
+        .par_iter()
+        .map(|s| {
+            let x0 = ((s.x_mm - r) / p - 0.5).ceil().max(0.0) as usize;
+            let x1 = (((s.x_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
+            let y0 = ((s.y_mm - r) / p - 0.5).ceil().max(0.0) as usize;
+            let y1 = (((s.y_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, h as f64) as usize;
+            // An empty range where the cell misses the image's columns.
+            let x0 = x0.min(x1);
+            let inside = |x: usize, dy: f64| {
+                let dx = (x as f64 + 0.5) * p - s.x_mm;
+                dx * dx + dy * dy <= r * r
+            };
+            let mut runs = Vec::new();
+            for y in y0.min(h)..y1 {
+                let dy = (y as f64 + 0.5) * p - s.y_mm;
+                // The row's chord from its half-width, then moved pixel by
+                // pixel to the definition's own test.
+                let half = (r * r - dy * dy).max(0.0).sqrt();
+                let guess = |xm: f64| ((xm / p - 0.5).round().max(0.0) as usize).clamp(x0, x1);
+                let (mut a, mut b) = (guess(s.x_mm - half), guess(s.x_mm + half));
+                while a < x1 && !inside(a, dy) && a < b {
+                    a += 1;
+                }
+                while a > x0 && inside(a - 1, dy) {
+                    a -= 1;
+                }
+                b = b.max(a);
+                while b < x1 && inside(b, dy) {
+                    b += 1;
+                }
+                while b > a && !inside(b - 1, dy) {
+                    b -= 1;
+                }
+                if b > a {
+                    runs.push((y * w + a, y * w + b));
+                }
+            }
+            if runs.is_empty() {
+                let x = ((s.x_mm / p - 0.5).round().max(0.0) as usize).min(w - 1);
+                let y = ((s.y_mm / p - 0.5).round().max(0.0) as usize).min(h - 1);
+                runs.push((y * w + x, y * w + x + 1));
+            }
+            runs
+        })
+        .collect()
+}
+
+/// [`cells`] by its definition: every pixel of the cell's bounding box
+/// tested, one index each.
+#[cfg(test)]
+fn cells_reference(field: &LedField) -> Vec<Vec<usize>> {
     let (w, h, p) = (field.width, field.height, field.pitch_mm);
     let r = field.led.spec.pitch_mm / 2.0;
     field
@@ -1125,24 +1181,37 @@ pub fn heuristic_levels(
     // Relative target in [black, 1]: L* / (B prod t_max).
     let lmax: f64 = bounds.iter().map(|b| b.lo).sum();
     let root = 1.0 / (nlcd + 1) as f64;
-    let desired: Vec<f64> = target
-        .par_iter()
-        .map(|a| (-(a - lmax)).exp().min(1.0).powf(root))
-        .collect();
     let cells = cells(field);
     let cell_mean = |img: &[f64]| -> Vec<f64> {
         cells
             .par_iter()
-            .map(|c| c.iter().map(|&p| img[p]).sum::<f64>() / c.len() as f64)
+            .map(|c| {
+                let (sum, n) = c.iter().fold((0.0, 0), |(sum, n), &(a, b)| {
+                    (sum + img[a..b].iter().sum::<f64>(), n + b - a)
+                });
+                sum / n as f64
+            })
             .collect()
     };
+    // The desired relative backlight `min(1, e^(lmax - a))^root`, as one
+    // exponential.
+    let mut desired = vec![0.0; target.len()];
+    desired
+        .par_chunks_mut(CHUNK)
+        .zip(target.par_chunks(CHUNK))
+        .for_each(|(d, t)| {
+            for (d, a) in d.iter_mut().zip(t) {
+                *d = ((lmax - a).min(0.0) * root).exp();
+            }
+        });
     let want = cell_mean(&desired);
     let mut u: Vec<f64> = want.iter().map(|v| v.clamp(floor, 1.0)).collect();
+    let mut l_cd_m2 = desired;
     for _ in 0..10 {
-        let rel: Vec<f64> = field.synthesize(&u).iter().map(|l| l / b_cd_m2).collect();
-        let got = cell_mean(&rel);
+        field.synthesize_into(&u, &mut l_cd_m2);
+        let got = cell_mean(&l_cd_m2);
         for ((uv, w), g) in u.iter_mut().zip(&want).zip(&got) {
-            *uv = (*uv * w / g).clamp(floor, 1.0);
+            *uv = (*uv * w / (g / b_cd_m2)).clamp(floor, 1.0);
         }
     }
     global_dim(field, &mut u);
@@ -1310,6 +1379,33 @@ mod tests {
     /// clamps per pixel; here it is 0.57-2.27 times the definition, and
     /// the test allows 0.4-2.5. A wrong power of `u`, of `L_led` or of
     /// `sigma` is off by orders of magnitude.
+    /// The cells as row runs hold exactly the pixels the definition's
+    /// test gives, in the same order, at two LED pitches.
+    #[test]
+    fn cells_as_runs_are_the_definitions_pixels() {
+        let (d, field, _, _) = setup(None);
+        for f in [field, {
+            let mut led = d.led.clone().expect("an LED display");
+            led.spec.pitch_mm *= 0.73;
+            LedField::new(&led, 97, 61, d.pitch_mm).expect("a field")
+        }] {
+            let runs = cells(&f);
+            let want = cells_reference(&f);
+            assert_eq!(runs.len(), want.len());
+            let mut pixels = 0;
+            for (r, w) in runs.iter().zip(&want) {
+                let got: Vec<usize> = r.iter().flat_map(|&(a, b)| a..b).collect();
+                assert_eq!(&got, w);
+                pixels += got.len();
+            }
+            assert!(
+                pixels > f.num_leds(),
+                "{pixels} pixels in {} cells",
+                f.num_leds()
+            );
+        }
+    }
+
     #[test]
     fn led_curvature_matches_its_definition() {
         let (d, field, op, target, pb, sigma) = joint_setup();
