@@ -1043,6 +1043,23 @@ fn solve_from(
     })
 }
 
+/// The pixel box `(x0, x1, y0, y1)` (ends exclusive, `x0`/`y0` not
+/// clamped to the image) of the disc of radius `r` mm about LED site `s`,
+/// for pixels of pitch `p` mm in a `w x h` image.
+fn cell_box(
+    s: &crate::backlight::LedSite,
+    r: f64,
+    p: f64,
+    w: usize,
+    h: usize,
+) -> (usize, usize, usize, usize) {
+    let x0 = ((s.x_mm - r) / p - 0.5).ceil().max(0.0) as usize;
+    let x1 = (((s.x_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
+    let y0 = ((s.y_mm - r) / p - 0.5).ceil().max(0.0) as usize;
+    let y1 = (((s.y_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, h as f64) as usize;
+    (x0, x1, y0, y1)
+}
+
 /// Pixels of each LED's cell (within half a pitch), as runs of one row
 /// `(first pixel, past the last)`, or the nearest pixel for an LED whose
 /// cell misses the image.
@@ -1053,10 +1070,7 @@ fn cells(field: &LedField) -> Vec<Vec<(usize, usize)>> {
         .sites
         .par_iter()
         .map(|s| {
-            let x0 = ((s.x_mm - r) / p - 0.5).ceil().max(0.0) as usize;
-            let x1 = (((s.x_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
-            let y0 = ((s.y_mm - r) / p - 0.5).ceil().max(0.0) as usize;
-            let y1 = (((s.y_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, h as f64) as usize;
+            let (x0, x1, y0, y1) = cell_box(s, r, p, w, h);
             // An empty range where the cell misses the image's columns.
             let x0 = x0.min(x1);
             let inside = |x: usize, dy: f64| {
@@ -1108,10 +1122,7 @@ fn cells_reference(field: &LedField) -> Vec<Vec<usize>> {
         .sites
         .par_iter()
         .map(|s| {
-            let x0 = ((s.x_mm - r) / p - 0.5).ceil().max(0.0) as usize;
-            let x1 = (((s.x_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
-            let y0 = ((s.y_mm - r) / p - 0.5).ceil().max(0.0) as usize;
-            let y1 = (((s.y_mm + r) / p - 0.5).floor() + 1.0).clamp(0.0, h as f64) as usize;
+            let (x0, x1, y0, y1) = cell_box(s, r, p, w, h);
             let mut px = Vec::new();
             for y in y0.min(h)..y1 {
                 for x in x0.min(w)..x1 {
